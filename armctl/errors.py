@@ -1,0 +1,178 @@
+"""One exception hierarchy for everything armctl raises on purpose.
+
+Every error a user can cause or meet (a bad target, a bad config, a servo that does not answer) is an
+``ArmError``. The CLI prints ``str(error)`` as one line and exits with ``error.exit_code``; anything that
+is *not* an ``ArmError`` is a bug and keeps its traceback. Errors carry stdlib mixins (``ValueError``,
+``TimeoutError``, ``OSError``) in the python-can manner, so callers can catch them generically too.
+
+``hint`` is the "what to do" half of the one-line message; ``str()`` includes it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+
+class ArmError(Exception):
+    """Root of every armctl error."""
+
+    exit_code: int = 1
+    default_hint: str = ""
+
+    def __init__(self, message: str, *, hint: str | None = None) -> None:
+        self.message = message
+        self.hint = self.default_hint if hint is None else hint
+        super().__init__(message)
+
+    def __str__(self) -> str:
+        if self.hint:
+            return f"{self.message}; {self.hint}"
+        return self.message
+
+
+# --- configuration -----------------------------------------------------------------------------
+
+
+class ConfigError(ArmError, ValueError):
+    """A config file (or its command-line overrides) is missing, malformed or inconsistent."""
+
+    exit_code = 3
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        path: str | None = None,
+        key: str | None = None,
+        hint: str | None = None,
+    ) -> None:
+        self.path = path
+        self.key = key
+        where = ""
+        if path and key:
+            where = f"{path}: {key}: "
+        elif path:
+            where = f"{path}: "
+        elif key:
+            where = f"{key}: "
+        super().__init__(where + message, hint=hint)
+
+
+# --- kinematics and motion ---------------------------------------------------------------------
+
+
+class KinematicsError(ArmError, ValueError):
+    """A Cartesian target or a joint posture that cannot be used."""
+
+    exit_code = 4
+
+
+class UnreachableError(KinematicsError):
+    """The target is outside the arm's workspace (too far, too close, or not a finite number)."""
+
+    default_hint = "pick a target inside the reachable band"
+
+
+class JointLimitError(KinematicsError):
+    """A posture (or a target reachable only by such a posture) puts a joint outside its range."""
+
+    default_hint = "pick a target or angle that keeps every joint inside its range"
+
+    def __init__(self, message: str, *, joint: str | int | None = None, hint: str | None = None):
+        self.joint = joint
+        super().__init__(message, hint=hint)
+
+
+class MotionError(ArmError):
+    """A move that was planned but did not complete as planned (e.g. arrival timed out)."""
+
+    exit_code = 5
+
+
+class MoveInterrupted(MotionError):
+    """The user interrupted a move (Ctrl-C); the arm was left holding where it was."""
+
+    exit_code = 130
+
+
+# --- servo bus ---------------------------------------------------------------------------------
+
+
+class BusError(ArmError, OSError):
+    """Anything that went wrong talking to servos."""
+
+    exit_code = 6
+
+    def __init__(
+        self, message: str, *, servo_id: int | None = None, hint: str | None = None
+    ) -> None:
+        self.servo_id = servo_id
+        super().__init__(message, hint=hint)
+
+    # OSError.__str__ would format errno/strerror; keep ArmError's one line.
+    def __str__(self) -> str:
+        return ArmError.__str__(self)
+
+
+class PortUnavailableError(BusError):
+    """The serial port does not exist, cannot be opened, or vanished (adapter unplugged)."""
+
+    default_hint = "check the cable and the port name (armctl doctor helps)"
+
+
+class PortBusyError(PortUnavailableError):
+    """Another process holds the port."""
+
+    default_hint = "stop the other program first"
+
+
+class BusTimeoutError(BusError, TimeoutError):
+    """A servo did not answer in time."""
+
+    default_hint = "check its power, cable, id and baud rate (armctl scan --all-baudrates)"
+
+
+class CorruptReplyError(BusError):
+    """A reply came back with a bad checksum/CRC, wrong length or wrong id."""
+
+    default_hint = "check the cable and the adapter; lower the baud rate if it persists"
+
+
+class ServoError(BusError):
+    """The servo answered, but reported an error (a protocol error or hardware alarm)."""
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        servo_id: int | None = None,
+        flags: Sequence[str] = (),
+        hint: str | None = None,
+    ) -> None:
+        self.flags = tuple(flags)
+        super().__init__(message, servo_id=servo_id, hint=hint)
+
+
+class HardwareError(ServoError):
+    """The servo's hardware error status is set (overload, overheating, input voltage, ...)."""
+
+    default_hint = "remove the cause, then power-cycle the servo or reboot it"
+
+
+class UnknownModelError(BusError, ValueError):
+    """A servo model that armctl has no control table for, or an unexpected model at an id."""
+
+    default_hint = "see `armctl scan` for what is on the bus and the config's `model` keys"
+
+
+class UnsupportedError(BusError):
+    """The model or protocol has no such feature (e.g. a register the model lacks)."""
+
+
+# --- calibration -------------------------------------------------------------------------------
+
+
+class CalibrationError(ArmError):
+    """Calibration could not be completed or verified."""
+
+    exit_code = 7
