@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 BACKENDS: dict[str, str] = {
     "dynamixel": "armctl.bus.dynamixel:DynamixelBus",
     "feetech": "armctl.bus.feetech:FeetechBus",
-    "sim": "armctl.bus.sim:create_sim_bus",
+    "sim": "armctl.bus.simbus:create_sim_bus",
 }
 
 
