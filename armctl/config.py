@@ -1,0 +1,430 @@
+"""Arm descriptions: a TOML file in, typed and validated frozen objects out.
+
+The file speaks millimetres and degrees (keys carry their unit: ``length_mm``, ``min_deg``); the
+objects speak metres and radians. Loading is strict: an unknown key, a wrong type or an inconsistent
+value is refused with the file, the key and what is wrong, because a typo in a joint range on a real
+arm is a crash waiting to happen, not something to guess around.
+
+See README.md ("Arm description files") for the format.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from armctl.errors import ArmError, ConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+BACKENDS = ("dynamixel", "feetech", "sim")
+FAMILIES = ("dynamixel", "feetech")
+ROLES = ("planar", "yaw", "roll", "gripper")
+ON_EXIT = ("hold", "limp", "rest-then-limp")
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    backend: str  # "dynamixel" | "feetech" | "sim"
+    family: str  # the servo family ("dynamixel" | "feetech"); for sim: what is emulated
+    port: str | None
+    baudrate: int
+    protocol: float | None  # Dynamixel 1.0 / 2.0; None for Feetech
+    retries: int = 2
+
+
+@dataclass(frozen=True)
+class JointConfig:
+    name: str
+    servo_id: int
+    model: str
+    zero_ticks: int  # ticks at 0 rad
+    direction: int  # +1 or -1
+    min_rad: float
+    max_rad: float
+    role: str = "planar"
+    ticks_per_turn: float | None = None  # None: from the model's table
+    max_speed: float | None = None  # rad/s; None: the arm's default
+    max_accel: float | None = None  # rad/s^2
+    # gripper only: the angles of "open" and "closed"
+    open_rad: float | None = None
+    closed_rad: float | None = None
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    control_hz: float = 50.0
+    max_speed: float = math.radians(90.0)  # rad/s, default per joint
+    max_accel: float = math.radians(360.0)  # rad/s^2
+    max_step: float = math.radians(5.0)  # rad per control period, a safety net under the limits
+    tip_speed: float = 0.10  # m/s, default Cartesian speed
+    arrival_tolerance: float = math.radians(2.0)  # rad
+    arrival_timeout: float = 2.0  # s after the last step
+    on_exit: str = "hold"
+    rest_pose: Mapping[str, float] = field(default_factory=dict)  # joint -> rad
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+    name: str
+    kind: str  # "planar" | "yaw"
+    bus: BusConfig
+    segments: tuple[float, ...]  # metres, root to tip, one per planar joint
+    joints: tuple[JointConfig, ...]
+    motion: MotionConfig
+    shoulder_height: float = 0.0  # metres, yaw arms
+    needs_calibration: bool = False
+    zero_pose: str = ""  # how the zero pose looks, for calibration prompts
+    path: Path | None = None
+    builtin: bool = False
+
+    def joint(self, name: str) -> JointConfig:
+        for j in self.joints:
+            if j.name == name:
+                return j
+        raise ConfigError(
+            f"no joint named {name!r}",
+            path=str(self.path) if self.path else None,
+            hint=f"joints are: {', '.join(j.name for j in self.joints)}",
+        )
+
+    @property
+    def chain_joints(self) -> tuple[JointConfig, ...]:
+        """The joints that move the tip, in kinematic order (yaw first, then planar)."""
+        return tuple(j for j in self.joints if j.role in ("yaw", "planar", "roll"))
+
+    @property
+    def gripper(self) -> JointConfig | None:
+        return next((j for j in self.joints if j.role == "gripper"), None)
+
+    def servo_map(self) -> dict[int, str]:
+        return {j.servo_id: j.model for j in self.joints}
+
+
+# ------------------------------------------------------------------------------------- loading
+
+
+class _Reader:
+    """Typed access to one TOML table, remembering which keys were used."""
+
+    def __init__(self, data: Mapping[str, Any], where: str, path: str | None) -> None:
+        self.data = data
+        self.where = where
+        self.path = path
+        self.used: set[str] = set()
+
+    def _key(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
+
+    def err(self, key: str, message: str, hint: str | None = None) -> ConfigError:
+        return ConfigError(message, path=self.path, key=self._key(key), hint=hint)
+
+    def get(self, key: str, types: type | tuple[type, ...], default: Any = ...) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise self.err(key, "missing required key")
+            return default
+        value = self.data[key]
+        if isinstance(value, bool) and bool not in (types if isinstance(types, tuple) else (types,)):
+            raise self.err(key, f"expected {_tname(types)}, got a boolean")
+        if not isinstance(value, types):
+            raise self.err(key, f"expected {_tname(types)}, got {type(value).__name__} {value!r}")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise self.err(key, "must be a finite number")
+        return value
+
+    def number(self, key: str, default: Any = ...) -> Any:
+        v = self.get(key, (int, float), default)
+        return float(v) if isinstance(v, (int, float)) else v
+
+    def table(self, key: str, default: Any = ...) -> _Reader:
+        value = self.get(key, dict, {} if default is not ... else ...)
+        return _Reader(value, self._key(key), self.path)
+
+    def finish(self) -> None:
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            raise self.err(
+                unknown[0],
+                "unknown key",
+                hint=f"known keys here: {', '.join(sorted(self.used))}",
+            )
+
+
+def _tname(types: type | tuple[type, ...]) -> str:
+    ts = types if isinstance(types, tuple) else (types,)
+    names = {int: "integer", float: "number", str: "string", bool: "boolean", list: "array",
+             dict: "table"}
+    return " or ".join(names.get(t, t.__name__) for t in ts)
+
+
+def load(path: str | Path) -> ArmConfig:
+    """Read and validate an arm description."""
+    p = Path(path).expanduser()
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(
+            "config file not found", path=str(p), hint="check the path given to --config"
+        ) from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read config: {exc.strerror}", path=str(p)) from None
+    return loads(text, path=p)
+
+
+def builtin_demo() -> ArmConfig:
+    """The demo arm used when no config is given: a planar 2-link arm on the simulated bus."""
+    text = resources.files("armctl").joinpath("data/demo-arm.toml").read_text(encoding="utf-8")
+    cfg = loads(text, path=None)
+    return _replace(cfg, builtin=True)
+
+
+def _replace(cfg: ArmConfig, **changes: Any) -> ArmConfig:
+    import dataclasses
+
+    return dataclasses.replace(cfg, **changes)
+
+
+def loads(text: str, path: Path | None = None) -> ArmConfig:
+    spath = str(path) if path else None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"not valid TOML: {exc}", path=spath) from None
+    root = _Reader(data, "", spath)
+    try:
+        cfg = _parse(root, path)
+    except ArmError:
+        raise
+    return cfg
+
+
+def _parse(root: _Reader, path: Path | None) -> ArmConfig:
+    name = root.get("name", str, path.stem if path else "arm")
+    kind = root.get("kind", str, "planar")
+    if kind not in ("planar", "yaw"):
+        raise root.err("kind", f"must be 'planar' or 'yaw', not {kind!r}")
+    needs_cal = root.get("needs_calibration", bool, False)
+    zero_pose = root.get("zero_pose", str, "")
+    root.get("description", str, "")
+
+    bus = _parse_bus(root.table("bus"))
+
+    geo = root.table("geometry")
+    seg_mm = geo.get("segments_mm", list)
+    if not seg_mm or not all(isinstance(s, (int, float)) and not isinstance(s, bool) for s in seg_mm):
+        raise geo.err("segments_mm", "must be a non-empty array of lengths in mm")
+    if not all(math.isfinite(s) and s > 0 for s in seg_mm):
+        raise geo.err("segments_mm", "every length must be a positive finite number of mm")
+    shoulder_mm = geo.number("shoulder_height_mm", 0.0)
+    geo.finish()
+
+    motion = _parse_motion(root.table("motion", default={}))
+
+    jlist = root.get("joints", list)
+    if not jlist:
+        raise root.err("joints", "at least one [[joints]] entry is needed")
+    joints = tuple(
+        _parse_joint(_Reader(j, f"joints[{i}]", root.path) if isinstance(j, dict) else None,
+                     i, root, bus)
+        for i, j in enumerate(jlist)
+    )
+    root.finish()
+
+    # cross-checks
+    names = [j.name for j in joints]
+    for n in names:
+        if names.count(n) > 1:
+            raise root.err("joints", f"joint name {n!r} is used twice")
+    ids = [j.servo_id for j in joints]
+    for sid in ids:
+        if ids.count(sid) > 1:
+            raise root.err("joints", f"servo id {sid} is used by two joints")
+    roles = [j.role for j in joints]
+    planar = roles.count("planar")
+    if planar != len(seg_mm):
+        raise root.err(
+            "geometry.segments_mm",
+            f"{len(seg_mm)} segments but {planar} planar joints; they must match",
+        )
+    if kind == "yaw":
+        if roles.count("yaw") != 1 or roles[0] != "yaw":
+            raise root.err("joints", "a yaw arm needs exactly one yaw joint, listed first")
+    elif "yaw" in roles:
+        raise root.err("joints", "a joint has role 'yaw' but kind is 'planar'; set kind = 'yaw'")
+    if roles.count("gripper") > 1 or roles.count("roll") > 1:
+        raise root.err("joints", "at most one gripper and one roll joint")
+    for rname in motion.rest_pose:
+        if rname not in names:
+            raise root.err("motion.rest_pose_deg", f"unknown joint {rname!r}")
+    for j in joints:
+        rest = motion.rest_pose.get(j.name)
+        if rest is not None and not j.min_rad <= rest <= j.max_rad:
+            raise root.err("motion.rest_pose_deg", f"{j.name}: outside the joint's range")
+
+    return ArmConfig(
+        name=name,
+        kind=kind,
+        bus=bus,
+        segments=tuple(s / 1000.0 for s in seg_mm),
+        joints=joints,
+        motion=motion,
+        shoulder_height=shoulder_mm / 1000.0,
+        needs_calibration=needs_cal,
+        zero_pose=zero_pose,
+        path=path,
+    )
+
+
+def _parse_bus(t: _Reader) -> BusConfig:
+    backend = t.get("backend", str)
+    if backend not in BACKENDS:
+        raise t.err("backend", f"unknown backend {backend!r}", hint=f"use one of {BACKENDS}")
+    family = t.get("family", str, backend if backend != "sim" else ...)
+    if family not in FAMILIES:
+        raise t.err("family", f"unknown servo family {family!r}", hint=f"use one of {FAMILIES}")
+    if backend != "sim" and family != backend:
+        raise t.err("family", f"family {family!r} does not match backend {backend!r}")
+    port = t.get("port", str, None)
+    baud = t.get("baudrate", int, 1_000_000)
+    if baud <= 0:
+        raise t.err("baudrate", "must be positive")
+    protocol = t.get("protocol", (int, float), None)
+    if family == "dynamixel":
+        protocol = 2.0 if protocol is None else float(protocol)
+        if protocol not in (1.0, 2.0):
+            raise t.err("protocol", "Dynamixel protocol must be 1.0 or 2.0")
+    elif protocol is not None:
+        raise t.err("protocol", "Feetech servos have one protocol; remove this key")
+    retries = t.get("retries", int, 2)
+    if not 0 <= retries <= 10:
+        raise t.err("retries", "must be between 0 and 10")
+    t.finish()
+    return BusConfig(backend, family, port, baud, protocol, retries)
+
+
+def _parse_motion(t: _Reader) -> MotionConfig:
+    d = MotionConfig()
+
+    def pos(key: str, default: float, scale: float = 1.0) -> float:
+        v = t.number(key, None)
+        if v is None:
+            return default
+        if v <= 0:
+            raise t.err(key, "must be positive")
+        return float(v) * scale
+
+    deg = math.pi / 180.0
+    hz = pos("control_hz", d.control_hz)
+    if hz > 1000:
+        raise t.err("control_hz", "more than 1000 Hz is beyond what a serial bus can carry")
+    on_exit = t.get("on_exit", str, d.on_exit)
+    if on_exit not in ON_EXIT:
+        raise t.err("on_exit", f"must be one of {ON_EXIT}")
+    rest = t.get("rest_pose_deg", dict, {})
+    for k, v in rest.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise t.err("rest_pose_deg", f"{k}: expected a number of degrees")
+    m = MotionConfig(
+        control_hz=hz,
+        max_speed=pos("max_speed_deg_s", d.max_speed, deg),
+        max_accel=pos("max_accel_deg_s2", d.max_accel, deg),
+        max_step=pos("max_step_deg", d.max_step, deg),
+        tip_speed=pos("tip_speed_mm_s", d.tip_speed, 1e-3),
+        arrival_tolerance=pos("arrival_tolerance_deg", d.arrival_tolerance, deg),
+        arrival_timeout=pos("arrival_timeout_s", d.arrival_timeout),
+        on_exit=on_exit,
+        rest_pose={k: math.radians(v) for k, v in rest.items()},
+    )
+    t.finish()
+    return m
+
+
+def _parse_joint(t: _Reader | None, i: int, root: _Reader, bus: BusConfig) -> JointConfig:
+    if t is None:
+        raise root.err(f"joints[{i}]", "each [[joints]] entry must be a table")
+    name = t.get("name", str)
+    if not name or not name.replace("_", "").replace("-", "").isalnum():
+        raise t.err("name", f"{name!r}: use letters, digits, '-' and '_'")
+    sid = t.get("id", int)
+    if not 0 <= sid <= 252:
+        raise t.err("id", f"servo id {sid} is outside 0..252")
+    model_name = t.get("model", str)
+    from armctl.bus.models import model_by_name  # tables only; no SDK import
+
+    try:
+        model = model_by_name(model_name)
+    except ArmError as exc:
+        raise t.err("model", exc.message, hint=exc.hint) from None
+    if model.vendor != bus.family:
+        raise t.err("model", f"{model.name} is a {model.vendor} servo but the bus is {bus.family}")
+    if bus.protocol is not None and bus.protocol not in model.protocols:
+        raise t.err("model", f"{model.name} does not speak protocol {bus.protocol}")
+    role = t.get("role", str, "planar")
+    if role not in ROLES:
+        raise t.err("role", f"unknown role {role!r}", hint=f"use one of {ROLES}")
+    zero = t.get("zero_ticks", int)
+    if not model.position_min <= zero <= model.position_max:
+        raise t.err(
+            "zero_ticks", f"{zero} is outside the servo's {model.position_min}..{model.position_max}"
+        )
+    direction = t.get("direction", int, 1)
+    if direction not in (1, -1):
+        raise t.err("direction", "must be 1 or -1")
+    tpt = t.number("ticks_per_turn", None)
+    if tpt is not None and tpt <= 0:
+        raise t.err("ticks_per_turn", "must be positive")
+    lo = t.number("min_deg")
+    hi = t.number("max_deg")
+    if not lo < hi:
+        raise t.err("min_deg", f"min_deg ({lo}) must be below max_deg ({hi})")
+    ticks_per_rad = (tpt or float(model.ticks_per_turn)) / (2 * math.pi)
+    for key, deg in (("min_deg", lo), ("max_deg", hi)):
+        ticks = zero + direction * math.radians(deg) * ticks_per_rad
+        if not model.position_min <= round(ticks) <= model.position_max:
+            raise t.err(
+                key,
+                f"{deg} deg is {round(ticks)} ticks, outside the servo's "
+                f"{model.position_min}..{model.position_max}",
+                hint="check zero_ticks, direction and the range",
+            )
+    spd = t.number("max_speed_deg_s", None)
+    acc = t.number("max_accel_deg_s2", None)
+    for key, v in (("max_speed_deg_s", spd), ("max_accel_deg_s2", acc)):
+        if v is not None and v <= 0:
+            raise t.err(key, "must be positive")
+    open_deg = t.number("open_deg", None)
+    closed_deg = t.number("closed_deg", None)
+    if role == "gripper":
+        if open_deg is None or closed_deg is None:
+            raise t.err("open_deg", "a gripper joint needs open_deg and closed_deg")
+        for key, v in (("open_deg", open_deg), ("closed_deg", closed_deg)):
+            if not lo <= v <= hi:
+                raise t.err(key, f"{v} deg is outside the joint's range {lo}..{hi}")
+    elif open_deg is not None or closed_deg is not None:
+        raise t.err("open_deg", "only a joint with role = 'gripper' has open/closed angles")
+    t.finish()
+    return JointConfig(
+        name=name,
+        servo_id=sid,
+        model=model.name,
+        zero_ticks=zero,
+        direction=direction,
+        min_rad=math.radians(lo),
+        max_rad=math.radians(hi),
+        role=role,
+        ticks_per_turn=tpt,
+        max_speed=math.radians(spd) if spd is not None else None,
+        max_accel=math.radians(acc) if acc is not None else None,
+        open_rad=math.radians(open_deg) if open_deg is not None else None,
+        closed_rad=math.radians(closed_deg) if closed_deg is not None else None,
+    )

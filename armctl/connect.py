@@ -1,0 +1,135 @@
+"""From "what the user asked for" to a bus: config, port override, dry run, the demo arm.
+
+The rules a user can rely on:
+
+* no ``--config`` (and no ``ARMCTL_CONFIG``): the built-in demo arm, on the simulated bus, and
+  every run says so;
+* a config with ``backend = "sim"``: its servos, emulated;
+* a config for real hardware: its port, or ``--port``; no port is an error, never a silent
+  fall-back to the simulator;
+* ``--dry-run``: the config's servos emulated, nothing opened on a real port.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from armctl.errors import ConfigError, PortUnavailableError
+
+if TYPE_CHECKING:
+    from armctl.bus.base import Bus
+    from armctl.cli.app import State
+    from armctl.clock import Clock
+    from armctl.config import ArmConfig
+
+
+def resolve_config(path: Path | str | None) -> ArmConfig:
+    from armctl import config
+
+    if path is None:
+        return config.builtin_demo()
+    return config.load(path)
+
+
+def is_simulated(cfg: ArmConfig, dry_run: bool = False) -> bool:
+    return dry_run or cfg.bus.backend == "sim"
+
+
+def make_bus(
+    cfg: ArmConfig,
+    *,
+    port: str | None = None,
+    simulate: bool = False,
+    clock: Clock | None = None,
+) -> Bus:
+    """An unopened bus for ``cfg``. Simulated servos start at the arm's rest (or zero) pose."""
+    from armctl.bus import create_bus
+
+    if simulate or cfg.bus.backend == "sim":
+        from armctl.clock import VirtualClock
+
+        bus = create_bus(
+            "sim",
+            family=cfg.bus.family,
+            protocol=cfg.bus.protocol,
+            servos=cfg.servo_map(),
+            baudrate=cfg.bus.baudrate,
+            clock=clock if clock is not None else VirtualClock(),
+            retries=cfg.bus.retries,
+        )
+        _place_sim_servos(bus, cfg)
+        return bus
+    device = port or cfg.bus.port
+    if not device:
+        raise PortUnavailableError(
+            f"no serial port configured for arm {cfg.name!r}",
+            hint="pass --port DEVICE (e.g. /dev/ttyUSB0), set bus.port in the config, "
+            "or add --dry-run to simulate",
+        )
+    kwargs: dict[str, object] = {
+        "port": device,
+        "baudrate": cfg.bus.baudrate,
+        "servos": cfg.servo_map(),
+        "retries": cfg.bus.retries,
+    }
+    if cfg.bus.family == "dynamixel":
+        kwargs["protocol"] = cfg.bus.protocol or 2.0
+    return create_bus(cfg.bus.family, **kwargs)
+
+
+def _place_sim_servos(bus: Bus, cfg: ArmConfig) -> None:
+    from armctl.bus.models import model_by_name
+
+    wire = getattr(bus, "sim", None)
+    if wire is None:
+        return
+    for j in cfg.joints:
+        servo = wire.servos.get(j.servo_id)
+        if servo is None:
+            continue
+        angle = cfg.motion.rest_pose.get(j.name, 0.0)
+        angle = min(max(angle, j.min_rad), j.max_rad)
+        tpt = j.ticks_per_turn or model_by_name(j.model).ticks_per_turn
+        ticks = round(j.zero_ticks + j.direction * angle * tpt / (2 * math.pi))
+        servo.set_raw_position(ticks)
+
+
+def open_bus_for_cli(
+    st: State,
+    *,
+    backend: str | None = None,
+    protocol: float | None = None,
+    port: str | None = None,
+    baudrate: int | None = None,
+) -> tuple[Bus, dict[int, str]]:
+    """The bus for the low-level tools (scan, status, torque), and id -> joint name.
+
+    Explicit ``--backend`` means "no config": the options describe the bus. Otherwise the config
+    (or the demo arm) does, with ``--port`` / ``--baudrate`` overriding it.
+    """
+    from armctl.bus import create_bus
+
+    port = port or st.port
+    if backend is not None:
+        if backend == "sim":
+            raise ConfigError(
+                "--backend sim needs servos to emulate",
+                hint="use --config FILE with a config, or run without --backend for the demo arm",
+            )
+        if not port:
+            raise PortUnavailableError(
+                "no serial port given", hint="pass --port DEVICE (e.g. /dev/ttyUSB0)"
+            )
+        kwargs: dict[str, object] = {"port": port, "baudrate": baudrate or 1_000_000}
+        if backend == "dynamixel":
+            kwargs["protocol"] = protocol or 2.0
+        return create_bus(backend, **kwargs), {}
+    cfg = resolve_config(st.config)
+    if baudrate is not None:
+        import dataclasses
+
+        cfg = dataclasses.replace(cfg, bus=dataclasses.replace(cfg.bus, baudrate=baudrate))
+    bus = make_bus(cfg, port=port, simulate=st.dry_run)
+    return bus, {j.servo_id: j.name for j in cfg.joints}

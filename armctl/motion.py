@@ -1,0 +1,241 @@
+"""Time-parameterised paths that respect every joint's speed and acceleration limits.
+
+A move is planned completely, sampled at the control rate, and checked (joint ranges, per-step
+cap) before the first byte is written: all or nothing. Two shapes:
+
+* ``plan_joint_move``: every joint travels its own straight line in joint space, all arriving
+  together; a trapezoidal velocity profile on the common path parameter ``s`` in [0, 1].
+* ``plan_line_move``: the tip travels a straight line in Cartesian space; each control sample is
+  solved by IK from the previous one (so the posture never flips), and the time scaling is
+  stretched until the sampled joint velocities and accelerations are within limits.
+
+Everything here is SI: seconds, radians, metres.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from armctl.errors import KinematicsError, MotionError
+
+
+@dataclass(frozen=True)
+class Path:
+    times: np.ndarray  # (steps,), starts at 0
+    angles: np.ndarray  # (steps, n), row 0 = the start posture
+    tips: np.ndarray | None = None  # (steps, d) tip positions, for plots and reports
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1]) if len(self.times) else 0.0
+
+    @property
+    def steps(self) -> int:
+        return len(self.times)
+
+
+@dataclass(frozen=True)
+class Profile:
+    """Trapezoidal velocity profile of s: 0 -> 1 with peak speed v and acceleration a."""
+
+    v: float
+    a: float
+
+    @property
+    def duration(self) -> float:
+        if self.v * self.v / self.a >= 1.0:  # never reaches v: a triangle
+            return 2.0 * math.sqrt(1.0 / self.a)
+        return 1.0 / self.v + self.v / self.a
+
+    def s(self, t: np.ndarray) -> np.ndarray:
+        a = self.a
+        v = min(self.v, math.sqrt(a))  # triangle peak
+        ta = v / a
+        total = self.duration
+        t = np.clip(t, 0.0, total)
+        out = np.empty_like(t)
+        acc = t < ta
+        dec = t > total - ta
+        cru = ~acc & ~dec
+        out[acc] = 0.5 * a * t[acc] ** 2
+        out[cru] = 0.5 * a * ta**2 + v * (t[cru] - ta)
+        td = total - t[dec]
+        out[dec] = 1.0 - 0.5 * a * td**2
+        return np.clip(out, 0.0, 1.0)
+
+    def stretched_to(self, duration: float) -> Profile:
+        """The profile with the same peak acceleration that lasts ``duration`` (>= own)."""
+        if duration <= self.duration:
+            return self
+        a = self.a
+        disc = a * a * duration * duration - 4.0 * a
+        v = (a * duration - math.sqrt(max(disc, 0.0))) / 2.0
+        return Profile(v=v, a=a)
+
+    def slowed(self, k: float) -> Profile:
+        """Time scaled by ``k`` >= 1: speeds / k, accelerations / k^2."""
+        return Profile(v=self.v / k, a=self.a / (k * k))
+
+
+def _sample_times(duration: float, dt: float) -> np.ndarray:
+    n = max(1, math.ceil(duration / dt - 1e-9))
+    return np.linspace(0.0, duration, n + 1)
+
+
+def _profile_for(span: np.ndarray, vmax: np.ndarray, amax: np.ndarray) -> Profile:
+    """Fastest common profile given |dq/ds| per joint (``span``) and per-joint limits."""
+    with np.errstate(divide="ignore"):
+        v = np.min(np.where(span > 0, vmax / span, np.inf))
+        a = np.min(np.where(span > 0, amax / span, np.inf))
+    return Profile(v=float(v), a=float(a))
+
+
+def _check_duration(wanted: float | None, needed: float) -> None:
+    if wanted is not None and wanted + 1e-9 < needed:
+        raise MotionError(
+            f"a {wanted:.2f} s move would exceed the joints' speed or acceleration limits",
+            hint=f"allow at least {needed:.2f} s, or leave --duration out",
+        )
+
+
+def plan_joint_move(
+    q0: np.ndarray,
+    q1: np.ndarray,
+    vmax: np.ndarray,
+    amax: np.ndarray,
+    dt: float,
+    duration: float | None = None,
+) -> Path:
+    q0 = np.asarray(q0, dtype=float)
+    q1 = np.asarray(q1, dtype=float)
+    delta = q1 - q0
+    span = np.abs(delta)
+    if not np.any(span > 1e-12):
+        return Path(times=np.zeros(1), angles=q0[None, :].copy())
+    prof = _profile_for(span, np.asarray(vmax, float), np.asarray(amax, float))
+    _check_duration(duration, prof.duration)
+    if duration is not None:
+        prof = prof.stretched_to(duration)
+    times = _sample_times(prof.duration, dt)
+    s = prof.s(times)
+    angles = q0[None, :] + s[:, None] * delta[None, :]
+    angles[-1] = q1
+    return Path(times=times, angles=angles)
+
+
+def plan_line_move(
+    q0: np.ndarray,
+    p0: np.ndarray,
+    p1: np.ndarray,
+    solve: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    vmax: np.ndarray,
+    amax: np.ndarray,
+    dt: float,
+    tip_speed: float,
+    duration: float | None = None,
+    max_step: float | None = None,
+) -> Path:
+    """Straight tip line p0 -> p1 starting from posture ``q0`` (whose tip is p0).
+
+    ``solve(p, q_prev)`` is IK nearest ``q_prev``; it raises ``KinematicsError`` where the line
+    leaves the workspace or the joint ranges, and the whole move is refused.
+    """
+    q0 = np.asarray(q0, dtype=float)
+    p0 = np.asarray(p0, dtype=float)
+    p1 = np.asarray(p1, dtype=float)
+    length = float(np.linalg.norm(p1 - p0))
+    if length < 1e-9:
+        q1 = solve(p1, q0)
+        return plan_joint_move(q0, q1, vmax, amax, dt, duration)
+
+    # 1. the geometric path, finely sampled, to learn dq/ds.
+    m = max(64, math.ceil(length / 0.0005))  # every half millimetre
+    m = min(m, 4000)
+    s_geo = np.linspace(0.0, 1.0, m + 1)
+    q_geo = _solve_along(q0, p0, p1, s_geo, solve)
+    dq = np.abs(np.diff(q_geo, axis=0)) / (1.0 / m)
+    span = dq.max(axis=0)
+    vmax = np.asarray(vmax, float)
+    amax = np.asarray(amax, float)
+    prof = _profile_for(span, vmax, amax)
+    prof = Profile(v=min(prof.v, tip_speed / length), a=prof.a)
+
+    # 2. sample in time; stretch until the sampled joint motion is within limits.
+    for _ in range(6):
+        if duration is not None and duration > prof.duration:
+            prof = prof.stretched_to(duration)
+        times = _sample_times(prof.duration, dt)
+        s = prof.s(times)
+        angles = _solve_along(q0, p0, p1, s, solve)
+        vel = np.diff(angles, axis=0) / np.diff(times)[:, None]
+        acc = np.diff(vel, axis=0) / np.diff(times)[1:, None] if len(times) > 2 else vel[:0]
+        k_v = float(np.max(np.abs(vel) / vmax)) if len(vel) else 0.0
+        k_a = float(np.max(np.abs(acc) / amax)) if len(acc) else 0.0
+        k = max(k_v, math.sqrt(k_a))
+        if k <= 1.0 + 1e-6:
+            break
+        if duration is not None:
+            _check_duration(duration, prof.duration * k * 1.02)
+        prof = prof.slowed(k * 1.02)
+    else:
+        raise MotionError(
+            "could not time the straight-line path within the joints' limits",
+            hint="the line passes near a singular posture; try --path joint",
+        )
+    if duration is not None:
+        _check_duration(duration, prof.duration)
+    tips = p0[None, :] + s[:, None] * (p1 - p0)[None, :]
+    path = Path(times=times, angles=angles, tips=tips)
+    if max_step is not None:
+        check_steps(path, max_step)
+    return path
+
+
+def _solve_along(
+    q0: np.ndarray,
+    p0: np.ndarray,
+    p1: np.ndarray,
+    s: np.ndarray,
+    solve: Callable[[np.ndarray, np.ndarray], np.ndarray],
+) -> np.ndarray:
+    out = np.empty((len(s), len(q0)))
+    out[0] = q0
+    prev = q0
+    for i in range(1, len(s)):
+        p = p0 + s[i] * (p1 - p0)
+        try:
+            prev = solve(p, prev)
+        except KinematicsError as exc:
+            raise type(exc)(
+                f"the straight line to the target leaves the arm's reach at "
+                f"({', '.join(f'{v * 1000:.1f}' for v in p)}) mm: {exc.message}",
+                hint="try --path joint, or a target that keeps the line inside the workspace",
+            ) from None
+        out[i] = prev
+    return out
+
+
+def check_steps(path: Path, max_step: float, start: np.ndarray | None = None) -> None:
+    """Refuse a path in which any joint moves more than ``max_step`` rad in one control period.
+
+    This is the safety net under the speed limits: a posture flip, a stale start or a planning
+    bug shows up here as a refusal instead of a lunge.
+    """
+    angles = path.angles
+    if start is not None:
+        angles = np.vstack([np.asarray(start, float)[None, :], angles])
+    if len(angles) < 2:
+        return
+    jumps = np.abs(np.diff(angles, axis=0))
+    worst = float(jumps.max())
+    if worst > max_step + 1e-9:
+        step, joint = (int(v[0]) for v in np.nonzero(jumps == jumps.max()))
+        raise MotionError(
+            f"planned step {step} moves joint #{joint} by {math.degrees(worst):.1f} deg in one "
+            f"control period, above the {math.degrees(max_step):.1f} deg cap",
+            hint="the path is not smooth there (a posture flip?); try another target or --path",
+        )
