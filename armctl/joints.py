@@ -136,6 +136,28 @@ class JointMap:
             )
         return ticks.astype(np.int64)
 
+    def hold_ticks(self, present: np.ndarray, slack_ticks: float = 2.0) -> dict[int, int]:
+        """Goals that hold the servos where they are (``present``, radians).
+
+        A servo can rest a tick or two past a range limit it was driven to (encoder noise, a
+        load); its hold goal is then the limit itself. Further out than ``slack_ticks``, the
+        arm is not where the config says it can be: refuse, rather than write an out-of-range
+        goal or pull the joint somewhere the user did not ask.
+        """
+        q = np.asarray(present, dtype=float)
+        slack = slack_ticks / self.scale
+        bad = ~np.isfinite(q) | (q < self.lower - slack) | (q > self.upper + slack)
+        if bad.any():
+            j = self.joints[int(np.nonzero(bad)[0][0])]
+            v = q[int(np.nonzero(bad)[0][0])]
+            raise JointLimitError(
+                f"joint {j.name!r} is at {math.degrees(v):.1f} deg, outside its range "
+                f"{math.degrees(j.min_rad):.1f}..{math.degrees(j.max_rad):.1f} deg",
+                joint=j.name,
+                hint="turn it back into range by hand (armctl torque off), or recalibrate",
+            )
+        return self.ticks_dict(np.clip(q, self.lower, self.upper))
+
     def to_angles(self, ticks: np.ndarray | Sequence[int]) -> np.ndarray:
         t = np.asarray(ticks, dtype=float)
         return (t - self.zero) / (self.sign * self.scale)

@@ -1,1 +1,94 @@
-"""``armctl ik`` and ``armctl fk``: compute only, nothing moves (filled in with the kinematics core)."""
+"""``armctl ik`` and ``armctl fk``: compute only; no port is opened and nothing moves."""
+
+from __future__ import annotations
+
+import math
+
+import typer
+
+from armctl.cli.app import NUMERIC_ARGS, app, emit, state, user_errors
+
+
+@app.command("ik", context_settings=NUMERIC_ARGS)
+@user_errors
+def ik_cmd(
+    ctx: typer.Context,
+    x: float = typer.Argument(..., help="Target x, mm."),
+    y: float = typer.Argument(..., help="Target y, mm (for a yaw arm: sideways)."),
+    z: float | None = typer.Option(None, "--z", help="Target height z, mm (yaw arms)."),
+    pitch: float | None = typer.Option(None, "--pitch", help="Tool pitch, deg (absolute angle "
+                                       "of the last segment)."),
+    elbow: str = typer.Option("nearest", "--elbow", help="up, down or nearest (to zero pose)."),
+) -> None:
+    """Joint angles (deg) and servo ticks that put the tip at X Y [--z Z] mm. Nothing moves."""
+    import numpy as np
+
+    from armctl.arm import build_kinematics, kinematic_joint_names
+    from armctl.cli.common import load_config
+    from armctl.joints import JointMap
+
+    st = state(ctx)
+    cfg = load_config(st)
+    kin = build_kinematics(cfg)
+    target = [x, y] if cfg.kind == "planar" else [x, y, 0.0 if z is None else z]
+    if cfg.kind == "planar" and z is not None:
+        raise typer.BadParameter("--z is for yaw (3-D) arms; this arm is planar")
+    p = np.array(target) / 1000.0
+    from armctl.errors import JointLimitError, UnreachableError
+
+    if not np.all(np.isfinite(p)):
+        raise UnreachableError("target is not a finite number")
+    names = kinematic_joint_names(cfg)
+    try:
+        q = kin.ik(p, None, pitch=None if pitch is None else math.radians(pitch), elbow=elbow)
+    except JointLimitError as exc:
+        if isinstance(exc.joint, int) and 0 <= exc.joint < len(names):
+            raise JointLimitError(f"{exc.message} (joint {names[exc.joint]!r})",
+                                  joint=names[exc.joint]) from None
+        raise
+    jm = JointMap.from_config([cfg.joint(n) for n in names])
+    ticks = jm.to_ticks(q)
+    tip = kin.fk(q) * 1000.0
+    data = {
+        "target_mm": target,
+        "joints": {n: {"deg": round(math.degrees(a), 4), "ticks": int(t)}
+                   for n, a, t in zip(names, q, ticks, strict=True)},
+        "tip_mm": [round(float(v), 4) for v in tip],
+    }
+    text = "\n".join(
+        [f"{n:<14} {math.degrees(a):9.3f} deg  {int(t):5d} ticks"
+         for n, a, t in zip(names, q, ticks, strict=True)]
+        + [f"tip           ({', '.join(f'{v:.3f}' for v in tip)}) mm"]
+    )
+    emit(st, data, text)
+
+
+@app.command("fk", context_settings=NUMERIC_ARGS)
+@user_errors
+def fk_cmd(
+    ctx: typer.Context,
+    angles: list[float] = typer.Argument(..., help="Joint angles, deg, root to tip (relative)."),
+) -> None:
+    """Where the tip is (mm) for the given joint ANGLES (deg). Nothing moves."""
+    import numpy as np
+
+    from armctl.arm import build_kinematics, kinematic_joint_names
+    from armctl.cli.common import load_config
+    from armctl.joints import JointMap
+
+    st = state(ctx)
+    cfg = load_config(st)
+    names = kinematic_joint_names(cfg)
+    if len(angles) != len(names):
+        raise typer.BadParameter(
+            f"this arm has {len(names)} kinematic joints ({', '.join(names)}); "
+            f"got {len(angles)} angles"
+        )
+    q = np.radians(np.array(angles, dtype=float))
+    JointMap.from_config([cfg.joint(n) for n in names]).check(q)
+    kin = build_kinematics(cfg)
+    pts = np.atleast_2d(kin.fk(q, all_joints=True)) * 1000.0
+    tip = pts[-1]
+    data = {"tip_mm": [round(float(v), 4) for v in tip],
+            "points_mm": [[round(float(v), 4) for v in p] for p in pts]}
+    emit(st, data, f"tip ({', '.join(f'{v:.3f}' for v in tip)}) mm")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from armctl.cli import commands_kinematics  # noqa: F401  (registers commands)
+from armctl.cli import commands_arm, commands_kinematics  # noqa: F401  (registers commands)
 from armctl.cli.app import app
 
 

@@ -1,0 +1,140 @@
+"""The moving commands: ``move-to-xy``, ``jog``, ``home``, ``gripper``.
+
+Each one plans and checks the whole move before the port sees a goal; with ``--dry-run`` the
+same plan runs against the simulated bus (same packets) and is printed.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import typer
+
+from armctl.cli.app import NUMERIC_ARGS, State, app, emit, state, user_errors
+
+if TYPE_CHECKING:
+    from armctl.arm import Arm, MoveResult, Plan
+
+
+def _run(st: State, arm: Arm, plan: Plan, plot: Path | None) -> None:
+    from armctl.cli.common import plan_report
+
+    data, text = plan_report(plan, arm)
+    if plot is not None:
+        from armctl.plot import plot_plan
+
+        plot_plan(arm, plan, plot)
+        data["plot"] = str(plot)
+        text += f"\n  plot written to {plot}"
+    result: MoveResult = arm.execute(plan)
+    final_tip = arm.tip(result.final)
+    data["arrived"] = result.arrived
+    data["final_deg"] = {n: round(math.degrees(v), 3)
+                         for n, v in zip(arm.names, result.final, strict=True)}
+    data["final_tip_mm"] = [round(v * 1000, 3) for v in final_tip]
+    text += (f"\n{'arrived' if result.arrived else 'stopped'}: tip at "
+             f"({', '.join(f'{v * 1000:.1f}' for v in final_tip)}) mm"
+             + (" (simulated)" if arm.simulated else ""))
+    emit(st, data, text)
+
+
+@app.command("move-to-xy", context_settings=NUMERIC_ARGS)
+@user_errors
+def move_to_xy(
+    ctx: typer.Context,
+    x: float = typer.Argument(..., help="Target x, mm."),
+    y: float = typer.Argument(..., help="Target y, mm."),
+    z: float | None = typer.Option(None, "--z", help="Target z (height), mm, for yaw arms."),
+    pitch: float | None = typer.Option(None, "--pitch", help="Tool pitch, deg (absolute)."),
+    elbow: str = typer.Option("nearest", "--elbow", help="up, down or nearest."),
+    speed: float | None = typer.Option(None, "--speed", help="Top tip speed, mm/s."),
+    duration: float | None = typer.Option(None, "--duration", help="Move duration, s."),
+    path: str = typer.Option("line", "--path", help="line (straight tip line) or joint."),
+    plot: Path | None = typer.Option(None, "--plot", help="Draw the pose and path to this "
+                                     "PNG file (needs armctl[plot])."),
+) -> None:
+    """Move the tip to X Y (mm) along a straight line, within every joint's limits."""
+    st = state(ctx)
+    from armctl.cli.common import make_arm
+
+    with make_arm(st) as arm:
+        if arm.config.kind == "yaw":
+            target = [x, y, 0.0 if z is None else z]
+        else:
+            if z is not None:
+                raise typer.BadParameter("--z is for yaw (3-D) arms; this arm is planar")
+            target = [x, y]
+        plan = arm.plan_move_to(
+            [v / 1000.0 for v in target],
+            pitch=None if pitch is None else math.radians(pitch),
+            elbow=elbow,
+            path=path,
+            speed=None if speed is None else speed / 1000.0,
+            duration=duration,
+        )
+        _run(st, arm, plan, plot)
+
+
+@app.command("jog", context_settings=NUMERIC_ARGS)
+@user_errors
+def jog(
+    ctx: typer.Context,
+    joint: str = typer.Argument(..., help="Joint name (see the config)."),
+    delta: float | None = typer.Argument(None, help="Degrees to turn it by; leave out for "
+                                         "interactive mode."),
+    step: float = typer.Option(5.0, "--step", help="Interactive step, deg."),
+    plot: Path | None = typer.Option(None, "--plot", help="Draw the move to this PNG file."),
+) -> None:
+    """Turn one JOINT by DELTA degrees; with no DELTA, step joints interactively by key."""
+    st = state(ctx)
+    from armctl.cli.common import make_arm
+
+    with make_arm(st) as arm:
+        arm.joints.index(joint)
+        if delta is None:
+            from armctl.cli.interactive import jog_interactive
+
+            jog_interactive(arm, joint, math.radians(step))
+            return
+        plan = arm.plan_jog(joint, math.radians(delta))
+        _run(st, arm, plan, plot)
+
+
+@app.command("home")
+@user_errors
+def home(
+    ctx: typer.Context,
+    plot: Path | None = typer.Option(None, "--plot", help="Draw the move to this PNG file."),
+) -> None:
+    """Move every joint to the rest pose (motion.rest_pose_deg, else 0 deg) in joint space."""
+    st = state(ctx)
+    from armctl.cli.common import make_arm
+
+    with make_arm(st) as arm:
+        _run(st, arm, arm.plan_home(), plot)
+
+
+@app.command("gripper")
+@user_errors
+def gripper(
+    ctx: typer.Context,
+    how: str = typer.Argument(..., help="open, close, or an opening in percent (0..100)."),
+) -> None:
+    """Open or close the gripper, or set its opening in percent."""
+    st = state(ctx)
+    from armctl.cli.common import make_arm
+
+    word: dict[str, float] = {"open": 1.0, "close": 0.0, "closed": 0.0}
+    if how in word:
+        frac = word[how]
+    else:
+        try:
+            frac = float(how.rstrip("%")) / 100.0
+        except ValueError:
+            raise typer.BadParameter(f"{how!r}: use open, close or a percentage") from None
+    with make_arm(st) as arm:
+        _run(st, arm, arm.plan_gripper(frac), None)
+
+

@@ -1,0 +1,104 @@
+"""Helpers shared by the arm commands: building the arm from the global options, and saying
+clearly when the arm is simulated."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import typer
+
+from armctl.cli.app import State
+
+if TYPE_CHECKING:
+    from armctl.arm import Arm, Plan
+    from armctl.config import ArmConfig
+
+
+def load_config(st: State) -> ArmConfig:
+    from armctl.connect import resolve_config
+
+    return resolve_config(st.config)
+
+
+def announce(cfg: ArmConfig, st: State) -> None:
+    """Every run on a simulated arm says so (on stderr, so --json stays clean)."""
+    if cfg.builtin:
+        typer.echo(
+            "armctl: using the built-in demo arm on the SIMULATED bus (no hardware); "
+            "pass --config FILE for a real arm",
+            err=True,
+        )
+    elif st.dry_run or cfg.bus.backend == "sim":
+        why = "--dry-run" if st.dry_run else "backend = sim"
+        typer.echo(f"armctl: {cfg.name}: SIMULATED bus ({why}); nothing is sent to hardware",
+                   err=True)
+    if cfg.needs_calibration and not (st.dry_run or cfg.bus.backend == "sim"):
+        typer.echo(
+            f"armctl: warning: {cfg.name} is marked as needing calibration "
+            "(run armctl calibrate)",
+            err=True,
+        )
+
+
+def make_arm(st: State) -> Arm:
+    from armctl.arm import Arm
+
+    cfg = load_config(st)
+    announce(cfg, st)
+    arm = Arm.from_config(cfg, port=st.port, dry_run=st.dry_run)
+    if st.trace and getattr(arm.bus, "sim", None) is not None:
+        _attach_trace(arm)
+    return arm
+
+
+def _attach_trace(arm: Arm) -> None:
+    wire: Any = getattr(arm.bus, "sim", None)
+    hook = getattr(wire, "on_packet", None)
+    if hook is None and wire is not None:
+        def show(entry: Any) -> None:
+            arrow = "->" if entry.direction == "tx" else "<-"
+            typer.echo(f"{arrow} {entry.data.hex(' ')}", err=True)
+
+        try:
+            wire.on_packet = show
+        except AttributeError:
+            pass
+
+
+def deg(values: Sequence[float]) -> list[float]:
+    return [round(math.degrees(v), 3) for v in values]
+
+
+def plan_report(plan: Plan, arm: Arm) -> tuple[dict[str, Any], str]:
+    """The plan as JSON data and as text: goal angles and ticks per joint, duration, tip path."""
+    goal = plan.goal
+    data: dict[str, Any] = {
+        "arm": arm.config.name,
+        "simulated": arm.simulated,
+        "path": plan.kind,
+        "duration_s": round(plan.path.duration, 4),
+        "steps": plan.path.steps - 1,
+        "joints": {
+            n: {"start_deg": round(math.degrees(a0), 3), "goal_deg": round(math.degrees(a), 3),
+                "goal_ticks": int(t), "servo_id": sid}
+            for n, a0, a, t, sid in zip(plan.names, plan.start, goal, plan.ticks[-1], plan.ids,
+                                        strict=True)
+        },
+        "tip_mm": [round(v * 1000, 3) for v in arm.tip(goal)],
+        "notes": list(plan.notes),
+    }
+    if plan.target is not None:
+        data["target_mm"] = [round(v * 1000, 3) for v in plan.target]
+    lines = [
+        f"{plan.kind} path, {plan.path.steps - 1} steps, {plan.path.duration:.2f} s; "
+        f"tip -> ({', '.join(f'{v:.1f}' for v in data['tip_mm'])}) mm"
+    ]
+    for n, j in data["joints"].items():
+        lines.append(
+            f"  {n:<14} {j['start_deg']:8.2f} -> {j['goal_deg']:8.2f} deg   "
+            f"goal {j['goal_ticks']:5d} ticks (id {j['servo_id']})"
+        )
+    lines.extend(f"  note: {n}" for n in plan.notes)
+    return data, "\n".join(lines)
