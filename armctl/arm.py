@@ -521,7 +521,8 @@ class Arm:
         if not (math.isfinite(fraction) and 0.0 <= fraction <= 1.0):
             raise JointLimitError("gripper opening must be 0..100 %", joint=g.name)
         assert g.open_rad is not None and g.closed_rad is not None
-        return self.plan_move_joints({g.name: g.closed_rad + fraction * (g.open_rad - g.closed_rad)})
+        angle = g.closed_rad + fraction * (g.open_rad - g.closed_rad)
+        return self.plan_move_joints({g.name: angle})
 
     def gripper(self, fraction: float) -> MoveResult:
         return self.execute(self.plan_gripper(fraction))

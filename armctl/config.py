@@ -54,6 +54,9 @@ class JointConfig:
     ticks_per_turn: float | None = None  # None: from the model's table
     max_speed: float | None = None  # rad/s; None: the arm's default
     max_accel: float | None = None  # rad/s^2
+    # the servo's own homing-offset register, as calibration wrote it (None: not managed);
+    # zero_ticks and the range are in the ticks the servo reports with this offset applied
+    homing_offset: int | None = None
     # gripper only: the angles of "open" and "closed"
     open_rad: float | None = None
     closed_rad: float | None = None
@@ -134,7 +137,8 @@ class _Reader:
                 raise self.err(key, "missing required key")
             return default
         value = self.data[key]
-        if isinstance(value, bool) and bool not in (types if isinstance(types, tuple) else (types,)):
+        allowed = types if isinstance(types, tuple) else (types,)
+        if isinstance(value, bool) and bool not in allowed:
             raise self.err(key, f"expected {_tname(types)}, got a boolean")
         if not isinstance(value, types):
             raise self.err(key, f"expected {_tname(types)}, got {type(value).__name__} {value!r}")
@@ -221,7 +225,8 @@ def _parse(root: _Reader, path: Path | None) -> ArmConfig:
 
     geo = root.table("geometry")
     seg_mm = geo.get("segments_mm", list)
-    if not seg_mm or not all(isinstance(s, (int, float)) and not isinstance(s, bool) for s in seg_mm):
+    numeric = all(isinstance(s, (int, float)) and not isinstance(s, bool) for s in seg_mm)
+    if not seg_mm or not numeric:
         raise geo.err("segments_mm", "must be a non-empty array of lengths in mm")
     if not all(math.isfinite(s) and s > 0 for s in seg_mm):
         raise geo.err("segments_mm", "every length must be a positive finite number of mm")
@@ -375,7 +380,8 @@ def _parse_joint(t: _Reader | None, i: int, root: _Reader, bus: BusConfig) -> Jo
     zero = t.get("zero_ticks", int)
     if not model.position_min <= zero <= model.position_max:
         raise t.err(
-            "zero_ticks", f"{zero} is outside the servo's {model.position_min}..{model.position_max}"
+            "zero_ticks",
+            f"{zero} is outside the servo's {model.position_min}..{model.position_max}",
         )
     direction = t.get("direction", int, 1)
     if direction not in (1, -1):
@@ -402,6 +408,9 @@ def _parse_joint(t: _Reader | None, i: int, root: _Reader, bus: BusConfig) -> Jo
     for key, v in (("max_speed_deg_s", spd), ("max_accel_deg_s2", acc)):
         if v is not None and v <= 0:
             raise t.err(key, "must be positive")
+    homing = t.get("homing_offset", int, None)
+    if homing is not None and not -2047 <= homing <= 2047 and bus.family == "feetech":
+        raise t.err("homing_offset", "Feetech homing offsets are limited to -2047..2047")
     open_deg = t.number("open_deg", None)
     closed_deg = t.number("closed_deg", None)
     if role == "gripper":
@@ -425,6 +434,7 @@ def _parse_joint(t: _Reader | None, i: int, root: _Reader, bus: BusConfig) -> Jo
         ticks_per_turn=tpt,
         max_speed=math.radians(spd) if spd is not None else None,
         max_accel=math.radians(acc) if acc is not None else None,
+        homing_offset=homing,
         open_rad=math.radians(open_deg) if open_deg is not None else None,
         closed_rad=math.radians(closed_deg) if closed_deg is not None else None,
     )

@@ -3,6 +3,7 @@ clearly when the arm is simulated."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -61,10 +62,8 @@ def _attach_trace(arm: Arm) -> None:
             arrow = "->" if entry.direction == "tx" else "<-"
             typer.echo(f"{arrow} {entry.data.hex(' ')}", err=True)
 
-        try:
+        with contextlib.suppress(AttributeError):
             wire.on_packet = show
-        except AttributeError:
-            pass
 
 
 def deg(values: Sequence[float]) -> list[float]:
