@@ -53,6 +53,32 @@ class Register:
                 servo_id=servo_id,
             )
 
+    def to_raw(self, value: int) -> int:
+        """The unsigned integer the servo stores for ``value`` (two's complement or
+        sign-magnitude). Does not range-check: call ``check`` first for user values."""
+        bits = 8 * self.size
+        if value >= 0 or not self.signed:
+            return value & ((1 << bits) - 1)
+        if self.sign_bit is not None:
+            return ((-value) & ((1 << self.sign_bit) - 1)) | (1 << self.sign_bit)
+        return value & ((1 << bits) - 1)
+
+    def from_raw(self, raw: int) -> int:
+        """The signed value a stored unsigned integer means."""
+        if not self.signed:
+            return raw
+        if self.sign_bit is not None:
+            magnitude = raw & ((1 << self.sign_bit) - 1)
+            return -magnitude if raw & (1 << self.sign_bit) else magnitude
+        bits = 8 * self.size
+        return raw - (1 << bits) if raw & (1 << (bits - 1)) else raw
+
+    def encode(self, value: int, big_endian: bool = False) -> bytes:
+        return self.to_raw(value).to_bytes(self.size, "big" if big_endian else "little")
+
+    def decode(self, data: bytes, big_endian: bool = False) -> int:
+        return self.from_raw(int.from_bytes(data[: self.size], "big" if big_endian else "little"))
+
     def bounds(self) -> tuple[int, int]:
         bits = 8 * self.size
         if self.signed:
@@ -74,19 +100,70 @@ class ModelTable:
     family: str  # "x-series", "ax", "mx", "sts", "scs"
     protocols: tuple[float, ...]  # Dynamixel 1.0/2.0; Feetech tables say (1.0,)
     model_number: int
-    ticks_per_turn: int  # ticks in 360 degrees (AX-12A: 1024 ticks over 300 deg -> 1228.8)
+    # Ticks in 360 degrees, a float because the 300-degree servos (AX-12A, SCS0009: 1024 ticks over
+    # 300 degrees) have 1228.8. ``degrees_range`` is the angle position_min..position_max covers.
+    ticks_per_turn: float
     position_min: int
     position_max: int
+    degrees_range: float = 360.0
     big_endian: bool = False  # SCS
     voltage_min: float | None = None  # volts, recommended operating range
     voltage_max: float | None = None
     temperature_max: float | None = None  # deg C
     # raw units of the profile / goal-speed registers, in ticks per second (for motion planning)
+    # (0 raw in profile_velocity means "as fast as it can" on Dynamixel X/AX/MX and Feetech).
     velocity_unit: float | None = None
+    acceleration_unit: float | None = None  # ticks/s^2 per raw unit of profile_acceleration
+    max_speed: float | None = None  # ticks/s, no load, nominal voltage
+    eeprom_end: int = 0  # addresses below this are EEPROM (persisted, vendor write rules apply)
+    table_size: int = 256  # bytes of emulated control-table memory
+    baud_rates: Mapping[int, int] = field(default_factory=dict)  # baud_rate register value -> bps
     registers: Mapping[str, Register] = field(default_factory=dict)
-    error_bits: Mapping[int, str] = field(default_factory=dict)  # status-packet error byte
+    # Status-packet error byte, keyed by bit mask (1, 2, 4 ...). Protocol 2.0 only has the alert bit
+    # (0x80) here; its low 7 bits are a code, named in ``error_codes``.
+    error_bits: Mapping[int, str] = field(default_factory=dict)
+    error_codes: Mapping[int, str] = field(default_factory=dict)
+    # Hardware error status register (Dynamixel X: Hardware Error Status; Feetech: Status), by mask.
     hardware_error_bits: Mapping[int, str] = field(default_factory=dict)
     sources: tuple[str, ...] = ()
+
+    def register(self, name: str) -> Register:
+        """The named register, or a typed error naming the model (not a KeyError)."""
+        try:
+            return self.registers[name]
+        except KeyError:
+            from armctl.errors import UnsupportedError
+
+            raise UnsupportedError(
+                f"model {self.name} has no register {name!r}",
+                hint=f"its registers: {', '.join(sorted(self.registers))}",
+            ) from None
+
+    def register_at(self, address: int) -> Register | None:
+        """The register starting at ``address`` (for decoding traces), if any."""
+        for reg in self.registers.values():
+            if reg.address == address:
+                return reg
+        return None
+
+    def baud_value(self, bps: int) -> int | None:
+        """The baud_rate register value selecting ``bps``, or None if the model cannot do it."""
+        for value, rate in self.baud_rates.items():
+            if rate == bps:
+                return value
+        return None
+
+    def decode_errors(self, error: int) -> tuple[str, ...]:
+        """Names of what a status packet's error byte reports (empty if nothing)."""
+        names = [name for mask, name in sorted(self.error_bits.items()) if error & mask]
+        code = error & 0x7F
+        if self.error_codes and code:
+            names.insert(0, self.error_codes.get(code, f"error_{code}"))
+        return tuple(names)
+
+    def decode_hardware_errors(self, status: int) -> tuple[str, ...]:
+        bits = sorted(self.hardware_error_bits.items())
+        return tuple(name for mask, name in bits if status & mask)
 
 
 def _models_dir() -> Any:
@@ -94,16 +171,23 @@ def _models_dir() -> Any:
 
 
 def _parse(name: str, data: dict[str, Any]) -> ModelTable:
-    regs = {
-        rname: Register(name=rname, **spec) for rname, spec in data.pop("registers", {}).items()
-    }
-    error_bits = {int(k): v for k, v in data.pop("error_bits", {}).items()}
-    hw_bits = {int(k): v for k, v in data.pop("hardware_error_bits", {}).items()}
+    try:
+        regs = {
+            rname: Register(name=rname, **spec) for rname, spec in data.pop("registers", {}).items()
+        }
+    except TypeError as exc:
+        raise UnknownModelError(f"model file {name}.toml has a malformed register: {exc}") from None
+    for key in ("error_bits", "error_codes", "hardware_error_bits", "baud_rates"):
+        data[key] = {int(k): v for k, v in data.get(key, {}).items()}
     data["protocols"] = tuple(float(p) for p in data.get("protocols", (1.0,)))
     data["sources"] = tuple(data.get("sources", ()))
-    return ModelTable(
-        name=name, registers=regs, error_bits=error_bits, hardware_error_bits=hw_bits, **data
-    )
+    for key in ("ticks_per_turn", "degrees_range"):
+        if key in data:
+            data[key] = float(data[key])
+    try:
+        return ModelTable(name=name, registers=regs, **data)
+    except TypeError as exc:  # an unknown or missing key in the data file
+        raise UnknownModelError(f"model file {name}.toml is malformed: {exc}") from None
 
 
 @functools.cache
