@@ -3,31 +3,51 @@
 A bus speaks ids, register names and raw integer values (ticks). It knows nothing of arms, joints,
 angles or geometry: ``armctl.joints`` turns radians into ticks, ``armctl.arm`` decides what to send.
 
-Backends (``dynamixel``, ``feetech``) subclass ``Bus`` and implement the handful of ``_raw_*``
-methods on top of the vendor SDK; register names, models, value encoding, retries and all-or-nothing
-checks live here once. The ``sim`` backend is not a separate class: it is a real backend whose serial
-port is a stand-in that emulates servos byte for byte (see ``armctl.bus.sim``).
+Backends (``dynamixel``, ``feetech``) subclass ``Bus`` and implement a handful of byte-level
+``_raw_*`` methods on top of the vendor SDK; register names, models, value checking and encoding,
+byte order, retries, status decoding and all-or-nothing checks live here once. The ``sim``
+backend is not a separate class: it is a real backend whose serial port is a stand-in that emulates
+servos byte for byte (see ``armctl.bus.sim`` and ``armctl.bus.simbus``).
+
+The control loop's two calls (``write_goals`` and ``read_positions``) run on cached ``SyncPlan``s:
+the register lookups, bounds and SDK group objects for one (register, ids) pair are built once, so a
+cycle costs little more than the SDK's own packet work (``scripts/bench_bus.py`` measures it).
 """
 
 from __future__ import annotations
 
 import abc
+import functools
 import logging
-from collections.abc import Iterable, Mapping, Sequence
+import operator
+import threading
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
-from typing import ClassVar
+from typing import Any, ClassVar, Literal, TypeVar
 
+from armctl.bus import sdk_errors
 from armctl.bus.models import ModelTable, Register, model_by_name, model_by_number
 from armctl.errors import (
     BusError,
     BusTimeoutError,
+    ConfigError,
     CorruptReplyError,
+    PortUnavailableError,
+    ServoError,
     UnknownModelError,
     UnsupportedError,
 )
 
 log = logging.getLogger(__name__)
+
+T = TypeVar("T")
+ByteOrder = Literal["little", "big"]
+
+# The registers ``read_status`` reports, read in one block where they sit close together.
+_STATUS_REGS = ("present_position", "present_voltage", "present_temperature", "present_load",
+                "moving")
+_MAX_BLOCK = 64  # bytes; beyond this the status registers are read one by one
 
 
 @dataclass(frozen=True)
@@ -44,14 +64,44 @@ class ServoStatus:
     error_flags: tuple[str, ...] = field(default=())
 
 
+@dataclass(eq=False)
+class SyncPlan:
+    """Everything one sync packet for (register, ids) needs, computed once and cached.
+
+    ``handle`` is the backend's SDK group object (GroupSyncWrite/GroupSyncRead) for these ids.
+    """
+
+    name: str
+    address: int
+    size: int
+    ids: tuple[int, ...]
+    regs: tuple[Register, ...]
+    bounds: tuple[tuple[int, int], ...]
+    orders: tuple[ByteOrder, ...]
+    signed: bool
+    handle: Any = None
+    mode: str = "sync"  # backend's choice: "sync", "bulk", "sequential"
+
+
 class Bus(abc.ABC):
     """A serial servo bus (one port, one baud rate, one protocol).
 
     Use as a context manager. ``servos`` maps id -> model name (e.g. ``{1: "xl430-w250"}``); ids not
-    listed can still be pinged and scanned, and are identified by their model number on first ping.
+    listed can still be pinged and scanned, and are identified by their model number on first use.
+
+    Reads (and writes, which are idempotent register stores) that time out or come back corrupt
+    are retried ``retries`` times, then raise ``BusTimeoutError``/``CorruptReplyError`` naming the
+    servo. A servo that answers with its error byte set raises ``ServoError`` or, for hardware
+    alarms, ``HardwareError`` with the manual's flag names. A vanished port raises
+    ``PortUnavailableError``.
+    All methods are thread-safe (one lock per bus; the SDKs are not).
     """
 
     backend: ClassVar[str]
+    #: baud rates the vendor's servos can be set to (``scan --all-baudrates`` tries these)
+    BAUDRATES: ClassVar[tuple[int, ...]] = ()
+    #: the emulated servos, when this bus runs on a ``SimWire`` (see ``armctl.bus.simbus``)
+    sim: Any = None
 
     def __init__(
         self,
@@ -62,14 +112,21 @@ class Bus(abc.ABC):
         servos: Mapping[int, str] | None = None,
         retries: int = 2,
     ) -> None:
+        if isinstance(retries, bool) or not isinstance(retries, int) or not 0 <= retries <= 100:
+            raise ConfigError(f"retries must be an integer 0..100, not {retries!r}", key="retries")
         self.port = port
         self.baudrate = int(baudrate)
         self.protocol = protocol
-        self.retries = int(retries)
+        self.retries = retries
         self.models: dict[int, ModelTable] = {}
         for sid, name in (servos or {}).items():
             self.models[int(sid)] = model_by_name(name)
         self.is_open = False
+        self._lock = threading.RLock()
+        self._write_plans: dict[tuple[str, tuple[int, ...]], SyncPlan] = {}
+        self._read_plans: dict[tuple[str, tuple[int, ...]], SyncPlan] = {}
+        # ids whose torque we know to be on (written or read); see FeetechBus's goal guard
+        self._torque_on: set[int] = set()
 
     # ----------------------------------------------------------------- lifecycle
     def __enter__(self) -> Bus:
@@ -90,7 +147,16 @@ class Bus(abc.ABC):
 
     @abc.abstractmethod
     def close(self) -> None:
-        """Close the port. Idempotent; never raises for an already-closed port."""
+        """Close the port. Idempotent; never raises for an already-closed or vanished port."""
+
+    @abc.abstractmethod
+    def set_baudrate(self, baudrate: int) -> None:
+        """Talk at another speed on the same open port (``scan --all-baudrates``)."""
+
+    def _forget_plans(self) -> None:
+        """SDK group objects are bound to one port object: drop them when it goes."""
+        self._write_plans.clear()
+        self._read_plans.clear()
 
     # ----------------------------------------------------------------- raw access (backends)
     @abc.abstractmethod
@@ -98,20 +164,26 @@ class Bus(abc.ABC):
         """Return the model number, or raise a typed ``BusError``."""
 
     @abc.abstractmethod
-    def _raw_read(self, servo_id: int, address: int, size: int) -> int:
-        """Unsigned value of ``size`` bytes, in the vendor's byte order."""
+    def _raw_read_bytes(self, servo_id: int, address: int, length: int, what: str
+                        ) -> tuple[bytes, int]:
+        """``length`` bytes from ``address`` and the status error byte; comm errors raise."""
 
     @abc.abstractmethod
-    def _raw_write(self, servo_id: int, address: int, size: int, value: int) -> None:
-        """Write an unsigned value and wait for the status reply."""
+    def _raw_write_bytes(self, servo_id: int, address: int, data: bytes, what: str) -> int:
+        """Write and wait for the status reply; returns its error byte; comm errors raise."""
 
     @abc.abstractmethod
-    def _raw_sync_write(self, address: int, size: int, values: Mapping[int, int]) -> None:
-        """One packet for all ids (no replies on the wire)."""
+    def _raw_sync_write(self, plan: SyncPlan, data: Sequence[bytes]) -> None:
+        """One packet for all ``plan.ids`` (no replies on the wire); ``data`` in ids order."""
 
     @abc.abstractmethod
-    def _raw_sync_read(self, address: int, size: int, ids: Sequence[int]) -> dict[int, int]:
-        """All ids or an exception: never a partial result."""
+    def _raw_sync_read(self, plan: SyncPlan) -> list[int]:
+        """Unsigned values in ``plan.ids`` order: all ids or an exception, never a partial result.
+        A nonzero status error byte raises ``self._status_error``."""
+
+    def _prepare_read_plan(self, plan: SyncPlan) -> None:
+        """Backend hook: choose ``plan.mode`` (sync read, bulk read or sequential reads)."""
+        plan.mode = "sync"
 
     @abc.abstractmethod
     def encode(self, register: Register, value: int) -> int:
@@ -120,6 +192,11 @@ class Bus(abc.ABC):
     @abc.abstractmethod
     def decode(self, register: Register, raw: int) -> int:
         """Inverse of ``encode``."""
+
+    def byteorder(self, servo_id: int) -> ByteOrder:
+        """Byte order of multi-byte registers (Feetech SCS is big-endian, all else little)."""
+        model = self.models.get(servo_id)
+        return "big" if model is not None and model.big_endian else "little"
 
     # ----------------------------------------------------------------- models and registers
     def model_of(self, servo_id: int) -> ModelTable:
@@ -140,61 +217,142 @@ class Bus(abc.ABC):
                 hint=f"known registers: {', '.join(sorted(model.registers))}",
             ) from None
 
-    def _common_register(self, ids: Iterable[int], name: str) -> Register:
-        """The register all ``ids`` share (sync packets need one address and size for all)."""
-        regs = {sid: self.register(sid, name) for sid in ids}
-        first = next(iter(regs.values()))
-        for sid, reg in regs.items():
+    def verify_models(self) -> dict[int, ModelTable]:
+        """Ping every configured servo and check it is the model the config says it is."""
+        for sid, model in self.models.items():
+            number = self.ping(sid)
+            if number != model.model_number:
+                try:
+                    actual = model_by_number(number, vendor=self.backend).name
+                except UnknownModelError:
+                    actual = f"unknown model number {number}"
+                raise UnknownModelError(
+                    f"servo {sid} is a {actual}, but the config says {model.name}",
+                    servo_id=sid,
+                )
+        return dict(self.models)
+
+    def _make_plan(self, name: str, ids: tuple[int, ...], *, write: bool) -> SyncPlan:
+        regs = tuple(self.register(sid, name) for sid in ids)
+        first = regs[0]
+        for sid, reg in zip(ids, regs, strict=True):
             if (reg.address, reg.size) != (first.address, first.size):
                 raise UnsupportedError(
                     f"{name!r} is at a different address on servo {sid}; cannot sync "
                     "servos of these models in one packet",
                     servo_id=sid,
                 )
-        return first
+            if write and not reg.writable:
+                reg.check(reg.default, sid)  # raises the register's read-only error
+        if len(set(ids)) != len(ids):
+            raise ConfigError(f"servo ids repeat in a sync {name}: {ids}")
+        plan = SyncPlan(
+            name=name,
+            address=first.address,
+            size=first.size,
+            ids=ids,
+            regs=regs,
+            bounds=tuple(reg.bounds() for reg in regs),
+            orders=tuple(self.byteorder(sid) for sid in ids),
+            signed=any(reg.signed for reg in regs),
+        )
+        if not write:
+            self._prepare_read_plan(plan)
+        return plan
 
     # ----------------------------------------------------------------- public API
     def ping(self, servo_id: int) -> int:
         """Model number of the servo at ``servo_id``."""
-        return self._retry(lambda: self._raw_ping(servo_id), servo_id)
+        return self._retry(lambda: self._raw_ping(servo_id))
 
     def scan(self, ids: Iterable[int] = range(0, 253)) -> dict[int, int]:
-        """id -> model number for every id that answers."""
+        """id -> model number for every id that answers (a corrupt answer is retried)."""
         found: dict[int, int] = {}
         for sid in ids:
-            try:
-                found[sid] = self._raw_ping(sid)
-            except BusTimeoutError:
-                continue
+            for _attempt in range(self.retries + 1):
+                try:
+                    found[sid] = self._raw_ping(sid)
+                    break
+                except BusTimeoutError:
+                    break  # nobody there: do not pay the timeout again
+                except CorruptReplyError as exc:
+                    log.debug("scan: %s", exc)
         return found
 
     def read(self, servo_id: int, name: str) -> int:
         reg = self.register(servo_id, name)
-        raw = self._retry(lambda: self._raw_read(servo_id, reg.address, reg.size), servo_id)
-        return self.decode(reg, raw)
+        what = f"read of {name}"
+        data, error = self._retry(
+            lambda: self._raw_read_bytes(servo_id, reg.address, reg.size, what)
+        )
+        if error:
+            raise self._status_error(servo_id, error, what)
+        value = self.decode(reg, int.from_bytes(data, self.byteorder(servo_id)))
+        if name == "torque_enable":
+            self._note_torque(servo_id, bool(value))
+        return value
 
     def write(self, servo_id: int, name: str, value: int) -> None:
         reg = self.register(servo_id, name)
-        reg.check(int(value), servo_id)
-        self._raw_write(servo_id, reg.address, reg.size, self.encode(reg, int(value)))
+        v = _as_int(value, name, servo_id)
+        reg.check(v, servo_id)
+        data = self.encode(reg, v).to_bytes(reg.size, self.byteorder(servo_id))
+        what = f"write of {name}={v}"
+        error = self._retry(lambda: self._raw_write_bytes(servo_id, reg.address, data, what))
+        if error:
+            raise self._status_error(servo_id, error, what)
+        if name == "torque_enable":
+            self._note_torque(servo_id, bool(v))
 
     def sync_write(self, name: str, values: Mapping[int, int]) -> None:
-        """Write ``name`` on many servos in a single packet; every value checked before sending."""
+        """Write ``name`` on many servos in a single packet.
+
+        Every value is checked before anything is sent: one bad value and nothing is written, so
+        a sync write is never half-applied by armctl (the packet is all-or-nothing on the wire).
+        """
         if not values:
             return
-        reg = self._common_register(values, name)
-        encoded = {}
-        for sid, value in values.items():
-            self.register(sid, name).check(int(value), sid)
-            encoded[sid] = self.encode(reg, int(value))
-        self._raw_sync_write(reg.address, reg.size, encoded)
+        key = (name, tuple(values))
+        plan = self._write_plans.get(key)
+        if plan is None:
+            plan = self._write_plans[key] = self._make_plan(name, key[1], write=True)
+        size = plan.size
+        data: list[bytes] = []
+        for (lo, hi), reg, order, (sid, value) in zip(
+            plan.bounds, plan.regs, plan.orders, values.items(), strict=True
+        ):
+            v = value if type(value) is int else _as_int(value, name, sid)
+            if not lo <= v <= hi:
+                reg.check(v, sid)  # raises with the register's own message
+            if v < 0:
+                v = self.encode(reg, v)
+            data.append(v.to_bytes(size, order))
+        self._raw_sync_write(plan, data)
 
     def sync_read(self, name: str, ids: Sequence[int]) -> dict[int, int]:
+        """Read ``name`` from many servos at once (or the protocol's fastest correct fallback)."""
         if not ids:
             return {}
-        reg = self._common_register(ids, name)
-        raw = self._retry(lambda: self._raw_sync_read(reg.address, reg.size, list(ids)), None)
-        return {sid: self.decode(reg, raw[sid]) for sid in ids}
+        key = (name, tuple(ids))
+        plan = self._read_plans.get(key)
+        if plan is None:
+            plan = self._read_plans[key] = self._make_plan(name, key[1], write=False)
+        last: BusError | None = None
+        # a sequential fallback retries each servo itself
+        for _attempt in range(1 if plan.mode == "sequential" else self.retries + 1):
+            try:
+                raws = self._raw_sync_read(plan)
+                break
+            except (BusTimeoutError, CorruptReplyError) as exc:
+                last = exc
+        else:
+            assert last is not None
+            raise last if plan.mode == "sequential" else self._exhausted(last)
+        if plan.signed:
+            decode = self.decode
+            triples = zip(plan.ids, plan.regs, raws, strict=True)
+            return {sid: decode(reg, raw) for sid, reg, raw in triples}
+        return dict(zip(plan.ids, raws, strict=True))
 
     # convenience, in the words a controller uses
     def write_goals(self, goals: Mapping[int, int]) -> None:
@@ -204,39 +362,221 @@ class Bus(abc.ABC):
         return self.sync_read("present_position", ids)
 
     def set_torque(self, ids: Iterable[int], enabled: bool) -> None:
+        """Torque on/off servo by servo, confirmed by each status reply.
+
+        If one servo fails, the others are still switched (a limp command must reach every servo
+        that can hear it) and the first error is raised afterwards.
+        """
+        first: BusError | None = None
         for sid in ids:
-            self.write(sid, "torque_enable", 1 if enabled else 0)
+            try:
+                self.write(sid, "torque_enable", 1 if enabled else 0)
+            except BusError as exc:
+                if isinstance(exc, PortUnavailableError):
+                    raise
+                first = first or exc
+        if first is not None:
+            raise first
 
-    @abc.abstractmethod
-    def read_status(self, servo_id: int) -> ServoStatus: ...
+    def read_status(self, servo_id: int) -> ServoStatus:
+        """Position, voltage, temperature, load, moving, torque and error flags of one servo.
 
-    @abc.abstractmethod
+        A servo with a hardware alarm still answers (with its error byte set): the alarm is
+        reported in ``error_flags`` here instead of raised.
+        """
+        model = self.model_of(servo_id)
+        regs = [model.registers[n] for n in _STATUS_REGS if n in model.registers]
+        if "present_position" not in model.registers:
+            raise UnsupportedError(f"{model.name} has no present_position", servo_id=servo_id)
+        order = self.byteorder(servo_id)
+        values: dict[str, int] = {}
+        errors = 0
+        start = min(r.address for r in regs)
+        end = max(r.address + r.size for r in regs)
+        chunks = [(start, end, regs)] if end - start <= _MAX_BLOCK else [
+            (r.address, r.address + r.size, [r]) for r in regs
+        ]
+        for lo, hi, group in chunks:
+            data, error = self._retry(
+                functools.partial(self._raw_read_bytes, servo_id, lo, hi - lo, "status read")
+            )
+            errors |= error
+            for r in group:
+                off = r.address - lo
+                raw = int.from_bytes(data[off : off + r.size], order)
+                values[r.name] = self.decode(r, raw)
+        torque: bool | None = None
+        if "torque_enable" in model.registers:
+            torque = bool(self._read_tolerant(servo_id, model.registers["torque_enable"]))
+            self._note_torque(servo_id, torque)
+        flags = [f for f in sdk_errors.status_flags(model, errors, self._status_protocol())
+                 if f != "hardware_alert"]
+        hw_reg = model.registers.get("hardware_error_status")
+        if hw_reg is not None:
+            hw = self._read_tolerant(servo_id, hw_reg)
+            flags.extend(f for f in sdk_errors.hardware_flags(model, hw) if f not in flags)
+
+        def scaled(name: str) -> float | None:
+            if name not in values:
+                return None
+            return values[name] * model.registers[name].scale
+
+        moving = values.get("moving")
+        return ServoStatus(
+            servo_id=servo_id,
+            position=values["present_position"],
+            voltage=scaled("present_voltage"),
+            temperature=scaled("present_temperature"),
+            load=scaled("present_load"),
+            moving=None if moving is None else bool(moving),
+            torque_enabled=torque,
+            error_flags=tuple(flags),
+        )
+
     def set_profile(
         self, ids: Iterable[int], velocity: int | None, acceleration: int | None
     ) -> None:
-        """Firmware speed/acceleration limits in the model's raw units, where the model has them."""
+        """Firmware speed/acceleration limits in the model's raw units, where the model has them.
 
-    @abc.abstractmethod
+        A model without the register (AX-12A has no acceleration) is skipped for that value; the
+        value itself is checked against the register's range like any other write.
+        """
+        for sid in ids:
+            model = self.model_of(sid)
+            for name, value in (("profile_velocity", velocity),
+                                ("profile_acceleration", acceleration)):
+                if value is None:
+                    continue
+                if name not in model.registers:
+                    log.debug("servo %d (%s) has no %s; skipped", sid, model.name, name)
+                    continue
+                self.write(sid, name, value)
+
     def write_eeprom(self, servo_id: int, name: str, value: int) -> None:
-        """Write a persistent register the vendor's way (torque off, unlock) and verify by reading
-        it back; raises ``BusError`` if the read-back differs."""
+        """Write a persistent register the vendor's way and verify it by reading it back.
+
+        Torque must be off (Dynamixel refuses EEPROM writes otherwise; armctl applies the same rule
+        to Feetech rather than letting an arm drop when it switches torque off by itself). The
+        backend's ``_unlock_eeprom``/``_lock_eeprom`` add the vendor's steps (Feetech's Lock).
+        Writing ``id`` moves the servo: the read-back is done at the new id. ``baud_rate`` cannot
+        be read back at the old speed and is not verified here.
+        """
+        reg = self.register(servo_id, name)
+        if not reg.eeprom:
+            raise UnsupportedError(
+                f"{name!r} is not an EEPROM register", servo_id=servo_id, hint="use write()"
+            )
+        v = _as_int(value, name, servo_id)
+        reg.check(v, servo_id)
+        if "torque_enable" in self.model_of(servo_id).registers and self.read(
+            servo_id, "torque_enable"
+        ):
+            raise BusError(
+                f"servo {servo_id} has torque on; EEPROM ({name}) can only be written with "
+                "torque off",
+                servo_id=servo_id,
+                hint="turn torque off first (armctl torque off), with the arm supported",
+            )
+        if name == "id" and v != servo_id and v in self.models:
+            raise ConfigError(f"id {v} is already taken by another servo on this bus")
+        unlocked = self._unlock_eeprom(servo_id)
+        target = servo_id
+        try:
+            self.write(servo_id, name, v)
+            if name == "id":
+                target = v
+                self.models[v] = self.models.pop(servo_id)
+                self._torque_on.discard(servo_id)
+                self._forget_plans()
+        finally:
+            if unlocked:
+                self._lock_eeprom(target)
+        if name == "baud_rate":
+            log.info("servo %d: baud_rate written, not verified at the old speed", servo_id)
+            return
+        back = self.read(target, name)
+        if back != v:
+            raise BusError(
+                f"servo {target}: {name} reads back {back} after writing {v}",
+                servo_id=target,
+                hint="the EEPROM may be locked (power-cycle the servo) or the value refused",
+            )
+
+    def _unlock_eeprom(self, servo_id: int) -> bool:
+        """Backend hook before an EEPROM write; returns True if ``_lock_eeprom`` must follow."""
+        return False
+
+    def _lock_eeprom(self, servo_id: int) -> None:
+        """Backend hook after an EEPROM write (Feetech: Lock = 1)."""
+        return None
 
     # ----------------------------------------------------------------- helpers
-    def _retry(self, fn: object, servo_id: int | None) -> int | dict[int, int]:  # type: ignore[return]
-        """Reads are idempotent: retry timeouts and corrupt replies a bounded number of times."""
+    def _retry(self, fn: Callable[[], T]) -> T:
+        """Bus transactions are idempotent reads or register stores: retry timeouts and corrupt
+        replies a bounded number of times, then raise the last error, saying how many tries."""
         last: BusError | None = None
         for attempt in range(self.retries + 1):
             try:
-                return fn()  # type: ignore[operator,no-any-return]
+                return fn()
             except (BusTimeoutError, CorruptReplyError) as exc:
                 last = exc
-                log.debug("retry %d after %s", attempt + 1, exc)
+                log.debug("attempt %d failed: %s", attempt + 1, exc)
         assert last is not None
-        raise last
+        raise self._exhausted(last)
+
+    def _exhausted(self, last: BusError) -> BusError:
+        if self.retries == 0:
+            return last
+        tries = self.retries + 1
+        err = type(last)(f"{last.message} ({tries} tries)", servo_id=last.servo_id)
+        err.__cause__ = last
+        return err
+
+    def _read_tolerant(self, servo_id: int, reg: Register) -> int:
+        """A register's value even if the servo flags an error in the same reply."""
+        data, _ = self._retry(
+            lambda: self._raw_read_bytes(servo_id, reg.address, reg.size, f"read of {reg.name}")
+        )
+        return self.decode(reg, int.from_bytes(data, self.byteorder(servo_id)))
+
+    def _status_protocol(self) -> float:
+        return self.protocol if self.protocol is not None else 1.0
+
+    def _status_error(self, servo_id: int, error: int, what: str) -> ServoError:
+        """The error for a status packet's error byte; a protocol 2.0 alert reads the servo's
+        Hardware Error Status to name the fault."""
+        model = self.models.get(servo_id)
+        protocol = self._status_protocol()
+        hw: int | None = None
+        if (protocol == 2.0 and error & sdk_errors.PROTOCOL2_ALERT and model is not None
+                and "hardware_error_status" in model.registers):
+            try:
+                hw = self._read_tolerant(servo_id, model.registers["hardware_error_status"])
+            except BusError as exc:
+                log.debug("could not read hardware error status: %s", exc)
+        return sdk_errors.servo_error(servo_id, model, error, protocol, what, hw)
+
+    def _note_torque(self, servo_id: int, enabled: bool) -> None:
+        if enabled:
+            self._torque_on.add(servo_id)
+        else:
+            self._torque_on.discard(servo_id)
 
     @staticmethod
     def unknown_model(servo_id: int, number: int) -> UnknownModelError:
         return UnknownModelError(f"servo {servo_id} reports unknown model number {number}")
 
 
-__all__ = ["Bus", "BusError", "ServoStatus"]
+def _as_int(value: object, name: str, servo_id: int) -> int:
+    """Registers hold integers: refuse a float (3.7 ticks) rather than truncate it silently."""
+    try:
+        return operator.index(value)  # type: ignore[arg-type]
+    except TypeError:
+        raise ServoError(
+            f"value {value!r} for {name} of servo {servo_id} is not an integer",
+            servo_id=servo_id,
+            hint="registers hold whole ticks; round explicitly",
+        ) from None
+
+
+__all__ = ["Bus", "BusError", "ServoStatus", "SyncPlan"]

@@ -1,0 +1,349 @@
+"""Dynamixel protocol 1.0 and 2.0 on ROBOTIS's own ``dynamixel_sdk``.
+
+Everything vendor-specific the base class cannot know lives here: the SDK's port and packet
+handlers, its result codes (translated in ``sdk_errors``), two's-complement values, and how to
+read many servos at once. Protocol 2.0 has Sync Read. Protocol 1.0 has none: MX-series firmware
+has Bulk Read (one request, every servo answers in turn), AX-12A has neither, so it falls back to
+one read per servo. ``scripts/bench_bus.py`` measures the two fallbacks against each other.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
+
+import dynamixel_sdk as dxl
+import serial
+
+from armctl.bus import sdk_errors
+from armctl.bus.base import Bus, SyncPlan
+from armctl.bus.models import Register
+from armctl.bus.portlock import PortLock
+from armctl.errors import BusError, ConfigError, CorruptReplyError, PortUnavailableError
+
+log = logging.getLogger(__name__)
+
+_OK = dxl.COMM_SUCCESS
+# What the serial layer raises when the device goes away (SerialException is an OSError too).
+_PORT_ERRORS = (serial.SerialException, OSError)
+_SDK_BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600,
+              1_000_000, 1_152_000, 2_000_000, 2_500_000, 3_000_000, 3_500_000, 4_000_000)
+
+
+class _Port(dxl.PortHandler):  # type: ignore[misc]
+    """The SDK's port handler, able to run on a given serial object and with a settable latency.
+
+    The SDK computes every reply timeout as ``bytes x 10 bits/baud + 2 x LATENCY_TIMER + 2 ms``
+    with a module constant of 16 ms (the FTDI default). ``latency_ms`` replaces that constant, so
+    a bus whose adapter is set to 1 ms (or a simulated wire, which answers at once) does not wait
+    34 ms for a servo that is not there.
+    """
+
+    def __init__(self, name: str, latency_ms: float) -> None:
+        super().__init__(name)
+        self.latency_ms = latency_ms
+
+    def setPacketTimeout(self, packet_length: int) -> None:
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + 2.0
+
+    def attach(self, ser: Any, baudrate: int) -> None:
+        """Use ``ser`` (e.g. a ``SimWire``) as the serial port instead of opening a device."""
+        self.ser = ser
+        self.is_open = True
+        self.set_speed(baudrate)
+        ser.reset_input_buffer()
+
+    def set_speed(self, baudrate: int) -> None:
+        self.ser.baudrate = baudrate
+        self.baudrate = baudrate
+        self.tx_time_per_byte = (1000.0 / baudrate) * 10.0
+
+
+class DynamixelBus(Bus):
+    """ROBOTIS Dynamixel servos, protocol 1.0 (AX, MX) or 2.0 (X series), on ``dynamixel_sdk``.
+
+    With ``serial=`` given (a pyserial-like object such as ``SimWire``) no device is opened and no
+    lock is taken; otherwise ``open()`` takes the device's advisory lock (``PortBusyError`` names
+    the holder) and opens it.
+    """
+
+    backend: ClassVar[str] = "dynamixel"
+    BAUDRATES: ClassVar[tuple[int, ...]] = (
+        1_000_000, 57_600, 115_200, 2_000_000, 3_000_000, 4_000_000, 9_600,
+    )
+
+    def __init__(
+        self,
+        port: str,
+        baudrate: int = 1_000_000,
+        *,
+        protocol: float = 2.0,
+        servos: Mapping[int, str] | None = None,
+        retries: int = 2,
+        serial: Any = None,
+        latency_ms: float = 16.0,
+        read_fallback: str = "auto",
+    ) -> None:
+        if protocol not in (1.0, 2.0):
+            raise ConfigError(f"Dynamixel protocol must be 1.0 or 2.0, not {protocol!r}",
+                              key="bus.protocol")
+        if int(baudrate) not in _SDK_BAUDS:
+            raise ConfigError(f"baud rate {baudrate} is not one dynamixel_sdk can set",
+                              key="bus.baudrate",
+                              hint=f"use one of {', '.join(map(str, self.BAUDRATES))}")
+        if read_fallback not in ("auto", "bulk", "sequential"):
+            raise ConfigError(f"read_fallback must be auto, bulk or sequential, not "
+                              f"{read_fallback!r}")
+        super().__init__(port, baudrate, protocol=float(protocol), servos=servos, retries=retries)
+        for sid, model in self.models.items():
+            if model.vendor != "dynamixel" or float(protocol) not in model.protocols:
+                raise ConfigError(
+                    f"servo {sid} ({model.name}) does not speak Dynamixel protocol {protocol}",
+                    key="bus.protocol",
+                )
+        self._serial = serial
+        self._latency_ms = float(latency_ms)
+        self.read_fallback = read_fallback
+        self._port: _Port | None = None
+        self._ph: Any = None
+        self._portlock: PortLock | None = None
+
+    # ----------------------------------------------------------------- lifecycle
+    def open(self) -> None:
+        if self.is_open:
+            return
+        port = _Port(self.port, self._latency_ms)
+        if self._serial is not None:
+            port.attach(self._serial, self.baudrate)
+        else:
+            lock = PortLock(self.port)
+            lock.acquire()
+            try:
+                port.baudrate = self.baudrate
+                if not port.openPort():
+                    raise ConfigError(f"baud rate {self.baudrate} rejected by dynamixel_sdk")
+            except _PORT_ERRORS as exc:
+                lock.release()
+                raise PortUnavailableError(f"cannot open {self.port}: {exc}") from None
+            except BaseException:
+                lock.release()
+                raise
+            self._portlock = lock
+        self._port = port
+        self._ph = dxl.PacketHandler(self.protocol)
+        self.is_open = True
+
+    def close(self) -> None:
+        with self._lock:
+            port, self._port = self._port, None
+            self.is_open = False
+            self._forget_plans()
+            if port is not None and self._serial is None:
+                try:
+                    port.closePort()
+                except Exception as exc:  # a vanished device may refuse even to close
+                    log.debug("closing %s: %s", self.port, exc)
+            if self._portlock is not None:
+                self._portlock.release()
+                self._portlock = None
+
+    def set_baudrate(self, baudrate: int) -> None:
+        if int(baudrate) not in _SDK_BAUDS:
+            raise ConfigError(f"baud rate {baudrate} is not one dynamixel_sdk can set",
+                              key="bus.baudrate")
+        with self._lock:
+            port, _ = self._io()
+            try:
+                port.set_speed(int(baudrate))
+            except _PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+            self.baudrate = int(baudrate)
+
+    def _io(self) -> tuple[_Port, Any]:
+        port = self._port
+        if port is None:
+            raise PortUnavailableError(
+                f"bus on {self.port} is not open", hint="use `with bus:` or call bus.open()"
+            )
+        return port, self._ph
+
+    def _vanished(self, port: _Port, exc: BaseException) -> PortUnavailableError:
+        port.is_using = False  # the SDK leaves its busy flag set when the port raises mid-packet
+        return sdk_errors.port_vanished(self.port, exc)
+
+    # ----------------------------------------------------------------- values
+    def encode(self, register: Register, value: int) -> int:
+        if value < 0:
+            return value & ((1 << (8 * register.size)) - 1)
+        return value
+
+    def decode(self, register: Register, raw: int) -> int:
+        if register.signed:
+            bits = 8 * register.size
+            if raw & (1 << (bits - 1)):
+                return raw - (1 << bits)
+        return raw
+
+    # ----------------------------------------------------------------- raw access
+    def _raw_ping(self, servo_id: int) -> int:
+        with self._lock:
+            port, ph = self._io()
+            try:
+                number, result, _error = ph.ping(port, servo_id)
+            except _PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+        if result != _OK:
+            raise sdk_errors.comm_error("dynamixel", result, servo_id, "ping")
+        return int(number)
+
+    def broadcast_ping(self) -> dict[int, int]:
+        """Protocol 2.0: every servo answers one ping (0.8 s in all, vs 34 ms per empty id)."""
+        with self._lock:
+            port, ph = self._io()
+            try:
+                found, result = ph.broadcastPing(port)
+            except _PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+        if result not in (_OK, dxl.COMM_RX_TIMEOUT):
+            raise sdk_errors.comm_error("dynamixel", result, None, "broadcast ping")
+        return {int(sid): int(v[0]) for sid, v in (found or {}).items()}
+
+    def scan(self, ids: Any = range(0, 253)) -> dict[int, int]:
+        ids = list(ids)
+        if self.protocol == 2.0 and len(ids) > 24:
+            try:
+                found = self.broadcast_ping()
+                return {sid: found[sid] for sid in ids if sid in found}
+            except CorruptReplyError as exc:  # collisions or noise: ask one by one
+                log.debug("broadcast ping failed (%s); scanning id by id", exc)
+        return super().scan(ids)
+
+    def _raw_read_bytes(self, servo_id: int, address: int, length: int, what: str
+                        ) -> tuple[bytes, int]:
+        with self._lock:
+            port, ph = self._io()
+            try:
+                data, result, error = ph.readTxRx(port, servo_id, address, length)
+            except _PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+        if result != _OK:
+            raise sdk_errors.comm_error("dynamixel", result, servo_id, what)
+        if len(data) != length:
+            raise CorruptReplyError(
+                f"servo {servo_id}: short reply ({len(data)} of {length} bytes) during {what}",
+                servo_id=servo_id,
+            )
+        return bytes(data), int(error)
+
+    def _raw_write_bytes(self, servo_id: int, address: int, data: bytes, what: str) -> int:
+        with self._lock:
+            port, ph = self._io()
+            try:
+                result, error = ph.writeTxRx(port, servo_id, address, len(data), data)
+            except _PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+        if result != _OK:
+            raise sdk_errors.comm_error("dynamixel", result, servo_id, what)
+        return int(error)
+
+    def _raw_sync_write(self, plan: SyncPlan, data: Sequence[bytes]) -> None:
+        with self._lock:
+            port, ph = self._io()
+            group = plan.handle
+            if group is None:
+                group = plan.handle = dxl.GroupSyncWrite(port, ph, plan.address, plan.size)
+                for sid, d in zip(plan.ids, data, strict=True):
+                    group.addParam(sid, d)
+            else:
+                change = group.changeParam
+                for sid, d in zip(plan.ids, data, strict=True):
+                    change(sid, d)
+            try:
+                result = group.txPacket()
+            except _PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+        if result != _OK:
+            raise sdk_errors.comm_error("dynamixel", result, None, f"sync write of {plan.name}")
+
+    def _prepare_read_plan(self, plan: SyncPlan) -> None:
+        if self.protocol == 2.0:
+            plan.mode = "sync"
+        elif self.read_fallback != "auto":
+            plan.mode = self.read_fallback
+        else:
+            # Bulk Read exists on MX-series protocol 1.0 firmware only (AX-12A: "not supported").
+            families = {self.models[sid].family for sid in plan.ids}
+            plan.mode = "bulk" if families <= {"mx"} else "sequential"
+
+    def _raw_sync_read(self, plan: SyncPlan) -> list[int]:
+        mode = plan.mode
+        if mode == "sequential":
+            return self._sequential_read(plan)
+        what = f"sync read of {plan.name}"
+        size = plan.size
+        out: list[int] = []
+        fault: tuple[int, int] | None = None
+        with self._lock:
+            port, ph = self._io()
+            try:
+                if mode == "sync":
+                    group = plan.handle
+                    if group is None:
+                        group = plan.handle = dxl.GroupSyncRead(port, ph, plan.address, size)
+                        for sid in plan.ids:
+                            group.addParam(sid)
+                    result = group.txPacket()
+                else:
+                    # SDK quirk (dynamixel-sdk 4.1.0): GroupBulkRead.txPacket passes protocol 1.0's
+                    # bulkReadTx an extra argument and raises TypeError. Build the 1.0 parameter
+                    # list (length, id, address per servo) and call the packet handler directly.
+                    param = plan.handle
+                    if param is None:
+                        param = plan.handle = [b for sid in plan.ids
+                                               for b in (size, sid, plan.address)]
+                    result = ph.bulkReadTx(port, param, len(param))
+                if result != _OK:
+                    raise sdk_errors.comm_error("dynamixel", result, None, what)
+                read_rx = ph.readRx
+                for sid in plan.ids:
+                    data, result, error = read_rx(port, sid, size)
+                    if result != _OK:
+                        raise sdk_errors.comm_error("dynamixel", result, sid, what)
+                    if error and fault is None:
+                        fault = (sid, error)
+                    out.append(int.from_bytes(data, "little"))
+            except _PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+        if fault is not None:
+            raise self._status_error(fault[0], fault[1], what)
+        return out
+
+    def _sequential_read(self, plan: SyncPlan) -> list[int]:
+        """No sync or bulk read on this protocol/model: one read per servo, each retried."""
+        what = f"read of {plan.name}"
+        out: list[int] = []
+        for sid in plan.ids:
+            data, error = self._retry(
+                functools.partial(self._raw_read_bytes, sid, plan.address, plan.size, what)
+            )
+            if error:
+                raise self._status_error(sid, error, what)
+            out.append(int.from_bytes(data, "little"))
+        return out
+
+    # ----------------------------------------------------------------- EEPROM
+    def _unlock_eeprom(self, servo_id: int) -> bool:
+        model = self.models[servo_id]
+        if "lock" in model.registers and self.read(servo_id, "lock"):
+            raise BusError(
+                f"servo {servo_id} ({model.name}) has its EEPROM locked (Lock = 1)",
+                servo_id=servo_id,
+                hint="the lock clears only when the servo is power-cycled",
+            )
+        return False
+
+
+__all__ = ["DynamixelBus"]

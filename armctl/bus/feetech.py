@@ -1,0 +1,375 @@
+"""Feetech STS/SMS (little-endian) and SCS (big-endian) servos on ``feetech-servo-sdk``.
+
+The SDK (scservo_sdk 1.0.0) is a port of ROBOTIS's protocol 1.0 code with a few traps, each worked
+around in exactly one place below, with a comment naming the quirk:
+
+- ``PortHandler.clearPort()`` calls ``flush()`` (wait for output) instead of
+  ``reset_input_buffer()``: a late reply is then read as the answer to the next request, and every
+  answer after it is off by one. -> ``_Port.clearPort``.
+- ``GroupSyncRead``: when one servo is missing, the servos after it keep the previous cycle's data
+  and ``isAvailable`` still says yes. -> ``_raw_sync_read`` checks every result and never reads the
+  group's stored data: a failed cycle is discarded whole.
+- Endianness is a module-wide global set by ``PacketHandler(end)``, consulted by ``SCS_MAKEWORD``
+  and friends: an STS bus and an SCS bus in one process would corrupt each other's values. ->
+  armctl never calls ``PacketHandler()`` nor any SDK helper that reads the global (``ping``,
+  ``read2ByteTxRx``, ``write2ByteTxRx``, ``GroupSyncRead.getData``): it moves raw bytes through the
+  SDK and packs them itself in the servo's own byte order (``Bus.byteorder``).
+- An STS3215 switches torque on by itself when Goal_Position is written. -> ``_guard_goal`` refuses
+  a goal for a servo whose torque is off, so on every backend a goal write never changes torque.
+- EEPROM writes are only persisted while the Lock register is 0. -> ``_unlock_eeprom`` /
+  ``_lock_eeprom`` around ``Bus.write_eeprom`` (which verifies by reading back).
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
+
+import scservo_sdk as scs
+import serial
+
+from armctl.bus import sdk_errors
+from armctl.bus.base import Bus, SyncPlan
+from armctl.bus.models import ModelTable, Register, all_models
+from armctl.bus.portlock import PortLock
+from armctl.errors import ConfigError, CorruptReplyError, PortUnavailableError, UnsupportedError
+
+log = logging.getLogger(__name__)
+
+_OK = scs.COMM_SUCCESS
+_PORT_ERRORS = (serial.SerialException, OSError)
+_SDK_BAUDS = (4800, 9600, 14400, 19200, 38400, 57600, 115200, 128000, 250000, 500000, 1_000_000)
+_MODEL_NUMBER_ADDRESS = 3  # the SDK's ping reads the model number here on every Feetech series
+
+
+class _Port(scs.PortHandler):  # type: ignore[misc]
+    """The SDK's port handler with its input-clearing bug fixed and a settable latency."""
+
+    def __init__(self, name: str, latency_ms: float) -> None:
+        super().__init__(name)
+        self.latency_ms = latency_ms
+
+    def clearPort(self) -> None:
+        # SDK quirk (feetech-servo-sdk 1.0.0): clearPort() calls ser.flush(), which waits for
+        # *output*; stale input (a late reply after a timeout) then answers the next request.
+        self.ser.reset_input_buffer()
+
+    def setPacketTimeout(self, packet_length: int) -> None:
+        # Same formula as the SDK, with its 16 ms LATENCY_TIMER constant made per-port.
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + 2.0
+
+    def attach(self, ser: Any, baudrate: int) -> None:
+        self.ser = ser
+        self.is_open = True
+        self.set_speed(baudrate)
+        ser.reset_input_buffer()
+
+    def set_speed(self, baudrate: int) -> None:
+        self.ser.baudrate = baudrate
+        self.baudrate = baudrate
+        self.tx_time_per_byte = (1000.0 / baudrate) * 10.0
+
+
+def _feetech_numbers() -> dict[int, ModelTable]:
+    return {m.model_number: m for m in all_models().values() if m.vendor == "feetech"}
+
+
+class FeetechBus(Bus):
+    """Feetech STS/SMS and SCS servos on ``scservo_sdk``; see the module docstring for the quirks.
+
+    STS/SMS have Sync Read; SCS has none and is read servo by servo. Negative values are
+    sign-magnitude (bit 15 for positions and speeds, bit 11 for the STS homing offset), as the
+    model table's ``sign_bit`` says.
+    """
+
+    backend: ClassVar[str] = "feetech"
+    BAUDRATES: ClassVar[tuple[int, ...]] = (
+        1_000_000, 500_000, 250_000, 128_000, 115_200, 57_600, 38_400, 19_200,
+    )
+
+    def __init__(
+        self,
+        port: str,
+        baudrate: int = 1_000_000,
+        *,
+        servos: Mapping[int, str] | None = None,
+        retries: int = 2,
+        serial: Any = None,
+        latency_ms: float = 16.0,
+        protocol: float | None = None,
+    ) -> None:
+        if int(baudrate) not in _SDK_BAUDS:
+            raise ConfigError(f"baud rate {baudrate} is not one feetech-servo-sdk can set",
+                              key="bus.baudrate",
+                              hint=f"use one of {', '.join(map(str, self.BAUDRATES))}")
+        if protocol not in (None, 0, 1, 1.0):
+            raise ConfigError(f"Feetech buses have no protocol {protocol!r}; leave it unset",
+                              key="bus.protocol")
+        super().__init__(port, baudrate, protocol=None, servos=servos, retries=retries)
+        for sid, model in self.models.items():
+            if model.vendor != "feetech":
+                raise ConfigError(f"servo {sid} ({model.name}) is not a Feetech servo")
+        self._serial = serial
+        self._latency_ms = float(latency_ms)
+        self._port: _Port | None = None
+        # Not PacketHandler(end): that sets the SDK's module-global endianness (see docstring).
+        self._ph: Any = scs.protocol_packet_handler()
+        self._portlock: PortLock | None = None
+
+    # ----------------------------------------------------------------- lifecycle
+    def open(self) -> None:
+        if self.is_open:
+            return
+        port = _Port(self.port, self._latency_ms)
+        if self._serial is not None:
+            port.attach(self._serial, self.baudrate)
+        else:
+            lock = PortLock(self.port)
+            lock.acquire()
+            try:
+                port.baudrate = self.baudrate
+                if not port.openPort():
+                    raise ConfigError(f"baud rate {self.baudrate} rejected by feetech-servo-sdk")
+            except _PORT_ERRORS as exc:
+                lock.release()
+                raise PortUnavailableError(f"cannot open {self.port}: {exc}") from None
+            except BaseException:
+                lock.release()
+                raise
+            self._portlock = lock
+        self._port = port
+        self.is_open = True
+
+    def close(self) -> None:
+        with self._lock:
+            port, self._port = self._port, None
+            self.is_open = False
+            self._forget_plans()
+            if port is not None and self._serial is None:
+                try:
+                    port.closePort()
+                except Exception as exc:
+                    log.debug("closing %s: %s", self.port, exc)
+            if self._portlock is not None:
+                self._portlock.release()
+                self._portlock = None
+
+    def set_baudrate(self, baudrate: int) -> None:
+        if int(baudrate) not in _SDK_BAUDS:
+            raise ConfigError(f"baud rate {baudrate} is not one feetech-servo-sdk can set",
+                              key="bus.baudrate")
+        with self._lock:
+            port = self._io()
+            try:
+                port.set_speed(int(baudrate))
+            except _PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+            self.baudrate = int(baudrate)
+
+    def _io(self) -> _Port:
+        port = self._port
+        if port is None:
+            raise PortUnavailableError(
+                f"bus on {self.port} is not open", hint="use `with bus:` or call bus.open()"
+            )
+        return port
+
+    def _vanished(self, port: _Port, exc: BaseException) -> PortUnavailableError:
+        port.is_using = False
+        return sdk_errors.port_vanished(self.port, exc)
+
+    # ----------------------------------------------------------------- values
+    def encode(self, register: Register, value: int) -> int:
+        if value >= 0:
+            return value
+        if register.sign_bit is not None:
+            return (-value) | (1 << register.sign_bit)
+        return value & ((1 << (8 * register.size)) - 1)
+
+    def decode(self, register: Register, raw: int) -> int:
+        if not register.signed:
+            return raw
+        if register.sign_bit is not None:
+            mask = 1 << register.sign_bit
+            return -(raw & (mask - 1)) if raw & mask else raw & (mask - 1)
+        bits = 8 * register.size
+        return raw - (1 << bits) if raw & (1 << (bits - 1)) else raw
+
+    # ----------------------------------------------------------------- raw access
+    def _raw_ping(self, servo_id: int) -> int:
+        packet = [0] * 6
+        packet[scs.PKT_ID] = servo_id
+        packet[scs.PKT_LENGTH] = 2
+        packet[scs.PKT_INSTRUCTION] = scs.INST_PING
+        with self._lock:
+            port = self._io()
+            try:
+                _, result, _ = self._ph.txRxPacket(port, packet)
+                if result == _OK:
+                    data, result, _ = self._ph.readTxRx(port, servo_id, _MODEL_NUMBER_ADDRESS, 2)
+            except _PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+        if result != _OK:
+            raise sdk_errors.comm_error("feetech", result, servo_id, "ping")
+        if len(data) != 2:
+            raise CorruptReplyError(f"servo {servo_id}: short model-number reply",
+                                    servo_id=servo_id)
+        return self._model_number(servo_id, bytes(data))
+
+    def _model_number(self, servo_id: int, data: bytes) -> int:
+        """STS stores the model number little-endian, SCS big-endian: a servo we know decides;
+        an unknown one is whichever reading names a known Feetech model."""
+        if servo_id in self.models:
+            return int.from_bytes(data, self.byteorder(servo_id))
+        little, big = int.from_bytes(data, "little"), int.from_bytes(data, "big")
+        known = _feetech_numbers()
+        if little not in known and big in known and known[big].big_endian:
+            return big
+        return little
+
+    def _raw_read_bytes(self, servo_id: int, address: int, length: int, what: str
+                        ) -> tuple[bytes, int]:
+        with self._lock:
+            port = self._io()
+            try:
+                data, result, error = self._ph.readTxRx(port, servo_id, address, length)
+            except _PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+        if result != _OK:
+            raise sdk_errors.comm_error("feetech", result, servo_id, what)
+        if len(data) != length:
+            raise CorruptReplyError(
+                f"servo {servo_id}: short reply ({len(data)} of {length} bytes) during {what}",
+                servo_id=servo_id,
+            )
+        return bytes(data), int(error)
+
+    def _raw_write_bytes(self, servo_id: int, address: int, data: bytes, what: str) -> int:
+        with self._lock:
+            port = self._io()
+            try:
+                result, error = self._ph.writeTxRx(port, servo_id, address, len(data), data)
+            except _PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+        if result != _OK:
+            raise sdk_errors.comm_error("feetech", result, servo_id, what)
+        return int(error)
+
+    def _raw_sync_write(self, plan: SyncPlan, data: Sequence[bytes]) -> None:
+        with self._lock:
+            port = self._io()
+            group = plan.handle
+            if group is None:
+                group = plan.handle = scs.GroupSyncWrite(port, self._ph, plan.address, plan.size)
+                for sid, d in zip(plan.ids, data, strict=True):
+                    group.addParam(sid, d)
+            else:
+                change = group.changeParam
+                for sid, d in zip(plan.ids, data, strict=True):
+                    change(sid, d)
+            try:
+                result = group.txPacket()
+            except _PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+        if result != _OK:
+            raise sdk_errors.comm_error("feetech", result, None, f"sync write of {plan.name}")
+
+    def _prepare_read_plan(self, plan: SyncPlan) -> None:
+        # SCS firmware has no Sync Read instruction: read those servo by servo.
+        scs_like = any(self.models[sid].big_endian or self.models[sid].family == "scs"
+                       for sid in plan.ids)
+        plan.mode = "sequential" if scs_like else "sync"
+
+    def _raw_sync_read(self, plan: SyncPlan) -> list[int]:
+        if plan.mode == "sequential":
+            return self._sequential_read(plan)
+        what = f"sync read of {plan.name}"
+        size = plan.size
+        out: list[int] = []
+        fault: tuple[int, int] | None = None
+        with self._lock:
+            port = self._io()
+            group = plan.handle
+            if group is None:
+                group = plan.handle = scs.GroupSyncRead(port, self._ph, plan.address, size)
+                for sid in plan.ids:
+                    group.addParam(sid)
+            try:
+                result = group.txPacket()
+                if result != _OK:
+                    raise sdk_errors.comm_error("feetech", result, None, what)
+                # SDK quirk (feetech-servo-sdk 1.0.0): after a missing servo, GroupSyncRead keeps
+                # the previous cycle's data for the servos after it and reports it available.
+                # Receive each reply ourselves, check every result, and on any failure discard
+                # the whole cycle (raise); the group's stored data is never read.
+                read_rx = self._ph.readRx
+                for sid, order in zip(plan.ids, plan.orders, strict=True):
+                    data, result, error = read_rx(port, sid, size)
+                    if result != _OK:
+                        raise sdk_errors.comm_error("feetech", result, sid, what)
+                    if len(data) != size:
+                        raise CorruptReplyError(f"servo {sid}: short reply during {what}",
+                                                servo_id=sid)
+                    if error and fault is None:
+                        fault = (sid, error)
+                    out.append(int.from_bytes(data, order))
+            except _PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+        if fault is not None:
+            raise self._status_error(fault[0], fault[1], what)
+        return out
+
+    def _sequential_read(self, plan: SyncPlan) -> list[int]:
+        what = f"read of {plan.name}"
+        out: list[int] = []
+        for sid, order in zip(plan.ids, plan.orders, strict=True):
+            data, error = self._retry(
+                functools.partial(self._raw_read_bytes, sid, plan.address, plan.size, what)
+            )
+            if error:
+                raise self._status_error(sid, error, what)
+            out.append(int.from_bytes(data, order))
+        return out
+
+    # ----------------------------------------------------------------- goals and torque
+    def sync_write(self, name: str, values: Mapping[int, int]) -> None:
+        if name == "goal_position" and not self._torque_on.issuperset(values):
+            self._guard_goal(values)
+        super().sync_write(name, values)
+
+    def write(self, servo_id: int, name: str, value: int) -> None:
+        if name == "goal_position" and servo_id not in self._torque_on:
+            self._guard_goal((servo_id,))
+        super().write(servo_id, name, value)
+
+    def _guard_goal(self, ids: Any) -> None:
+        # Servo quirk (STS3215 firmware): writing Goal_Position switches torque on by itself, so a
+        # limp arm would stiffen and move. Refuse instead, before anything reaches the wire; the
+        # torque state of servos we have not yet switched is read once.
+        limp = []
+        for sid in ids:
+            if sid not in self._torque_on and not self.read(sid, "torque_enable"):
+                limp.append(sid)
+        if limp:
+            raise UnsupportedError(
+                f"refusing to write goal_position to servo(s) {', '.join(map(str, limp))}: "
+                "torque is off, and a Feetech servo would switch it on by itself",
+                servo_id=limp[0],
+                hint="turn torque on first (armctl torque on)",
+            )
+
+    # ----------------------------------------------------------------- EEPROM
+    def _unlock_eeprom(self, servo_id: int) -> bool:
+        if "lock" not in self.models[servo_id].registers:
+            return False
+        self.write(servo_id, "lock", 0)
+        return True
+
+    def _lock_eeprom(self, servo_id: int) -> None:
+        self.write(servo_id, "lock", 1)
+
+
+__all__ = ["FeetechBus"]
