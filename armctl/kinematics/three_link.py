@@ -1,0 +1,253 @@
+"""Three segments: exact with a given tool pitch, exact with the pitch free, and the tutorial's
+blend.
+
+All three reduce to the two-segment closed form for the wrist point ``w = p - l3 * (cos psi, sin
+psi)``, where ``psi`` is the absolute angle of the last segment (the tool pitch). Everything here is
+vectorised over rows; a single solve is a batch of one, so single and batch answers are the same
+computation.
+
+Pitch free ("exact", the default): the solutions form two one-parameter families (elbow up/down,
+parametrised by psi). The psi for which the wrist is in the two-link band is found in closed form:
+``p . u(psi) = |p| cos(psi - theta_p)`` must lie in an interval, so ``psi - theta_p`` lies in two
+arcs symmetric about 0. Both arcs are sampled (both postures at every sample, plus the current pitch
+projected onto the arcs), infeasible samples (outside limits) dropped, and the sample nearest the
+current posture (sum of squared joint differences) taken, then refined by one parabolic step through
+its neighbours. Every candidate reaches the target exactly; sampling only affects how *near* the
+choice is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from armctl.kinematics._common import TWO_PI, FloatArray, wrap_vec
+from armctl.kinematics.two_link import candidates2_vec
+
+BoolArray = NDArray[np.bool_]
+
+SAMPLES_PER_ARC = 24
+# Added to the cost of elbow-down candidates when there is no current posture and elbow="nearest":
+# "nearest" then means "up if limits allow it, else down" (costs are < 1e3 rad^2 with reference
+# zero).
+NO_REF_DOWN_PENALTY = 1e9
+
+
+def eval_pitch(
+    lengths: FloatArray,
+    lim: FloatArray,
+    px: FloatArray,
+    py: FloatArray,
+    psi: FloatArray,
+    ref: FloatArray,
+) -> tuple[FloatArray, BoolArray, FloatArray]:
+    """Both postures at each pitch: (Q (B, M, 2, 3), ok (B, M, 2), cost (B, M, 2); inf if not ok).
+
+    ``px, py``: (B, 1); ``psi``: (B, M); ``ref``: (B, 3). Branch 0 is elbow up, 1 elbow down.
+    """
+    l1, l2, l3 = float(lengths[0]), float(lengths[1]), float(lengths[2])
+    wx = px - l3 * np.cos(psi)
+    wy = py - l3 * np.sin(psi)
+    th, b, q2, reach = candidates2_vec(l1, l2, wx, wy)
+    q1 = np.stack((th + b, th - b), axis=-1)
+    q2s = np.stack((-q2, q2), axis=-1)
+    q3 = psi[..., None] - q1 - q2s
+    ok = np.repeat(reach[..., None], 2, axis=-1)
+    out = []
+    cost = np.zeros(q1.shape)
+    for j, qj in enumerate((q1, q2s, q3)):
+        rj = ref[:, j, None, None]
+        wj, okj = wrap_vec(qj, rj, float(lim[j, 0]), float(lim[j, 1]))
+        ok &= okj
+        d = wj - rj
+        cost += d * d
+        out.append(wj)
+    cost[~ok] = np.inf
+    return np.stack(out, axis=-1), ok, cost
+
+
+def _mask_elbow(cost: FloatArray, elbow: str, have_ref: bool) -> None:
+    if elbow == "up":
+        cost[..., 1] = np.inf
+    elif elbow == "down":
+        cost[..., 0] = np.inf
+    elif not have_ref:
+        cost[..., 1] += NO_REF_DOWN_PENALTY
+
+
+def solve_pitch(
+    lengths: FloatArray,
+    lim: FloatArray,
+    points: FloatArray,
+    psi: FloatArray,
+    ref: FloatArray,
+    have_ref: bool,
+    elbow: str,
+) -> tuple[FloatArray, BoolArray]:
+    """Exact solve with the last segment's absolute angle given: (Q (B, 3) NaN where not ok, ok)."""
+    q, _, cost = eval_pitch(lengths, lim, points[:, 0:1], points[:, 1:2], psi[:, None], ref)
+    _mask_elbow(cost, elbow, have_ref)
+    c = cost[:, 0, :]
+    k = np.argmin(c, axis=1)
+    rows = np.arange(points.shape[0])
+    best = q[rows, 0, k]
+    good = np.isfinite(c[rows, k])
+    best[~good] = np.nan
+    return best, good
+
+
+def pitch_arcs(
+    lengths: FloatArray, points: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(theta_p, alpha, beta): the wrist is in the band iff |psi - theta_p| is in [alpha, beta]."""
+    l1, l2, l3 = float(lengths[0]), float(lengths[1]), float(lengths[2])
+    x, y = points[:, 0], points[:, 1]
+    r = np.hypot(x, y)
+    thp = np.arctan2(y, x)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / (2.0 * l3 * r)
+        a = (r * r + l3 * l3 - (l1 + l2) ** 2) * inv
+        b = (r * r + l3 * l3 - (l1 - l2) ** 2) * inv
+    # target on the root: |w| = l3 whatever the pitch, so every pitch works (if any does)
+    zero = r == 0.0
+    a[zero] = -1.0
+    b[zero] = 1.0
+    alpha = np.arccos(np.clip(b, -1.0, 1.0))
+    beta = np.arccos(np.clip(a, -1.0, 1.0))
+    return thp, alpha, beta
+
+
+def solve_free(
+    lengths: FloatArray,
+    lim: FloatArray,
+    points: FloatArray,
+    ref: FloatArray,
+    have_ref: bool,
+    elbow: str,
+    samples: int = SAMPLES_PER_ARC,
+) -> tuple[FloatArray, BoolArray]:
+    """Exact solve with the pitch free, nearest ``ref``: (Q (B, 3) NaN where not ok, ok)."""
+    nb = points.shape[0]
+    thp, alpha, beta = pitch_arcs(lengths, points)
+    t = np.linspace(0.0, 1.0, samples)
+    span = beta - alpha
+    d = alpha[:, None] + span[:, None] * t
+    # the current pitch, projected onto the nearer arc: the "keep the tool as it is" candidate,
+    # which makes a target the current posture already reaches come back unchanged
+    dc = ref.sum(axis=1) - thp
+    dc = dc - TWO_PI * np.round(dc / TWO_PI)
+    sgn = np.where(dc < 0.0, -1.0, 1.0)
+    dcp = np.clip(np.abs(dc), alpha, beta)
+    psi = np.concatenate((thp[:, None] + d, thp[:, None] - d, (thp + sgn * dcp)[:, None]), axis=1)
+    px, py = points[:, 0:1], points[:, 1:2]
+    q, _, cost = eval_pitch(lengths, lim, px, py, psi, ref)
+    _mask_elbow(cost, elbow, have_ref)
+    flat = cost.reshape(nb, -1)
+    k = np.argmin(flat, axis=1)
+    rows = np.arange(nb)
+    c0 = flat[rows, k]
+    good = np.isfinite(c0)
+    m_idx, br = np.divmod(k, 2)
+    best = q[rows, m_idx, br]
+    # one parabolic refinement through the two grid neighbours on the same arc and posture
+    arc_k = m_idx % samples
+    inner = good & (m_idx < 2 * samples) & (arc_k > 0) & (arc_k < samples - 1)
+    if inner.any():
+        cm = cost[rows, np.clip(m_idx - 1, 0, None), br]
+        cp = cost[rows, np.clip(m_idx + 1, None, psi.shape[1] - 1), br]
+        with np.errstate(invalid="ignore"):
+            den = cm - 2.0 * c0 + cp
+            use = inner & np.isfinite(cm) & np.isfinite(cp) & (den > 0.0)
+        if use.any():
+            h = span / (samples - 1)
+            off = np.zeros(nb)
+            off[use] = np.clip(0.5 * (cm[use] - cp[use]) / den[use], -1.0, 1.0)
+            side = np.where(m_idx < samples, 1.0, -1.0)
+            psi_n = psi[rows, m_idx] + side * h * off
+            q2, _ok2, cost2 = eval_pitch(lengths, lim, px, py, psi_n[:, None], ref)
+            _mask_elbow(cost2, elbow, have_ref)
+            c2 = cost2[rows, 0, br]
+            better = use & (c2 < c0)
+            best[better] = q2[rows, 0, br][better]
+    best[~good] = np.nan
+    return best, good
+
+
+def _two_nearest(
+    l1: float,
+    l2: float | FloatArray,
+    x: FloatArray,
+    y: FloatArray,
+    r1: FloatArray,
+    r2: FloatArray,
+    elbow: str,
+) -> tuple[FloatArray, FloatArray]:
+    """Tutorial-style two-link step: cosine clamped (never fails), posture nearest (r1, r2).
+
+    ``l2`` may be per row (step 2's rigid link of segments 2+3).
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = (x * x + y * y - (l1 * l1 + l2 * l2)) / (2.0 * l1 * l2)
+    c = np.clip(np.nan_to_num(c, nan=1.0), -1.0, 1.0)
+    q2 = np.arccos(c)
+    s = np.sqrt(1.0 - c * c)
+    th = np.arctan2(y, x)
+    b = np.arctan2(l2 * s, l1 + l2 * c)
+    if elbow == "up":
+        return th + b, -q2
+    if elbow == "down":
+        return th - b, q2
+
+    def ang(v: FloatArray) -> FloatArray:
+        out: FloatArray = v - TWO_PI * np.round(v / TWO_PI)
+        return out
+
+    cu = ang(th + b - r1) ** 2 + ang(-q2 - r2) ** 2
+    cd = ang(th - b - r1) ** 2 + ang(q2 - r2) ** 2
+    up = cu <= cd
+    return np.where(up, th + b, th - b), np.where(up, -q2, q2)
+
+
+def solve_blend(
+    lengths: FloatArray,
+    points: FloatArray,
+    ref: FloatArray,
+    elbow: str,
+    weight: float = 0.5,
+) -> FloatArray:
+    """The tutorial's three-segment method, limits not applied here: (B, 3) angles.
+
+    1. Keep the last segment's current *absolute* angle, solve the first two for the wrist: posture
+       A.
+    2. Keep the last segment's current *relative* angle (segments 2+3 become one rigid link), solve
+       the first joint and that rigid link for the tip: posture B.
+    3. Blend the two pitches (``weight`` of the way from A to B) and solve the first two for that
+       wrist. Each two-link step clamps its cosine like the tutorial's ``constrain(cosC, -1, 1)``,
+       so where the blended wrist is out of the two-link band the tip falls short by the wrist's
+       distance to the band.
+    """
+    l1, l2, l3 = float(lengths[0]), float(lengths[1]), float(lengths[2])
+    x, y = points[:, 0], points[:, 1]
+    psi_a = ref.sum(axis=1)
+    q3r = ref[:, 2]
+    # step 1
+    a1, a2 = _two_nearest(
+        l1, l2, x - l3 * np.cos(psi_a), y - l3 * np.sin(psi_a), ref[:, 0], ref[:, 1], elbow
+    )
+    # step 2: virtual link of segments 2 and 3 at the current relative angle q3r
+    vx, vy = l2 + l3 * np.cos(q3r), l3 * np.sin(q3r)
+    l23 = np.hypot(vx, vy)
+    gam = np.arctan2(vy, vx)
+    b1, b2v = _two_nearest(l1, l23, x, y, a1, a2 + gam, "nearest")
+    psi_b = b1 + (b2v - gam) + q3r
+    # step 3
+    dpsi = psi_b - psi_a
+    dpsi = dpsi - TWO_PI * np.round(dpsi / TWO_PI)
+    psi = psi_a + weight * dpsi
+    f1, f2 = _two_nearest(
+        l1, l2, x - l3 * np.cos(psi), y - l3 * np.sin(psi), ref[:, 0], ref[:, 1], elbow
+    )
+    return np.stack((f1, f2, psi - f1 - f2), axis=1)
+
+
+__all__ = ["eval_pitch", "pitch_arcs", "solve_blend", "solve_free", "solve_pitch"]

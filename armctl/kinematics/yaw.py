@@ -1,0 +1,262 @@
+"""``YawArm``: a base yaw joint, a planar chain in the vertical plane it turns, an optional wrist
+roll.
+
+The shape of the SO-101, Koch and OpenMANIPULATOR-X arms. Frame: x forward, y left, z up; the
+shoulder (the planar chain's root) is at (0, 0, shoulder_height); yaw 0 puts the arm's plane on the
+x-z plane. The 3-D solve is reduced analytically: the yaw comes from atan2(y, x), the rest is the
+planar problem for (horizontal distance, height above the shoulder). Two yaws reach any point off
+the axis: facing it, and facing away with the planar chain reaching backwards over the top (yaw +
+pi); both are tried, so a yaw range that forbids one still finds the other. Above the yaw axis the
+yaw does not move the tip and keeps its current value.
+
+``pitch`` for this arm is the tool's angle in its vertical plane, measured from the horizontal
+pointing away from the yaw axis towards the target, positive up (-pi/2 = pointing straight down); it
+means the same for the facing and the back-reaching solution.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from armctl.errors import KinematicsError
+from armctl.kinematics._common import (
+    FloatArray,
+    as_angles,
+    as_batch,
+    as_batch_current,
+    as_point,
+    clamp_free,
+    deg,
+    limit_error,
+    not_finite,
+    parse_limits,
+    unreachable,
+    wrap_vec,
+)
+from armctl.kinematics.planar import PlanarChain
+from armctl.kinematics.two_link import check_elbow
+
+BoolArray = NDArray[np.bool_]
+# Horizontal distance (m) below which the target counts as on the yaw axis (yaw undetermined).
+# Keeping the current yaw there moves the tip by at most this much.
+AXIS_TOL = 1e-12
+BACK_PENALTY = 1e9  # with no current posture, prefer facing the target
+
+
+class YawArm:
+    """Yaw + planar chain (+ optional wrist roll). Joints: yaw, planar root..tip, roll."""
+
+    def __init__(
+        self,
+        lengths: Sequence[float] | FloatArray,
+        shoulder_height: float,
+        limits: Sequence[tuple[float, float] | None] | FloatArray | None = None,
+        *,
+        wrist_roll: bool = False,
+    ) -> None:
+        probe = PlanarChain(lengths)
+        self.wrist_roll = bool(wrist_roll)
+        self.n: int = 1 + probe.n + (1 if self.wrist_roll else 0)
+        self.limits: FloatArray = parse_limits(limits, self.n)
+        h = float(shoulder_height)
+        if not math.isfinite(h):
+            raise KinematicsError(f"shoulder_height must be finite metres, got {shoulder_height}")
+        self.shoulder_height = h
+        self.planar = PlanarChain(probe.lengths, self.limits[1 : 1 + probe.n])
+        self._np = probe.n
+
+    def __repr__(self) -> str:
+        return (
+            f"YawArm(lengths={self.planar.lengths.tolist()}, "
+            f"shoulder_height={self.shoulder_height}, "
+            f"limits={self.limits.tolist()}, wrist_roll={self.wrist_roll})"
+        )
+
+    def reach(self) -> tuple[float, float]:
+        """(inner, outer) radius in metres around the shoulder, ignoring limits."""
+        return self.planar.reach()
+
+    def fk(self, angles: Any, *, all_joints: bool = False) -> FloatArray:
+        """Tip (3,), or (planar n + 2, 3) points: base, shoulder, each planar joint, tip."""
+        q = as_angles(angles, self.n)
+        pts = self.planar.fk(q[1 : 1 + self._np], all_joints=True)
+        cy, sy = math.cos(q[0]), math.sin(q[0])
+        xyz = np.stack((pts[:, 0] * cy, pts[:, 0] * sy, pts[:, 1] + self.shoulder_height), axis=1)
+        if all_joints:
+            return np.concatenate((np.zeros((1, 3)), xyz))
+        out: FloatArray = xyz[-1]
+        return out
+
+    def fk_batch(self, angles: Any) -> FloatArray:
+        q = np.asarray(angles, dtype=np.float64)
+        if q.ndim != 2 or q.shape[1] != self.n:
+            raise KinematicsError(f"angles must have shape (N, {self.n}), got {q.shape}")
+        uv = self.planar.fk_batch(q[:, 1 : 1 + self._np])
+        return np.stack(
+            (
+                uv[:, 0] * np.cos(q[:, 0]),
+                uv[:, 0] * np.sin(q[:, 0]),
+                uv[:, 1] + self.shoulder_height,
+            ),
+            axis=1,
+        )
+
+    def ik(
+        self,
+        target: Any,
+        current: Any = None,
+        *,
+        pitch: float | None = None,
+        elbow: str = "nearest",
+        method: str | None = None,
+    ) -> FloatArray:
+        """Joint angles (n,) putting the tip on ``target`` (x, y, z metres); roll keeps its value.
+
+        Nearest ``current`` over both yaw solutions and both elbow postures; with no current, facing
+        the target and elbow up are preferred. Errors as ``PlanarChain.ik``; a yaw range that allows
+        neither facing yaw is reported as joint 0.
+        """
+        x, y, z = as_point(target, 3)
+        check_elbow(elbow)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            raise not_finite((x, y, z))
+        inner, outer = self.planar.reach()
+        dist = math.hypot(math.hypot(x, y), z - self.shoulder_height)
+        tol = self.planar._tol
+        if dist > outer + tol or dist < inner - tol:
+            raise unreachable(dist, inner, outer, "shoulder", (x, y, z))
+        if pitch is not None and not math.isfinite(float(pitch)):
+            raise KinematicsError(f"pitch must be finite (radians), got {pitch}")
+        cur = None if current is None else as_angles(current, self.n, "current")[None, :]
+        psi = None if pitch is None else np.array([float(pitch)])
+        q, ok, info = self._solve_rows(np.array([[x, y, z]]), cur, elbow, psi, method)
+        if ok[0]:
+            row: FloatArray = q[0]
+            return row
+        raise self._diagnose(info, cur, elbow, psi, method)
+
+    def ik_batch(
+        self,
+        targets: Any,
+        current: Any = None,
+        *,
+        pitch: Any = None,
+        elbow: str = "nearest",
+        method: str | None = None,
+    ) -> tuple[FloatArray, BoolArray]:
+        """Vectorised ``ik``: (angles (N, n), ok (N,)); unreachable rows NaN/False, never raises."""
+        pts = as_batch(targets, 3)
+        nb = pts.shape[0]
+        check_elbow(elbow)
+        cur = as_batch_current(current, nb, self.n)
+        psi = None
+        if pitch is not None:
+            psi = np.broadcast_to(np.asarray(pitch, dtype=np.float64), (nb,)).copy()
+        q, ok, _ = self._solve_rows(pts, cur, elbow, psi, method)
+        return q, ok
+
+    def _solve_rows(
+        self,
+        pts: FloatArray,
+        cur: FloatArray | None,
+        elbow: str,
+        psi: FloatArray | None,
+        method: str | None,
+    ) -> tuple[FloatArray, BoolArray, dict[str, Any]]:
+        nb = pts.shape[0]
+        npl = self._np
+        x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
+        rho = np.hypot(x, y)
+        yref = np.zeros(nb) if cur is None else cur[:, 0]
+        ylo, yhi = float(self.limits[0, 0]), float(self.limits[0, 1])
+        axis = rho < AXIS_TOL
+        with np.errstate(invalid="ignore"):
+            yaw_d = np.arctan2(y, x)
+        if axis.any():
+            yaw_d[axis] = [clamp_free(float(v), ylo, yhi) for v in yref[axis]]
+        yaw_b = yaw_d + math.pi
+        wd, okd = wrap_vec(yaw_d, yref, ylo, yhi)
+        wb, okb = wrap_vec(yaw_b, yref, ylo, yhi)
+        okb &= ~axis  # on the axis "backwards" is the same set of postures
+        u = np.concatenate((rho, -rho))
+        v = np.concatenate((z, z)) - self.shoulder_height
+        pref = None if cur is None else np.concatenate((cur[:, 1 : 1 + npl],) * 2)
+        ppsi = None if psi is None else np.concatenate((psi, math.pi - psi))
+        m = self.planar._method(method, ppsi)
+        qp, okp = self.planar._solve_rows(np.stack((u, v), axis=1), pref, elbow, ppsi, m)
+        okd = okd & okp[:nb]
+        okb = okb & okp[nb:]
+        if cur is None:
+            pick_b = okb & ~okd
+        else:
+            dd = (wd - yref) ** 2 + ((qp[:nb] - cur[:, 1 : 1 + npl]) ** 2).sum(axis=1)
+            db = (wb - yref) ** 2 + ((qp[nb:] - cur[:, 1 : 1 + npl]) ** 2).sum(axis=1)
+            pick_b = okb & (~okd | (db < dd))
+        ok = okd | okb
+        out = np.full((nb, self.n), np.nan)
+        out[:, 0] = np.where(pick_b, wb, wd)
+        out[:, 1 : 1 + npl] = np.where(pick_b[:, None], qp[nb:], qp[:nb])
+        if self.wrist_roll:
+            rlo, rhi = float(self.limits[-1, 0]), float(self.limits[-1, 1])
+            rref = np.zeros(nb) if cur is None else cur[:, -1]
+            out[:, -1] = [clamp_free(float(r), rlo, rhi) for r in rref]
+        out[~ok] = np.nan
+        info = {
+            "pts": pts,
+            "yaw": (yaw_d, yaw_b),
+            "yaw_ok": (wrap_vec(yaw_d, yref, ylo, yhi)[1], okb | (~axis & okb)),
+            "planar": np.stack((u, v), axis=1),
+            "ppsi": ppsi,
+            "m": m,
+        }
+        return out, ok, info
+
+    def _diagnose(
+        self,
+        info: dict[str, Any],
+        cur: FloatArray | None,
+        elbow: str,
+        psi: FloatArray | None,
+        method: str | None,
+    ) -> Exception:
+        ylo, yhi = float(self.limits[0, 0]), float(self.limits[0, 1])
+        yaw_d, yaw_b = info["yaw"]
+        yref = 0.0 if cur is None else float(cur[0, 0])
+        okd = wrap_vec(yaw_d[:1], yref, ylo, yhi)[1][0]
+        okb = wrap_vec(yaw_b[:1], yref, ylo, yhi)[1][0]
+        x, y = float(info["pts"][0, 0]), float(info["pts"][0, 1])
+        if math.hypot(x, y) < AXIS_TOL:
+            okb = False
+        if not okd and not okb:
+            return limit_error(
+                0, float(yaw_d[0]), ylo, yhi, f"facing the target (or away, at {deg(yaw_b[0])} deg)"
+            )
+        pcur = None if cur is None else cur[:, 1 : 1 + self._np]
+        planar = info["planar"]
+        ppsi = info["ppsi"]
+        rows = [0] if okd else [1]
+        if okd and okb:
+            rows = [0, 1]
+        err: Exception | None = None
+        for r in rows:
+            e = self.planar._diagnose(
+                planar[r : r + 1],
+                pcur,
+                elbow,
+                None if ppsi is None else ppsi[r : r + 1],
+                info["m"],
+                offset=1,
+                origin="shoulder",
+            )
+            if err is None or not isinstance(e, type(err)):
+                err = e if err is None else err
+        assert err is not None
+        return err
+
+
+__all__ = ["YawArm"]
