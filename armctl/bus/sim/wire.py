@@ -299,8 +299,9 @@ class SimWire:
         read their replies in), as if it were a read of its own."""
         hearing = {servo.id: servo for servo in self._hearing(BROADCAST_ID)}
         for servo_id in inst.ids:
-            if servo_id in hearing:
-                self._answer_read(hearing[servo_id], inst.address or 0, inst.size or 0)
+            servo = hearing.get(servo_id)
+            if servo is not None and servo.model.family != "scs":  # SCS has no sync read
+                self._answer_read(servo, inst.address or 0, inst.size or 0)
 
     def _do_bulk_read(self, inst: Instruction) -> None:
         hearing = {servo.id: servo for servo in self._hearing(BROADCAST_ID)}
