@@ -332,15 +332,17 @@ class Arm:
                 kind = "joint"
         if kind == "line":
             idx = self._chain_idx
+            p0 = self.tip(q0)
+            pitch_at = self._pitch_schedule(q0, q_goal, p0, p1, pitch)
 
             def solve_step(p: np.ndarray, prev: np.ndarray) -> np.ndarray:
                 full = q0.copy()
-                full[idx] = self._ik(p, prev[idx], pitch=pitch, elbow="nearest")
+                full[idx] = self._ik(p, prev[idx], pitch=pitch_at(p), elbow="nearest")
                 return full
 
             mp = motion.plan_line_move(
                 q0,
-                self.tip(q0),
+                p0,
                 p1,
                 solve_step,
                 self.vmax,
@@ -357,6 +359,36 @@ class Arm:
                 tips=np.array([self.tip(q) for q in mp.angles]),
             )
         return self._finish_plan(mp, kind, p1, notes)
+
+    def _pitch_schedule(
+        self,
+        q0: np.ndarray,
+        q_goal: np.ndarray,
+        p0: np.ndarray,
+        p1: np.ndarray,
+        pitch: float | None,
+    ) -> Callable[[np.ndarray], float | None]:
+        """Tool pitch along a straight tip line, for arms with a redundant planar joint.
+
+        The tool's orientation is interpolated with its position (the usual Cartesian move),
+        from the present pitch to the goal's, and every sample is solved exactly for that
+        pitch: the posture then changes smoothly, where a free "nearest" choice per sample can
+        wobble. Arms without a redundant joint get ``None`` (no pitch).
+        """
+        planar = [self.names.index(j.name) for j in self.config.joints if j.role == "planar"]
+        if len(planar) < 3:
+            return lambda p: pitch
+        start = float(np.sum(q0[planar]))
+        end = float(np.sum(q_goal[planar])) if pitch is None else pitch
+        # the shorter way round
+        end = start + math.remainder(end - start, 2 * math.pi)
+        span = float(np.linalg.norm(p1 - p0))
+
+        def at(p: np.ndarray) -> float:
+            s = 1.0 if span < 1e-12 else min(1.0, float(np.linalg.norm(p - p0)) / span)
+            return start + s * (end - start)
+
+        return at
 
     def plan_move_joints(
         self,
@@ -431,8 +463,7 @@ class Arm:
         try:
             # Hold exactly where the servos are, then make sure torque is on: the first real
             # step is then at most one control period away from the present position.
-            self.bus.write_goals(hold)
-            self.bus.set_torque(ids, True)
+            self._engage(hold)
             self._moved = True
             self._apply_profile()
             t0 = self.clock.now()
@@ -464,6 +495,24 @@ class Arm:
             ) from None
         final, arrived = (self._wait_arrival(plan) if wait else (self.read_vector(), False))
         return MoveResult(plan, final, sent, arrived, list(plan.notes))
+
+    def _engage(self, hold: dict[int, int]) -> None:
+        """Torque on, holding exactly ``hold``, in the order that never moves a horn.
+
+        Dynamixel: the goal first (allowed with torque off), then torque. Feetech servos switch
+        torque on by themselves when a goal is written, so the backend provides ``engage`` to do
+        both in one write; a backend without it gets torque then goal.
+        """
+        engage = getattr(self.bus, "engage", None)
+        if callable(engage):
+            engage(hold)
+            return
+        if self.config.bus.family == "dynamixel":
+            self.bus.write_goals(hold)
+            self.bus.set_torque(list(hold), True)
+        else:
+            self.bus.set_torque(list(hold), True)
+            self.bus.write_goals(hold)
 
     def _apply_profile(self) -> None:
         """Firmware speed limits as a second guard, where the model has them (not yet used)."""

@@ -51,7 +51,7 @@ def ik_cmd(
     tip = kin.fk(q) * 1000.0
     data = {
         "target_mm": target,
-        "joints": {n: {"deg": round(math.degrees(a), 4), "ticks": int(t)}
+        "joints": {n: {"deg": math.degrees(a), "ticks": int(t)}
                    for n, a, t in zip(names, q, ticks, strict=True)},
         "tip_mm": [round(float(v), 4) for v in tip],
     }

@@ -1,0 +1,100 @@
+"""The moving commands end to end through the CLI on the simulated bus."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from arm_helpers import PLANAR_CONFIGS, tip_from_wire
+from typer.testing import CliRunner
+
+from armctl.cli.main import app
+
+runner = CliRunner()
+
+
+def run(*args: str) -> Any:
+    return runner.invoke(app, list(args))
+
+
+@pytest.mark.parametrize("cfg_path", PLANAR_CONFIGS, ids=lambda p: p.stem)
+def test_move_to_xy_dry_run(cfg_path: Path, captured_buses: list[Any]) -> None:
+    res = run("--config", str(cfg_path), "--dry-run", "--json", "move-to-xy", "150", "-60")
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout.strip().splitlines()[-1])
+    assert data["simulated"] is True and data["arrived"] is True
+    goals = captured_buses[-1].sim.goal_writes()[-1][1]
+    tip = tip_from_wire(cfg_path, goals)
+    assert np.linalg.norm(tip * 1000 - [150, -60]) < 1.0
+    assert {v["goal_ticks"] for v in data["joints"].values()} == set(goals.values())
+
+
+def test_demo_arm_is_announced_as_simulated() -> None:
+    res = run("move-to-xy", "150", "80")
+    assert res.exit_code == 0, res.output
+    assert "SIMULATED" in res.stderr
+    assert "arrived" in res.stdout
+
+
+def test_real_config_without_port_is_an_error_not_a_fallback(captured_buses: list[Any]) -> None:
+    res = run("--config", str(PLANAR_CONFIGS[0]), "move-to-xy", "150", "80")
+    assert res.exit_code != 0
+    assert "no serial port" in res.stderr and "--port" in res.stderr
+    assert "Traceback" not in res.output
+    assert captured_buses == [] or all(getattr(b, "sim", None) is None for b in captured_buses)
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (("move-to-xy", "900", "0"), "reach"),
+        (("move-to-xy", "nan", "10"), "finite"),
+        (("jog", "elbow", "500"), "range"),
+        (("jog", "knee", "5"), "no joint named"),
+    ],
+)
+def test_user_errors_are_one_line(args: tuple[str, ...], words: str,
+                                  captured_buses: list[Any]) -> None:
+    res = run("--config", str(PLANAR_CONFIGS[1]), "--dry-run", *args)
+    assert res.exit_code not in (0, None)
+    assert "Traceback" not in res.output
+    lines = [ln for ln in res.stderr.splitlines() if ln.startswith("armctl: error")]
+    assert len(lines) == 1 and words in lines[0], res.stderr
+    for bus in captured_buses:
+        assert bus.sim.goal_writes() == []
+
+
+def test_jog_through_the_cli(captured_buses: list[Any]) -> None:
+    res = run("--config", str(PLANAR_CONFIGS[0]), "--dry-run", "--json", "jog", "elbow", "-10")
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout.strip().splitlines()[-1])
+    assert data["final_deg"]["elbow"] == pytest.approx(-10, abs=0.2)
+    assert captured_buses[-1].sim.goal_writes()[-1][1][2] == 2048 - round(4096 * 10 / 360)
+
+
+def test_ik_and_fk_compute_only() -> None:
+    res = run("--json", "ik", "150", "80")
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout)
+    q = [math.radians(j["deg"]) for j in data["joints"].values()]
+    l1, l2 = 0.12, 0.10
+    tip = (l1 * math.cos(q[0]) + l2 * math.cos(q[0] + q[1]),
+           l1 * math.sin(q[0]) + l2 * math.sin(q[0] + q[1]))
+    assert math.dist(tip, (0.150, 0.080)) < 1e-9
+    res = run("--json", "fk", "0", "0")
+    assert json.loads(res.stdout)["tip_mm"] == pytest.approx([220.0, 0.0])
+    res = run("fk", "0", "170")
+    assert res.exit_code != 0 and "range" in res.stderr
+
+
+def test_home_and_plot(tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "plan.png"
+    res = run("--config", str(PLANAR_CONFIGS[1]), "--dry-run", "move-to-xy", "100", "100",
+              "--plot", str(out))
+    assert res.exit_code == 0, res.output
+    assert out.stat().st_size > 1000
