@@ -185,13 +185,27 @@ class Bus(abc.ABC):
         """Backend hook: choose ``plan.mode`` (sync read, bulk read or sequential reads)."""
         plan.mode = "sync"
 
-    @abc.abstractmethod
     def encode(self, register: Register, value: int) -> int:
-        """Signed value -> the unsigned value stored (two's complement or sign-magnitude)."""
+        """Signed value -> the unsigned value stored.
 
-    @abc.abstractmethod
+        The table says how: ``sign_bit`` set means sign-magnitude (Feetech positions and speeds,
+        the load direction bit 10 of Dynamixel 1.0 and Feetech), otherwise two's complement
+        (Dynamixel). Range checking is the caller's (``Register.check``)."""
+        if value >= 0:
+            return value
+        if register.sign_bit is not None:
+            return (-value) | (1 << register.sign_bit)
+        return value & ((1 << (8 * register.size)) - 1)
+
     def decode(self, register: Register, raw: int) -> int:
         """Inverse of ``encode``."""
+        if not register.signed:
+            return raw
+        if register.sign_bit is not None:
+            mask = 1 << register.sign_bit
+            return -(raw & (mask - 1)) if raw & mask else raw & (mask - 1)
+        bits = 8 * register.size
+        return raw - (1 << bits) if raw & (1 << (bits - 1)) else raw
 
     def byteorder(self, servo_id: int) -> ByteOrder:
         """Byte order of multi-byte registers (Feetech SCS is big-endian, all else little)."""
@@ -419,7 +433,9 @@ class Bus(abc.ABC):
         def scaled(name: str) -> float | None:
             if name not in values:
                 return None
-            return values[name] * model.registers[name].scale
+            reg = model.registers[name]
+            # loads are tabled as a fraction of the maximum; ServoStatus speaks percent
+            return values[name] * reg.scale * (100.0 if reg.unit == "fraction" else 1.0)
 
         moving = values.get("moving")
         return ServoStatus(
@@ -482,12 +498,11 @@ class Bus(abc.ABC):
         unlocked = self._unlock_eeprom(servo_id)
         target = servo_id
         try:
-            self.write(servo_id, name, v)
-            if name == "id":
+            if name == "id" and v != servo_id:
+                self._move_id(servo_id, v, reg)
                 target = v
-                self.models[v] = self.models.pop(servo_id)
-                self._torque_on.discard(servo_id)
-                self._forget_plans()
+            else:
+                self.write(servo_id, name, v)
         finally:
             if unlocked:
                 self._lock_eeprom(target)
@@ -500,6 +515,28 @@ class Bus(abc.ABC):
                 f"servo {target}: {name} reads back {back} after writing {v}",
                 servo_id=target,
                 hint="the EEPROM may be locked (power-cycle the servo) or the value refused",
+            )
+
+    def _move_id(self, old: int, new: int, reg: Register) -> None:
+        """Write a new id. Firmware answers that write from the old or the new id (manuals differ
+        and the SDKs only accept the old): one try, a missing reply tolerated, then the servo
+        must answer a ping at ``new`` with the same model."""
+        model = self.models[old]
+        data = new.to_bytes(reg.size, self.byteorder(old))
+        try:
+            error = self._raw_write_bytes(old, reg.address, data, f"write of id={new}")
+            if error:
+                raise self._status_error(old, error, f"write of id={new}")
+        except BusTimeoutError:
+            log.debug("no reply from servo %d to its id change; checking id %d", old, new)
+        self.models[new] = self.models.pop(old)
+        self._torque_on.discard(old)
+        self._forget_plans()
+        number = self.ping(new)
+        if number != model.model_number:
+            raise UnknownModelError(
+                f"after moving servo {old} to id {new}, id {new} answers as model {number}",
+                servo_id=new,
             )
 
     def _unlock_eeprom(self, servo_id: int) -> bool:

@@ -19,7 +19,6 @@ import serial
 
 from armctl.bus import sdk_errors
 from armctl.bus.base import Bus, SyncPlan
-from armctl.bus.models import Register
 from armctl.bus.portlock import PortLock
 from armctl.errors import BusError, ConfigError, CorruptReplyError, PortUnavailableError
 
@@ -174,19 +173,6 @@ class DynamixelBus(Bus):
         port.is_using = False  # the SDK leaves its busy flag set when the port raises mid-packet
         return sdk_errors.port_vanished(self.port, exc)
 
-    # ----------------------------------------------------------------- values
-    def encode(self, register: Register, value: int) -> int:
-        if value < 0:
-            return value & ((1 << (8 * register.size)) - 1)
-        return value
-
-    def decode(self, register: Register, raw: int) -> int:
-        if register.signed:
-            bits = 8 * register.size
-            if raw & (1 << (bits - 1)):
-                return raw - (1 << bits)
-        return raw
-
     # ----------------------------------------------------------------- raw access
     def _raw_ping(self, servo_id: int) -> int:
         with self._lock:
@@ -315,6 +301,8 @@ class DynamixelBus(Bus):
                     if error and fault is None:
                         fault = (sid, error)
                     out.append(int.from_bytes(data, "little"))
+            except BusError:  # ours (an OSError too): not a vanished port
+                raise
             except _PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
         if fault is not None:

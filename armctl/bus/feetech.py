@@ -32,9 +32,15 @@ import serial
 
 from armctl.bus import sdk_errors
 from armctl.bus.base import Bus, SyncPlan
-from armctl.bus.models import ModelTable, Register, all_models
+from armctl.bus.models import ModelTable, all_models
 from armctl.bus.portlock import PortLock
-from armctl.errors import ConfigError, CorruptReplyError, PortUnavailableError, UnsupportedError
+from armctl.errors import (
+    BusError,
+    ConfigError,
+    CorruptReplyError,
+    PortUnavailableError,
+    UnsupportedError,
+)
 
 log = logging.getLogger(__name__)
 
@@ -181,23 +187,6 @@ class FeetechBus(Bus):
         port.is_using = False
         return sdk_errors.port_vanished(self.port, exc)
 
-    # ----------------------------------------------------------------- values
-    def encode(self, register: Register, value: int) -> int:
-        if value >= 0:
-            return value
-        if register.sign_bit is not None:
-            return (-value) | (1 << register.sign_bit)
-        return value & ((1 << (8 * register.size)) - 1)
-
-    def decode(self, register: Register, raw: int) -> int:
-        if not register.signed:
-            return raw
-        if register.sign_bit is not None:
-            mask = 1 << register.sign_bit
-            return -(raw & (mask - 1)) if raw & mask else raw & (mask - 1)
-        bits = 8 * register.size
-        return raw - (1 << bits) if raw & (1 << (bits - 1)) else raw
-
     # ----------------------------------------------------------------- raw access
     def _raw_ping(self, servo_id: int) -> int:
         packet = [0] * 6
@@ -316,6 +305,8 @@ class FeetechBus(Bus):
                     if error and fault is None:
                         fault = (sid, error)
                     out.append(int.from_bytes(data, order))
+            except BusError:  # ours (an OSError too): not a vanished port
+                raise
             except _PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
         if fault is not None:

@@ -1,0 +1,67 @@
+"""``backend = "sim"``: the real Dynamixel or Feetech backend, running on emulated servos.
+
+There is no simulated *bus class*: the bus is the very ``DynamixelBus``/``FeetechBus`` that drives
+hardware, with a ``SimWire`` in place of the serial port, so a test or a dry run exercises the SDK
+calls, packet framing, retries and error translation that a real arm would. ``bus.sim`` is the wire:
+tests reach the emulated servos, the packet trace and the fault injection through it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
+
+from armctl.errors import ConfigError
+
+if TYPE_CHECKING:
+    from armctl.bus.base import Bus
+    from armctl.clock import Clock
+
+# A SimWire answers the moment it is written to, so a reply that has not arrived never will:
+# waiting the adapter's 16 ms latency twice (the SDK default) would only slow fault tests down.
+SIM_LATENCY_MS = 0.0
+
+
+def create_sim_bus(
+    family: str,
+    *,
+    protocol: float | None = None,
+    servos: Mapping[int, str],
+    baudrate: int = 1_000_000,
+    port: str = "sim",
+    clock: Clock | None = None,
+    retries: int = 2,
+) -> Bus:
+    """A bus of ``family`` ("dynamixel" or "feetech") over emulated ``servos`` (id -> model).
+
+    ``protocol`` is Dynamixel's 1.0 or 2.0 (default 2.0); Feetech takes none. The bus is not open.
+    """
+    from armctl.bus.sim import SimWire
+
+    fam = family.strip().lower()
+    if fam == "dynamixel":
+        from armctl.bus.dynamixel import DynamixelBus
+
+        proto = 2.0 if protocol is None else float(protocol)
+        wire = SimWire(family=fam, protocol=proto, servos=dict(servos), clock=clock,
+                       baudrate=baudrate, port=port)
+        bus: Bus = DynamixelBus(port, baudrate, protocol=proto, servos=servos, retries=retries,
+                                serial=wire, latency_ms=SIM_LATENCY_MS)
+    elif fam == "feetech":
+        from armctl.bus.feetech import FeetechBus
+
+        if protocol not in (None, 0, 1, 1.0):
+            raise ConfigError(f"Feetech buses have no protocol {protocol!r}; leave it unset",
+                              key="bus.protocol")
+        wire = SimWire(family=fam, protocol=None, servos=dict(servos), clock=clock,
+                       baudrate=baudrate, port=port)
+        bus = FeetechBus(port, baudrate, servos=servos, retries=retries, serial=wire,
+                         latency_ms=SIM_LATENCY_MS)
+    else:
+        raise ConfigError(f"unknown servo family {family!r}", key="bus.family",
+                          hint="use dynamixel or feetech")
+    bus.sim = wire
+    return bus
+
+
+__all__ = ["SIM_LATENCY_MS", "create_sim_bus"]
