@@ -99,14 +99,16 @@ def _parse_holder(text: str) -> LockHolder:
 
 
 def _command_line() -> str:
+    """This process's command line on one line (``python -c`` scripts carry newlines)."""
+    parts: list[str] = []
     try:
         raw = Path(f"/proc/{os.getpid()}/cmdline").read_bytes()
         parts = [p.decode("utf-8", "replace") for p in raw.split(b"\0") if p]
-        if parts:
-            return " ".join(parts)
     except OSError:
         pass
-    return " ".join([sys.executable, *sys.argv])
+    text = " ".join(parts or [sys.executable, *sys.argv])
+    text = " ".join(text.split())
+    return text if len(text) <= 400 else text[:397] + "..."
 
 
 class PortLock:

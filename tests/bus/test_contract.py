@@ -2,8 +2,9 @@
 
 Each bus here is the real ``DynamixelBus``/``FeetechBus`` on the vendor SDK, talking to emulated
 servos through ``SimWire``. Assertions read the emulated servos and the wire's packet trace (what
-actually crossed the wire), not armctl's own bookkeeping. Expected raw bytes are worked out by hand
-from the vendors' rules (two's complement vs sign-magnitude, byte order), not by the code under test.
+actually crossed the wire), not armctl's own bookkeeping. Expected raw bytes are worked out by
+hand from the vendors' rules (two's complement vs sign-magnitude, byte order), not by the code
+under test.
 """
 
 from __future__ import annotations
