@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
-from armctl.cli import commands_arm, commands_kinematics  # noqa: F401  (registers commands)
+from armctl.cli import (  # noqa: F401  (each module registers its commands)
+    commands_arm,
+    commands_doctor,
+    commands_kinematics,
+)
 from armctl.cli.app import app
 
 
