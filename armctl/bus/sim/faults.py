@@ -17,6 +17,7 @@ class Faults:
         self._drop_every = 0
         self._reply_count = 0
         self._disconnect_after: int | None = None
+        self._vanished = False
 
     def mute(self, servo_id: int) -> None:
         """The servo never answers (it still obeys broadcast writes it hears: no, it is gone)."""
@@ -53,23 +54,25 @@ class Faults:
         self._drop_every = 0
         self._reply_count = 0
         self._disconnect_after = None
+        self._vanished = False
         for servo in self._wire.servos.values():
             servo.clear_hardware_error()
 
     # --- used by the wire ------------------------------------------------------------------------
 
     def host_packet(self) -> bool:
-        """Count a host packet; True if the port has vanished."""
+        """Count a host packet; True if the port vanishes before this one is delivered."""
         if self._disconnect_after is None:
             return False
         if self._disconnect_after <= 0:
+            self._vanished = True
             return True
         self._disconnect_after -= 1
         return False
 
     @property
     def disconnected(self) -> bool:
-        return self._disconnect_after is not None and self._disconnect_after <= 0
+        return self._vanished
 
     def filter_reply(self, servo_id: int, frame: bytes) -> bytes | None:
         """The reply as it reaches the host: maybe dropped, maybe corrupted."""

@@ -6,9 +6,13 @@ host writes exactly as servo firmware would (resynchronising after garbage), exe
 instruction on the servos that hear it, and queues their status packets, so the real SDK code runs
 unchanged on top.
 
-Replies are queued at once (``read`` never waits): the SDKs' timeouts only matter for a servo that
-does not answer, and then they run their course as on real hardware. A servo hears nothing unless
-its baud_rate register selects the wire's ``baudrate``.
+Timing. Each reply is stamped (in ``trace`` and ``reply_times``) with when it would start on a
+real bus: the end of the host packet (10 bits a byte at ``baudrate``), plus the servo's return
+delay, after any reply before it in the same exchange. By default replies are readable at once
+(``read`` never waits, so tests on a VirtualClock run at full speed). With ``realtime=True`` (the
+pty server) a reply becomes readable only when the wire's clock reaches its stamp, as on a real
+bus.
+A servo hears nothing unless its baud_rate register selects the wire's ``baudrate``.
 """
 
 from __future__ import annotations
@@ -61,6 +65,7 @@ class SimWire:
         clock: Clock | None = None,
         baudrate: int = 1_000_000,
         port: str = "sim",
+        realtime: bool = False,
     ) -> None:
         self.family = family.strip().lower()
         self.wire = wire_for(self.family, protocol)
@@ -76,7 +81,11 @@ class SimWire:
         self.record_trace = True
         self.faults = Faults(self)
         self._framer = Framer(self.wire)
-        self._rx = bytearray()
+        self._rx = bytearray()  # readable now
+        self._later: list[tuple[float, bytes]] = []  # (ready time, bytes), realtime mode only
+        self.realtime = realtime
+        self.reply_times: list[tuple[int, float]] = []  # (servo id, start time) of each reply
+        self._bus_free_at = 0.0
         self._lock = threading.RLock()
         self.servos: dict[int, SimServo] = {}
         for servo_id, model in (servos or {}).items():
@@ -127,9 +136,16 @@ class SimWire:
             self._framer.reset()
 
     @property
+    def byte_time(self) -> float:
+        """Seconds per byte on the wire: 10 bits (start, 8 data, stop)."""
+        return 10.0 / self._baudrate
+
+    @property
     def in_waiting(self) -> int:
         self._check_port()
-        return len(self._rx)
+        with self._lock:
+            self._release()
+            return len(self._rx)
 
     def write(self, data: bytes | bytearray | list[int]) -> int:
         self._check_port()
@@ -138,6 +154,8 @@ class SimWire:
             now = self.clock.now()
             if self.record_trace:
                 self.trace.append(TraceEntry("tx", chunk, now))
+            # the host packet has left the adapter when its last byte is on the wire
+            self._bus_free_at = max(now, self._bus_free_at) + len(chunk) * self.byte_time
             for frame in self._framer.feed(chunk):
                 if self.faults.host_packet():
                     break
@@ -149,13 +167,21 @@ class SimWire:
     def read(self, size: int = 1) -> bytes:
         self._check_port()
         with self._lock:
+            self._release()
             out = bytes(self._rx[:size])
             del self._rx[:size]
         return out
 
     def reset_input_buffer(self) -> None:
         with self._lock:
+            self._release()
             self._rx.clear()
+
+    def _release(self) -> None:
+        if self._later:
+            now = self.clock.now()
+            while self._later and self._later[0][0] <= now:
+                self._rx += self._later.pop(0)[1]
 
     def reset_output_buffer(self) -> None:
         pass  # writes are delivered at once: nothing is ever waiting to go out
@@ -200,6 +226,7 @@ class SimWire:
     def clear_trace(self) -> None:
         with self._lock:
             self.trace.clear()
+            self.reply_times.clear()
 
     def _models(self) -> dict[int, ModelTable]:
         return {servo.id: servo.model for servo in self.servos.values()}
@@ -345,12 +372,18 @@ class SimWire:
         if not self._status_level_allows(servo, kind):
             return
         frame = encode_status(self.wire, servo.id, self._error_byte(servo, refusal), params)
+        start = self._bus_free_at + servo.get("return_delay") * 2e-6
         sent = self.faults.filter_reply(servo.id, frame)
         if sent is None:
             return
-        self._rx += sent
+        self._bus_free_at = start + len(sent) * self.byte_time
+        self.reply_times.append((servo.id, start))
+        if self.realtime:
+            self._later.append((self._bus_free_at, sent))
+        else:
+            self._rx += sent
         if self.record_trace:
-            self.trace.append(TraceEntry("rx", sent, self.clock.now()))
+            self.trace.append(TraceEntry("rx", sent, start))
 
     def _status_level_allows(self, servo: SimServo, kind: str) -> bool:
         if kind == "ping":
