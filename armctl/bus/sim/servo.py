@@ -52,6 +52,9 @@ class SimServo:
         self.writes: list[tuple[float, int, bytes]] = []  # accepted (time, address, data)
         self._encoder_ticks = 1024 if model.position_max < 1024 else 4096
         self._hw_error = 0
+        self._touched: dict[tuple[int, int], list[Register]] = {}  # registers a write range covers
+        self._id_address = model.register("id").address
+        self._baud_address = model.register("baud_rate").address
         self._moving_from: float | None = None
         self._moving = False
         self._speed = 0.0  # ticks/s of the motion in progress (for present_velocity)
@@ -67,7 +70,12 @@ class SimServo:
 
     @property
     def id(self) -> int:
-        return self.memory[self.model.register("id").address]
+        return self.memory[self._id_address]
+
+    @property
+    def baud_value(self) -> int:
+        """The baud_rate register, read without side effects (the wire asks on every packet)."""
+        return self.memory[self._baud_address]
 
     def get(self, name: str) -> int:
         """A register's value, decoded (signed per the model), after bringing motion up to now."""
@@ -139,26 +147,27 @@ class SimServo:
     # --- what the wire asks ----------------------------------------------------------------------
 
     def update(self) -> None:
-        """Integrate motion up to ``clock.now()``."""
+        """Integrate motion up to ``clock.now()`` (nothing to do while standing still)."""
         now = self.clock.now()
         dt = now - self._t
         self._t = now
-        if dt > 0 and self._moving:
-            if not self.torque_on:
-                self._moving = False
-            else:
-                present = self.present
-                goal = self._target()
-                speed = self.profile_speed()
-                step = speed * dt
-                if abs(goal - present) <= step:
-                    self._set_present(float(goal))
-                    self._moving = False
-                else:
-                    self._set_present(present + math.copysign(step, goal - present))
-                self._speed = math.copysign(speed, goal - present) if self._moving else 0.0
-        if not self._moving:
+        if dt <= 0 or not self._moving:
+            return
+        if not self.torque_on:
+            self._moving = False
             self._speed = 0.0
+        else:
+            present = self.present
+            goal = self._target()
+            speed = self.profile_speed()
+            step = speed * dt
+            if abs(goal - present) <= step:
+                self._set_present(float(goal))
+                self._moving = False
+                self._speed = 0.0
+            else:
+                self._set_present(present + math.copysign(step, goal - present))
+                self._speed = math.copysign(speed, goal - present)
         self._refresh()
 
     def read(self, address: int, size: int) -> bytes:
@@ -174,11 +183,14 @@ class SimServo:
         end = address + len(data)
         if end > len(self.memory):
             raise WriteRejected("access")
-        touched = [
-            r
-            for r in self.model.registers.values()
-            if r.address < end and address < r.address + r.size
-        ]
+        touched = self._touched.get((address, end))
+        if touched is None:
+            touched = [
+                r
+                for r in self.model.registers.values()
+                if r.address < end and address < r.address + r.size
+            ]
+            self._touched[(address, end)] = touched
         eeprom = address < self.model.eeprom_end
         for reg in touched:
             if not (address <= reg.address and reg.address + reg.size <= end):

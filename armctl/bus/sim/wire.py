@@ -239,7 +239,7 @@ class SimWire:
         for servo in self.servos.values():
             if servo_id not in (BROADCAST_ID, servo.id):
                 continue
-            if servo.model.baud_rates.get(servo.get("baud_rate")) != self._baudrate:
+            if servo.model.baud_rates.get(servo.baud_value) != self._baudrate:
                 continue
             out.append(servo)
         out.sort(key=lambda s: s.id)
