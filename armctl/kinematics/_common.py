@@ -21,6 +21,7 @@ from armctl.errors import JointLimitError, KinematicsError, UnreachableError
 FloatArray = NDArray[np.float64]
 
 TWO_PI = 2.0 * math.pi
+INV_2PI = 1.0 / TWO_PI
 # An angle this far (rad) outside a limit is treated as rounding and snapped onto the limit.
 # Rounding in atan2/acos chains is ~1e-15 rad; 1e-10 rad moves a 1 m arm's tip by at most 1e-10 m
 # per joint.
@@ -124,7 +125,7 @@ def as_batch_current(current: Any, count: int, n: int) -> FloatArray | None:
 
 def wrap_scalar(a: float, ref: float, lo: float, hi: float) -> float | None:
     """The whole-turn equivalent of ``a`` inside [lo, hi] nearest ``ref``; None if none fits."""
-    a0 = a + TWO_PI * round((ref - a) / TWO_PI)
+    a0 = a + TWO_PI * round((ref - a) * INV_2PI)
     if lo <= a0 <= hi:
         return a0
     if a0 < lo:
@@ -142,7 +143,7 @@ def wrap_vec(
     a: FloatArray, ref: FloatArray | float, lo: float, hi: float
 ) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Vectorised ``wrap_scalar``: (wrapped, ok). Fast path when everything is already inside."""
-    a0 = a + TWO_PI * np.round((ref - a) * (1.0 / TWO_PI))
+    a0 = a + TWO_PI * np.round((ref - a) * INV_2PI)
     if lo == -math.inf and hi == math.inf:
         return a0, np.ones(a0.shape, dtype=np.bool_)
     ok = (a0 >= lo) & (a0 <= hi)

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from armctl.errors import KinematicsError, UnreachableError
-from armctl.kinematics import numeric, three_link
+from armctl.kinematics import free3, numeric, three_link
 from armctl.kinematics._common import (
     REACH_RTOL,
     FloatArray,
@@ -186,6 +186,15 @@ class PlanarChain:
                 ref = (float(c[0]), float(c[1]))
             q1, q2 = solve2_scalar(self._l[0], self._l[1], self._lo, self._hi, x, y, ref, elbow)
             return np.array((q1, q2))
+        if self.n == 3 and m == "exact":
+            have = current is not None
+            r3 = (0.0, 0.0, 0.0)
+            if have:
+                c3 = as_angles(current, 3, "current")
+                r3 = (float(c3[0]), float(c3[1]), float(c3[2]))
+            res = free3.solve_free_scalar(self._l, self._lo, self._hi, x, y, r3, have, elbow)
+            if res is not None:
+                return np.array(res[1])
         cur = None if current is None else as_angles(current, self.n, "current")[None, :]
         pts = np.array([[x, y]])
         psi = None if pitch is None else np.array([float(pitch)])
@@ -279,7 +288,7 @@ class PlanarChain:
                 )
             return self._solve_pitch_long(pts, cur, elbow, psi)
         if m == "exact" and n == 3:
-            q, good = three_link.solve_free(self.lengths, self.limits, pts, ref, have_ref, elbow)
+            q, good = free3.solve_free_vec(self.lengths, self.limits, pts, ref, have_ref, elbow)
             if not good.all():
                 # sampling can miss a narrow window that the limits leave open: ask DLS
                 idx = np.nonzero(~good)[0]
@@ -363,9 +372,10 @@ class PlanarChain:
                     if ok[0]:
                         cands.append(q[0])
         elif m in ("exact", "blend") and self.n == 3:
-            thp, alpha, beta = three_link.pitch_arcs(self.lengths, pts)
-            d = np.linspace(alpha[0], beta[0], 181)
-            grid = np.concatenate((thp[0] + d, thp[0] - d))[None, :]
+            arc = free3.arcs(self._l[0], self._l[1], self._l[2], float(pts[0, 0]), float(pts[0, 1]))
+            thp, alpha, beta = (0.0, 0.0, math.pi) if arc is None else arc
+            d = np.linspace(alpha, beta, 181)
+            grid = np.concatenate((thp + d, thp - d))[None, :]
             ref = np.zeros((1, 3)) if cur is None else cur
             q, ok, _ = three_link.eval_pitch(
                 self.lengths, free.limits, pts[:, 0:1], pts[:, 1:2], grid, ref

@@ -1,19 +1,9 @@
-"""Three segments: exact with a given tool pitch, exact with the pitch free, and the tutorial's
-blend.
+"""Three segments: exact with a given tool pitch, and the tutorial's blend (pitch free: ``free3``).
 
-All three reduce to the two-segment closed form for the wrist point ``w = p - l3 * (cos psi, sin
-psi)``, where ``psi`` is the absolute angle of the last segment (the tool pitch). Everything here is
+Both reduce to the two-segment closed form for the wrist point ``w = p - l3 * (cos psi, sin psi)``,
+where ``psi`` is the absolute angle of the last segment (the tool pitch). Everything here is
 vectorised over rows; a single solve is a batch of one, so single and batch answers are the same
 computation.
-
-Pitch free ("exact", the default): the solutions form two one-parameter families (elbow up/down,
-parametrised by psi). The psi for which the wrist is in the two-link band is found in closed form:
-``p . u(psi) = |p| cos(psi - theta_p)`` must lie in an interval, so ``psi - theta_p`` lies in two
-arcs symmetric about 0. Both arcs are sampled (both postures at every sample, plus the current pitch
-projected onto the arcs), infeasible samples (outside limits) dropped, and the sample nearest the
-current posture (sum of squared joint differences) taken, then refined by one parabolic step through
-its neighbours. Every candidate reaches the target exactly; sampling only affects how *near* the
-choice is.
 """
 
 from __future__ import annotations
@@ -22,15 +12,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from armctl.kinematics._common import TWO_PI, FloatArray, wrap_vec
+from armctl.kinematics.free3 import NO_REF_DOWN_PENALTY
 from armctl.kinematics.two_link import candidates2_vec
 
 BoolArray = NDArray[np.bool_]
-
-SAMPLES_PER_ARC = 24
-# Added to the cost of elbow-down candidates when there is no current posture and elbow="nearest":
-# "nearest" then means "up if limits allow it, else down" (costs are < 1e3 rad^2 with reference
-# zero).
-NO_REF_DOWN_PENALTY = 1e9
 
 
 def eval_pitch(
@@ -92,83 +77,6 @@ def solve_pitch(
     rows = np.arange(points.shape[0])
     best = q[rows, 0, k]
     good = np.isfinite(c[rows, k])
-    best[~good] = np.nan
-    return best, good
-
-
-def pitch_arcs(
-    lengths: FloatArray, points: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """(theta_p, alpha, beta): the wrist is in the band iff |psi - theta_p| is in [alpha, beta]."""
-    l1, l2, l3 = float(lengths[0]), float(lengths[1]), float(lengths[2])
-    x, y = points[:, 0], points[:, 1]
-    r = np.hypot(x, y)
-    thp = np.arctan2(y, x)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / (2.0 * l3 * r)
-        a = (r * r + l3 * l3 - (l1 + l2) ** 2) * inv
-        b = (r * r + l3 * l3 - (l1 - l2) ** 2) * inv
-    # target on the root: |w| = l3 whatever the pitch, so every pitch works (if any does)
-    zero = r == 0.0
-    a[zero] = -1.0
-    b[zero] = 1.0
-    alpha = np.arccos(np.clip(b, -1.0, 1.0))
-    beta = np.arccos(np.clip(a, -1.0, 1.0))
-    return thp, alpha, beta
-
-
-def solve_free(
-    lengths: FloatArray,
-    lim: FloatArray,
-    points: FloatArray,
-    ref: FloatArray,
-    have_ref: bool,
-    elbow: str,
-    samples: int = SAMPLES_PER_ARC,
-) -> tuple[FloatArray, BoolArray]:
-    """Exact solve with the pitch free, nearest ``ref``: (Q (B, 3) NaN where not ok, ok)."""
-    nb = points.shape[0]
-    thp, alpha, beta = pitch_arcs(lengths, points)
-    t = np.linspace(0.0, 1.0, samples)
-    span = beta - alpha
-    d = alpha[:, None] + span[:, None] * t
-    # the current pitch, projected onto the nearer arc: the "keep the tool as it is" candidate,
-    # which makes a target the current posture already reaches come back unchanged
-    dc = ref.sum(axis=1) - thp
-    dc = dc - TWO_PI * np.round(dc / TWO_PI)
-    sgn = np.where(dc < 0.0, -1.0, 1.0)
-    dcp = np.clip(np.abs(dc), alpha, beta)
-    psi = np.concatenate((thp[:, None] + d, thp[:, None] - d, (thp + sgn * dcp)[:, None]), axis=1)
-    px, py = points[:, 0:1], points[:, 1:2]
-    q, _, cost = eval_pitch(lengths, lim, px, py, psi, ref)
-    _mask_elbow(cost, elbow, have_ref)
-    flat = cost.reshape(nb, -1)
-    k = np.argmin(flat, axis=1)
-    rows = np.arange(nb)
-    c0 = flat[rows, k]
-    good = np.isfinite(c0)
-    m_idx, br = np.divmod(k, 2)
-    best = q[rows, m_idx, br]
-    # one parabolic refinement through the two grid neighbours on the same arc and posture
-    arc_k = m_idx % samples
-    inner = good & (m_idx < 2 * samples) & (arc_k > 0) & (arc_k < samples - 1)
-    if inner.any():
-        cm = cost[rows, np.clip(m_idx - 1, 0, None), br]
-        cp = cost[rows, np.clip(m_idx + 1, None, psi.shape[1] - 1), br]
-        with np.errstate(invalid="ignore"):
-            den = cm - 2.0 * c0 + cp
-            use = inner & np.isfinite(cm) & np.isfinite(cp) & (den > 0.0)
-        if use.any():
-            h = span / (samples - 1)
-            off = np.zeros(nb)
-            off[use] = np.clip(0.5 * (cm[use] - cp[use]) / den[use], -1.0, 1.0)
-            side = np.where(m_idx < samples, 1.0, -1.0)
-            psi_n = psi[rows, m_idx] + side * h * off
-            q2, _ok2, cost2 = eval_pitch(lengths, lim, px, py, psi_n[:, None], ref)
-            _mask_elbow(cost2, elbow, have_ref)
-            c2 = cost2[rows, 0, br]
-            better = use & (c2 < c0)
-            best[better] = q2[rows, 0, br][better]
     best[~good] = np.nan
     return best, good
 
@@ -250,4 +158,4 @@ def solve_blend(
     return np.stack((f1, f2, psi - f1 - f2), axis=1)
 
 
-__all__ = ["eval_pitch", "pitch_arcs", "solve_blend", "solve_free", "solve_pitch"]
+__all__ = ["eval_pitch", "solve_blend", "solve_pitch"]

@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from armctl.errors import KinematicsError
+from armctl.errors import JointLimitError, KinematicsError
+from armctl.kinematics import free3
 from armctl.kinematics._common import (
     FloatArray,
     as_angles,
@@ -36,10 +37,11 @@ from armctl.kinematics._common import (
     not_finite,
     parse_limits,
     unreachable,
+    wrap_scalar,
     wrap_vec,
 )
 from armctl.kinematics.planar import PlanarChain
-from armctl.kinematics.two_link import check_elbow
+from armctl.kinematics.two_link import check_elbow, solve2_scalar
 
 BoolArray = NDArray[np.bool_]
 # Horizontal distance (m) below which the target counts as on the yaw axis (yaw undetermined).
@@ -133,12 +135,82 @@ class YawArm:
         if pitch is not None and not math.isfinite(float(pitch)):
             raise KinematicsError(f"pitch must be finite (radians), got {pitch}")
         cur = None if current is None else as_angles(current, self.n, "current")[None, :]
+        if pitch is None and method in (None, "exact") and self._np in (2, 3):
+            fast = self._ik_scalar(x, y, z, None if cur is None else cur[0], elbow)
+            if fast is not None:
+                return fast
         psi = None if pitch is None else np.array([float(pitch)])
         q, ok, info = self._solve_rows(np.array([[x, y, z]]), cur, elbow, psi, method)
         if ok[0]:
             row: FloatArray = q[0]
             return row
         raise self._diagnose(info, cur, elbow, psi, method)
+
+    def _ik_scalar(
+        self, x: float, y: float, z: float, cur: FloatArray | None, elbow: str
+    ) -> FloatArray | None:
+        """Single solve on floats (the common 4/5-joint case); None: let the batch path decide.
+
+        Same choice rule as ``_solve_rows``. The yaw candidate nearer the current yaw is solved
+        first, and the other only if its yaw change alone could still beat the first's total cost.
+        """
+        pl = self.planar
+        npl = self._np
+        ylo, yhi = float(self.limits[0, 0]), float(self.limits[0, 1])
+        have = cur is not None
+        yref = float(cur[0]) if cur is not None else 0.0
+        pref = tuple(float(v) for v in cur[1 : 1 + npl]) if cur is not None else (0.0,) * npl
+        rho = math.hypot(x, y)
+        v = z - self.shoulder_height
+        cands: list[tuple[float, float, float]] = []  # (yaw cost incl. penalty, yaw, u)
+        if rho < AXIS_TOL:
+            wf = clamp_free(yref, ylo, yhi)
+            cands.append(((wf - yref) ** 2, wf, rho))
+        else:
+            yd = math.atan2(y, x)
+            for yaw, u, pen in ((yd, rho, 0.0), (yd + math.pi, -rho, BACK_PENALTY)):
+                w = wrap_scalar(yaw, yref, ylo, yhi)
+                if w is not None:
+                    cands.append(((w - yref) ** 2 + (0.0 if have else pen), w, u))
+        cands.sort(key=lambda c: c[0])
+        best_total = math.inf
+        best: tuple[float, ...] | None = None
+        for ycost, yaw, u in cands:
+            if ycost >= best_total:
+                break
+            if npl == 3:
+                res = free3.solve_free_scalar(
+                    pl._l, pl._lo, pl._hi, u, v, (pref[0], pref[1], pref[2]), have, elbow
+                )
+                if res is None:
+                    return None  # the batch path has the DLS fallback for narrow windows
+                pcost, qp3 = res
+                qp: tuple[float, ...] = qp3
+            else:
+                try:
+                    qp = solve2_scalar(
+                        pl._l[0],
+                        pl._l[1],
+                        pl._lo,
+                        pl._hi,
+                        u,
+                        v,
+                        (pref[0], pref[1]) if have else None,
+                        elbow,
+                    )
+                except JointLimitError:
+                    continue
+                pcost = sum((a - b) ** 2 for a, b in zip(qp, pref, strict=True))
+            total = ycost + pcost
+            if total < best_total:
+                best_total = total
+                best = (yaw, *qp)
+        if best is None:
+            return None
+        if self.wrist_roll:
+            rref = float(cur[-1]) if cur is not None else 0.0
+            best = (*best, clamp_free(rref, float(self.limits[-1, 0]), float(self.limits[-1, 1])))
+        return np.array(best)
 
     def ik_batch(
         self,
