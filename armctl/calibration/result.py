@@ -1,0 +1,178 @@
+"""A joint's calibration, how it reads in degrees, and how it goes into a config file.
+
+The config file is edited, not rewritten: ``tomlkit`` changes only the calibrated keys of the
+calibrated joints (``zero_ticks``, ``direction``, ``min_deg``, ``max_deg``, ``homing_offset``, and
+``needs_calibration`` once the whole arm is done), so the user's comments, key order and every
+other value survive byte for byte. The edited text is loaded with the strict config loader before
+anything is written: a calibration that would leave an unloadable config (a gripper's open angle
+outside the new range, say) is refused with the loader's own message.
+
+Degrees are rounded to 0.01 (0.11 ticks on a 4096-tick servo) towards the inside of the recorded
+range, so the saved range never exceeds what the user showed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from armctl.errors import CalibrationError, ConfigError
+
+if TYPE_CHECKING:
+    from armctl.config import ArmConfig, JointConfig
+
+_DEG_DECIMALS = 2
+
+
+@dataclass(frozen=True)
+class JointResult:
+    name: str
+    servo_id: int
+    zero_ticks: int
+    direction: int
+    lo_ticks: int  # the recorded range, in the ticks the servo reports (with ``homing_offset``)
+    hi_ticks: int
+    ticks_per_turn: float
+    homing_offset: int | None  # the servo's offset the ticks assume (None: not managed)
+    old_homing_offset: int | None = None  # what the servo had before (None: no register)
+
+    def angle_deg(self, ticks: float) -> float:
+        return (ticks - self.zero_ticks) * self.direction * 360.0 / self.ticks_per_turn
+
+    @property
+    def min_deg(self) -> float:
+        a = min(self.angle_deg(self.lo_ticks), self.angle_deg(self.hi_ticks))
+        return _round_in(a, up=True)
+
+    @property
+    def max_deg(self) -> float:
+        a = max(self.angle_deg(self.lo_ticks), self.angle_deg(self.hi_ticks))
+        return _round_in(a, up=False)
+
+    @property
+    def offset_changed(self) -> bool:
+        return self.homing_offset != self.old_homing_offset
+
+
+def _round_in(value: float, *, up: bool) -> float:
+    scale = 10**_DEG_DECIMALS
+    # a hair of slack so 12.3 computed as 12.299999999 does not round to 12.29
+    v = value * scale
+    r = math.ceil(v - 1e-6) if up else math.floor(v + 1e-6)
+    return r / scale
+
+
+def _deg(rad: float) -> float:
+    return round(math.degrees(rad), 3)
+
+
+def describe(results: Mapping[str, JointResult]) -> str:
+    lines = [f"  {'joint':<14} {'id':>3} {'zero':>6} {'dir':>4} {'min deg':>9} {'max deg':>9}"
+             f" {'ticks':>11} {'offset':>7}"]
+    for r in results.values():
+        off = "-" if r.homing_offset is None else str(r.homing_offset)
+        lines.append(
+            f"  {r.name:<14} {r.servo_id:>3} {r.zero_ticks:>6} {r.direction:>+4d} "
+            f"{r.min_deg:>9.2f} {r.max_deg:>9.2f} {r.lo_ticks:>5}..{r.hi_ticks:<5} {off:>7}"
+        )
+    return "\n".join(lines)
+
+
+def diff(cfg: ArmConfig, results: Mapping[str, JointResult]) -> list[str]:
+    """One line per changed value: ``joint: key old -> new``."""
+    out: list[str] = []
+    for r in results.values():
+        j = cfg.joint(r.name)
+        pairs: list[tuple[str, Any, Any]] = [
+            ("zero_ticks", j.zero_ticks, r.zero_ticks),
+            ("direction", j.direction, r.direction),
+            ("min_deg", _deg(j.min_rad), r.min_deg),
+            ("max_deg", _deg(j.max_rad), r.max_deg),
+        ]
+        if r.homing_offset is not None or j.homing_offset is not None:
+            pairs.append(("homing_offset", j.homing_offset, r.homing_offset))
+        for key, old, new in pairs:
+            same = (math.isclose(old, new, abs_tol=1e-9)
+                    if isinstance(old, float) and isinstance(new, float) else old == new)
+            if not same:
+                out.append(f"  {r.name}: {key} {_fmt(old)} -> {_fmt(new)}")
+    return out
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "(none)"
+    if isinstance(v, float):
+        return f"{v:g}"
+    return str(v)
+
+
+def _number(v: float) -> int | float:
+    return int(v) if float(v).is_integer() else float(v)
+
+
+def apply_to_text(text: str, results: Mapping[str, JointResult], *, all_joints: bool,
+                  path: Path | None = None) -> str:
+    """``text`` (a config) with the calibrated keys of ``results`` changed and nothing else."""
+    import tomlkit
+
+    try:
+        doc = tomlkit.parse(text)
+    except Exception as exc:  # tomlkit raises its own ParseError hierarchy
+        raise ConfigError(f"not valid TOML: {exc}", path=str(path) if path else None) from None
+    joints = doc.get("joints")
+    if joints is None:
+        raise ConfigError("no [[joints]] in the config", path=str(path) if path else None)
+    seen: set[str] = set()
+    for tbl in joints:
+        name = str(tbl.get("name", ""))
+        r = results.get(name)
+        if r is None:
+            continue
+        seen.add(name)
+        tbl["zero_ticks"] = r.zero_ticks
+        tbl["direction"] = r.direction
+        tbl["min_deg"] = _number(r.min_deg)
+        tbl["max_deg"] = _number(r.max_deg)
+        if r.homing_offset is not None and (r.homing_offset != 0 or "homing_offset" in tbl):
+            tbl["homing_offset"] = r.homing_offset
+        elif r.homing_offset is None and "homing_offset" in tbl:
+            del tbl["homing_offset"]
+    missing = sorted(set(results) - seen)
+    if missing:
+        raise CalibrationError(f"the config file has no joint named {missing[0]!r}")
+    if all_joints and "needs_calibration" in doc:
+        doc["needs_calibration"] = False
+    out: str = tomlkit.dumps(doc)
+    return out
+
+
+def validate(text: str, path: Path | None) -> ArmConfig:
+    """Load the new text with the strict loader; refuse (config untouched) if it does not load."""
+    from armctl import config
+
+    try:
+        return config.loads(text, path=path)
+    except ConfigError as exc:
+        raise CalibrationError(
+            f"the calibrated config would not load: {exc.message}",
+            hint="nothing was saved; check the joint's range (e.g. gripper open/closed angles, "
+            "rest pose) and calibrate again",
+        ) from None
+
+
+def result_from_config(j: JointConfig, tpt: float) -> JointResult:
+    """The calibration a config records for a joint (for export and comparisons)."""
+    a = j.zero_ticks + j.direction * j.min_rad * tpt / (2 * math.pi)
+    b = j.zero_ticks + j.direction * j.max_rad * tpt / (2 * math.pi)
+    return JointResult(
+        name=j.name, servo_id=j.servo_id, zero_ticks=j.zero_ticks, direction=j.direction,
+        lo_ticks=round(min(a, b)), hi_ticks=round(max(a, b)), ticks_per_turn=tpt,
+        homing_offset=j.homing_offset, old_homing_offset=j.homing_offset,
+    )
+
+
+__all__ = ["JointResult", "apply_to_text", "describe", "diff", "result_from_config", "validate"]
