@@ -15,8 +15,8 @@ deterministic and every answer is exact, but "nearest" is not guaranteed. Measur
 and unrelated current postures, the answer is farther from the current posture than the posture that
 generated the target in ~0.5% of cases without limits and ~3% with SO-101-like limits: the polish
 stops where the two postures meet (wrist at the band's edge) and at joint limits. The scalar version
-serves single solves (numpy's per-call overhead would cost ~10x on one row); the vectorised one mirrors it step
-for step for batches.
+serves single solves (numpy's per-call overhead would cost ~10x on one row); the vectorised one
+mirrors it step for step for batches.
 """
 
 from __future__ import annotations
