@@ -143,56 +143,112 @@ def plan_line_move(
 
     ``solve(p, q_prev)`` is IK nearest ``q_prev``; it raises ``KinematicsError`` where the line
     leaves the workspace or the joint ranges, and the whole move is refused.
+
+    The time scaling is not uniform: near a stretched-out (singular) posture the joints must
+    turn fast for little tip motion, so the tip slows down there and only there. A forward and a
+    backward pass over the finely sampled path give the fastest speed profile ds/dt that keeps
+    every joint within its speed and acceleration limits (and the tip within ``tip_speed``);
+    the sampled result is then checked by finite differences and stretched if curvature terms
+    push a joint over its limit.
     """
     q0 = np.asarray(q0, dtype=float)
     p0 = np.asarray(p0, dtype=float)
     p1 = np.asarray(p1, dtype=float)
+    vmax = np.asarray(vmax, float)
+    amax = np.asarray(amax, float)
     length = float(np.linalg.norm(p1 - p0))
     if length < 1e-9:
         q1 = solve(p1, q0)
         return plan_joint_move(q0, q1, vmax, amax, dt, duration)
 
-    # 1. the geometric path, finely sampled, to learn dq/ds.
-    m = max(64, math.ceil(length / 0.0005))  # every half millimetre
-    m = min(m, 4000)
+    # 1. the geometric path, finely sampled (every 0.25 mm), to learn dq/ds along it.
+    m = min(max(64, math.ceil(length / 0.00025)), 8000)
     s_geo = np.linspace(0.0, 1.0, m + 1)
     q_geo = _solve_along(q0, p0, p1, s_geo, solve)
-    dq = np.abs(np.diff(q_geo, axis=0)) / (1.0 / m)
-    span = dq.max(axis=0)
-    vmax = np.asarray(vmax, float)
-    amax = np.asarray(amax, float)
-    prof = _profile_for(span, vmax, amax)
-    prof = Profile(v=min(prof.v, tip_speed / length), a=prof.a)
+    ds = 1.0 / m
+    dq = np.abs(np.diff(q_geo, axis=0)) / ds  # (m, n): |dq/ds| per interval
+    with np.errstate(divide="ignore"):
+        v_lim = np.min(np.where(dq > 0, vmax / dq, np.inf), axis=1)  # ds/dt per interval
+        a_lim = np.min(np.where(dq > 0, amax / dq, np.inf), axis=1)
+    v_lim = np.minimum(v_lim, tip_speed / length)
+    a_lim = np.minimum(a_lim, 1e6)
 
-    # 2. sample in time; stretch until the sampled joint motion is within limits.
-    for _ in range(6):
-        if duration is not None and duration > prof.duration:
-            prof = prof.stretched_to(duration)
-        times = _sample_times(prof.duration, dt)
-        s = prof.s(times)
-        angles = _solve_along(q0, p0, p1, s, solve)
-        vel = np.diff(angles, axis=0) / np.diff(times)[:, None]
-        acc = np.diff(vel, axis=0) / np.diff(times)[1:, None] if len(times) > 2 else vel[:0]
-        k_v = float(np.max(np.abs(vel) / vmax)) if len(vel) else 0.0
-        k_a = float(np.max(np.abs(acc) / amax)) if len(acc) else 0.0
-        k = max(k_v, math.sqrt(k_a))
-        if k <= 1.0 + 1e-6:
+    # 2. forward/backward passes give the fastest ds/dt at each node under both bounds; the
+    #    acceleration bound ignores the curvature term (q'' * sdot^2), so the sampled result is
+    #    checked by finite differences and the speed is lowered locally where a joint is over,
+    #    until every sample is within limits.
+    n_nodes = m + 1
+    for _ in range(40):
+        t_nodes = _time_nodes(v_lim, a_lim, ds)
+        total = float(t_nodes[-1])
+        if duration is not None:
+            _check_duration(duration, total)
+            t_nodes = t_nodes * (duration / total)
+            total = duration
+        times = _sample_times(total, dt)
+        s = np.interp(times, t_nodes, s_geo)
+        idx = np.interp(s, s_geo, np.arange(n_nodes))
+        angles = np.array([np.interp(idx, np.arange(n_nodes), q_geo[:, j])
+                           for j in range(q_geo.shape[1])]).T
+        over = _overshoot(times, angles, vmax, amax)
+        if over.max() <= 1.0 + 1e-6:
             break
         if duration is not None:
-            _check_duration(duration, prof.duration * k * 1.02)
-        prof = prof.slowed(k * 1.02)
+            raise MotionError(
+                f"a {duration:.2f} s move would exceed the joints' speed or acceleration "
+                "limits along the line",
+                hint="allow more time, or leave --duration out",
+            )
+        # slow the geometric intervals covered by each offending control sample
+        for k in np.nonzero(over > 1.0 + 1e-6)[0]:
+            lo = int(np.floor(idx[max(k - 1, 0)]))
+            hi = int(np.ceil(idx[min(k + 1, len(idx) - 1)]))
+            v_lim[lo:hi] /= over[k] * 1.05
     else:
         raise MotionError(
             "could not time the straight-line path within the joints' limits",
             hint="the line passes near a singular posture; try --path joint",
         )
-    if duration is not None:
-        _check_duration(duration, prof.duration)
+    # the samples that will be sent are solved exactly on the line, not interpolated
+    angles = _solve_along(q0, p0, p1, s, solve)
     tips = p0[None, :] + s[:, None] * (p1 - p0)[None, :]
     path = Path(times=times, angles=angles, tips=tips)
     if max_step is not None:
         check_steps(path, max_step)
     return path
+
+
+def _time_nodes(v_lim: np.ndarray, a_lim: np.ndarray, ds: float) -> np.ndarray:
+    """Times at the path's nodes for the fastest ds/dt under the per-interval bounds."""
+    m = len(v_lim)
+    v = np.empty(m + 1)
+    v[0] = 0.0
+    for i in range(m):
+        v[i + 1] = min(v_lim[i], math.sqrt(v[i] ** 2 + 2.0 * a_lim[i] * ds))
+    v[m] = 0.0
+    for i in range(m - 1, -1, -1):
+        v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2.0 * a_lim[i] * ds))
+    dt_nodes = 2.0 * ds / np.maximum(v[:-1] + v[1:], 1e-12)
+    return np.concatenate([[0.0], np.cumsum(dt_nodes)])
+
+
+def _overshoot(
+    times: np.ndarray, angles: np.ndarray, vmax: np.ndarray, amax: np.ndarray
+) -> np.ndarray:
+    """Per control sample: how far over its limits the worst joint is (>1: over), from finite
+    differences, with acceleration counted as sqrt (time scaling of k cuts it by k^2)."""
+    over = np.zeros(len(times))
+    if len(times) < 2:
+        return over
+    dts = np.diff(times)
+    vel = np.diff(angles, axis=0) / dts[:, None]
+    rv = np.max(np.abs(vel) / vmax, axis=1)
+    over[1:] = np.maximum(over[1:], rv)
+    if len(times) > 2:
+        acc = np.diff(vel, axis=0) / dts[1:, None]
+        ra = np.sqrt(np.max(np.abs(acc) / amax, axis=1))
+        over[1:-1] = np.maximum(over[1:-1], ra)
+    return over
 
 
 def _solve_along(
