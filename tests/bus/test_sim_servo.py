@@ -386,3 +386,21 @@ def test_bad_setups_are_typed_errors() -> None:
     wire, _ = make()
     with pytest.raises(UnsupportedError):
         wire.servos[1].get("lock")
+
+
+def test_muted_servo_does_not_obey_either() -> None:
+    wire, _ = make()
+    wire.faults.mute(1)
+    txrx(wire, inst.sync_write("dxl2", 65, 1, {1: b"\x01", 2: b"\x01"}))
+    assert (wire.servos[1].get("led"), wire.servos[2].get("led")) == (0, 1)
+
+
+def test_pokes_start_motion_like_writes() -> None:
+    wire, clock = make()
+    servo = wire.servos[1]
+    servo.set("goal_position", 2100)
+    servo.set("torque_enable", 1)
+    clock.advance(1)
+    assert servo.get("present_position") == 2100
+    with pytest.raises(ConfigError):
+        wire.faults.set_hardware_error(7, "overload")

@@ -20,7 +20,7 @@ class Faults:
         self._vanished = False
 
     def mute(self, servo_id: int) -> None:
-        """The servo never answers (it still obeys broadcast writes it hears: no, it is gone)."""
+        """The servo is gone (a loose cable): it neither answers nor obeys anything."""
         self.muted.add(servo_id)
 
     def unmute(self, servo_id: int) -> None:
@@ -41,7 +41,7 @@ class Faults:
 
     def set_hardware_error(self, servo_id: int, name: str) -> None:
         """Raise a hardware alarm on a servo (its error byte / alert bit follow vendor rules)."""
-        self._wire.servos[servo_id].set_hardware_error(name)
+        self._wire.servo(servo_id).set_hardware_error(name)
 
     def disconnect_after(self, n_packets: int = 0) -> None:
         """After ``n_packets`` more host packets the port vanishes (SerialException on I/O)."""

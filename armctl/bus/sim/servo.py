@@ -98,6 +98,8 @@ class SimServo:
         self._store(reg, value)
         if reg.eeprom:
             self._persist(reg.address, reg.size)
+        if name in ("torque_enable", "goal_position", "profile_velocity", "homing_offset"):
+            self._start_motion()  # a poke has the same physical consequences as a write
         self._refresh()
 
     def turn_by_hand(self, delta_ticks: float) -> None:

@@ -113,6 +113,16 @@ class SimWire:
             self.servos[servo_id] = servo
         return servo
 
+    def servo(self, servo_id: int) -> SimServo:
+        """The servo now at ``servo_id`` (a typed error, not a KeyError, if there is none)."""
+        servo = self.servos.get(servo_id)
+        if servo is None:
+            raise ConfigError(
+                f"no servo {servo_id} on the simulated bus",
+                hint=f"its ids: {', '.join(str(i) for i in sorted(self.servos))}",
+            )
+        return servo
+
     def _baud_value(self, table: ModelTable, servo_id: int) -> int:
         value = table.baud_value(self._baudrate)
         if value is None:
@@ -237,7 +247,7 @@ class SimWire:
         """Servos that hear a packet to ``servo_id`` (matching id and baud rate)."""
         out = []
         for servo in self.servos.values():
-            if servo_id not in (BROADCAST_ID, servo.id):
+            if servo_id not in (BROADCAST_ID, servo.id) or servo.id in self.faults.muted:
                 continue
             if servo.model.baud_rates.get(servo.baud_value) != self._baudrate:
                 continue
