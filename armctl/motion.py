@@ -166,44 +166,28 @@ def plan_line_move(
     s_geo = np.linspace(0.0, 1.0, m + 1)
     q_geo = _solve_along(q0, p0, p1, s_geo, solve)
     ds = 1.0 / m
-    dq = np.abs(np.diff(q_geo, axis=0)) / ds  # (m, n): |dq/ds| per interval
-    with np.errstate(divide="ignore"):
-        v_lim = np.min(np.where(dq > 0, vmax / dq, np.inf), axis=1)  # ds/dt per interval
-        a_lim = np.min(np.where(dq > 0, amax / dq, np.inf), axis=1)
-    v_lim = np.minimum(v_lim, tip_speed / length)
-    a_lim = np.minimum(a_lim, 1e6)
+    t_nodes = _time_optimal_nodes(q_geo, ds, vmax, amax, tip_speed / length)
 
-    # 2. forward/backward passes give the fastest ds/dt at each node under both bounds; the
-    #    acceleration bound ignores the curvature term (q'' * sdot^2), so the sampled result is
-    #    checked by finite differences and the speed is lowered locally where a joint is over,
-    #    until every sample is within limits.
+    # 3. sample at the control rate; the finite-difference check catches what the node grid
+    #    cannot see, and a uniform stretch (speeds / k, accelerations / k^2) fixes it.
     n_nodes = m + 1
-    for _ in range(40):
-        t_nodes = _time_nodes(v_lim, a_lim, ds)
-        total = float(t_nodes[-1])
-        if duration is not None:
-            _check_duration(duration, total)
-            t_nodes = t_nodes * (duration / total)
-            total = duration
+    k = 1.0
+    if duration is not None:
+        _check_duration(duration, float(t_nodes[-1]))
+        k = duration / float(t_nodes[-1])
+    for _ in range(12):
+        total = float(t_nodes[-1]) * k
         times = _sample_times(total, dt)
-        s = np.interp(times, t_nodes, s_geo)
+        s = np.interp(times / k, t_nodes, s_geo)
         idx = np.interp(s, s_geo, np.arange(n_nodes))
         angles = np.array([np.interp(idx, np.arange(n_nodes), q_geo[:, j])
                            for j in range(q_geo.shape[1])]).T
-        over = _overshoot(times, angles, vmax, amax)
-        if over.max() <= 1.0 + 1e-6:
+        over = float(_overshoot(times, angles, vmax, amax).max())
+        if over <= 1.0 + 1e-6:
             break
         if duration is not None:
-            raise MotionError(
-                f"a {duration:.2f} s move would exceed the joints' speed or acceleration "
-                "limits along the line",
-                hint="allow more time, or leave --duration out",
-            )
-        # slow the geometric intervals covered by each offending control sample
-        for k in np.nonzero(over > 1.0 + 1e-6)[0]:
-            lo = int(np.floor(idx[max(k - 1, 0)]))
-            hi = int(np.ceil(idx[min(k + 1, len(idx) - 1)]))
-            v_lim[lo:hi] /= over[k] * 1.05
+            _check_duration(duration, total * over * 1.02)
+        k *= over * 1.02
     else:
         raise MotionError(
             "could not time the straight-line path within the joints' limits",
@@ -218,16 +202,65 @@ def plan_line_move(
     return path
 
 
-def _time_nodes(v_lim: np.ndarray, a_lim: np.ndarray, ds: float) -> np.ndarray:
-    """Times at the path's nodes for the fastest ds/dt under the per-interval bounds."""
-    m = len(v_lim)
-    v = np.empty(m + 1)
-    v[0] = 0.0
+def _time_optimal_nodes(
+    q: np.ndarray, ds: float, vmax: np.ndarray, amax: np.ndarray, sdot_max: float
+) -> np.ndarray:
+    """Times at the path's nodes for the fastest ds/dt within joint speed and acceleration.
+
+    Numerical time-optimal path parameterisation on x = (ds/dt)^2: per node, joint speed bounds
+    x, and joint acceleration q' s'' + q'' x bounds s'' to [alpha(x), beta(x)]; the maximum
+    velocity curve is where that interval closes. A forward pass accelerates as hard as beta
+    allows, a backward pass brakes as alpha allows, both under the curve.
+    """
+    m = len(q) - 1
+    d1 = np.gradient(q, ds, axis=0)  # (m+1, n)
+    d2 = np.gradient(d1, ds, axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_v = np.min(np.where(np.abs(d1) > 1e-12, (vmax / np.abs(d1)) ** 2, np.inf), axis=1)
+    x_cap = np.minimum(x_v, sdot_max**2)
+
+    def bounds(x: np.ndarray, i: np.ndarray | slice) -> tuple[np.ndarray, np.ndarray]:
+        a1 = d1[i]
+        a2 = d2[i]
+        xx = x[:, None] if np.ndim(x) else x
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lo = (-amax - a2 * xx) / a1
+            hi = (amax - a2 * xx) / a1
+        neg = a1 < 0
+        lo, hi = np.where(neg, hi, lo), np.where(neg, lo, hi)
+        flat = np.abs(a1) <= 1e-12
+        ok_flat = np.abs(a2 * xx) <= amax
+        lo = np.where(flat, np.where(ok_flat, -np.inf, np.inf), lo)
+        hi = np.where(flat, np.where(ok_flat, np.inf, -np.inf), hi)
+        return np.max(lo, axis=-1), np.min(hi, axis=-1)
+
+    # maximum velocity curve, by bisection on every node at once
+    all_nodes = np.arange(m + 1)
+    top = np.where(np.isfinite(x_cap), x_cap, 1e6)
+    lo_x = np.zeros(m + 1)
+    hi_x = top.copy()
+    al_top, be_top = bounds(top, all_nodes)
+    ok_top = al_top <= be_top
+    for _ in range(60):
+        mid = 0.5 * (lo_x + hi_x)
+        al, be = bounds(mid, all_nodes)
+        good = al <= be
+        lo_x = np.where(good, mid, lo_x)
+        hi_x = np.where(good, hi_x, mid)
+    mvc = np.where(ok_top, top, lo_x)
+
+    x = np.empty(m + 1)
+    x[0] = 0.0
     for i in range(m):
-        v[i + 1] = min(v_lim[i], math.sqrt(v[i] ** 2 + 2.0 * a_lim[i] * ds))
-    v[m] = 0.0
+        _, be = bounds(np.array([x[i]]), slice(i, i + 1))
+        x[i + 1] = min(mvc[i + 1], max(0.0, x[i] + 2.0 * ds * float(be[0])))
+    x[m] = 0.0
     for i in range(m - 1, -1, -1):
-        v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2.0 * a_lim[i] * ds))
+        al, _ = bounds(np.array([x[i + 1]]), slice(i + 1, i + 2))
+        x[i] = min(x[i], max(0.0, x[i + 1] - 2.0 * ds * float(al[0])))
+    v = np.sqrt(np.maximum(x, 0.0))
+    # a node where the speed is forced to zero mid-path would stall; give it a crawl
+    v[1:-1] = np.maximum(v[1:-1], 1e-6)
     dt_nodes = 2.0 * ds / np.maximum(v[:-1] + v[1:], 1e-12)
     return np.concatenate([[0.0], np.cumsum(dt_nodes)])
 
