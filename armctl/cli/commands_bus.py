@@ -1,0 +1,249 @@
+"""``armctl scan``, ``status``, ``torque`` and ``sim-bus``: the servo bus, without any geometry.
+
+They work from a config (its port, ids and joint names; the demo arm when there is none) or, with
+``--backend``, from the options alone (``--port``, ``--baudrate``, ``--protocol``), for a bus whose
+servos are not configured yet. Only typer is imported at start-up; the SDKs load on first use.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import typer
+
+from armctl.cli.app import app, emit, state, user_errors
+
+if TYPE_CHECKING:
+    from armctl.bus.base import Bus, ServoStatus
+    from armctl.cli.app import State
+
+_BACKEND = typer.Option(None, "--backend", help="dynamixel or feetech: use the options below "
+                        "instead of a config (no config needed).")
+_PROTOCOL = typer.Option(None, "--protocol", help="Dynamixel protocol, 1.0 or 2.0 (default 2.0).")
+_PORT = typer.Option(None, "--port", "-p", help="Serial device (overrides the config's).")
+_BAUD = typer.Option(None, "--baudrate", "-b", help="Bus speed in bit/s (default: the config's, "
+                     "or 1000000).")
+_IDS = typer.Option(None, "--ids", help="Servo ids to ask, e.g. 1-6 or 1,3,7 (default 0-252).")
+
+
+def _open(st: State, backend: str | None, protocol: float | None, port: str | None,
+          baudrate: int | None) -> tuple[Bus, dict[int, str]]:
+    from armctl.connect import open_bus_for_cli
+
+    return open_bus_for_cli(st, backend=backend, protocol=protocol, port=port, baudrate=baudrate)
+
+
+def parse_ids(text: str) -> list[int]:
+    """"1-6,9" -> [1, 2, 3, 4, 5, 6, 9]; refuses anything that is not an id 0..252."""
+    from armctl.errors import ConfigError
+
+    out: list[int] = []
+    for part in text.replace(" ", "").split(","):
+        if not part:
+            continue
+        lo, sep, hi = part.partition("-")
+        try:
+            a = int(lo)
+            b = int(hi) if sep else a
+        except ValueError:
+            raise ConfigError(f"bad servo id list {text!r}", key="--ids",
+                              hint="write ids like 1-6 or 1,3,7") from None
+        if not (0 <= a <= 252 and 0 <= b <= 252 and a <= b):
+            raise ConfigError(f"servo ids must be 0..252, ascending, not {part!r}", key="--ids")
+        out.extend(range(a, b + 1))
+    if not out:
+        raise ConfigError("no servo ids given", key="--ids")
+    return sorted(set(out))
+
+
+def _model_name(bus: Bus, number: int) -> str:
+    from armctl.bus.models import model_by_number
+    from armctl.errors import UnknownModelError
+
+    try:
+        return model_by_number(number, vendor=bus.backend).name
+    except UnknownModelError:
+        return f"unknown model {number}"
+
+
+@app.command("scan")
+@user_errors
+def scan(
+    ctx: typer.Context,
+    backend: str | None = _BACKEND,
+    protocol: float | None = _PROTOCOL,
+    port: str | None = _PORT,
+    baudrate: int | None = _BAUD,
+    ids: str | None = _IDS,
+    all_baudrates: bool = typer.Option(False, "--all-baudrates", help="Try every speed the "
+                                       "servos can be set to (when the bus speed is unknown)."),
+) -> None:
+    """List the servos that answer: id, model, and (with --all-baudrates) the speed they use."""
+    st = state(ctx)
+    wanted = parse_ids(ids) if ids else list(range(0, 253))
+    bus, names = _open(st, backend, protocol, port, baudrate)
+    found: list[dict[str, Any]] = []
+    with bus:
+        speeds = list(bus.BAUDRATES) if all_baudrates else [bus.baudrate]
+        if all_baudrates and bus.baudrate in speeds:  # the configured speed first
+            speeds.remove(bus.baudrate)
+            speeds.insert(0, bus.baudrate)
+        for speed in speeds:
+            if speed != bus.baudrate:
+                bus.set_baudrate(speed)
+            for sid, number in bus.scan(wanted).items():
+                found.append({"id": sid, "model": _model_name(bus, number),
+                              "model_number": number, "baudrate": speed,
+                              "joint": names.get(sid)})
+
+    def text() -> str:
+        if not found:
+            where = "any speed" if all_baudrates else f"{speeds[0]} bps"
+            return f"no servo answered on {bus.port} at {where}"
+        lines = [f"{'id':>3}  {'model':<14} {'number':>6}  {'baud':>8}  joint"]
+        for f in found:
+            lines.append(f"{f['id']:>3}  {f['model']:<14} {f['model_number']:>6}  "
+                         f"{f['baudrate']:>8}  {f['joint'] or '-'}")
+        return "\n".join(lines)
+
+    emit(st, found, text)
+
+
+def _status_row(s: ServoStatus, joint: str | None, model: str) -> dict[str, Any]:
+    return {
+        "id": s.servo_id, "joint": joint, "model": model, "position": s.position,
+        "voltage": s.voltage, "temperature": s.temperature, "load": s.load, "moving": s.moving,
+        "torque": s.torque_enabled, "errors": list(s.error_flags),
+    }
+
+
+def _fmt(value: float | None, spec: str, unit: str) -> str:
+    return "-" if value is None else f"{value:{spec}}{unit}"
+
+
+@app.command("status")
+@user_errors
+def status(
+    ctx: typer.Context,
+    backend: str | None = _BACKEND,
+    protocol: float | None = _PROTOCOL,
+    port: str | None = _PORT,
+    baudrate: int | None = _BAUD,
+    ids: str | None = _IDS,
+) -> None:
+    """One line per servo: position (ticks), voltage, temperature, load, torque, error flags.
+
+    A servo that does not answer gets a line saying so; the exit code is then non-zero."""
+    from armctl.errors import ArmError, BusError, ConfigError, PortUnavailableError
+
+    st = state(ctx)
+    bus, names = _open(st, backend, protocol, port, baudrate)
+    rows: list[dict[str, Any]] = []
+    failed: ArmError | None = None
+    with bus:
+        targets = parse_ids(ids) if ids else sorted(names)
+        if not targets:
+            raise ConfigError("no servos to report on", key="--ids",
+                              hint="pass --ids (armctl scan lists what is on the bus)")
+        for sid in targets:
+            try:
+                s = bus.read_status(sid)
+                rows.append(_status_row(s, names.get(sid), bus.model_of(sid).name))
+            except PortUnavailableError:
+                raise
+            except BusError as exc:
+                failed = failed or exc
+                rows.append({"id": sid, "joint": names.get(sid), "error": str(exc)})
+
+    def text() -> str:
+        lines = [f"{'id':>3}  {'joint':<10} {'position':>8} {'volt':>6} {'temp':>6} {'load':>7}"
+                 f"  torque  errors"]
+        for r in rows:
+            head = f"{r['id']:>3}  {r['joint'] or '-':<10}"
+            if "error" in r:
+                lines.append(f"{head} {r['error']}")
+                continue
+            torque = "-" if r["torque"] is None else ("on" if r["torque"] else "off")
+            lines.append(
+                f"{head} {r['position']:>8} {_fmt(r['voltage'], '5.1f', 'V'):>6} "
+                f"{_fmt(r['temperature'], '4.0f', 'C'):>6} {_fmt(r['load'], '6.1f', '%'):>7}"
+                f"  {torque:<6}  {', '.join(r['errors']) or 'ok'}"
+            )
+        return "\n".join(lines)
+
+    emit(st, rows, text)
+    if failed is not None:
+        raise typer.Exit(failed.exit_code)
+
+
+@app.command("torque")
+@user_errors
+def torque(
+    ctx: typer.Context,
+    switch: str = typer.Argument(..., metavar="on|off", help="on: hold position; off: limp."),
+    joints: list[str] | None = typer.Argument(None, metavar="[JOINT...]",
+                                              help="Joint names or servo ids (default: all)."),
+    backend: str | None = _BACKEND,
+    protocol: float | None = _PROTOCOL,
+    port: str | None = _PORT,
+    baudrate: int | None = _BAUD,
+) -> None:
+    """Switch torque on or off for some or all joints (off: support the arm first!)."""
+    from armctl.errors import ConfigError
+
+    st = state(ctx)
+    word = switch.strip().lower()
+    if word not in ("on", "off"):
+        raise ConfigError(f"torque takes on or off, not {switch!r}")
+    bus, names = _open(st, backend, protocol, port, baudrate)
+    by_name = {name: sid for sid, name in names.items()}
+    targets: list[int] = []
+    for j in joints or []:
+        if j in by_name:
+            targets.append(by_name[j])
+        elif j.isdigit() and 0 <= int(j) <= 252:
+            targets.append(int(j))
+        else:
+            known = ", ".join(sorted(by_name)) or "none configured"
+            raise ConfigError(f"unknown joint {j!r}", hint=f"joints: {known}; or a servo id")
+    if not targets:
+        targets = sorted(names)
+    if not targets:
+        raise ConfigError("no servos to switch", hint="name the servo ids: armctl torque off 1 2")
+    with bus:
+        bus.set_torque(targets, word == "on")
+    done = [{"id": sid, "joint": names.get(sid), "torque": word == "on"} for sid in targets]
+    emit(st, done, lambda: f"torque {word}: " + ", ".join(
+        f"{names[s]} ({s})" if s in names else f"servo {s}" for s in targets))
+
+
+@app.command("sim-bus")
+@user_errors
+def sim_bus(ctx: typer.Context) -> None:
+    """Emulate the config's servos (the demo arm's without --config) on a pseudo-terminal.
+
+    Prints the tty path and serves until Ctrl-C: point ``armctl --port PATH`` (with a config for
+    real hardware of the same servos) or the vendors' own tools at it."""
+    import time
+
+    from armctl.bus.sim.pty import PtyServer
+    from armctl.clock import RealClock
+    from armctl.connect import make_bus, resolve_config
+
+    st = state(ctx)
+    cfg = resolve_config(st.config)
+    bus = make_bus(cfg, simulate=True, clock=RealClock())
+    wire = bus.sim
+    server = PtyServer(wire)
+    path = server.start()
+    ids = ", ".join(f"{sid} ({wire.servos[sid].model.name})" for sid in sorted(wire.servos))
+    typer.echo(path)
+    typer.echo(f"serving {cfg.bus.family} servos {ids} at {wire.baudrate} bps; Ctrl-C stops",
+               err=True)
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        typer.echo("sim-bus: stopped", err=True)
+    finally:
+        server.stop()
