@@ -92,7 +92,7 @@ def diff(cfg: ArmConfig, results: Mapping[str, JointResult]) -> list[str]:
             ("min_deg", _deg(j.min_rad), r.min_deg),
             ("max_deg", _deg(j.max_rad), r.max_deg),
         ]
-        if r.homing_offset is not None or j.homing_offset is not None:
+        if j.homing_offset is not None or r.homing_offset not in (None, 0):
             pairs.append(("homing_offset", j.homing_offset, r.homing_offset))
         for key, old, new in pairs:
             same = (math.isclose(old, new, abs_tol=1e-9)

@@ -1,0 +1,154 @@
+"""LeRobot calibration files in and out, for the many SO-101 and Koch arms calibrated that way.
+
+The file (``~/.cache/huggingface/lerobot/calibration/robots/<type>/<id>.json``) maps each motor name
+to LeRobot's ``MotorCalibration``: ``id``, ``drive_mode``, ``homing_offset``, ``range_min``,
+``range_max``. What those mean, from LeRobot's ``motors_bus.py``/``feetech.py``/``dynamixel.py``:
+
+* ``homing_offset`` is the value LeRobot wrote into the servo's Homing_Offset register (Feetech:
+  ``present = raw - offset``, set so the middle pose reads 2047; Dynamixel: ``present = raw +
+  offset``). armctl's ``homing_offset`` key means the same register, so it is copied as is, and
+  ``range_min``/``range_max`` are present positions with that offset in force: armctl ticks too.
+* The zero: in LeRobot's ``DEGREES`` mode an angle is ``(present - mid) * 360 / (resolution - 1)``
+  with ``mid = (range_min + range_max) / 2``, and ``RANGE_M100_100`` also puts 0 at ``mid``. So the
+  imported ``zero_ticks`` is the middle of the range, rounded to a tick (up to half a tick from
+  LeRobot's fractional mid). That is LeRobot's 0, which for the SO-101 matches the
+  ``so101_new_calib`` URDF; it is not necessarily the config's ``zero_pose``: ``armctl
+  calibrate`` measures that pose if the two differ. (LeRobot's scale is 360/4095 degrees a tick,
+  armctl's 360/4096: 0.04 degrees apart at 180 degrees.)
+* ``drive_mode``: Feetech has no direction register, and LeRobot flips the sign in software
+  (``apply_drive_mode = True``), so ``drive_mode = 1`` imports as ``direction = -1``. Dynamixel
+  reverses in the servo itself (Drive Mode bit 0; LeRobot sets ``apply_drive_mode = False`` and
+  reads the register back), so the readings are already reversed: ``direction = +1``, with a note
+  that the servo must keep that bit (armctl does not manage Drive Mode).
+
+Export writes the same format from a config (``drive_mode`` 1 for a Feetech joint with direction
+-1; the range in ticks); the zero cannot be carried, since LeRobot's is always mid-range.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from armctl.calibration.result import JointResult, result_from_config
+from armctl.errors import CalibrationError
+
+if TYPE_CHECKING:
+    from armctl.config import ArmConfig
+
+FIELDS = ("id", "drive_mode", "homing_offset", "range_min", "range_max")
+
+
+def read_file(path: str | Path) -> dict[str, dict[str, int]]:
+    p = Path(path).expanduser()
+    try:
+        raw = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise CalibrationError(f"{p}: file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CalibrationError(f"{p}: cannot read: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise CalibrationError(f"{p}: not valid JSON: {exc}") from None
+    return parse(raw, where=str(p))
+
+
+def parse(raw: Any, where: str = "LeRobot calibration") -> dict[str, dict[str, int]]:
+    if not isinstance(raw, dict) or not raw:
+        raise CalibrationError(f"{where}: expected an object of motors (name -> calibration)")
+    out: dict[str, dict[str, int]] = {}
+    for name, entry in raw.items():
+        if not isinstance(entry, dict):
+            raise CalibrationError(f"{where}: {name}: expected an object with {', '.join(FIELDS)}")
+        missing = [f for f in FIELDS if f not in entry]
+        if missing:
+            raise CalibrationError(f"{where}: {name}: missing {', '.join(missing)}")
+        vals: dict[str, int] = {}
+        for f in FIELDS:
+            v = entry[f]
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise CalibrationError(f"{where}: {name}.{f}: expected an integer, got {v!r}")
+            vals[f] = v
+        if vals["range_min"] >= vals["range_max"]:
+            raise CalibrationError(f"{where}: {name}: range_min must be below range_max",
+                                   hint="recalibrate with LeRobot; its range is empty")
+        out[str(name)] = vals
+    return out
+
+
+def to_results(cfg: ArmConfig, data: dict[str, dict[str, int]]
+               ) -> tuple[dict[str, JointResult], list[str]]:
+    """The calibration per config joint, and notes for the user (unmatched motors, Drive Mode)."""
+    from armctl.bus.models import model_by_name
+
+    notes: list[str] = []
+    by_id = {v["id"]: k for k, v in data.items()}
+    used: set[str] = set()
+    results: dict[str, JointResult] = {}
+    for j in cfg.joints:
+        key = j.name if j.name in data else by_id.get(j.servo_id)
+        if key is None:
+            notes.append(f"{j.name}: not in the LeRobot file; left as it was")
+            continue
+        e = data[key]
+        if e["id"] != j.servo_id:
+            raise CalibrationError(
+                f"motor {key!r} has id {e['id']} in the LeRobot file but joint {j.name!r} is "
+                f"servo {j.servo_id} in the config",
+                hint="fix the ids so they agree, then import again",
+            )
+        used.add(key)
+        model = model_by_name(j.model)
+        lo, hi = e["range_min"], e["range_max"]
+        if lo < model.position_min or hi > model.position_max:
+            raise CalibrationError(
+                f"{j.name}: LeRobot range {lo}..{hi} is outside the servo's "
+                f"{model.position_min}..{model.position_max} (recorded in a multi-turn mode?)",
+                hint="calibrate this arm with armctl calibrate instead",
+            )
+        if model.vendor == "feetech":
+            direction = -1 if e["drive_mode"] else 1
+            if not -2047 <= e["homing_offset"] <= 2047:
+                raise CalibrationError(f"{j.name}: homing_offset {e['homing_offset']} is outside "
+                                       "the STS range -2047..2047")
+        else:
+            direction = 1
+            if e["drive_mode"] & 1:
+                notes.append(f"{j.name}: drive_mode {e['drive_mode']} reverses servo "
+                             f"{j.servo_id} in its own Drive Mode register; keep it set, or "
+                             "recalibrate with armctl")
+        homing = e["homing_offset"] if "homing_offset" in model.registers else None
+        results[j.name] = JointResult(
+            name=j.name, servo_id=j.servo_id,
+            zero_ticks=math.floor((lo + hi) / 2 + 0.5), direction=direction,
+            lo_ticks=lo, hi_ticks=hi,
+            ticks_per_turn=float(j.ticks_per_turn or model.ticks_per_turn),
+            homing_offset=homing, old_homing_offset=j.homing_offset,
+        )
+    for key in sorted(set(data) - used):
+        notes.append(f"motor {key!r} (id {data[key]['id']}) matches no joint; ignored")
+    if not results:
+        raise CalibrationError("no motor in the LeRobot file matches a joint of this config",
+                               hint="motor names or ids must match the config's joints")
+    return results, notes
+
+
+def export(cfg: ArmConfig) -> dict[str, dict[str, int]]:
+    from armctl.bus.models import model_by_name
+
+    out: dict[str, dict[str, int]] = {}
+    for j in cfg.joints:
+        model = model_by_name(j.model)
+        r = result_from_config(j, float(j.ticks_per_turn or model.ticks_per_turn))
+        out[j.name] = {
+            "id": j.servo_id,
+            "drive_mode": 1 if (model.vendor == "feetech" and j.direction < 0) else 0,
+            "homing_offset": j.homing_offset or 0,
+            "range_min": r.lo_ticks,
+            "range_max": r.hi_ticks,
+        }
+    return out
+
+
+__all__ = ["export", "parse", "read_file", "to_results"]

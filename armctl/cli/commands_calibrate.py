@@ -1,0 +1,162 @@
+"""``armctl calibrate``: the interactive calibration, ``--check``, and ``--import-lerobot``.
+
+Only typer is imported at start-up; the flow, the bus and tomlkit load when the command runs.
+``make_operator`` and ``open_bus`` are module-level so a test can put a hand on the emulated
+servos (and capture the bus) while every answer still comes through stdin.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import typer
+
+from armctl.cli.app import app, emit, state, user_errors
+from armctl.errors import CalibrationError
+
+if TYPE_CHECKING:
+    from armctl.bus.base import Bus
+    from armctl.calibration.console import Operator
+    from armctl.cli.app import State
+    from armctl.config import ArmConfig
+
+
+def make_operator(assume_yes: bool, to_stderr: bool = False) -> Operator:
+    """The person at the keyboard (stdin); with ``--json`` the conversation goes to stderr."""
+    from armctl.calibration.console import ConsoleOperator
+
+    def write(text: str) -> None:
+        typer.echo(text, err=to_stderr)
+
+    return ConsoleOperator(sys.stdin, write, tty=sys.stdin.isatty(), assume_yes=assume_yes)
+
+
+def open_bus(cfg: ArmConfig, st: State) -> Bus:
+    from armctl.connect import make_bus
+
+    return make_bus(cfg, port=st.port, simulate=st.dry_run)
+
+
+@app.command("calibrate")
+@user_errors
+def calibrate(
+    ctx: typer.Context,
+    joint: list[str] | None = typer.Option(
+        None, "--joint", "-j", help="Calibrate only this joint (repeat for several); the others "
+        "keep their values."),
+    yes: bool = typer.Option(False, "--yes", "-y", help="Answer every question yes (scripted "
+                             "use); Enter prompts still read a line each."),
+    check: bool = typer.Option(False, "--check", help="Compare the servos with the config "
+                               "(answering? model? inside the recorded range?); change nothing."),
+    import_lerobot: Path | None = typer.Option(
+        None, "--import-lerobot", metavar="FILE", help="Import a LeRobot calibration JSON "
+        "instead of measuring."),
+    write_servo_limits: bool = typer.Option(
+        False, "--write-servo-limits", help="After saving, also write each range into the "
+        "servo's own limit registers (asks first; verified by read-back)."),
+    output: Path | None = typer.Option(
+        None, "--output", "-o", metavar="FILE", help="Where to save (default: the config file "
+        "itself, keeping the previous version as FILE.bak)."),
+) -> None:
+    """Find each joint's zero, direction and range by moving the arm by hand, and save them."""
+    from armctl.cli.common import announce, load_config
+
+    st = state(ctx)
+    cfg = load_config(st)
+    announce(cfg, st)
+    if check:
+        _check(cfg, st)
+        return
+    if cfg.builtin and output is None:
+        raise CalibrationError(
+            "the built-in demo arm cannot be overwritten",
+            hint="pass --output FILE to save the calibrated copy, or --config FILE",
+        )
+    target = output if output is not None else cfg.path
+    assert target is not None
+    source_text = _source_text(cfg)
+    if import_lerobot is not None:
+        _import(cfg, import_lerobot, source_text, target, yes, st)
+        return
+    if st.dry_run and cfg.bus.backend != "sim":
+        raise CalibrationError(
+            "--dry-run would calibrate a simulated copy of a real arm and save made-up values",
+            hint="drop --dry-run to calibrate the arm, or use --check --dry-run",
+        )
+    from armctl.calibration.flow import Calibration
+
+    operator = make_operator(yes, st.json)
+    bus = open_bus(cfg, st)
+    with bus:
+        outcome = Calibration(cfg, bus, operator, source_text=source_text, output=target,
+                              joints=joint or None,
+                              write_servo_limits=write_servo_limits).run()
+    if st.json:
+        emit(st, {"saved": outcome.saved, "output": outcome.output, "backup": outcome.backup,
+                  "joints": {n: _result_dict(r) for n, r in outcome.results.items()}}, "")
+    if not outcome.saved:
+        raise typer.Exit(1)
+
+
+def _source_text(cfg: ArmConfig) -> str:
+    if cfg.path is not None:
+        return cfg.path.read_text(encoding="utf-8")
+    from importlib import resources
+
+    return resources.files("armctl").joinpath("data/demo-arm.toml").read_text(encoding="utf-8")
+
+
+def _check(cfg: ArmConfig, st: State) -> None:
+    from armctl.calibration.check import check, report
+
+    bus = open_bus(cfg, st)
+    with bus:
+        checks = check(cfg, bus)
+    bad = [c for c in checks if not c.ok]
+    emit(st, {"arm": cfg.name, "ok": not bad, "joints": [c.as_dict() for c in checks]},
+         lambda: report(checks))
+    if bad:
+        raise CalibrationError(
+            f"{len(bad)} of {len(checks)} joint(s) do not match the config",
+            hint=f"recalibrate: armctl{' --config ' + str(cfg.path) if cfg.path else ''} "
+            "calibrate",
+        )
+
+
+def _import(cfg: ArmConfig, src: Path, source_text: str, target: Path, yes: bool,
+            st: State) -> None:
+    from armctl.calibration import lerobot
+    from armctl.calibration.result import apply_to_text, describe, diff, validate
+    from armctl.fileio import atomic_write
+
+    operator = make_operator(yes, st.json)
+    say = operator.say
+    results, notes = lerobot.to_results(cfg, lerobot.read_file(src))
+    text = apply_to_text(source_text, results, all_joints=len(results) == len(cfg.joints),
+                         path=target)
+    validate(text, target)
+    say(f"From {src} (LeRobot): zero = the middle of each recorded range")
+    say(describe(results))
+    changes = diff(cfg, results)
+    say("Changes from the config:\n" + ("\n".join(changes) if changes else "  (none)"))
+    for n in notes:
+        say(f"  note: {n}")
+    if not operator.confirm(f"Save to {target}?"):
+        say("Not saved.")
+        raise typer.Exit(1)
+    backup = atomic_write(target, text, backup=True)
+    say(f"Saved {target}" + (f" (previous version: {backup})" if backup else ""))
+    if st.json:
+        emit(st, {"saved": True, "output": target, "backup": backup, "notes": notes,
+                  "joints": {n: _result_dict(r) for n, r in results.items()}}, "")
+
+
+def _result_dict(r: object) -> dict[str, object]:
+    from armctl.calibration.result import JointResult
+
+    assert isinstance(r, JointResult)
+    return {"servo_id": r.servo_id, "zero_ticks": r.zero_ticks, "direction": r.direction,
+            "min_deg": r.min_deg, "max_deg": r.max_deg, "range_ticks": [r.lo_ticks, r.hi_ticks],
+            "homing_offset": r.homing_offset}
