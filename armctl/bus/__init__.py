@@ -1,8 +1,8 @@
 """Servo buses, chosen by name the way python-can picks an interface.
 
-``create_bus("dynamixel", port=..., ...)`` imports the backend (and its vendor SDK) only when asked
-for, so a missing or broken SDK fails only for the backend that needs it, and ``armctl --help`` never
-pays for either.
+``create_bus("dynamixel", port=..., ...)`` imports the backend (and its vendor SDK) only when
+asked for, so a missing or broken SDK fails only for the backend that needs it, and
+``armctl --help`` never pays for either.
 """
 
 from __future__ import annotations
