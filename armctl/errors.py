@@ -1,9 +1,10 @@
 """One exception hierarchy for everything armctl raises on purpose.
 
-Every error a user can cause or meet (a bad target, a bad config, a servo that does not answer) is an
-``ArmError``. The CLI prints ``str(error)`` as one line and exits with ``error.exit_code``; anything that
-is *not* an ``ArmError`` is a bug and keeps its traceback. Errors carry stdlib mixins (``ValueError``,
-``TimeoutError``, ``OSError``) in the python-can manner, so callers can catch them generically too.
+Every error a user can cause or meet (a bad target, a bad config, a servo that does not answer)
+is an ``ArmError``. The CLI prints ``str(error)`` as one line and exits with ``error.exit_code``;
+anything that is *not* an ``ArmError`` is a bug and keeps its traceback. Errors carry stdlib
+mixins (``ValueError``, ``TimeoutError``, ``OSError``) in the python-can manner, so callers can
+catch them generically too.
 
 ``hint`` is the "what to do" half of the one-line message; ``str()`` includes it.
 """
