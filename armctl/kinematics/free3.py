@@ -34,6 +34,7 @@ from armctl.kinematics._common import (
     wrap_scalar,
     wrap_vec,
 )
+from armctl.kinematics.two_link import inner_snap2
 
 BoolArray = NDArray[np.bool_]
 
@@ -113,6 +114,7 @@ def solve_free_scalar(
     r1, r2, r3 = ref
     k1 = l1 * l1 + l2 * l2
     k2 = 1.0 / (2.0 * l1 * l2)
+    kin = inner_snap2(l1, l2)
     use_up = elbow != "down"
     use_dn = elbow != "up"
     pen_dn = NO_REF_DOWN_PENALTY if (not have_ref and elbow == "nearest") else 0.0
@@ -122,10 +124,11 @@ def solve_free_scalar(
         """Best in-limit (cost, q1, q2, q3, branch) at this pitch; ``branch`` -1 means either."""
         wx = x - l3 * cos(psi)
         wy = y - l3 * sin(psi)
-        c = (wx * wx + wy * wy - k1) * k2
+        rw2 = wx * wx + wy * wy
+        c = (rw2 - k1) * k2
         if c >= 1.0 - COS_TOL:
             c = 1.0
-        elif c <= -1.0 + COS_TOL:
+        elif c <= -1.0 + COS_TOL and (c < -1.0 or rw2 <= kin):
             c = -1.0
         q2a = acos(c)
         th = atan2(wy, wx)
@@ -225,7 +228,8 @@ def _poses_vec(
     wy = py - l3 * np.sin(psi)
     rw2 = wx * wx + wy * wy
     c = (rw2 - (l1 * l1 + l2 * l2)) * (1.0 / (2.0 * l1 * l2))
-    c = np.where(c >= 1.0 - COS_TOL, 1.0, np.where(c <= -1.0 + COS_TOL, -1.0, c))
+    fold = (c <= -1.0 + COS_TOL) & ((c < -1.0) | (rw2 <= inner_snap2(l1, l2)))
+    c = np.where(c >= 1.0 - COS_TOL, 1.0, np.where(fold, -1.0, c))
     q2a = np.arccos(c)
     th = np.arctan2(wy, wx)
     b = np.arctan2(l2 * np.sqrt(1.0 - c * c), l1 + l2 * c)

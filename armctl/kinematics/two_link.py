@@ -26,6 +26,19 @@ ELBOWS = ("nearest", "up", "down")
 # When there is no current posture to be near, "nearest" means elbow up (the natural posture of a
 # table-top arm reaching forward and down), falling back to elbow down if limits block up.
 DEFAULT_ELBOW = "up"
+# A target within this fraction of the reach from the root (only possible if l1 == l2) leaves joint
+# 0 free; squared. Rounding puts "the root" ~1e-17 m off it, and atan2 of that noise is arbitrary.
+ROOT_TOL2 = 1e-24
+
+
+def inner_snap2(l1: float, l2: float) -> float:
+    """Squared radius up to which a cosine near -1 may be snapped to -1 (fully folded).
+
+    At the outer edge the snap moves the tip only to second order; at the inner edge it moves it by
+    ~l1*l2*eps/|l1 - l2|, which is large when l1 ~= l2. So fold only if the radius is already within
+    1e-12 of the reach of the inner radius.
+    """
+    return (abs(l1 - l2) + 1e-12 * (l1 + l2)) ** 2
 
 
 def check_elbow(elbow: str) -> None:
@@ -47,15 +60,15 @@ def solve2_scalar(
 ) -> tuple[float, float]:
     """Solve a target the caller has checked is in the band; JointLimitError if blocked."""
     r2 = x * x + y * y
-    c = (r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    c = (r2 - (l1 * l1 + l2 * l2)) * (1.0 / (2.0 * l1 * l2))
     if c >= 1.0 - COS_TOL:
         c = 1.0
-    elif c <= -1.0 + COS_TOL:
+    elif c <= -1.0 + COS_TOL and (c < -1.0 or r2 <= inner_snap2(l1, l2)):
         c = -1.0
     q2 = math.acos(c)
     s = math.sqrt(1.0 - c * c)
     r1, rr2 = (0.0, 0.0) if ref is None else ref
-    if r2 == 0.0:
+    if r2 <= ROOT_TOL2 * (l1 + l2) ** 2:
         # target on the root (l1 == l2): joint 0 does not move the tip; keep it where it is
         th = clamp_free(r1, lo[0], hi[0])
         b = 0.0
@@ -109,7 +122,7 @@ def candidates2_vec(
     reach = (c >= -1.0 - COS_TOL) & (c <= 1.0 + COS_TOL)
     c = np.clip(c, -1.0, 1.0)
     c[c >= 1.0 - COS_TOL] = 1.0
-    c[c <= -1.0 + COS_TOL] = -1.0
+    c[(c <= -1.0 + COS_TOL) & (x * x + y * y <= inner_snap2(l1, l2))] = -1.0
     q2 = np.arccos(c)
     s = np.sqrt(1.0 - c * c)
     th = np.arctan2(y, x)
@@ -144,7 +157,8 @@ def solve2_vec(
         r1, rr2 = 0.0, 0.0
     else:
         r1, rr2 = ref[:, 0], ref[:, 1]
-    zero = (x == 0.0) & (y == 0.0)
+    with np.errstate(invalid="ignore"):
+        zero = (x * x + y * y) <= ROOT_TOL2 * (l1 + l2) ** 2
     if zero.any():
         base = np.broadcast_to(np.asarray(r1, dtype=np.float64), x.shape)
         th = th.copy()
