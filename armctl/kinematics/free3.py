@@ -39,6 +39,9 @@ from armctl.kinematics.two_link import inner_snap2
 BoolArray = NDArray[np.bool_]
 
 SAMPLES = 5  # per arc
+# When the coarse search finds no in-limit candidate, a dense one (this many per arc, vectorised)
+# looks again before the target is declared blocked: limits can leave a narrow window open.
+DENSE_SAMPLES = 48
 GN_STEPS = 3
 # Gauss-Newton stops where the wrist is this close (in sin of the elbow angle) to the band's edge:
 # the psi parametrisation is singular there (the two postures meet), and the margin keeps the scalar
@@ -64,8 +67,8 @@ def arcs(l1: float, l2: float, l3: float, x: float, y: float) -> tuple[float, fl
     return thp, math.acos(min(1.0, max(-1.0, b))), math.acos(min(1.0, max(-1.0, a)))
 
 
-def _sample_ts() -> list[tuple[float, float]]:
-    return [(sg, (k + 0.5) / SAMPLES) for sg in (1.0, -1.0) for k in range(SAMPLES)]
+def _sample_ts(count: int = SAMPLES) -> list[tuple[float, float]]:
+    return [(sg, (k + 0.5) / count) for sg in (1.0, -1.0) for k in range(count)]
 
 
 _TS = _sample_ts()
@@ -243,6 +246,7 @@ def solve_free_vec(
     ref: FloatArray,
     have_ref: bool,
     elbow: str,
+    samples: int = SAMPLES,
 ) -> tuple[FloatArray, BoolArray]:
     """Vectorised ``solve_free_scalar``: (angles (B, 3), NaN where not found; ok (B,))."""
     l1, l2, l3 = float(lengths[0]), float(lengths[1]), float(lengths[2])
@@ -268,8 +272,9 @@ def solve_free_vec(
     sgc = np.where(dc < 0.0, -1.0, 1.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         tc = np.where(span <= 0.0, 0.0, np.clip((np.abs(dc) - al) / span, 0.0, 1.0))
-    ts = np.array([t for _, t in _TS])
-    sgs = np.array([sg for sg, _ in _TS])
+    grid = _TS if samples == SAMPLES else _sample_ts(samples)
+    ts = np.array([t for _, t in grid])
+    sgs = np.array([sg for sg, _ in grid])
     sg_all = np.concatenate((sgc[:, None], np.broadcast_to(sgs, (nb, sgs.size))), axis=1)
     t_all = np.concatenate((tc[:, None], np.broadcast_to(ts, (nb, ts.size))), axis=1)
     psi = thp[:, None] + sg_all * (al[:, None] + span[:, None] * t_all)
@@ -301,7 +306,7 @@ def solve_free_vec(
     active = good & (span > 0.0)
     k1 = l1 * l1 + l2 * l2
     k2 = 1.0 / (2.0 * l1 * l2)
-    lim_dt = 1.0 / SAMPLES
+    lim_dt = 1.0 / samples
     for _ in range(GN_STEPS):
         if not active.any():
             break
@@ -343,3 +348,23 @@ def solve_free_vec(
         active &= acc
     best[~good] = np.nan
     return best, good
+
+
+def solve_free_rows(
+    lengths: FloatArray,
+    lim: FloatArray,
+    points: FloatArray,
+    ref: FloatArray,
+    have_ref: bool,
+    elbow: str,
+) -> tuple[FloatArray, BoolArray]:
+    """Coarse search, then the dense one for the rows it left unsolved (the batch path)."""
+    q, good = solve_free_vec(lengths, lim, points, ref, have_ref, elbow)
+    if not good.all():
+        idx = np.nonzero(~good)[0]
+        qd, okd = solve_free_vec(
+            lengths, lim, points[idx], ref[idx], have_ref, elbow, DENSE_SAMPLES
+        )
+        q[idx] = qd
+        good[idx] = okd
+    return q, good

@@ -195,6 +195,7 @@ class PlanarChain:
             res = free3.solve_free_scalar(self._l, self._lo, self._hi, x, y, r3, have, elbow)
             if res is not None:
                 return np.array(res[1])
+            # else the batch path below runs the dense search (and diagnoses if that fails too)
         cur = None if current is None else as_angles(current, self.n, "current")[None, :]
         pts = np.array([[x, y]])
         psi = None if pitch is None else np.array([float(pitch)])
@@ -246,8 +247,13 @@ class PlanarChain:
         elbow: str,
         psi: FloatArray | None,
         m: str,
+        fallback: bool = True,
     ) -> tuple[FloatArray, BoolArray]:
-        """Never raises for a row; rows outside the band or blocked come back NaN with ok False."""
+        """Never raises for a row; rows outside the band or blocked come back NaN with ok False.
+
+        ``fallback=False`` skips the (slow) DLS retry of 3-segment rows the sampled search left
+        unsolved; the yaw arm uses it to try both yaws cheaply first.
+        """
         nb = pts.shape[0]
         n = self.n
         band = self._band_rows(pts)
@@ -265,6 +271,7 @@ class PlanarChain:
                 elbow,
                 None if psi is None else psi[idx],
                 m,
+                fallback,
             )
             out[idx] = sub_q
             ok[idx] = sub_ok
@@ -288,9 +295,9 @@ class PlanarChain:
                 )
             return self._solve_pitch_long(pts, cur, elbow, psi)
         if m == "exact" and n == 3:
-            q, good = free3.solve_free_vec(self.lengths, self.limits, pts, ref, have_ref, elbow)
-            if not good.all():
-                # sampling can miss a narrow window that the limits leave open: ask DLS
+            q, good = free3.solve_free_rows(self.lengths, self.limits, pts, ref, have_ref, elbow)
+            if fallback and not good.all():
+                # limits can leave a window too narrow for the sampled search: ask DLS
                 idx = np.nonzero(~good)[0]
                 qn, okn = self._numeric(pts[idx], ref[idx], elbow, "numeric")
                 q[idx] = qn

@@ -175,6 +175,7 @@ class YawArm:
         cands.sort(key=lambda c: c[0])
         best_total = math.inf
         best: tuple[float, ...] | None = None
+        qp: tuple[float, ...]
         for ycost, yaw, u in cands:
             if ycost >= best_total:
                 break
@@ -183,9 +184,24 @@ class YawArm:
                     pl._l, pl._lo, pl._hi, u, v, (pref[0], pref[1], pref[2]), have, elbow
                 )
                 if res is None:
-                    return None  # the batch path has the DLS fallback for narrow windows
-                pcost, qp3 = res
-                qp: tuple[float, ...] = qp3
+                    # the coarse search found nothing in limits: the dense one, as the batch does
+                    # (DLS, the last resort, only if no yaw works: then the batch path decides)
+                    qd, okd = free3.solve_free_vec(
+                        pl.lengths,
+                        pl.limits,
+                        np.array([[u, v]]),
+                        np.array([pref]),
+                        have,
+                        elbow,
+                        free3.DENSE_SAMPLES,
+                    )
+                    if not okd[0]:
+                        continue
+                    qp = tuple(float(a) for a in qd[0])
+                    pcost = sum((a - b) ** 2 for a, b in zip(qp, pref, strict=True))
+                else:
+                    pcost, qp3 = res
+                    qp = qp3
             else:
                 try:
                     qp = solve2_scalar(
@@ -260,7 +276,21 @@ class YawArm:
         pref = None if cur is None else np.concatenate((cur[:, 1 : 1 + npl],) * 2)
         ppsi = None if psi is None else np.concatenate((psi, math.pi - psi))
         m = self.planar._method(method, ppsi)
-        qp, okp = self.planar._solve_rows(np.stack((u, v), axis=1), pref, elbow, ppsi, m)
+        uv = np.stack((u, v), axis=1)
+        qp, okp = self.planar._solve_rows(uv, pref, elbow, ppsi, m, fallback=False)
+        # rows where no yaw worked get the planar solver's slow last resort, for both yaws
+        none = ~((okd & okp[:nb]) | (okb & okp[nb:])) & (okd | okb)
+        if none.any():
+            both = np.concatenate((none, none))
+            q2, ok2 = self.planar._solve_rows(
+                uv[both],
+                None if pref is None else pref[both],
+                elbow,
+                None if ppsi is None else ppsi[both],
+                m,
+            )
+            qp[both] = q2
+            okp[both] = ok2
         okd = okd & okp[:nb]
         okb = okb & okp[nb:]
         if cur is None:

@@ -1,0 +1,268 @@
+"""Benchmark armctl's IK side by side with ikpy (and roboticstoolbox's ik_LM if importable).
+
+All solvers get the same seeded random targets (forward kinematics of random postures, so every
+target is reachable). Success means the returned angles put the tip within 1e-9 m of the target,
+checked with armctl's forward kinematics. Figures are medians per solve; ratios are X / armctl.
+
+Run:
+    python scripts/bench_ik.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+TOL = 1e-9
+SEED = 20240601
+
+
+def _median_us(fn: Callable[[int], Any], count: int, reps: int = 3) -> tuple[float, list[Any]]:
+    """Time fn(i) for each i, per call; median over calls of the best of ``reps`` rounds."""
+    best = np.full(count, np.inf)
+    out: list[Any] = [None] * count
+    for _ in range(reps):
+        for i in range(count):
+            t0 = time.perf_counter_ns()
+            r = fn(i)
+            dt = time.perf_counter_ns() - t0
+            best[i] = min(best[i], dt)
+            out[i] = r
+    return float(np.median(best)) / 1e3, out
+
+
+def _errors(fk: Callable[[Any], np.ndarray], sols: list[Any], targets: np.ndarray) -> np.ndarray:
+    err = np.full(len(sols), np.inf)
+    for i, q in enumerate(sols):
+        if q is not None:
+            err[i] = float(np.linalg.norm(fk(q) - targets[i]))
+    return err
+
+
+def row(name: str, n: int, err: np.ndarray, us: float, ref_us: float | None = None) -> str:
+    ok = float(np.mean(err <= TOL)) * 100
+    finite = err[np.isfinite(err)]
+    mx = float(finite.max()) if finite.size else math.nan
+    ratio = "" if ref_us is None else f"{us / ref_us:8.1f}x"
+    return f"  {name:<34} {n:>6} {ok:7.1f}% {mx:10.1e} {us:11.1f} {ratio}"
+
+
+HEADER = (
+    f"  {'solver':<34} {'n':>6} {'success':>8} {'max err m':>10} {'median us':>11} {'vs armctl':>9}"
+)
+
+
+def ikpy_planar(lengths: list[float]) -> Any:
+    from ikpy.chain import Chain
+    from ikpy.link import OriginLink, URDFLink
+
+    links: list[Any] = [OriginLink()]
+    offset = 0.0
+    for i, length in enumerate(lengths):
+        links.append(
+            URDFLink(
+                name=f"j{i}",
+                origin_translation=np.array([offset, 0.0, 0.0]),
+                origin_orientation=np.array([0.0, 0.0, 0.0]),
+                rotation=np.array([0.0, 0.0, 1.0]),
+            )
+        )
+        offset = length
+    links.append(
+        URDFLink(
+            name="tip",
+            origin_translation=np.array([offset, 0.0, 0.0]),
+            origin_orientation=np.array([0.0, 0.0, 0.0]),
+            joint_type="fixed",
+        )
+    )
+    mask = [False] + [True] * len(lengths) + [False]
+    return Chain(links, active_links_mask=mask)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer targets")
+    args = ap.parse_args()
+    n_single = 300 if args.quick else 2000
+    n_ikpy = 50 if args.quick else 200
+
+    # ikpy is imported before any timing: on import it may try a network request (a version check),
+    # which must not count against it.
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import ikpy
+
+        import armctl.kinematics as kin
+    print(
+        f"imports (ikpy {ikpy.__version__} + armctl.kinematics): {time.perf_counter() - t0:.2f} s,"
+        " done before timing (ikpy may make a network request on import)"
+    )
+    try:
+        import roboticstoolbox as rtb  # noqa: F401
+
+        have_rtb = True
+    except ImportError:
+        have_rtb = False
+    rng = np.random.default_rng(SEED)
+
+    # --- 2 segments ------------------------------------------------------------------------------
+    lengths = [0.3, 0.2]
+    chain = kin.PlanarChain(lengths)
+    q = rng.uniform(-math.pi, math.pi, (n_single, 2))
+    targets = chain.fk_batch(q)
+    cur = rng.uniform(-math.pi, math.pi, (n_single, 2))
+    print("\n2-segment planar arm (0.3 + 0.2 m), random reachable targets")
+    print(HEADER)
+    us_a, sols = _median_us(lambda i: chain.ik(targets[i]), n_single)
+    print(row("armctl ik (closed form)", n_single, _errors(chain.fk, sols, targets), us_a))
+    us_c, sols = _median_us(lambda i: chain.ik(targets[i], cur[i]), n_single)
+    print(
+        row(
+            "armctl ik, nearest to a current pose", n_single, _errors(chain.fk, sols, targets), us_c
+        )
+    )
+    ik2 = ikpy_planar(lengths)
+
+    def ikpy_solve(i: int, ch: Any = ik2) -> np.ndarray:
+        t = targets[i]
+        full = ch.inverse_kinematics(target_position=[t[0], t[1], 0.0])
+        return np.asarray(full[1:-1])
+
+    us_i, sols = _median_us(ikpy_solve, n_ikpy, reps=1)
+    print(row("ikpy inverse_kinematics", n_ikpy, _errors(chain.fk, sols, targets), us_i, us_a))
+    if have_rtb:
+        print("  (roboticstoolbox importable: ik_LM not wired in this script yet)")
+    else:
+        print("  roboticstoolbox: not installed (ik_LM skipped)")
+
+    # --- batch ------------------------------------------------------------------------------------
+    nb = 100_000
+    qb = rng.uniform(-math.pi, math.pi, (nb, 2))
+    pb = chain.fk_batch(qb)
+    lim_chain = kin.PlanarChain(lengths, [(-2.6, 2.6), (-2.6, 2.6)])
+    print(f"\nbatch: {nb} two-segment targets in one call")
+    for name, ch in (("no limits", chain), ("limits +-2.6 rad", lim_chain)):
+        best = math.inf
+        for _ in range(5):
+            t0 = time.perf_counter()
+            qs, ok = ch.ik_batch(pb)
+            best = min(best, time.perf_counter() - t0)
+        err = np.linalg.norm(ch.fk_batch(qs[ok]) - pb[ok], axis=1)
+        print(
+            f"  {name:<18} {best * 1e3:7.2f} ms  ({nb / best / 1e6:5.1f} M targets/s), "
+            f"{ok.mean() * 100:5.1f}% within limits, max err {err.max():.1e} m"
+        )
+
+    # --- 3 segments -------------------------------------------------------------------------------
+    l3 = [0.3, 0.2, 0.1]
+    c3 = kin.PlanarChain(l3)
+    q = rng.uniform(-math.pi, math.pi, (n_single, 3))
+    t3 = c3.fk_batch(q)
+    cur3 = rng.uniform(-math.pi, math.pi, (n_single, 3))
+    print("\n3-segment planar arm (0.3 + 0.2 + 0.1 m), current pose unrelated to the target")
+    print(HEADER)
+    us3, sols = _median_us(lambda i: c3.ik(t3[i], cur3[i]), n_single)
+    print(row("armctl exact, pitch free (default)", n_single, _errors(c3.fk, sols, t3), us3))
+    usp, sols = _median_us(lambda i: c3.ik(t3[i], cur3[i], pitch=float(q[i].sum())), n_single)
+    print(row("armctl exact, given pitch", n_single, _errors(c3.fk, sols, t3), usp))
+    usb, sols = _median_us(lambda i: c3.ik(t3[i], cur3[i], method="blend"), n_single)
+    print(row("armctl tutorial blend (approximate)", n_single, _errors(c3.fk, sols, t3), usb))
+    ik3 = ikpy_planar(l3)
+
+    def ikpy3(i: int) -> np.ndarray:
+        t = t3[i]
+        return np.asarray(ik3.inverse_kinematics(target_position=[t[0], t[1], 0.0])[1:-1])
+
+    us_i3, sols = _median_us(ikpy3, n_ikpy, reps=1)
+    print(row("ikpy inverse_kinematics", n_ikpy, _errors(c3.fk, sols, t3), us_i3, us3))
+
+    # --- 5-joint yaw arm --------------------------------------------------------------------------
+    lim5 = [(-2.0, 2.0), (-1.8, 1.8), (-1.7, 1.7), (-1.8, 1.8), (-2.8, 2.8)]
+    arm = kin.YawArm([0.116, 0.135, 0.061], 0.12, lim5, wrist_roll=True)
+    lo, hi = arm.limits[:, 0], arm.limits[:, 1]
+    q5 = lo + rng.random((n_single, 5)) * (hi - lo)
+    t5 = arm.fk_batch(q5)
+    cur5 = lo + rng.random((n_single, 5)) * (hi - lo)
+    print(
+        "\n5-joint yaw arm (SO-101-like: yaw, shoulder, elbow, wrist pitch, roll; limits), "
+        "position only, from an unrelated start"
+    )
+    print(HEADER)
+    us5, sols = _median_us(lambda i: arm.ik(t5[i], cur5[i]), n_single)
+    err5 = _errors(arm.fk, sols, t5)
+    print(row("armctl YawArm.ik", n_single, err5, us5))
+    p90 = []
+    for i in range(n_single):
+        t0 = time.perf_counter_ns()
+        arm.ik(t5[i], cur5[i])
+        p90.append(time.perf_counter_ns() - t0)
+    print(
+        f"  (p90 {np.percentile(p90, 90) / 1e3:.1f} us, max {max(p90) / 1e3:.0f} us: rows where "
+        "limits leave only narrow windows fall back to DLS)"
+    )
+    t0 = time.perf_counter()
+    _, ok5 = arm.ik_batch(t5, cur5)
+    dt = time.perf_counter() - t0
+    print(f"  batch of {n_single}: {dt * 1e3:.1f} ms, {ok5.mean() * 100:.1f}% solved")
+
+    # --- general N: DLS vs CCD --------------------------------------------------------------------
+    print("\nN-segment chains, numeric solvers (limits +-2.5 rad, unrelated start)")
+    print(HEADER)
+    n_num = 100 if args.quick else 300
+    for n in (4, 6):
+        ln = list(np.linspace(0.25, 0.08, n))
+        cn = kin.PlanarChain(ln, [(-2.5, 2.5)] * n)
+        qn = rng.uniform(-2.5, 2.5, (n_num, n))
+        tn = cn.fk_batch(qn)
+        curn = rng.uniform(-2.5, 2.5, (n_num, n))
+        res = {}
+        for m in ("numeric", "ccd"):
+
+            def solve(
+                i: int, m: str = m, cn: Any = cn, tn: Any = tn, curn: Any = curn
+            ) -> np.ndarray | None:
+                try:
+                    return cn.ik(tn[i], curn[i], method=m)
+                except ValueError:
+                    return None
+
+            us, sols = _median_us(solve, n_num, reps=1)
+            res[m] = us
+            label = "armctl DLS (default)" if m == "numeric" else "armctl CCD"
+            print(
+                row(
+                    f"{label}, {n} segments",
+                    n_num,
+                    _errors(cn.fk, sols, tn),
+                    us,
+                    None if m == "numeric" else res["numeric"],
+                )
+            )
+        ikn = ikpy_planar(ln)
+
+        def ikpyn(i: int, ch: Any = ikn, tn: Any = tn) -> np.ndarray:
+            t = tn[i]
+            return np.asarray(ch.inverse_kinematics(target_position=[t[0], t[1], 0.0])[1:-1])
+
+        us, sols = _median_us(ikpyn, min(n_ikpy, n_num), reps=1)
+        print(
+            row(
+                f"ikpy, {n} segments (no limits)",
+                min(n_ikpy, n_num),
+                _errors(cn.fk, sols, tn),
+                us,
+                res["numeric"],
+            )
+        )
+
+
+if __name__ == "__main__":
+    main()
