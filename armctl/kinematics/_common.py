@@ -23,13 +23,15 @@ FloatArray = NDArray[np.float64]
 TWO_PI = 2.0 * math.pi
 INV_2PI = 1.0 / TWO_PI
 # An angle this far (rad) outside a limit is treated as rounding and snapped onto the limit.
-# Rounding in atan2/acos chains is ~1e-15 rad; 1e-10 rad moves a 1 m arm's tip by at most 1e-10 m
-# per joint.
-ANGLE_TOL = 1e-10
+# Rounding in atan2/acos chains is ~1e-15 rad in general, but near a fully folded elbow acos
+# amplifies it to ~1e-10 rad; the snap moves the tip by at most this times the tip's distance from
+# the joint (there, small), so <= 1e-9 m for arms under 1 m.
+ANGLE_TOL = 1e-9
 # A law-of-cosines cosine within this of +-1 is taken as exactly +-1. Near full (or innermost) reach
 # acos amplifies rounding to ~1e-8 rad, which would fail a limit placed at the straight posture; the
-# snap moves the tip only to second order (~1e-12 of the arm length).
-COS_TOL = 1e-12
+# snap moves the tip only to second order. Kept small (a snap changes the elbow by up to
+# sqrt(2 * COS_TOL) ~ 1.4e-7 rad, which can itself cross a limit set right there).
+COS_TOL = 1e-14
 # Relative reach tolerance: a target this fraction of the outer radius beyond the band still solves
 # (the cosine is clamped), so a target at exactly full reach computed by forward kinematics solves.
 REACH_RTOL = 1e-12
