@@ -214,3 +214,22 @@ def audit_goals(wire: Any, cfg: ArmConfig, move_starts: Sequence[int] = ()) -> G
             last_goal[sid] = ticks
         first_of_move = False
     return audit
+
+
+def first_failed_read(wire: Any, start: int = 0) -> int | None:
+    """Trace index of the first read (or sync read) after ``start`` that did not get every reply
+    it asked for, intact: where a dropped, corrupt or missing answer hit the host."""
+    events = walk(wire, start)
+    for k, e in enumerate(events):
+        if not isinstance(e, Tx) or e.inst.instruction not in ("read", "sync_read", "ping"):
+            continue
+        wanted = len(e.inst.ids) if e.inst.instruction == "sync_read" else 1
+        got = 0
+        for later in events[k + 1:]:
+            if isinstance(later, Tx):
+                break
+            got += 1
+        # a corrupt reply is skipped by walk(), like one that never came
+        if got < wanted:
+            return e.index
+    return None
