@@ -94,6 +94,17 @@ def _profile_for(span: np.ndarray, vmax: np.ndarray, amax: np.ndarray) -> Profil
     return Profile(v=float(v), a=float(a))
 
 
+def _valid_duration(duration: float | None) -> float | None:
+    if duration is None:
+        return None
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+        raise MotionError(
+            f"duration must be a positive number of seconds, not {duration!r}",
+            hint="give --duration in seconds, or leave it out",
+        )
+    return float(duration)
+
+
 def _check_duration(wanted: float | None, needed: float) -> None:
     if wanted is not None and wanted + 1e-9 < needed:
         raise MotionError(
@@ -110,6 +121,7 @@ def plan_joint_move(
     dt: float,
     duration: float | None = None,
 ) -> Path:
+    duration = _valid_duration(duration)
     q0 = np.asarray(q0, dtype=float)
     q1 = np.asarray(q1, dtype=float)
     delta = q1 - q0
@@ -151,6 +163,7 @@ def plan_line_move(
     the sampled result is then checked by finite differences and stretched if curvature terms
     push a joint over its limit.
     """
+    duration = _valid_duration(duration)
     q0 = np.asarray(q0, dtype=float)
     p0 = np.asarray(p0, dtype=float)
     p1 = np.asarray(p1, dtype=float)

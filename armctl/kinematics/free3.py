@@ -51,13 +51,15 @@ S_MIN = 1e-6
 # means "up if the limits allow it, else down".
 NO_REF_DOWN_PENALTY = 1e9
 _INF = math.inf
+# A target closer to the root than this is at the root: 1/r of a subnormal distance overflows.
+R_ZERO = 1e-15
 
 
 def arcs(l1: float, l2: float, l3: float, x: float, y: float) -> tuple[float, float, float] | None:
     """(theta_p, alpha, beta) or None if no pitch puts the wrist in the two-link band."""
     r = math.hypot(x, y)
     thp = math.atan2(y, x)
-    if r == 0.0:
+    if r < R_ZERO:
         return thp, 0.0, math.pi
     inv = 1.0 / (2.0 * l3 * r)
     a = (r * r + l3 * l3 - (l1 + l2) ** 2) * inv
@@ -254,11 +256,11 @@ def solve_free_vec(
     x, y = points[:, 0], points[:, 1]
     r = np.hypot(x, y)
     thp = np.arctan2(y, x)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         inv = 1.0 / (2.0 * l3 * r)
         a = (r * r + l3 * l3 - (l1 + l2) ** 2) * inv
         b = (r * r + l3 * l3 - (l1 - l2) ** 2) * inv
-    zero = r == 0.0
+    zero = r < R_ZERO
     a[zero] = -1.0
     b[zero] = 1.0
     has_arc = ~((a > 1.0 + 1e-9) | (b < -1.0 - 1e-9))
