@@ -125,7 +125,8 @@ def status_flags(model: ModelTable | None, error: int, protocol: float) -> tuple
         flags: list[str] = []
         number = error & ~PROTOCOL2_ALERT
         if number:
-            flags.append(PROTOCOL2_ERRORS.get(number, f"error{number}"))
+            codes = getattr(model, "error_codes", None) or PROTOCOL2_ERRORS
+            flags.append(codes.get(number, f"error{number}"))
         if error & PROTOCOL2_ALERT:
             flags.append("hardware_alert")
         return tuple(flags)
