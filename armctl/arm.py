@@ -79,6 +79,16 @@ class MoveResult:
     notes: list[str] = field(default_factory=list)
 
 
+def _rephrased(exc: ArmError, message: str) -> ArmError:
+    """The same error (type, servo id, flags, hint) with a message that says more."""
+    import copy
+
+    new = copy.copy(exc)
+    new.message = message
+    new.args = (message,)
+    return new
+
+
 def kinematic_joint_names(cfg: ArmConfig) -> tuple[str, ...]:
     """The joints that place the tip, in kinematic order: yaw, the planar chain, wrist roll."""
     yaw = [j.name for j in cfg.joints if j.role == "yaw"]
@@ -177,10 +187,8 @@ class Arm:
             try:
                 number = self.bus.ping(j.servo_id)
             except BusError as exc:
-                raise type(exc)(
-                    f"joint {j.name!r} (servo id {j.servo_id}) does not answer: {exc.message}",
-                    servo_id=j.servo_id,
-                    hint=exc.hint,
+                raise _rephrased(
+                    exc, f"joint {j.name!r} (servo id {j.servo_id}) does not answer: {exc.message}"
                 ) from None
             expected = model_by_name(j.model)
             if number != expected.model_number:
@@ -205,7 +213,9 @@ class Arm:
         policy = self.config.motion.on_exit
         if policy == "hold":
             return
-        if policy == "rest-then-limp" and not self._interrupted:
+        if policy == "rest-then-limp":
+            if self._interrupted:
+                return  # after Ctrl-C or a fault, moving again is wrong and dropping is worse
             try:
                 self.home()
             except ArmError as exc:
@@ -487,11 +497,10 @@ class Arm:
             ) from None
         except BusError as exc:
             self._interrupted = True
-            raise type(exc)(
+            raise _rephrased(
+                exc,
                 f"move stopped after {sent} of {plan.path.steps - 1} steps: {exc.message}; "
                 "no further goals were sent",
-                servo_id=exc.servo_id,
-                hint=exc.hint,
             ) from None
         final, arrived = (self._wait_arrival(plan) if wait else (self.read_vector(), False))
         return MoveResult(plan, final, sent, arrived, list(plan.notes))

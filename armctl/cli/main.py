@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from armctl.cli import (  # noqa: F401  (each module registers its commands)
     commands_arm,
+    commands_bus,
+    commands_calibrate,
     commands_doctor,
     commands_kinematics,
 )
