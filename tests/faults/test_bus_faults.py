@@ -181,7 +181,7 @@ def test_every_nth_reply_dropped_is_recovered_by_retries(cfg_path: Path) -> None
 
 @pytest.mark.parametrize("cfg_path", CONFIGS, ids=lambda p: p.stem)
 def test_dropped_replies_without_retries_fail_typed(cfg_path: Path, tmp_path: Path) -> None:
-    from conftest import write_config
+    from faultkit import write_config
 
     cfg = write_config(tmp_path, cfg_path.stem, retries=0)
     n = _drop_n(cfg_path)

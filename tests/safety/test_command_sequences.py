@@ -29,14 +29,12 @@ from armctl.errors import ArmError
 ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = [ROOT / "config" / "planar-2link.toml", ROOT / "config" / "planar-3link.toml"]
 
-# Subnormal coordinates (5e-324) crash the 3-link IK with ZeroDivisionError (see
-# test_refusals.py); they are kept out of the sequences so that one known defect does not hide
-# the others.
-WILD = [math.nan, math.inf, -math.inf, 1e3, -1e3, 1e300, -1e300, 0.0, -0.0, 1e-300]
-box = st.floats(-0.3, 0.3, allow_subnormal=False)
+WILD = [math.nan, math.inf, -math.inf, 1e3, -1e3, 1e300, -1e300, 0.0, -0.0, 1e-300, 5e-324,
+        -5e-324]
+box = st.floats(-0.3, 0.3)
 coord = st.one_of(box, box, box, st.sampled_from(WILD))
-turn = st.floats(-3.5, 3.5, allow_subnormal=False)
-angle = st.one_of(turn, turn, st.sampled_from([*WILD, 1e9, 5e-324]))
+turn = st.floats(-3.5, 3.5)
+angle = st.one_of(turn, turn, st.sampled_from([*WILD, 1e9]))
 joint = st.sampled_from(["shoulder", "elbow", "wrist", "shoulder", "elbow", "no-such-joint"])
 elbow = st.sampled_from(["nearest", "up", "down", "nearest", "sideways"])
 path = st.sampled_from(["line", "line", "joint", "zigzag"])
@@ -44,17 +42,13 @@ speed = st.one_of(st.none(), st.none(), st.floats(0.03, 0.5),
                   st.sampled_from([0.0, -0.1, math.nan, math.inf]))
 duration = st.one_of(st.none(), st.none(), st.none(), st.floats(0.02, 3.0),
                      st.sampled_from([0.0, -1.0, math.nan, math.inf, 1e-6]))
-# move_joints with a non-finite duration raises ValueError (see test_refusals.py); keep it out of
-# the sequences so that one known defect does not hide the others
-joint_duration = st.one_of(st.none(), st.none(), st.floats(0.02, 3.0),
-                           st.sampled_from([0.0, -1.0, 1e-6]))
 
 command = st.one_of(
     st.tuples(st.just("move_to"), coord, coord, elbow, path, speed, duration),
     st.tuples(st.just("move_to"), coord, coord, st.just("nearest"), st.just("line"), st.none(),
               st.none()),
     st.tuples(st.just("move_joints"), st.dictionaries(joint, angle, min_size=1, max_size=3),
-              joint_duration),
+              duration),
     st.tuples(st.just("jog"), joint, angle),
     st.tuples(st.just("jog"), joint, st.floats(-0.3, 0.3)),
     st.tuples(st.just("home")),
@@ -80,7 +74,7 @@ TOTALS = {"commands": 0, "refused": 0, "goals": 0}
 @pytest.mark.parametrize("cfg_path", CONFIGS, ids=lambda p: p.stem)
 # No shrinking: one example is a long sequence of moves and shrinking it takes minutes; every
 # failure message names the command that failed instead.
-@settings(max_examples=12, deadline=None, derandomize=True, database=None,
+@settings(max_examples=17, deadline=None, derandomize=True, database=None,
           phases=(Phase.explicit, Phase.generate),
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(commands=st.lists(command, min_size=40, max_size=120))
