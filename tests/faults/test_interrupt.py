@@ -114,3 +114,31 @@ def test_ctrl_c_with_limp_policy_goes_limp_as_configured() -> None:
         raise err
     assert len(goal_writes_since(wire, at)) == 1
     assert all(s.get("torque_enable") == 0 for s in wire.servos.values())
+
+
+@pytest.mark.parametrize("cfg_path", CONFIGS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("nth_read", [120, 121, 257])
+def test_ctrl_c_inside_a_bus_transaction_still_holds(cfg_path: Path, nth_read: int) -> None:
+    """A real control loop spends most of its time in the SDK waiting for replies, so that is
+    where Ctrl-C usually lands. The arm must still write its hold there, and the bus must stay
+    usable (the SDK's own busy flag must not be left set)."""
+    arm = Arm.from_config(cfg_path, dry_run=True)
+    wire: Any = arm.bus.sim
+    real = wire.read
+    mark: dict[str, int] = {}
+    count = [0]
+
+    def read(size: int = 1) -> bytes:
+        count[0] += 1
+        if count[0] == nth_read:
+            mark["at"] = len(wire.trace)
+            raise KeyboardInterrupt
+        return bytes(real(size))
+
+    wire.read = read
+    with arm:
+        with pytest.raises(MoveInterrupted) as info:
+            arm.move_to([0.15, 0.05])
+        assert "could not read back" not in str(info.value), str(info.value)
+        check_holding(wire, mark["at"])
+        arm.read_joints()  # the bus still works in this process
