@@ -506,22 +506,9 @@ class Arm:
         return MoveResult(plan, final, sent, arrived, list(plan.notes))
 
     def _engage(self, hold: dict[int, int]) -> None:
-        """Torque on, holding exactly ``hold``, in the order that never moves a horn.
-
-        Dynamixel: the goal first (allowed with torque off), then torque. Feetech servos switch
-        torque on by themselves when a goal is written, so the backend provides ``engage`` to do
-        both in one write; a backend without it gets torque then goal.
-        """
-        engage = getattr(self.bus, "engage", None)
-        if callable(engage):
-            engage(hold)
-            return
-        if self.config.bus.family == "dynamixel":
-            self.bus.write_goals(hold)
-            self.bus.set_torque(list(hold), True)
-        else:
-            self.bus.set_torque(list(hold), True)
-            self.bus.write_goals(hold)
+        """Torque on, holding exactly ``hold``, in the order that never moves a horn (the
+        order is the backend's: it differs between Dynamixel and Feetech firmware)."""
+        self.bus.engage(hold)
 
     def _apply_profile(self) -> None:
         """Firmware speed limits as a second guard, where the model has them (not yet used)."""

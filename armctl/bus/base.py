@@ -375,6 +375,16 @@ class Bus(abc.ABC):
     def read_positions(self, ids: Sequence[int]) -> dict[int, int]:
         return self.sync_read("present_position", ids)
 
+    def engage(self, hold: Mapping[int, int]) -> None:
+        """Switch torque on so that each servo holds exactly ``hold`` (its present position).
+
+        On Dynamixel the goal register keeps its old value while torque is off, and enabling
+        torque drives the horn back to it: so the goal is written first (allowed with torque
+        off), then torque. Backends whose servos behave otherwise override this.
+        """
+        self.write_goals(hold)
+        self.set_torque(list(hold), True)
+
     def set_torque(self, ids: Iterable[int], enabled: bool) -> None:
         """Torque on/off servo by servo, confirmed by each status reply.
 

@@ -336,6 +336,19 @@ class FeetechBus(Bus):
             self._guard_goal((servo_id,))
         super().write(servo_id, name, value)
 
+    def engage(self, hold: Mapping[int, int]) -> None:
+        """Torque on, holding ``hold``, in one sync write of the goals.
+
+        Servo quirk (STS3215 firmware): a goal write switches torque on by itself and drives the
+        horn to that goal, while enabling torque drives it to whatever stale goal the register
+        still holds. Writing the present position as the goal is therefore the one way to
+        stiffen a limp arm without moving it; it is the only goal write ``_guard_goal`` allows
+        with torque off. Torque is then written explicitly too, so it is confirmed by a status
+        reply and recorded.
+        """
+        super().sync_write("goal_position", hold)
+        self.set_torque(list(hold), True)
+
     def _guard_goal(self, ids: Any) -> None:
         # Servo quirk (STS3215 firmware): writing Goal_Position switches torque on by itself, so a
         # limp arm would stiffen and move. Refuse instead, before anything reaches the wire; the

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from armctl.kinematics._common import TWO_PI, FloatArray, wrap_vec
 from armctl.kinematics.free3 import NO_REF_DOWN_PENALTY
-from armctl.kinematics.two_link import candidates2_vec
+from armctl.kinematics.two_link import ROOT_TOL2, candidates2_vec
 
 BoolArray = NDArray[np.bool_]
 
@@ -37,6 +37,13 @@ def eval_pitch(
     q1 = np.stack((th + b, th - b), axis=-1)
     q2s = np.stack((-q2, q2), axis=-1)
     q3 = psi[..., None] - q1 - q2s
+    # Wrist at the root (only if l1 == l2, folded): the shoulder is free, and the direction atan2
+    # gives is rounding noise. Choose it so the last joint lands inside its range, nearest the
+    # reference: q1 + q3 is fixed there (psi - q2), so move q1 into what both ranges allow.
+    at_root = (wx * wx + wy * wy) <= ROOT_TOL2 * (l1 + l2) ** 2
+    if at_root.any():
+        q1, q3 = _free_shoulder(q1, q3, at_root[..., None] & np.ones_like(q1, dtype=bool), ref,
+                                lim)
     ok = np.repeat(reach[..., None], 2, axis=-1)
     out = []
     cost = np.zeros(q1.shape)
@@ -49,6 +56,26 @@ def eval_pitch(
         out.append(wj)
     cost[~ok] = np.inf
     return np.stack(out, axis=-1), ok, cost
+
+
+def _free_shoulder(
+    q1: FloatArray, q3: FloatArray, free: BoolArray, ref: FloatArray, lim: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    total = q1 + q3  # fixed by the pitch where the shoulder is free
+    r0 = np.broadcast_to(ref[:, 0, None, None], q1.shape)
+    lo0, hi0 = float(lim[0, 0]), float(lim[0, 1])
+    lo2, hi2 = float(lim[2, 0]), float(lim[2, 1])
+    # q3 = total - q1 must lie in [lo2, hi2] (mod 2 pi): q1 in [total - hi2, total - lo2];
+    # take the whole-turn shift of that window nearest the reference, intersect with q1's range
+    mid = total - 0.5 * (lo2 + hi2)
+    mid = mid + TWO_PI * np.round((r0 - mid) / TWO_PI)
+    half = 0.5 * min(hi2 - lo2, TWO_PI)
+    a = np.maximum(mid - half, lo0)
+    b = np.minimum(mid + half, hi0)
+    pick = np.where(a <= b, np.clip(r0, a, b), r0)
+    q1 = np.where(free, pick, q1)
+    q3 = np.where(free, total - pick, q3)
+    return q1, q3
 
 
 def _mask_elbow(cost: FloatArray, elbow: str, have_ref: bool) -> None:

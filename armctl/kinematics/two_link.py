@@ -29,6 +29,9 @@ DEFAULT_ELBOW = "up"
 # A target within this fraction of the reach from the root (only possible if l1 == l2) leaves joint
 # 0 free; squared. Rounding puts "the root" ~1e-17 m off it, and atan2 of that noise is arbitrary.
 ROOT_TOL2 = 1e-24
+# Distance tolerance of the reach test, as a fraction of the reach (a clamped cosine there moves
+# the tip by at most this much: far below the 1e-9 m the solvers promise).
+REACH_TOL = 1e-12
 
 
 def inner_snap2(l1: float, l2: float) -> float:
@@ -118,8 +121,16 @@ def candidates2_vec(
     l1: float, l2: float, x: FloatArray, y: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
     """(theta, beta, q2, reach_ok): up = (theta + beta, -q2), down = (theta - beta, q2)."""
-    c = (x * x + y * y - (l1 * l1 + l2 * l2)) * (1.0 / (2.0 * l1 * l2))
-    reach = (c >= -1.0 - COS_TOL) & (c <= 1.0 + COS_TOL)
+    r2 = x * x + y * y
+    c = (r2 - (l1 * l1 + l2 * l2)) * (1.0 / (2.0 * l1 * l2))
+    # reach by distance, with a tolerance in metres: a cosine tolerance alone is too tight at the
+    # inner edge when l1 and l2 differ a lot (c's rounding error grows like r^2 / (l1 l2))
+    tol = REACH_TOL * (l1 + l2)
+    with np.errstate(invalid="ignore"):
+        r = np.sqrt(r2)
+    reach = ((c >= -1.0 - COS_TOL) | (r >= abs(l1 - l2) - tol)) & (
+        (c <= 1.0 + COS_TOL) | (r <= l1 + l2 + tol)
+    )
     c = np.clip(c, -1.0, 1.0)
     c[c >= 1.0 - COS_TOL] = 1.0
     c[(c <= -1.0 + COS_TOL) & (x * x + y * y <= inner_snap2(l1, l2))] = -1.0

@@ -1,0 +1,28 @@
+"""Suite-wide settings.
+
+Hypothesis runs derandomized by default, so CI (and every developer) sees the same examples: a
+property test that fails does so on every run, and a green run stays green. To go looking for new
+counterexamples, run with ``HYPOTHESIS_PROFILE=explore`` (random, more examples); whatever it finds
+is then kept in ``.hypothesis/`` and should become a fix and, where useful, an ``@example``.
+"""
+
+from __future__ import annotations
+
+import os
+
+from hypothesis import HealthCheck, settings
+
+settings.register_profile(
+    "ci",
+    derandomize=True,
+    deadline=None,
+    print_blob=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+settings.register_profile(
+    "explore",
+    deadline=None,
+    max_examples=1000,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
