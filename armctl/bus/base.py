@@ -17,11 +17,12 @@ cycle costs little more than the SDK's own packet work (``scripts/bench_bus.py``
 from __future__ import annotations
 
 import abc
+import contextlib
 import functools
 import logging
 import operator
 import threading
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any, ClassVar, Literal, TypeVar
@@ -275,6 +276,26 @@ class Bus(abc.ABC):
         return plan
 
     # ----------------------------------------------------------------- public API
+    @contextlib.contextmanager
+    def _transaction(self) -> Iterator[None]:
+        """One SDK transaction, under the port lock.
+
+        Ctrl-C lands, more often than not, inside the SDK while it waits for a reply. The SDK
+        then leaves its ``is_using`` flag set (every later call would fail as "port busy") and
+        half a reply in the input buffer; both are cleared here, so the arm can still write its
+        hold goal and the bus stays usable.
+        """
+        with self._lock:
+            try:
+                yield
+            except KeyboardInterrupt:
+                port = getattr(self, "_port", None)
+                if port is not None:
+                    port.is_using = False
+                    with contextlib.suppress(Exception):
+                        port.ser.reset_input_buffer()
+                raise
+
     def ping(self, servo_id: int) -> int:
         """Model number of the servo at ``servo_id``."""
         return self._retry(lambda: self._raw_ping(servo_id))

@@ -175,7 +175,7 @@ class DynamixelBus(Bus):
 
     # ----------------------------------------------------------------- raw access
     def _raw_ping(self, servo_id: int) -> int:
-        with self._lock:
+        with self._transaction():
             port, ph = self._io()
             try:
                 number, result, _error = ph.ping(port, servo_id)
@@ -187,7 +187,7 @@ class DynamixelBus(Bus):
 
     def broadcast_ping(self) -> dict[int, int]:
         """Protocol 2.0: every servo answers one ping (0.8 s in all, vs 34 ms per empty id)."""
-        with self._lock:
+        with self._transaction():
             port, ph = self._io()
             try:
                 found, result = ph.broadcastPing(port)
@@ -209,7 +209,7 @@ class DynamixelBus(Bus):
 
     def _raw_read_bytes(self, servo_id: int, address: int, length: int, what: str
                         ) -> tuple[bytes, int]:
-        with self._lock:
+        with self._transaction():
             port, ph = self._io()
             try:
                 data, result, error = ph.readTxRx(port, servo_id, address, length)
@@ -225,7 +225,7 @@ class DynamixelBus(Bus):
         return bytes(data), int(error)
 
     def _raw_write_bytes(self, servo_id: int, address: int, data: bytes, what: str) -> int:
-        with self._lock:
+        with self._transaction():
             port, ph = self._io()
             try:
                 result, error = ph.writeTxRx(port, servo_id, address, len(data), data)
@@ -236,7 +236,7 @@ class DynamixelBus(Bus):
         return int(error)
 
     def _raw_sync_write(self, plan: SyncPlan, data: Sequence[bytes]) -> None:
-        with self._lock:
+        with self._transaction():
             port, ph = self._io()
             group = plan.handle
             if group is None:
@@ -272,7 +272,7 @@ class DynamixelBus(Bus):
         size = plan.size
         out: list[int] = []
         fault: tuple[int, int] | None = None
-        with self._lock:
+        with self._transaction():
             port, ph = self._io()
             try:
                 if mode == "sync":

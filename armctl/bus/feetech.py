@@ -167,7 +167,7 @@ class FeetechBus(Bus):
         if int(baudrate) not in _SDK_BAUDS:
             raise ConfigError(f"baud rate {baudrate} is not one feetech-servo-sdk can set",
                               key="bus.baudrate")
-        with self._lock:
+        with self._transaction():
             port = self._io()
             try:
                 port.set_speed(int(baudrate))
@@ -193,7 +193,7 @@ class FeetechBus(Bus):
         packet[scs.PKT_ID] = servo_id
         packet[scs.PKT_LENGTH] = 2
         packet[scs.PKT_INSTRUCTION] = scs.INST_PING
-        with self._lock:
+        with self._transaction():
             port = self._io()
             try:
                 _, result, _ = self._ph.txRxPacket(port, packet)
@@ -221,7 +221,7 @@ class FeetechBus(Bus):
 
     def _raw_read_bytes(self, servo_id: int, address: int, length: int, what: str
                         ) -> tuple[bytes, int]:
-        with self._lock:
+        with self._transaction():
             port = self._io()
             try:
                 data, result, error = self._ph.readTxRx(port, servo_id, address, length)
@@ -237,7 +237,7 @@ class FeetechBus(Bus):
         return bytes(data), int(error)
 
     def _raw_write_bytes(self, servo_id: int, address: int, data: bytes, what: str) -> int:
-        with self._lock:
+        with self._transaction():
             port = self._io()
             try:
                 result, error = self._ph.writeTxRx(port, servo_id, address, len(data), data)
@@ -248,7 +248,7 @@ class FeetechBus(Bus):
         return int(error)
 
     def _raw_sync_write(self, plan: SyncPlan, data: Sequence[bytes]) -> None:
-        with self._lock:
+        with self._transaction():
             port = self._io()
             group = plan.handle
             if group is None:
@@ -279,7 +279,7 @@ class FeetechBus(Bus):
         size = plan.size
         out: list[int] = []
         fault: tuple[int, int] | None = None
-        with self._lock:
+        with self._transaction():
             port = self._io()
             group = plan.handle
             if group is None:
