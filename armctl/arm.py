@@ -138,6 +138,7 @@ class Arm:
         self.kinematics: Any = build_kinematics(config)
         self.on_step: Callable[[int, np.ndarray], None] | None = None
         self._moved = False
+        self._profiled = False
         self._interrupted = False
         self._open = False
 
@@ -511,7 +512,27 @@ class Arm:
         self.bus.engage(hold)
 
     def _apply_profile(self) -> None:
-        """Firmware speed limits as a second guard, where the model has them (not yet used)."""
+        """Firmware speed caps as a second guard under the planner (once per session).
+
+        Each servo's own profile velocity (Dynamixel) or goal speed (Feetech) is set to 1.5x its
+        joint's speed limit: the streamed path stays well inside it, so it never shapes a normal
+        move, but a wrong goal (a bug, a corrupted packet) cannot make the horn spin at full
+        speed. Models without the register are skipped.
+        """
+        if self._profiled:
+            return
+        from armctl.bus.models import model_by_name
+
+        for j, jc in enumerate(self.config.joints):
+            model = model_by_name(jc.model)
+            unit = model.velocity_unit
+            reg = model.registers.get("profile_velocity")
+            if not unit or reg is None:
+                continue
+            raw = math.ceil(1.5 * self.vmax[j] * float(self.joints.scale[j]) / unit)
+            lo, hi = reg.bounds()
+            self.bus.set_profile([jc.servo_id], int(min(max(raw, max(lo, 1)), hi)), None)
+        self._profiled = True
 
     def _hold_here(self) -> str:
         try:

@@ -26,7 +26,14 @@ log = logging.getLogger(__name__)
 
 _OK = dxl.COMM_SUCCESS
 # What the serial layer raises when the device goes away (SerialException is an OSError too).
-_PORT_ERRORS = (serial.SerialException, OSError)
+try:  # a tty whose other end vanished raises termios.error, which is not an OSError
+    import termios
+
+    _PORT_ERRORS: tuple[type[BaseException], ...] = (
+        serial.SerialException, OSError, termios.error
+    )
+except ImportError:  # pragma: no cover - Windows
+    _PORT_ERRORS = (serial.SerialException, OSError)
 _SDK_BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600,
               1_000_000, 1_152_000, 2_000_000, 2_500_000, 3_000_000, 3_500_000, 4_000_000)
 

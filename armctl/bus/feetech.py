@@ -45,7 +45,14 @@ from armctl.errors import (
 log = logging.getLogger(__name__)
 
 _OK = scs.COMM_SUCCESS
-_PORT_ERRORS = (serial.SerialException, OSError)
+try:  # a tty whose other end vanished raises termios.error, which is not an OSError
+    import termios
+
+    _PORT_ERRORS: tuple[type[BaseException], ...] = (
+        serial.SerialException, OSError, termios.error
+    )
+except ImportError:  # pragma: no cover - Windows
+    _PORT_ERRORS = (serial.SerialException, OSError)
 _SDK_BAUDS = (4800, 9600, 14400, 19200, 38400, 57600, 115200, 128000, 250000, 500000, 1_000_000)
 _MODEL_NUMBER_ADDRESS = 3  # the SDK's ping reads the model number here on every Feetech series
 
