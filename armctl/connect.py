@@ -44,7 +44,8 @@ def make_bus(
     simulate: bool = False,
     clock: Clock | None = None,
 ) -> Bus:
-    """An unopened bus for ``cfg``. Simulated servos start at the arm's rest (or zero) pose."""
+    """An unopened bus for ``cfg``. Simulated servos start at the arm's rest (or zero) pose,
+    with the config's homing offsets."""
     from armctl.bus import create_bus
 
     if simulate or cfg.bus.backend == "sim":
@@ -93,7 +94,11 @@ def _place_sim_servos(bus: Bus, cfg: ArmConfig) -> None:
         angle = min(max(angle, j.min_rad), j.max_rad)
         tpt = j.ticks_per_turn or model_by_name(j.model).ticks_per_turn
         ticks = round(j.zero_ticks + j.direction * angle * tpt / (2 * math.pi))
-        servo.set_raw_position(ticks)
+        # a calibrated config's ticks are the servo's offset-applied readings: give the emulated
+        # servo the same offset, then put its horn where those readings say
+        if j.homing_offset is not None and "homing_offset" in servo.model.registers:
+            servo.set("homing_offset", j.homing_offset)
+        servo.set("present_position", ticks)
 
 
 def open_bus_for_cli(
