@@ -39,6 +39,9 @@ class BusConfig:
     baudrate: int
     protocol: float | None  # Dynamixel 1.0 / 2.0; None for Feetech
     retries: int = 2
+    # the USB adapter's latency timer (ms): reply timeouts are sized from it; 16 is the FTDI
+    # default, 1 what servo control wants (see `armctl doctor`)
+    latency_ms: float = 16.0
 
 
 @dataclass(frozen=True)
@@ -313,8 +316,11 @@ def _parse_bus(t: _Reader) -> BusConfig:
     retries = t.get("retries", int, 2)
     if not 0 <= retries <= 10:
         raise t.err("retries", "must be between 0 and 10")
+    latency = float(t.number("latency_ms", 16.0))
+    if not 0 <= latency <= 255:
+        raise t.err("latency_ms", "must be between 0 and 255 ms")
     t.finish()
-    return BusConfig(backend, family, port, baud, protocol, retries)
+    return BusConfig(backend, family, port, baud, protocol, retries, latency)
 
 
 def _parse_motion(t: _Reader) -> MotionConfig:

@@ -74,6 +74,7 @@ def make_bus(
         "baudrate": cfg.bus.baudrate,
         "servos": cfg.servo_map(),
         "retries": cfg.bus.retries,
+        "latency_ms": cfg.bus.latency_ms,
     }
     if cfg.bus.family == "dynamixel":
         kwargs["protocol"] = cfg.bus.protocol or 2.0
