@@ -291,7 +291,9 @@ def check_brltty(device: str, host: Host) -> Check:
                  BRLTTY_FIX)
 
 
-def check_latency(device: str, host: Host) -> Check:
+def check_latency(device: str, host: Host, configured_ms: float | None = None) -> Check:
+    """The adapter's latency timer; with ``configured_ms`` (the config's ``bus.latency_ms``, which
+    sizes armctl's reply timeouts), also that the timeouts are not shorter than the adapter."""
     tty = os.path.basename(os.path.realpath(device))
     path = host.sysfs / "bus" / "usb-serial" / "devices" / tty / "latency_timer"
     if not path.exists():
@@ -306,6 +308,14 @@ def check_latency(device: str, host: Host) -> Check:
     except ValueError:
         return Check("latency", "warn", f"cannot read the latency timer at {path} ({raw!r})",
                      "check the adapter's driver")
+    if configured_ms is not None and configured_ms < ms:
+        return Check(
+            "latency", "fail",
+            f"the config's bus.latency_ms is {configured_ms:g} but {tty}'s latency timer is "
+            f"{ms} ms: replies can arrive after armctl stops waiting for them",
+            f"echo {max(1, int(configured_ms))} | sudo tee "
+            f"/sys/bus/usb-serial/devices/{tty}/latency_timer (or set bus.latency_ms = {ms})",
+        )
     if ms <= 1:
         return Check("latency", "ok", f"{tty} latency timer is {ms} ms")
     cap = 1000.0 / (2 * ms)
@@ -318,7 +328,7 @@ def check_latency(device: str, host: Host) -> Check:
     )
 
 
-def port_checks(device: str, host: Host) -> list[Check]:
+def port_checks(device: str, host: Host, configured_ms: float | None = None) -> list[Check]:
     checks = [check_port_exists(device, host)]
     if checks[0].status != "ok":
         return checks
@@ -326,7 +336,7 @@ def port_checks(device: str, host: Host) -> list[Check]:
     checks.append(check_port_lock(device))
     checks.append(check_port_holders(device, host))
     checks.append(check_brltty(device, host))
-    checks.append(check_latency(device, host))
+    checks.append(check_latency(device, host, configured_ms))
     return checks
 
 
@@ -496,8 +506,9 @@ def run(
                             "config"))
         return Report(checks, cfg.name, None, simulated)
     else:
-        checks.extend(port_checks(device, host))
+        checks.extend(port_checks(device, host, getattr(cfg.bus, "latency_ms", None)))
         if not all(c.passed or c.name in ("latency", "brltty") for c in checks):
+            # a slow latency timer or a brltty next to another adapter still lets servos answer
             checks.append(Check("servos", "skip", "servos not checked: fix the port first"))
             return Report(checks, cfg.name, device, simulated)
     try:

@@ -343,3 +343,13 @@ def test_cli_doctor_bad_config_is_one_line(tmp_path: Path) -> None:
     assert "Traceback" not in res.output
     assert [ln for ln in res.stderr.splitlines() if "error" in ln] == [
         ln for ln in res.stderr.splitlines() if ln.startswith("armctl: error:")]
+
+
+def test_config_latency_shorter_than_the_adapters_fails(tmp_path: Path) -> None:
+    dev, host = fake_host(tmp_path, latency=16)
+    c = doctor.check_latency(dev, host, configured_ms=1.0)
+    assert c.status == "fail" and "bus.latency_ms" in c.message
+    assert "echo 1 | sudo tee /sys/bus/usb-serial/devices/ttyUSB0/latency_timer" in c.fix
+    assert doctor.check_latency(dev, host, configured_ms=16.0).status == "warn"
+    dev1, host1 = fake_host(tmp_path / "b", latency=1)
+    assert doctor.check_latency(dev1, host1, configured_ms=1.0).status == "ok"
