@@ -1,0 +1,107 @@
+"""``armctl set-id``, ``set-baud`` and ``setup-ids``: giving new servos their ids, one at a time.
+
+Every new servo ships as id 1. These write the servo's EEPROM, so they ask first (``--yes`` to
+skip) and verify every write by talking to the servo at its new id or speed.
+"""
+
+from __future__ import annotations
+
+import typer
+
+from armctl.cli.app import app, state, user_errors
+
+_BACKEND = typer.Option(None, "--backend", help="dynamixel or feetech: use the options below "
+                        "instead of a config.")
+_PROTOCOL = typer.Option(None, "--protocol", help="Dynamixel protocol, 1.0 or 2.0 (default 2.0).")
+_PORT = typer.Option(None, "--port", "-p", help="Serial device (overrides the config's).")
+_BAUD = typer.Option(None, "--baudrate", "-b", help="Speed the servo talks at now, bit/s.")
+_YES = typer.Option(False, "--yes", "-y", help="Do not ask before writing EEPROM.")
+
+
+def _confirm(question: str, yes: bool) -> None:
+    if yes:
+        return
+    if not typer.confirm(question, default=False, err=True):
+        raise typer.Exit(1)
+
+
+@app.command("set-id")
+@user_errors
+def set_id_cmd(
+    ctx: typer.Context,
+    old: int = typer.Argument(..., help="The servo's present id (new servos: 1)."),
+    new: int = typer.Argument(..., help="The id to give it (0..252)."),
+    backend: str | None = _BACKEND,
+    protocol: float | None = _PROTOCOL,
+    port: str | None = _PORT,
+    baudrate: int | None = _BAUD,
+    yes: bool = _YES,
+) -> None:
+    """Give the servo at id OLD the id NEW (EEPROM; torque is switched off first)."""
+    from armctl.connect import open_bus_for_cli
+    from armctl.servo_setup import set_id
+
+    st = state(ctx)
+    bus, _ = open_bus_for_cli(st, backend=backend, protocol=protocol, port=port,
+                              baudrate=baudrate)
+    with bus:
+        model = bus.model_of(old)
+        _confirm(f"Write id {new} into the EEPROM of servo {old} ({model.name})? "
+                 "Its torque will be switched off", yes)
+        set_id(bus, old, new)
+    typer.echo(f"servo {old} ({model.name}) is now id {new} (verified by ping)")
+
+
+@app.command("set-baud")
+@user_errors
+def set_baud_cmd(
+    ctx: typer.Context,
+    servo_id: int = typer.Argument(..., help="The servo's id."),
+    bps: int = typer.Argument(..., help="The new speed, bit/s (e.g. 1000000)."),
+    backend: str | None = _BACKEND,
+    protocol: float | None = _PROTOCOL,
+    port: str | None = _PORT,
+    baudrate: int | None = _BAUD,
+    yes: bool = _YES,
+) -> None:
+    """Set the servo's bus speed to BPS (EEPROM; verified at the new speed)."""
+    from armctl.connect import open_bus_for_cli
+    from armctl.servo_setup import set_baudrate
+
+    st = state(ctx)
+    bus, _ = open_bus_for_cli(st, backend=backend, protocol=protocol, port=port,
+                              baudrate=baudrate)
+    with bus:
+        model = bus.model_of(servo_id)
+        _confirm(f"Set servo {servo_id} ({model.name}) to {bps} bps (EEPROM)?", yes)
+        set_baudrate(bus, servo_id, bps)
+    typer.echo(f"servo {servo_id} now talks at {bps} bps (verified by ping)")
+
+
+@app.command("setup-ids")
+@user_errors
+def setup_ids_cmd(
+    ctx: typer.Context,
+    joint: list[str] = typer.Option(None, "--joint", help="Only these joints (repeatable)."),
+    yes: bool = _YES,
+) -> None:
+    """Guided: connect each joint's servo alone, and it gets the config's id and baud rate."""
+    from armctl.cli.common import announce, load_config
+    from armctl.connect import make_bus
+    from armctl.servo_setup import assign_ids
+
+    st = state(ctx)
+    cfg = load_config(st)
+    announce(cfg, st)
+    _confirm(f"Set the id and baud rate of each servo of {cfg.name} (EEPROM writes)?", yes)
+    bus = make_bus(cfg, port=st.port, simulate=st.dry_run)
+
+    def wait(prompt: str) -> None:
+        typer.echo(prompt, err=True)
+        line = typer.get_text_stream("stdin").readline()
+        if line == "":
+            raise typer.Exit(1)
+
+    with bus:
+        assign_ids(cfg, bus, wait=wait, say=typer.echo, joints=joint or None)
+    typer.echo("all servos set up; next: armctl calibrate")

@@ -1,0 +1,190 @@
+"""Giving new servos their ids and baud rate, one servo at a time.
+
+Every new servo ships as id 1 (Dynamixel X and MX at 57,600 bps, Feetech and AX at 1 Mbps), so
+a freshly built arm cannot be addressed until each servo has been connected alone and told its
+id. This module does that safely: the servo must answer, the new id must be free, torque is off
+(EEPROM rules), and every write is verified (the id by pinging the servo at its new id, the baud
+rate by pinging it at its new speed; on failure the bus goes back to the old speed and says so).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from armctl.errors import BusError, BusTimeoutError, ConfigError, UnknownModelError
+
+if TYPE_CHECKING:
+    from armctl.bus.base import Bus
+    from armctl.bus.models import ModelTable
+    from armctl.config import ArmConfig
+
+log = logging.getLogger(__name__)
+
+# Where new servos are found: Dynamixel X and MX ship at 57,600 bps, Feetech and AX at 1 Mbps.
+_FACTORY_BAUDS = {"dynamixel": (57_600, 1_000_000), "feetech": (1_000_000,)}
+
+
+@dataclass(frozen=True)
+class Found:
+    servo_id: int
+    baudrate: int
+    model: ModelTable
+
+
+def find_single_servo(
+    bus: Bus, baudrates: Iterable[int], likely_ids: Iterable[int] = (1,), full_scan: int = 2
+) -> Found:
+    """The one servo on the bus: tried at the likely ids at each speed, then every id at the
+    first ``full_scan`` speeds (a full scan costs ~34 ms per id on a 16 ms adapter, so it is the
+    fallback, not the first try).
+
+    Two servos answering are refused: ids are set one servo at a time. Two servos sharing the id
+    asked collide on the wire, which shows as a corrupt reply; that is refused too.
+    """
+    from armctl.bus.models import model_by_number
+    from armctl.errors import CorruptReplyError
+
+    likely = list(dict.fromkeys(likely_ids))
+    tried: list[int] = []
+    speeds = list(dict.fromkeys(baudrates))
+    for phase in ("likely", "scan"):
+        for k, bps in enumerate(speeds):
+            if phase == "scan" and k >= full_scan:
+                break
+            try:
+                bus.set_baudrate(bps)
+            except ConfigError:
+                continue  # a speed this SDK cannot set
+            if bps not in tried:
+                tried.append(bps)
+            hits: dict[int, int] = {}
+            try:
+                if phase == "likely":
+                    for sid in likely:
+                        try:
+                            hits[sid] = bus.ping(sid)
+                        except BusTimeoutError:
+                            continue
+                else:
+                    hits = bus.scan(range(253))
+            except CorruptReplyError:
+                raise BusError(
+                    f"garbled replies at {bps} bps: two servos may share an id",
+                    hint="connect only the servo you want to set up",
+                ) from None
+            if len(hits) > 1:
+                ids = ", ".join(str(i) for i in sorted(hits))
+                raise BusError(
+                    f"more than one servo answers at {bps} bps (ids {ids})",
+                    hint="connect only the servo you want to set up",
+                )
+            if hits:
+                ((sid, number),) = hits.items()
+                return Found(sid, bps, model_by_number(number, vendor=bus.backend))
+    speeds_txt = ", ".join(str(b) for b in tried)
+    raise BusTimeoutError(
+        f"no servo answers at {speeds_txt} bps",
+        hint="check its power and cable (and that it is the only one connected)",
+    )
+
+
+def set_id(bus: Bus, old: int, new: int) -> ModelTable:
+    """Move the servo at ``old`` to ``new``; verified by a ping at ``new`` with the same model."""
+    if not 0 <= new <= 252:
+        raise ConfigError(f"servo id {new} is outside 0..252")
+    number = bus.ping(old)
+    model = bus.model_of(old)
+    if model.model_number != number:  # pragma: no cover - model_of pinged it
+        raise UnknownModelError(f"servo {old} changed model during setup")
+    if new == old:
+        return model
+    try:
+        other = bus.ping(new)
+    except BusTimeoutError:
+        other = None
+    if other is not None:
+        raise BusError(
+            f"id {new} is already taken on this bus (model number {other})",
+            servo_id=new,
+            hint="give the servo another id, or disconnect the one at that id",
+        )
+    _torque_off(bus, old)
+    bus.write_eeprom(old, "id", new)
+    return model
+
+
+def set_baudrate(bus: Bus, servo_id: int, bps: int) -> None:
+    """Switch the servo to ``bps`` and follow it; verified by a ping at the new speed."""
+    model = bus.model_of(servo_id)
+    value = model.baud_value(bps)
+    if value is None:
+        rates = ", ".join(str(b) for b in sorted(model.baud_rates.values()))
+        raise ConfigError(f"{model.name} cannot run at {bps} bps", hint=f"use one of {rates}")
+    old_bps = bus.baudrate
+    if old_bps == bps:
+        return
+    _torque_off(bus, servo_id)
+    bus.write_eeprom(servo_id, "baud_rate", value)
+    bus.set_baudrate(bps)
+    try:
+        bus.ping(servo_id)
+    except BusError:
+        bus.set_baudrate(old_bps)
+        raise BusError(
+            f"servo {servo_id} does not answer at {bps} bps after the change",
+            servo_id=servo_id,
+            hint=f"it may still be at {old_bps} bps: `armctl scan --all-baudrates` finds it",
+        ) from None
+
+
+def _torque_off(bus: Bus, servo_id: int) -> None:
+    model = bus.model_of(servo_id)
+    if "torque_enable" in model.registers and bus.read(servo_id, "torque_enable"):
+        bus.set_torque([servo_id], False)
+
+
+def assign_ids(
+    cfg: ArmConfig,
+    bus: Bus,
+    *,
+    wait: Callable[[str], None],
+    say: Callable[[str], None],
+    joints: Iterable[str] | None = None,
+) -> list[tuple[str, Found]]:
+    """Guided setup of a whole arm: for each joint, connect only its servo, then press Enter.
+
+    Each servo is found wherever it is (factory id 1 at its factory speed, or anywhere), moved to
+    the joint's id and to the config's baud rate, and checked against the config's model.
+    """
+    from armctl.bus.models import model_by_name
+
+    names = list(joints) if joints is not None else [j.name for j in cfg.joints]
+    done: list[tuple[str, Found]] = []
+    speeds = [cfg.bus.baudrate, *_FACTORY_BAUDS.get(cfg.bus.family, ()), *type(bus).BAUDRATES]
+    for name in names:
+        j = cfg.joint(name)
+        want = model_by_name(j.model)
+        wait(
+            f"Connect ONLY the servo for joint {j.name!r} ({want.name}) to the bus, power it, "
+            "then press Enter"
+        )
+        found = find_single_servo(bus, speeds, likely_ids=(1, j.servo_id))
+        if found.model.model_number != want.model_number:
+            raise UnknownModelError(
+                f"the servo connected for {j.name!r} is a {found.model.name}, the config says "
+                f"{want.name}",
+                servo_id=found.servo_id,
+                hint="connect the right servo, or fix the config's model",
+            )
+        bus.models[found.servo_id] = found.model
+        set_id(bus, found.servo_id, j.servo_id)
+        set_baudrate(bus, j.servo_id, cfg.bus.baudrate)
+        say(
+            f"{j.name}: id {found.servo_id} -> {j.servo_id}, {found.baudrate} -> "
+            f"{cfg.bus.baudrate} bps, verified"
+        )
+        done.append((name, found))
+    return done
