@@ -88,7 +88,7 @@ def _sample_times(duration: float, dt: float) -> np.ndarray:
 
 def _profile_for(span: np.ndarray, vmax: np.ndarray, amax: np.ndarray) -> Profile:
     """Fastest common profile given |dq/ds| per joint (``span``) and per-joint limits."""
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", over="ignore"):
         v = np.min(np.where(span > 0, vmax / span, np.inf))
         a = np.min(np.where(span > 0, amax / span, np.inf))
     return Profile(v=float(v), a=float(a))
