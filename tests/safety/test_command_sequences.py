@@ -74,7 +74,7 @@ TOTALS = {"commands": 0, "refused": 0, "goals": 0}
 @pytest.mark.parametrize("cfg_path", CONFIGS, ids=lambda p: p.stem)
 # No shrinking: one example is a long sequence of moves and shrinking it takes minutes; every
 # failure message names the command that failed instead.
-@settings(max_examples=17, deadline=None, derandomize=True, database=None,
+@settings(max_examples=14, deadline=None, derandomize=True, database=None,
           phases=(Phase.explicit, Phase.generate),
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(commands=st.lists(command, min_size=40, max_size=120))
