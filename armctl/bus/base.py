@@ -22,7 +22,7 @@ import functools
 import logging
 import operator
 import threading
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any, ClassVar, Literal, TypeVar
@@ -84,6 +84,41 @@ class SyncPlan:
     mode: str = "sync"  # backend's choice: "sync", "bulk", "sequential"
 
 
+class _Transaction:
+    """The port lock, plus clean-up after Ctrl-C inside the SDK.
+
+    Ctrl-C lands, more often than not, inside the SDK while it waits for a reply. The SDK then
+    leaves its ``is_using`` flag set (every later call would fail as "port busy") and half a
+    reply in the input buffer; both are cleared here, so the arm can still write its hold goal
+    and the bus stays usable. A plain class rather than a generator-based context manager: it
+    runs once per packet, in the control loop's hot path.
+    """
+
+    __slots__ = ("_bus",)
+
+    def __init__(self, bus: Bus) -> None:
+        self._bus = bus
+
+    def __enter__(self) -> None:
+        self._bus._lock.acquire()
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        try:
+            if exc_type is not None and issubclass(exc_type, KeyboardInterrupt):
+                port = getattr(self._bus, "_port", None)
+                if port is not None:
+                    port.is_using = False
+                    with contextlib.suppress(Exception):
+                        port.ser.reset_input_buffer()
+        finally:
+            self._bus._lock.release()
+
+
 class Bus(abc.ABC):
     """A serial servo bus (one port, one baud rate, one protocol).
 
@@ -124,6 +159,7 @@ class Bus(abc.ABC):
             self.models[int(sid)] = model_by_name(name)
         self.is_open = False
         self._lock = threading.RLock()
+        self._txn = _Transaction(self)
         self._write_plans: dict[tuple[str, tuple[int, ...]], SyncPlan] = {}
         self._read_plans: dict[tuple[str, tuple[int, ...]], SyncPlan] = {}
         # ids whose torque we know to be on (written or read); see FeetechBus's goal guard
@@ -276,25 +312,9 @@ class Bus(abc.ABC):
         return plan
 
     # ----------------------------------------------------------------- public API
-    @contextlib.contextmanager
-    def _transaction(self) -> Iterator[None]:
-        """One SDK transaction, under the port lock.
-
-        Ctrl-C lands, more often than not, inside the SDK while it waits for a reply. The SDK
-        then leaves its ``is_using`` flag set (every later call would fail as "port busy") and
-        half a reply in the input buffer; both are cleared here, so the arm can still write its
-        hold goal and the bus stays usable.
-        """
-        with self._lock:
-            try:
-                yield
-            except KeyboardInterrupt:
-                port = getattr(self, "_port", None)
-                if port is not None:
-                    port.is_using = False
-                    with contextlib.suppress(Exception):
-                        port.ser.reset_input_buffer()
-                raise
+    def _transaction(self) -> _Transaction:
+        """One SDK transaction, under the port lock (see ``_Transaction``)."""
+        return self._txn
 
     def ping(self, servo_id: int) -> int:
         """Model number of the servo at ``servo_id``."""
