@@ -151,6 +151,7 @@ class Arm:
         port: str | None = None,
         dry_run: bool = False,
         clock: Clock | None = None,
+        trace: Callable[[str, bytes], None] | None = None,
     ) -> Arm:
         """The arm a config describes; ``None`` is the built-in simulated demo arm.
 
@@ -161,7 +162,7 @@ class Arm:
         from armctl.connect import is_simulated, make_bus, resolve_config
 
         cfg = config if isinstance(config, _Cfg) else resolve_config(config)
-        bus = make_bus(cfg, port=port, simulate=dry_run, clock=clock)
+        bus = make_bus(cfg, port=port, simulate=dry_run, clock=clock, trace=trace)
         return cls(cfg, bus, clock=clock, simulated=is_simulated(cfg, dry_run))
 
     @property

@@ -13,6 +13,7 @@ The rules a user can rely on:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -43,6 +44,7 @@ def make_bus(
     port: str | None = None,
     simulate: bool = False,
     clock: Clock | None = None,
+    trace: Callable[[str, bytes], None] | None = None,
 ) -> Bus:
     """An unopened bus for ``cfg``. Simulated servos start at the arm's rest (or zero) pose,
     with the config's homing offsets."""
@@ -61,6 +63,7 @@ def make_bus(
             retries=cfg.bus.retries,
         )
         _place_sim_servos(bus, cfg)
+        bus.tap = trace
         return bus
     device = port or cfg.bus.port
     if not device:
@@ -78,7 +81,19 @@ def make_bus(
     }
     if cfg.bus.family == "dynamixel":
         kwargs["protocol"] = cfg.bus.protocol or 2.0
-    return create_bus(cfg.bus.family, **kwargs)
+    bus = create_bus(cfg.bus.family, **kwargs)
+    bus.tap = trace
+    return bus
+
+
+def trace_printer(cfg: ArmConfig) -> Callable[[str, bytes], None]:
+    """``--trace``: print every packet of ``cfg``'s bus on stderr."""
+    import sys
+
+    from armctl.bus.protocol import wire_for
+    from armctl.bus.tap import PacketPrinter
+
+    return PacketPrinter(wire_for(cfg.bus.family, cfg.bus.protocol), sys.stderr)
 
 
 def _place_sim_servos(bus: Bus, cfg: ArmConfig) -> None:
@@ -137,5 +152,6 @@ def open_bus_for_cli(
         import dataclasses
 
         cfg = dataclasses.replace(cfg, bus=dataclasses.replace(cfg.bus, baudrate=baudrate))
-    bus = make_bus(cfg, port=port, simulate=st.dry_run)
+    bus = make_bus(cfg, port=port, simulate=st.dry_run,
+                   trace=trace_printer(cfg) if st.trace else None)
     return bus, {j.servo_id: j.name for j in cfg.joints}

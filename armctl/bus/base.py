@@ -160,6 +160,8 @@ class Bus(abc.ABC):
         self.is_open = False
         self._lock = threading.RLock()
         self._txn = _Transaction(self)
+        # ``--trace``: called with ("tx" | "rx", bytes) for everything on the wire (set before open)
+        self.tap: Callable[[str, bytes], None] | None = None
         self._write_plans: dict[tuple[str, tuple[int, ...]], SyncPlan] = {}
         self._read_plans: dict[tuple[str, tuple[int, ...]], SyncPlan] = {}
         # ids whose torque we know to be on (written or read); see FeetechBus's goal guard

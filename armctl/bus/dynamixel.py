@@ -138,6 +138,10 @@ class DynamixelBus(Bus):
                 lock.release()
                 raise
             self._portlock = lock
+        if self.tap is not None:
+            from armctl.bus.tap import TapSerial
+
+            port.ser = TapSerial(port.ser, self.tap)
         self._port = port
         self._ph = dxl.PacketHandler(self.protocol)
         self.is_open = True

@@ -153,6 +153,10 @@ class FeetechBus(Bus):
                 lock.release()
                 raise
             self._portlock = lock
+        if self.tap is not None:
+            from armctl.bus.tap import TapSerial
+
+            port.ser = TapSerial(port.ser, self.tap)
         self._port = port
         self.is_open = True
 

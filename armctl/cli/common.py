@@ -3,7 +3,6 @@ clearly when the arm is simulated."""
 
 from __future__ import annotations
 
-import contextlib
 import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -45,25 +44,12 @@ def announce(cfg: ArmConfig, st: State) -> None:
 
 def make_arm(st: State) -> Arm:
     from armctl.arm import Arm
+    from armctl.connect import trace_printer
 
     cfg = load_config(st)
     announce(cfg, st)
-    arm = Arm.from_config(cfg, port=st.port, dry_run=st.dry_run)
-    if st.trace and getattr(arm.bus, "sim", None) is not None:
-        _attach_trace(arm)
-    return arm
-
-
-def _attach_trace(arm: Arm) -> None:
-    wire: Any = getattr(arm.bus, "sim", None)
-    hook = getattr(wire, "on_packet", None)
-    if hook is None and wire is not None:
-        def show(entry: Any) -> None:
-            arrow = "->" if entry.direction == "tx" else "<-"
-            typer.echo(f"{arrow} {entry.data.hex(' ')}", err=True)
-
-        with contextlib.suppress(AttributeError):
-            wire.on_packet = show
+    return Arm.from_config(cfg, port=st.port, dry_run=st.dry_run,
+                           trace=trace_printer(cfg) if st.trace else None)
 
 
 def deg(values: Sequence[float]) -> list[float]:
