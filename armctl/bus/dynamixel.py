@@ -15,60 +15,31 @@ from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 import dynamixel_sdk as dxl
-import serial
 
 from armctl.bus import sdk_errors
-from armctl.bus.base import Bus, SyncPlan
-from armctl.bus.portlock import PortLock
-from armctl.errors import BusError, ConfigError, CorruptReplyError, PortUnavailableError
+from armctl.bus.base import SyncPlan
+from armctl.bus.sdkbus import PORT_ERRORS, PortExtras, SdkBus
+from armctl.errors import BusError, ConfigError, CorruptReplyError
 
 log = logging.getLogger(__name__)
 
 _OK = dxl.COMM_SUCCESS
-# What the serial layer raises when the device goes away (SerialException is an OSError too).
-try:  # a tty whose other end vanished raises termios.error, which is not an OSError
-    import termios
-
-    _PORT_ERRORS: tuple[type[BaseException], ...] = (
-        serial.SerialException, OSError, termios.error
-    )
-except ImportError:  # pragma: no cover - Windows
-    _PORT_ERRORS = (serial.SerialException, OSError)
-_SDK_BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600,
-              1_000_000, 1_152_000, 2_000_000, 2_500_000, 3_000_000, 3_500_000, 4_000_000)
+_SDK_BAUDS: tuple[int, ...] = (
+    9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600,
+    1_000_000, 1_152_000, 2_000_000, 2_500_000, 3_000_000, 3_500_000, 4_000_000,
+)
 
 
-class _Port(dxl.PortHandler):  # type: ignore[misc]
-    """The SDK's port handler, able to run on a given serial object and with a settable latency.
-
-    The SDK computes every reply timeout as ``bytes x 10 bits/baud + 2 x LATENCY_TIMER + 2 ms``
-    with a module constant of 16 ms (the FTDI default). ``latency_ms`` replaces that constant, so
-    a bus whose adapter is set to 1 ms (or a simulated wire, which answers at once) does not wait
-    34 ms for a servo that is not there.
-    """
+class _Port(PortExtras, dxl.PortHandler):  # type: ignore[misc]
+    """The SDK's port handler, able to run on a given serial object and with a settable latency
+    (``PortExtras``): the SDK sizes every reply timeout from a 16 ms module constant."""
 
     def __init__(self, name: str, latency_ms: float) -> None:
         super().__init__(name)
         self.latency_ms = latency_ms
 
-    def setPacketTimeout(self, packet_length: int) -> None:
-        self.packet_start_time = self.getCurrentTime()
-        self.packet_timeout = self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + 2.0
 
-    def attach(self, ser: Any, baudrate: int) -> None:
-        """Use ``ser`` (e.g. a ``SimWire``) as the serial port instead of opening a device."""
-        self.ser = ser
-        self.is_open = True
-        self.set_speed(baudrate)
-        ser.reset_input_buffer()
-
-    def set_speed(self, baudrate: int) -> None:
-        self.ser.baudrate = baudrate
-        self.baudrate = baudrate
-        self.tx_time_per_byte = (1000.0 / baudrate) * 10.0
-
-
-class DynamixelBus(Bus):
+class DynamixelBus(SdkBus):
     """ROBOTIS Dynamixel servos, protocol 1.0 (AX, MX) or 2.0 (X series), on ``dynamixel_sdk``.
 
     With ``serial=`` given (a pyserial-like object such as ``SimWire``) no device is opened and no
@@ -77,6 +48,8 @@ class DynamixelBus(Bus):
     """
 
     backend: ClassVar[str] = "dynamixel"
+    SDK_NAME: ClassVar[str] = "dynamixel_sdk"
+    SDK_BAUDS: ClassVar[tuple[int, ...]] = _SDK_BAUDS
     BAUDRATES: ClassVar[tuple[int, ...]] = (
         1_000_000, 57_600, 115_200, 2_000_000, 3_000_000, 4_000_000, 9_600,
     )
@@ -96,10 +69,7 @@ class DynamixelBus(Bus):
         if protocol not in (1.0, 2.0):
             raise ConfigError(f"Dynamixel protocol must be 1.0 or 2.0, not {protocol!r}",
                               key="bus.protocol")
-        if int(baudrate) not in _SDK_BAUDS:
-            raise ConfigError(f"baud rate {baudrate} is not one dynamixel_sdk can set",
-                              key="bus.baudrate",
-                              hint=f"use one of {', '.join(map(str, self.BAUDRATES))}")
+        self._check_baud(baudrate)
         if read_fallback not in ("auto", "bulk", "sequential"):
             raise ConfigError(f"read_fallback must be auto, bulk or sequential, not "
                               f"{read_fallback!r}")
@@ -110,79 +80,20 @@ class DynamixelBus(Bus):
                     f"servo {sid} ({model.name}) does not speak Dynamixel protocol {protocol}",
                     key="bus.protocol",
                 )
-        self._serial = serial
-        self._latency_ms = float(latency_ms)
+        self._init_port(serial, latency_ms)
         self.read_fallback = read_fallback
-        self._port: _Port | None = None
         self._ph: Any = None
-        self._portlock: PortLock | None = None
 
     # ----------------------------------------------------------------- lifecycle
-    def open(self) -> None:
-        if self.is_open:
-            return
-        port = _Port(self.port, self._latency_ms)
-        if self._serial is not None:
-            port.attach(self._serial, self.baudrate)
-        else:
-            lock = PortLock(self.port)
-            lock.acquire()
-            try:
-                port.baudrate = self.baudrate
-                if not port.openPort():
-                    raise ConfigError(f"baud rate {self.baudrate} rejected by dynamixel_sdk")
-            except _PORT_ERRORS as exc:
-                lock.release()
-                raise PortUnavailableError(f"cannot open {self.port}: {exc}") from None
-            except BaseException:
-                lock.release()
-                raise
-            self._portlock = lock
-        if self.tap is not None:
-            from armctl.bus.tap import TapSerial
+    def _new_port(self) -> _Port:
+        return _Port(self.port, self._latency_ms)
 
-            port.ser = TapSerial(port.ser, self.tap)
-        self._port = port
+    def _on_open(self) -> None:
         self._ph = dxl.PacketHandler(self.protocol)
-        self.is_open = True
-
-    def close(self) -> None:
-        with self._lock:
-            port, self._port = self._port, None
-            self.is_open = False
-            self._forget_plans()
-            if port is not None and self._serial is None:
-                try:
-                    port.closePort()
-                except Exception as exc:  # a vanished device may refuse even to close
-                    log.debug("closing %s: %s", self.port, exc)
-            if self._portlock is not None:
-                self._portlock.release()
-                self._portlock = None
-
-    def set_baudrate(self, baudrate: int) -> None:
-        if int(baudrate) not in _SDK_BAUDS:
-            raise ConfigError(f"baud rate {baudrate} is not one dynamixel_sdk can set",
-                              key="bus.baudrate")
-        with self._lock:
-            port, _ = self._io()
-            try:
-                port.set_speed(int(baudrate))
-            except _PORT_ERRORS as exc:
-                raise self._vanished(port, exc) from None
-            self.baudrate = int(baudrate)
 
     def _io(self) -> tuple[_Port, Any]:
-        port = self._port
-        if port is None:
-            raise PortUnavailableError(
-                f"bus on {self.port} is not open", hint="use `with bus:` or call bus.open()"
-            )
+        port: _Port = self._require_port()
         return port, self._ph
-
-    def _vanished(self, port: _Port, exc: BaseException) -> PortUnavailableError:
-        port.is_using = False  # the SDK leaves its busy flag set when the port raises mid-packet
-        return sdk_errors.port_vanished(self.port, exc)
 
     # ----------------------------------------------------------------- raw access
     def _raw_ping(self, servo_id: int) -> int:
@@ -190,7 +101,7 @@ class DynamixelBus(Bus):
             port, ph = self._io()
             try:
                 number, result, _error = ph.ping(port, servo_id)
-            except _PORT_ERRORS as exc:
+            except PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
         if result != _OK:
             raise sdk_errors.comm_error("dynamixel", result, servo_id, "ping")
@@ -202,7 +113,7 @@ class DynamixelBus(Bus):
             port, ph = self._io()
             try:
                 found, result = ph.broadcastPing(port)
-            except _PORT_ERRORS as exc:
+            except PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
         if result not in (_OK, dxl.COMM_RX_TIMEOUT):
             raise sdk_errors.comm_error("dynamixel", result, None, "broadcast ping")
@@ -224,7 +135,7 @@ class DynamixelBus(Bus):
             port, ph = self._io()
             try:
                 data, result, error = ph.readTxRx(port, servo_id, address, length)
-            except _PORT_ERRORS as exc:
+            except PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
         if result != _OK:
             raise sdk_errors.comm_error("dynamixel", result, servo_id, what)
@@ -240,7 +151,7 @@ class DynamixelBus(Bus):
             port, ph = self._io()
             try:
                 result, error = ph.writeTxRx(port, servo_id, address, len(data), data)
-            except _PORT_ERRORS as exc:
+            except PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
         if result != _OK:
             raise sdk_errors.comm_error("dynamixel", result, servo_id, what)
@@ -260,7 +171,7 @@ class DynamixelBus(Bus):
                     change(sid, d)
             try:
                 result = group.txPacket()
-            except _PORT_ERRORS as exc:
+            except PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
         if result != _OK:
             raise sdk_errors.comm_error("dynamixel", result, None, f"sync write of {plan.name}")
@@ -314,7 +225,7 @@ class DynamixelBus(Bus):
                     out.append(int.from_bytes(data, "little"))
             except BusError:  # ours (an OSError too): not a vanished port
                 raise
-            except _PORT_ERRORS as exc:
+            except PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
         if fault is not None:
             raise self._status_error(fault[0], fault[1], what)

@@ -28,37 +28,30 @@ from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 import scservo_sdk as scs
-import serial
 
 from armctl.bus import sdk_errors
-from armctl.bus.base import Bus, SyncPlan
+from armctl.bus.base import SyncPlan
 from armctl.bus.models import ModelTable, all_models
-from armctl.bus.portlock import PortLock
+from armctl.bus.sdkbus import PORT_ERRORS, PortExtras, SdkBus
 from armctl.errors import (
     BusError,
     ConfigError,
     CorruptReplyError,
-    PortUnavailableError,
     UnsupportedError,
 )
 
 log = logging.getLogger(__name__)
 
 _OK = scs.COMM_SUCCESS
-try:  # a tty whose other end vanished raises termios.error, which is not an OSError
-    import termios
-
-    _PORT_ERRORS: tuple[type[BaseException], ...] = (
-        serial.SerialException, OSError, termios.error
-    )
-except ImportError:  # pragma: no cover - Windows
-    _PORT_ERRORS = (serial.SerialException, OSError)
-_SDK_BAUDS = (4800, 9600, 14400, 19200, 38400, 57600, 115200, 128000, 250000, 500000, 1_000_000)
+_SDK_BAUDS: tuple[int, ...] = (
+    4800, 9600, 14400, 19200, 38400, 57600, 115200, 128000, 250000, 500000, 1_000_000,
+)
 _MODEL_NUMBER_ADDRESS = 3  # the SDK's ping reads the model number here on every Feetech series
 
 
-class _Port(scs.PortHandler):  # type: ignore[misc]
-    """The SDK's port handler with its input-clearing bug fixed and a settable latency."""
+class _Port(PortExtras, scs.PortHandler):  # type: ignore[misc]
+    """The SDK's port handler with its input-clearing bug fixed, on a given serial object if
+    asked, and with a settable latency (``PortExtras``)."""
 
     def __init__(self, name: str, latency_ms: float) -> None:
         super().__init__(name)
@@ -69,28 +62,12 @@ class _Port(scs.PortHandler):  # type: ignore[misc]
         # *output*; stale input (a late reply after a timeout) then answers the next request.
         self.ser.reset_input_buffer()
 
-    def setPacketTimeout(self, packet_length: int) -> None:
-        # Same formula as the SDK, with its 16 ms LATENCY_TIMER constant made per-port.
-        self.packet_start_time = self.getCurrentTime()
-        self.packet_timeout = self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + 2.0
-
-    def attach(self, ser: Any, baudrate: int) -> None:
-        self.ser = ser
-        self.is_open = True
-        self.set_speed(baudrate)
-        ser.reset_input_buffer()
-
-    def set_speed(self, baudrate: int) -> None:
-        self.ser.baudrate = baudrate
-        self.baudrate = baudrate
-        self.tx_time_per_byte = (1000.0 / baudrate) * 10.0
-
 
 def _feetech_numbers() -> dict[int, ModelTable]:
     return {m.model_number: m for m in all_models().values() if m.vendor == "feetech"}
 
 
-class FeetechBus(Bus):
+class FeetechBus(SdkBus):
     """Feetech STS/SMS and SCS servos on ``scservo_sdk``; see the module docstring for the quirks.
 
     STS/SMS have Sync Read; SCS has none and is read servo by servo. Negative values are
@@ -99,6 +76,8 @@ class FeetechBus(Bus):
     """
 
     backend: ClassVar[str] = "feetech"
+    SDK_NAME: ClassVar[str] = "feetech-servo-sdk"
+    SDK_BAUDS: ClassVar[tuple[int, ...]] = _SDK_BAUDS
     BAUDRATES: ClassVar[tuple[int, ...]] = (
         1_000_000, 500_000, 250_000, 128_000, 115_200, 57_600, 38_400, 19_200,
     )
@@ -114,10 +93,7 @@ class FeetechBus(Bus):
         latency_ms: float = 16.0,
         protocol: float | None = None,
     ) -> None:
-        if int(baudrate) not in _SDK_BAUDS:
-            raise ConfigError(f"baud rate {baudrate} is not one feetech-servo-sdk can set",
-                              key="bus.baudrate",
-                              hint=f"use one of {', '.join(map(str, self.BAUDRATES))}")
+        self._check_baud(baudrate)
         if protocol not in (None, 0, 1, 1.0):
             raise ConfigError(f"Feetech buses have no protocol {protocol!r}; leave it unset",
                               key="bus.protocol")
@@ -125,78 +101,17 @@ class FeetechBus(Bus):
         for sid, model in self.models.items():
             if model.vendor != "feetech":
                 raise ConfigError(f"servo {sid} ({model.name}) is not a Feetech servo")
-        self._serial = serial
-        self._latency_ms = float(latency_ms)
-        self._port: _Port | None = None
+        self._init_port(serial, latency_ms)
         # Not PacketHandler(end): that sets the SDK's module-global endianness (see docstring).
         self._ph: Any = scs.protocol_packet_handler()
-        self._portlock: PortLock | None = None
 
     # ----------------------------------------------------------------- lifecycle
-    def open(self) -> None:
-        if self.is_open:
-            return
-        port = _Port(self.port, self._latency_ms)
-        if self._serial is not None:
-            port.attach(self._serial, self.baudrate)
-        else:
-            lock = PortLock(self.port)
-            lock.acquire()
-            try:
-                port.baudrate = self.baudrate
-                if not port.openPort():
-                    raise ConfigError(f"baud rate {self.baudrate} rejected by feetech-servo-sdk")
-            except _PORT_ERRORS as exc:
-                lock.release()
-                raise PortUnavailableError(f"cannot open {self.port}: {exc}") from None
-            except BaseException:
-                lock.release()
-                raise
-            self._portlock = lock
-        if self.tap is not None:
-            from armctl.bus.tap import TapSerial
-
-            port.ser = TapSerial(port.ser, self.tap)
-        self._port = port
-        self.is_open = True
-
-    def close(self) -> None:
-        with self._lock:
-            port, self._port = self._port, None
-            self.is_open = False
-            self._forget_plans()
-            if port is not None and self._serial is None:
-                try:
-                    port.closePort()
-                except Exception as exc:
-                    log.debug("closing %s: %s", self.port, exc)
-            if self._portlock is not None:
-                self._portlock.release()
-                self._portlock = None
-
-    def set_baudrate(self, baudrate: int) -> None:
-        if int(baudrate) not in _SDK_BAUDS:
-            raise ConfigError(f"baud rate {baudrate} is not one feetech-servo-sdk can set",
-                              key="bus.baudrate")
-        with self._transaction():
-            port = self._io()
-            try:
-                port.set_speed(int(baudrate))
-            except _PORT_ERRORS as exc:
-                raise self._vanished(port, exc) from None
-            self.baudrate = int(baudrate)
+    def _new_port(self) -> _Port:
+        return _Port(self.port, self._latency_ms)
 
     def _io(self) -> _Port:
-        port = self._port
-        if port is None:
-            raise PortUnavailableError(
-                f"bus on {self.port} is not open", hint="use `with bus:` or call bus.open()"
-            )
+        port: _Port = self._require_port()
         return port
-
-    def _vanished(self, port: _Port, exc: BaseException) -> PortUnavailableError:
-        port.is_using = False
-        return sdk_errors.port_vanished(self.port, exc)
 
     # ----------------------------------------------------------------- raw access
     def _raw_ping(self, servo_id: int) -> int:
@@ -210,7 +125,7 @@ class FeetechBus(Bus):
                 _, result, _ = self._ph.txRxPacket(port, packet)
                 if result == _OK:
                     data, result, _ = self._ph.readTxRx(port, servo_id, _MODEL_NUMBER_ADDRESS, 2)
-            except _PORT_ERRORS as exc:
+            except PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
         if result != _OK:
             raise sdk_errors.comm_error("feetech", result, servo_id, "ping")
@@ -236,7 +151,7 @@ class FeetechBus(Bus):
             port = self._io()
             try:
                 data, result, error = self._ph.readTxRx(port, servo_id, address, length)
-            except _PORT_ERRORS as exc:
+            except PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
         if result != _OK:
             raise sdk_errors.comm_error("feetech", result, servo_id, what)
@@ -252,7 +167,7 @@ class FeetechBus(Bus):
             port = self._io()
             try:
                 result, error = self._ph.writeTxRx(port, servo_id, address, len(data), data)
-            except _PORT_ERRORS as exc:
+            except PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
         if result != _OK:
             raise sdk_errors.comm_error("feetech", result, servo_id, what)
@@ -272,7 +187,7 @@ class FeetechBus(Bus):
                     change(sid, d)
             try:
                 result = group.txPacket()
-            except _PORT_ERRORS as exc:
+            except PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
         if result != _OK:
             raise sdk_errors.comm_error("feetech", result, None, f"sync write of {plan.name}")
@@ -318,7 +233,7 @@ class FeetechBus(Bus):
                     out.append(int.from_bytes(data, order))
             except BusError:  # ours (an OSError too): not a vanished port
                 raise
-            except _PORT_ERRORS as exc:
+            except PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
         if fault is not None:
             raise self._status_error(fault[0], fault[1], what)

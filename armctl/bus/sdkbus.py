@@ -1,0 +1,158 @@
+"""What the two SDK backends share: opening a port (or attaching a stand-in), the device lock,
+closing, changing speed, and recognising a port that vanished.
+
+The vendors' SDKs have near-identical port handlers (the Feetech one is a fork of ROBOTIS's), so
+one life cycle serves both; each backend supplies its SDK's port class and packet handler.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any, ClassVar
+
+import serial
+
+from armctl.bus import sdk_errors
+from armctl.bus.base import Bus
+from armctl.bus.portlock import PortLock
+from armctl.errors import ConfigError, PortUnavailableError
+
+log = logging.getLogger(__name__)
+
+try:  # a tty whose other end vanished raises termios.error, which is not an OSError
+    import termios
+
+    PORT_ERRORS: tuple[type[BaseException], ...] = (
+        serial.SerialException, OSError, termios.error
+    )
+except ImportError:  # pragma: no cover - Windows
+    PORT_ERRORS = (serial.SerialException, OSError)
+
+
+class PortExtras:
+    """Mixed into each SDK's ``PortHandler``: a per-port latency (the SDKs hard-code 16 ms in
+    their reply timeout), attaching a stand-in serial object, and changing speed in place."""
+
+    latency_ms: float
+    ser: Any
+    baudrate: int
+    is_open: bool
+    tx_time_per_byte: float
+    packet_start_time: float
+    packet_timeout: float
+
+    getCurrentTime: Any  # provided by the SDK's PortHandler (mixed in after this class)
+
+    def setPacketTimeout(self, packet_length: int) -> None:
+        # The SDKs' formula, with their LATENCY_TIMER constant made per-port: a servo that is
+        # not there costs 2 x latency + 2 ms, 34 ms on a default FTDI adapter, 4 ms at 1 ms.
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + 2.0
+
+    def attach(self, ser: Any, baudrate: int) -> None:
+        """Use ``ser`` (e.g. a ``SimWire``) as the serial port instead of opening a device."""
+        self.ser = ser
+        self.is_open = True
+        self.set_speed(baudrate)
+        ser.reset_input_buffer()
+
+    def set_speed(self, baudrate: int) -> None:
+        self.ser.baudrate = baudrate
+        self.baudrate = baudrate
+        self.tx_time_per_byte = (1000.0 / baudrate) * 10.0
+
+
+class SdkBus(Bus):
+    """The life cycle of a bus on a vendor SDK's port handler.
+
+    With a ``serial`` stand-in, no device is opened and no lock is taken; otherwise ``open()``
+    takes the device's advisory lock (``PortBusyError`` names the holder) and opens it.
+    """
+
+    SDK_NAME: ClassVar[str]
+    SDK_BAUDS: ClassVar[tuple[int, ...]]
+
+    def _init_port(self, serial_obj: Any, latency_ms: float) -> None:
+        self._serial = serial_obj
+        self._latency_ms = float(latency_ms)
+        self._port: Any = None
+        self._portlock: PortLock | None = None
+
+    def _check_baud(self, baudrate: int) -> None:
+        if int(baudrate) not in self.SDK_BAUDS:
+            raise ConfigError(
+                f"baud rate {baudrate} is not one {self.SDK_NAME} can set",
+                key="bus.baudrate",
+                hint=f"use one of {', '.join(map(str, self.BAUDRATES))}",
+            )
+
+    def _new_port(self) -> Any:
+        """A fresh port handler of the SDK (with ``PortExtras``)."""
+        raise NotImplementedError
+
+    def _on_open(self) -> None:
+        """After the port is ready (e.g. create the packet handler)."""
+
+    def open(self) -> None:
+        if self.is_open:
+            return
+        port = self._new_port()
+        if self._serial is not None:
+            port.attach(self._serial, self.baudrate)
+        else:
+            lock = PortLock(self.port)
+            lock.acquire()
+            try:
+                port.baudrate = self.baudrate
+                if not port.openPort():
+                    raise ConfigError(f"baud rate {self.baudrate} rejected by {self.SDK_NAME}")
+            except PORT_ERRORS as exc:
+                lock.release()
+                raise PortUnavailableError(f"cannot open {self.port}: {exc}") from None
+            except BaseException:
+                lock.release()
+                raise
+            self._portlock = lock
+        if self.tap is not None:
+            from armctl.bus.tap import TapSerial
+
+            port.ser = TapSerial(port.ser, self.tap)
+        self._port = port
+        self._on_open()
+        self.is_open = True
+
+    def close(self) -> None:
+        with self._lock:
+            port, self._port = self._port, None
+            self.is_open = False
+            self._forget_plans()
+            if port is not None and self._serial is None:
+                try:
+                    port.closePort()
+                except Exception as exc:  # a vanished device may refuse even to close
+                    log.debug("closing %s: %s", self.port, exc)
+            if self._portlock is not None:
+                self._portlock.release()
+                self._portlock = None
+
+    def set_baudrate(self, baudrate: int) -> None:
+        self._check_baud(baudrate)
+        with self._transaction():
+            port = self._require_port()
+            try:
+                port.set_speed(int(baudrate))
+            except PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+            self.baudrate = int(baudrate)
+
+    def _require_port(self) -> Any:
+        port = self._port
+        if port is None:
+            raise PortUnavailableError(
+                f"bus on {self.port} is not open", hint="use `with bus:` or call bus.open()"
+            )
+        return port
+
+    def _vanished(self, port: Any, exc: BaseException) -> PortUnavailableError:
+        port.is_using = False  # the SDK leaves its busy flag set when the port raises mid-packet
+        return sdk_errors.port_vanished(self.port, exc)
