@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import functools
 import logging
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import scservo_sdk as scs
@@ -173,24 +173,8 @@ class FeetechBus(SdkBus):
             raise sdk_errors.comm_error("feetech", result, servo_id, what)
         return int(error)
 
-    def _raw_sync_write(self, plan: SyncPlan, data: Sequence[bytes]) -> None:
-        with self._transaction():
-            port = self._io()
-            group = plan.handle
-            if group is None:
-                group = plan.handle = scs.GroupSyncWrite(port, self._ph, plan.address, plan.size)
-                for sid, d in zip(plan.ids, data, strict=True):
-                    group.addParam(sid, d)
-            else:
-                change = group.changeParam
-                for sid, d in zip(plan.ids, data, strict=True):
-                    change(sid, d)
-            try:
-                result = group.txPacket()
-            except PORT_ERRORS as exc:
-                raise self._vanished(port, exc) from None
-        if result != _OK:
-            raise sdk_errors.comm_error("feetech", result, None, f"sync write of {plan.name}")
+    def _new_sync_write(self, port: Any, address: int, size: int) -> Any:
+        return scs.GroupSyncWrite(port, self._ph, address, size)
 
     def _prepare_read_plan(self, plan: SyncPlan) -> None:
         # SCS firmware has no Sync Read instruction: read those servo by servo.

@@ -8,12 +8,13 @@ one life cycle serves both; each backend supplies its SDK's port class and packe
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import serial
 
 from armctl.bus import sdk_errors
-from armctl.bus.base import Bus
+from armctl.bus.base import Bus, SyncPlan
 from armctl.bus.portlock import PortLock
 from armctl.errors import ConfigError, PortUnavailableError
 
@@ -144,6 +145,31 @@ class SdkBus(Bus):
             except PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
             self.baudrate = int(baudrate)
+
+    def _new_sync_write(self, port: Any, address: int, size: int) -> Any:
+        """The SDK's ``GroupSyncWrite`` for one register."""
+        raise NotImplementedError
+
+    def _raw_sync_write(self, plan: SyncPlan, data: Sequence[bytes]) -> None:
+        """One packet for all servos, no replies. The SDK group object is built once per plan
+        and only its parameters change from one control period to the next (hot path)."""
+        with self._transaction():
+            port = self._require_port()
+            group = plan.handle
+            if group is None:
+                group = plan.handle = self._new_sync_write(port, plan.address, plan.size)
+                for sid, d in zip(plan.ids, data, strict=True):
+                    group.addParam(sid, d)
+            else:
+                change = group.changeParam
+                for sid, d in zip(plan.ids, data, strict=True):
+                    change(sid, d)
+            try:
+                result = group.txPacket()
+            except PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+        if result != 0:  # COMM_SUCCESS in both SDKs
+            raise sdk_errors.comm_error(self.backend, result, None, f"sync write of {plan.name}")
 
     def _require_port(self) -> Any:
         port = self._port
