@@ -89,6 +89,18 @@ def _rephrased(exc: ArmError, message: str) -> ArmError:
     return new
 
 
+def name_the_joint(exc: JointLimitError, names: Sequence[str]) -> JointLimitError:
+    """The kinematics core numbers joints (it knows no names); say the config's name instead."""
+    joint = exc.joint
+    if not (isinstance(joint, int) and 0 <= joint < len(names)):
+        return exc
+    name = names[joint]
+    message = exc.message.replace(f"joint {joint} ", f"joint {name!r} ", 1)
+    if message == exc.message:
+        message = f"{exc.message} (joint {name!r})"
+    return JointLimitError(message, joint=name, hint=exc.hint)
+
+
 def kinematic_joint_names(cfg: ArmConfig) -> tuple[str, ...]:
     """The joints that place the tip, in kinematic order: yaw, the planar chain, wrist roll."""
     yaw = [j.name for j in cfg.joints if j.role == "yaw"]
@@ -289,13 +301,7 @@ class Arm:
         try:
             q = self.kinematics.ik(p, current, pitch=pitch, elbow=elbow)
         except JointLimitError as exc:
-            joint = exc.joint
-            if isinstance(joint, int) and 0 <= joint < len(self._chain_names):
-                name = self._chain_names[joint]
-                raise JointLimitError(
-                    f"{exc.message} (joint {name!r})", joint=name, hint=exc.hint
-                ) from None
-            raise
+            raise name_the_joint(exc, self._chain_names) from None
         return np.asarray(q, dtype=float)
 
     def _target(self, target: Sequence[float] | np.ndarray) -> np.ndarray:

@@ -124,6 +124,7 @@ def open_bus_for_cli(
     protocol: float | None = None,
     port: str | None = None,
     baudrate: int | None = None,
+    on_config: Callable[[ArmConfig], None] | None = None,
 ) -> tuple[Bus, dict[int, str]]:
     """The bus for the low-level tools (scan, status, torque), and id -> joint name.
 
@@ -148,6 +149,8 @@ def open_bus_for_cli(
             kwargs["protocol"] = protocol or 2.0
         return create_bus(backend, **kwargs), {}
     cfg = resolve_config(st.config)
+    if on_config is not None:
+        on_config(cfg)  # e.g. the CLI saying "simulated"
     if baudrate is not None:
         import dataclasses
 

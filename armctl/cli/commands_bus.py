@@ -28,9 +28,11 @@ _IDS = typer.Option(None, "--ids", help="Servo ids to ask, e.g. 1-6 or 1,3,7 (de
 
 def _open(st: State, backend: str | None, protocol: float | None, port: str | None,
           baudrate: int | None) -> tuple[Bus, dict[int, str]]:
+    from armctl.cli.common import announce
     from armctl.connect import open_bus_for_cli
 
-    return open_bus_for_cli(st, backend=backend, protocol=protocol, port=port, baudrate=baudrate)
+    return open_bus_for_cli(st, backend=backend, protocol=protocol, port=port, baudrate=baudrate,
+                            on_config=lambda cfg: announce(cfg, st))
 
 
 def parse_ids(text: str) -> list[int]:

@@ -23,7 +23,7 @@ def ik_cmd(
     """Joint angles (deg) and servo ticks that put the tip at X Y [--z Z] mm. Nothing moves."""
     import numpy as np
 
-    from armctl.arm import build_kinematics, kinematic_joint_names
+    from armctl.arm import build_kinematics, kinematic_joint_names, name_the_joint
     from armctl.cli.common import load_config
     from armctl.joints import JointMap
 
@@ -42,10 +42,7 @@ def ik_cmd(
     try:
         q = kin.ik(p, None, pitch=None if pitch is None else math.radians(pitch), elbow=elbow)
     except JointLimitError as exc:
-        if isinstance(exc.joint, int) and 0 <= exc.joint < len(names):
-            raise JointLimitError(f"{exc.message} (joint {names[exc.joint]!r})",
-                                  joint=names[exc.joint]) from None
-        raise
+        raise name_the_joint(exc, names) from None
     jm = JointMap.from_config([cfg.joint(n) for n in names])
     ticks = jm.to_ticks(q)
     tip = kin.fk(q) * 1000.0

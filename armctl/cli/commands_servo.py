@@ -38,12 +38,13 @@ def set_id_cmd(
     yes: bool = _YES,
 ) -> None:
     """Give the servo at id OLD the id NEW (EEPROM; torque is switched off first)."""
+    from armctl.cli.common import announce
     from armctl.connect import open_bus_for_cli
     from armctl.servo_setup import set_id
 
     st = state(ctx)
     bus, _ = open_bus_for_cli(st, backend=backend, protocol=protocol, port=port,
-                              baudrate=baudrate)
+                              baudrate=baudrate, on_config=lambda cfg: announce(cfg, st))
     with bus:
         model = bus.model_of(old)
         _confirm(f"Write id {new} into the EEPROM of servo {old} ({model.name})? "
@@ -65,12 +66,13 @@ def set_baud_cmd(
     yes: bool = _YES,
 ) -> None:
     """Set the servo's bus speed to BPS (EEPROM; verified at the new speed)."""
+    from armctl.cli.common import announce
     from armctl.connect import open_bus_for_cli
     from armctl.servo_setup import set_baudrate
 
     st = state(ctx)
     bus, _ = open_bus_for_cli(st, backend=backend, protocol=protocol, port=port,
-                              baudrate=baudrate)
+                              baudrate=baudrate, on_config=lambda cfg: announce(cfg, st))
     with bus:
         model = bus.model_of(servo_id)
         _confirm(f"Set servo {servo_id} ({model.name}) to {bps} bps (EEPROM)?", yes)
