@@ -150,6 +150,7 @@ class Arm:
         self.kinematics: Any = build_kinematics(config)
         self.on_step: Callable[[int, np.ndarray], None] | None = None
         self._moved = False
+        self._last_goal: np.ndarray | None = None
         self._profiled = False
         self._interrupted = False
         self._open = False
@@ -429,9 +430,22 @@ class Arm:
         return self._finish_plan(motion.Path(mp.times, mp.angles, tips), "joint", None, [])
 
     def plan_jog(self, joint: str, delta: float, *, start: np.ndarray | None = None) -> Plan:
+        """Turn one joint by ``delta`` from where it is.
+
+        "Where it is" is the goal of the previous move when the servo sits within the arrival
+        tolerance of it (a servo settles a tick or two short), so repeated jogs add up exactly
+        instead of accumulating that shortfall; otherwise (moved by hand, never commanded) it is
+        the present reading. The path itself always starts at the present reading.
+        """
         q0 = self.read_vector() if start is None else np.asarray(start, float)
         i = self.joints.index(joint)
-        return self.plan_move_joints({joint: float(q0[i] + delta)}, start=q0)
+        base = float(q0[i])
+        if (
+            self._last_goal is not None
+            and abs(self._last_goal[i] - base) <= self.config.motion.arrival_tolerance
+        ):
+            base = float(self._last_goal[i])
+        return self.plan_move_joints({joint: base + delta}, start=q0)
 
     def _finish_plan(
         self, mp: motion.Path, kind: str, target: np.ndarray | None, notes: list[str]
@@ -464,6 +478,7 @@ class Arm:
     # ------------------------------------------------------------------ executing
     def execute(self, plan: Plan, *, wait: bool = True) -> MoveResult:
         """Stream a checked plan. Starts only if the arm is still where the plan starts."""
+        self._last_goal = None  # until this move has arrived
         q_now = self.read_vector()
         hold = self.joints.hold_ticks(q_now)  # refuses a servo resting well outside its range
         drift = np.abs(q_now - plan.start)
@@ -553,12 +568,22 @@ class Arm:
             return f"its last goal (could not read back: {exc.message})"
 
     def _wait_arrival(self, plan: Plan) -> tuple[np.ndarray, bool]:
+        """Wait until every servo reports the goal within the arrival tolerance (else raise,
+        holding), then give them a moment (a few control periods) to settle onto it, so the
+        readings returned, and the next command's start, are as exact as the servos get."""
         tol = np.maximum(self.config.motion.arrival_tolerance, 1.5 * self.joints.tick_step())
+        fine = 1.5 * self.joints.tick_step()
         deadline = self.clock.now() + self.config.motion.arrival_timeout
         while True:
             q = self.read_vector()
             err = np.abs(q - plan.goal)
             if np.all(err <= tol):
+                settle_until = self.clock.now() + 5 * self.dt
+                while not np.all(err <= fine) and self.clock.now() < settle_until:
+                    self.clock.sleep(self.dt)
+                    q = self.read_vector()
+                    err = np.abs(q - plan.goal)
+                self._last_goal = plan.goal.copy()
                 return q, True
             if self.clock.now() >= deadline:
                 j = int(np.argmax(err / tol))

@@ -98,3 +98,33 @@ def test_home_and_plot(tmp_path: Path) -> None:
               "--plot", str(out))
     assert res.exit_code == 0, res.output
     assert out.stat().st_size > 1000
+
+
+def test_interactive_jog_from_a_pipe(captured_buses: list[Any]) -> None:
+    # keys: pick joint 2 (elbow), step + twice, - once, bigger step, + once, quit
+    res = runner.invoke(app, ["--config", str(PLANAR_CONFIGS[0]), "--dry-run", "jog", "shoulder",
+                              "--step", "5"], input="2++-]+q")
+    assert res.exit_code == 0, res.output
+    goals = captured_buses[-1].sim.goal_writes()
+    last = goals[-1][1]
+    per_deg = 4096 / 360
+    assert last[1] == 2048  # the shoulder never moved
+    assert abs(last[2] - (2048 + round(15 * per_deg))) <= 1  # 5 + 5 - 5 + 10 deg
+    assert "elbow*" in res.stdout  # the live line marks the selected joint
+
+
+def test_interactive_jog_reports_a_refused_step_and_goes_on(captured_buses: list[Any]) -> None:
+    res = runner.invoke(app, ["--config", str(PLANAR_CONFIGS[0]), "--dry-run", "jog", "shoulder",
+                              "--step", "40"], input="+++-q")
+    assert res.exit_code == 0, res.output
+    assert "refused" in res.stderr and "range" in res.stderr
+    last = captured_buses[-1].sim.goal_writes()[-1][1]
+    assert abs(last[1] - (2048 + round(40 * 4096 / 360))) <= 1  # 40, 80, (120 refused), 40
+
+
+def test_trace_prints_every_packet() -> None:
+    res = runner.invoke(app, ["--trace", "jog", "elbow", "1"])
+    assert res.exit_code == 0, res.output
+    lines = [ln for ln in res.stderr.splitlines() if ln.startswith(("->", "<-"))]
+    assert any("sync_write 1,2 @116" in ln for ln in lines)  # goal position, one packet
+    assert any(ln.startswith("<- ff ff fd 00") for ln in lines)
