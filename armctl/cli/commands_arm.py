@@ -138,3 +138,21 @@ def gripper(
         _run(st, arm, arm.plan_gripper(frac), None)
 
 
+
+
+@app.command("pose")
+@user_errors
+def pose(ctx: typer.Context) -> None:
+    """Where the arm is: each joint's angle (deg) read from the servos, and the tip (mm)."""
+    st = state(ctx)
+    from armctl.cli.common import make_arm
+
+    with make_arm(st) as arm:
+        q = arm.read_vector()
+        tip = arm.tip(q)
+    joints = {n: round(math.degrees(v), 3) for n, v in zip(arm.names, q, strict=True)}
+    data = {"arm": arm.config.name, "simulated": arm.simulated, "joints_deg": joints,
+            "tip_mm": [round(v * 1000, 3) for v in tip]}
+    lines = [f"  {n:<14} {v:8.2f} deg" for n, v in joints.items()]
+    lines.append(f"tip at ({', '.join(f'{v * 1000:.1f}' for v in tip)}) mm")
+    emit(st, data, "\n".join(lines))

@@ -128,3 +128,11 @@ def test_trace_prints_every_packet() -> None:
     lines = [ln for ln in res.stderr.splitlines() if ln.startswith(("->", "<-"))]
     assert any("sync_write 1,2 @116" in ln for ln in lines)  # goal position, one packet
     assert any(ln.startswith("<- ff ff fd 00") for ln in lines)
+
+
+def test_pose_reads_the_servos() -> None:
+    res = run("--json", "--config", str(PLANAR_CONFIGS[0]), "--dry-run", "pose")
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout)
+    assert data["joints_deg"] == {"shoulder": 0.0, "elbow": 0.0}
+    assert data["tip_mm"] == pytest.approx([220.0, 0.0])
