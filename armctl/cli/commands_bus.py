@@ -213,10 +213,34 @@ def torque(
     if not targets:
         raise ConfigError("no servos to switch", hint="name the servo ids: armctl torque off 1 2")
     with bus:
-        bus.set_torque(targets, word == "on")
+        if word == "on":
+            bus.engage(_hold_goals(st, bus, targets, backend is None))
+        else:
+            bus.set_torque(targets, False)
     done = [{"id": sid, "joint": names.get(sid), "torque": word == "on"} for sid in targets]
     emit(st, done, lambda: f"torque {word}: " + ", ".join(
         f"{names[s]} ({s})" if s in names else f"servo {s}" for s in targets))
+
+
+def _hold_goals(st: State, bus: Bus, targets: list[int], configured: bool) -> dict[int, int]:
+    """Goals that hold each servo exactly where it is, so switching torque on never moves it
+    (a servo drives to its old goal register otherwise). Configured joints resting well outside
+    their range are refused instead: torque on there would hold the arm somewhere it must not be.
+    """
+    present = bus.read_positions(targets)
+    if not configured:
+        return present
+    from armctl.connect import resolve_config
+    from armctl.joints import JointMap
+
+    cfg = resolve_config(st.config)
+    known = [j for j in cfg.joints if j.servo_id in present]
+    if not known:
+        return present
+    jm = JointMap.from_config(known)
+    hold = dict(present)
+    hold.update(jm.hold_ticks(jm.angles_from_dict(present)))
+    return hold
 
 
 @app.command("sim-bus")
