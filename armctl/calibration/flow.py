@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING
 from armctl.calibration.console import Operator
 from armctl.calibration.result import JointResult, apply_to_text, describe, diff, validate
 from armctl.calibration.unwrap import HomingPlan, RangeTracker, plan_homing
-from armctl.errors import BusError, CalibrationError, UnsupportedError
+from armctl.errors import BusError, CalibrationError
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
@@ -415,16 +415,11 @@ class Calibration:
                         "holding where they are.")
 
     def _hold_here(self, sid: int) -> None:
+        """Torque back on, holding where the hand left the joint (the bus's ``engage`` uses the
+        order that never moves the horn: goal first on Dynamixel, the goal write itself on
+        Feetech)."""
         present = self.bus.read_positions([sid])[sid]
-        try:
-            self.bus.write(sid, "goal_position", present)
-        except UnsupportedError:
-            # Feetech: armctl refuses a goal while torque is off (the servo would switch torque
-            # on by itself); switch it on, then give it the present position at once.
-            self.bus.set_torque([sid], True)
-            self.bus.write(sid, "goal_position", present)
-            return
-        self.bus.set_torque([sid], True)
+        self.bus.engage({sid: present})
 
 
 def calibrate(cfg: ArmConfig, bus: Bus, operator: Operator, **kwargs: object) -> Outcome:
