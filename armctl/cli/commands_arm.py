@@ -57,15 +57,10 @@ def move_to_xy(
 ) -> None:
     """Move the tip to X Y (mm) along a straight line, within every joint's limits."""
     st = state(ctx)
-    from armctl.cli.common import make_arm
+    from armctl.cli.common import make_arm, target_mm
 
     with make_arm(st) as arm:
-        if arm.config.kind == "yaw":
-            target = [x, y, 0.0 if z is None else z]
-        else:
-            if z is not None:
-                raise typer.BadParameter("--z is for yaw (3-D) arms; this arm is planar")
-            target = [x, y]
+        target = target_mm(arm.config, x, y, z)
         plan = arm.plan_move_to(
             [v / 1000.0 for v in target],
             pitch=None if pitch is None else math.radians(pitch),
@@ -84,13 +79,17 @@ def jog(
     joint: str = typer.Argument(..., help="Joint name (see the config)."),
     delta: float | None = typer.Argument(None, help="Degrees to turn it by; leave out for "
                                          "interactive mode."),
-    step: float = typer.Option(5.0, "--step", help="Interactive step, deg."),
+    step: float = typer.Option(5.0, "--step", help="Interactive step, deg (positive)."),
     plot: Path | None = typer.Option(None, "--plot", help="Draw the move to this PNG file."),
 ) -> None:
     """Turn one JOINT by DELTA degrees; with no DELTA, step joints interactively by key."""
     st = state(ctx)
     from armctl.cli.common import make_arm
 
+    if delta is None and not (math.isfinite(step) and 0 < step <= 45):
+        from armctl.errors import ConfigError
+
+        raise ConfigError(f"--step must be a positive number of degrees up to 45, not {step}")
     with make_arm(st) as arm:
         arm.joints.index(joint)
         if delta is None:
@@ -116,7 +115,7 @@ def home(
         _run(st, arm, arm.plan_home(), plot)
 
 
-@app.command("gripper")
+@app.command("gripper", context_settings=NUMERIC_ARGS)
 @user_errors
 def gripper(
     ctx: typer.Context,
@@ -133,7 +132,9 @@ def gripper(
         try:
             frac = float(how.rstrip("%")) / 100.0
         except ValueError:
-            raise typer.BadParameter(f"{how!r}: use open, close or a percentage") from None
+            from armctl.errors import ConfigError
+
+            raise ConfigError(f"gripper takes open, close or a percentage, not {how!r}") from None
     with make_arm(st) as arm:
         _run(st, arm, arm.plan_gripper(frac), None)
 

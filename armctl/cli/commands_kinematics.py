@@ -18,29 +18,30 @@ def ik_cmd(
     z: float | None = typer.Option(None, "--z", help="Target height z, mm (yaw arms)."),
     pitch: float | None = typer.Option(None, "--pitch", help="Tool pitch, deg (absolute angle "
                                        "of the last segment)."),
-    elbow: str = typer.Option("nearest", "--elbow", help="up, down or nearest (to zero pose)."),
+    elbow: str = typer.Option("nearest", "--elbow", help="up, down or nearest (to the rest "
+                              "pose, where move-to-xy from a fresh arm would go)."),
 ) -> None:
     """Joint angles (deg) and servo ticks that put the tip at X Y [--z Z] mm. Nothing moves."""
     import numpy as np
 
     from armctl.arm import build_kinematics, kinematic_joint_names, name_the_joint
-    from armctl.cli.common import load_config
+    from armctl.cli.common import load_config, target_mm
     from armctl.joints import JointMap
 
     st = state(ctx)
     cfg = load_config(st)
     kin = build_kinematics(cfg)
-    target = [x, y] if cfg.kind == "planar" else [x, y, 0.0 if z is None else z]
-    if cfg.kind == "planar" and z is not None:
-        raise typer.BadParameter("--z is for yaw (3-D) arms; this arm is planar")
+    target = target_mm(cfg, x, y, z)
     p = np.array(target) / 1000.0
     from armctl.errors import JointLimitError, UnreachableError
 
     if not np.all(np.isfinite(p)):
         raise UnreachableError("target is not a finite number")
     names = kinematic_joint_names(cfg)
+    # "nearest" is nearest the rest pose, where a fresh arm starts: what move-to-xy would do
+    rest = np.array([cfg.motion.rest_pose.get(n, 0.0) for n in names])
     try:
-        q = kin.ik(p, None, pitch=None if pitch is None else math.radians(pitch), elbow=elbow)
+        q = kin.ik(p, rest, pitch=None if pitch is None else math.radians(pitch), elbow=elbow)
     except JointLimitError as exc:
         raise name_the_joint(exc, names) from None
     jm = JointMap.from_config([cfg.joint(n) for n in names])
@@ -77,9 +78,12 @@ def fk_cmd(
     cfg = load_config(st)
     names = kinematic_joint_names(cfg)
     if len(angles) != len(names):
-        raise typer.BadParameter(
+        from armctl.errors import JointLimitError
+
+        raise JointLimitError(
             f"this arm has {len(names)} kinematic joints ({', '.join(names)}); "
-            f"got {len(angles)} angles"
+            f"got {len(angles)} angles",
+            hint="give one angle in degrees per joint, root to tip",
         )
     q = np.radians(np.array(angles, dtype=float))
     JointMap.from_config([cfg.joint(n) for n in names]).check(q)

@@ -52,6 +52,25 @@ def make_arm(st: State) -> Arm:
                            trace=trace_printer(cfg) if st.trace else None)
 
 
+def target_mm(cfg: ArmConfig, x: float, y: float, z: float | None) -> list[float]:
+    """The Cartesian target in mm: (x, y) for a planar arm, (x, y, z) for a yaw arm, where z is
+    required (z = 0 is the table: never a default)."""
+    from armctl.errors import UnreachableError
+
+    if cfg.kind == "yaw":
+        if z is None:
+            raise UnreachableError(
+                f"{cfg.name} is a 3-D (yaw) arm: the target needs a height",
+                hint="give --z HEIGHT in mm (above the base)",
+            )
+        return [x, y, z]
+    if z is not None:
+        raise UnreachableError(
+            f"{cfg.name} is a planar arm: --z does not apply", hint="give x y only"
+        )
+    return [x, y]
+
+
 def deg(values: Sequence[float]) -> list[float]:
     return [round(math.degrees(v), 3) for v in values]
 

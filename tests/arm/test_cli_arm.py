@@ -136,3 +136,33 @@ def test_pose_reads_the_servos() -> None:
     data = json.loads(res.stdout)
     assert data["joints_deg"] == {"shoulder": 0.0, "elbow": 0.0}
     assert data["tip_mm"] == pytest.approx([220.0, 0.0])
+
+
+SO101 = PLANAR_CONFIGS[0].parent / "so101.toml"
+
+
+def test_yaw_arm_needs_a_height(captured_buses: list[Any]) -> None:
+    res = run("--config", str(SO101), "--dry-run", "move-to-xy", "200", "50")
+    assert res.exit_code != 0 and "--z" in res.stderr and "Traceback" not in res.output
+    assert all(b.sim.goal_writes() == [] for b in captured_buses)
+    res = run("--config", str(SO101), "--dry-run", "--json", "move-to-xy", "200", "50",
+              "--z", "100")
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout.strip().splitlines()[-1])
+    assert np.linalg.norm(np.array(data["final_tip_mm"]) - [200, 50, 100]) < 1.5
+
+
+def test_planar_arm_refuses_z_and_bad_argument_counts_in_one_line() -> None:
+    for args in (("move-to-xy", "100", "50", "--z", "10"), ("fk", "1", "2", "3"),
+                 ("gripper", "-10"), ("jog", "elbow", "--step", "0")):
+        res = run("--dry-run", *args)
+        errors = [ln for ln in res.stderr.splitlines() if ln.startswith("armctl: error")]
+        assert res.exit_code not in (0, 2), (args, res.output)
+        assert len(errors) == 1 and "Usage" not in res.output, (args, res.output)
+
+
+def test_ik_previews_what_move_to_xy_does(captured_buses: list[Any]) -> None:
+    ik = json.loads(run("--json", "ik", "150", "80").stdout)
+    mv = json.loads(run("--json", "move-to-xy", "150", "80").stdout.strip().splitlines()[-1])
+    for name, j in ik["joints"].items():
+        assert mv["joints"][name]["goal_ticks"] == j["ticks"]
