@@ -456,7 +456,7 @@ class Arm:
         sent = mp.angles[1:] if mp.steps > 1 else mp.angles[:0]
         if len(sent):
             self.joints.check(sent)
-        motion.check_steps(mp, self.config.motion.max_step)
+        motion.check_steps(mp, self.config.motion.max_step, names=self.names)
         ticks = np.vstack(
             [
                 np.rint(
@@ -482,13 +482,17 @@ class Arm:
         q_now = self.read_vector()
         hold = self.joints.hold_ticks(q_now)  # refuses a servo resting well outside its range
         drift = np.abs(q_now - plan.start)
-        if np.any(drift > self.config.motion.max_step):
+        allowed = min(self.config.motion.arrival_tolerance, self.config.motion.max_step)
+        if np.any(drift > allowed):
             j = int(np.argmax(drift))
             raise MotionError(
                 f"joint {self.names[j]!r} moved {math.degrees(drift[j]):.1f} deg since the move "
                 "was planned",
                 hint="plan again from the present position",
             )
+        # the first step is taken from where the servos are now, not where the plan began
+        motion.check_steps(plan.path, self.config.motion.max_step, start=q_now,
+                           names=self.names)
         if plan.path.steps < 2:
             return MoveResult(plan, q_now, 0, True, ["already there"])
         ids = list(self.joints.ids)

@@ -15,7 +15,7 @@ Everything here is SI: seconds, radians, metres.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -321,7 +321,12 @@ def _solve_along(
     return out
 
 
-def check_steps(path: Path, max_step: float, start: np.ndarray | None = None) -> None:
+def check_steps(
+    path: Path,
+    max_step: float,
+    start: np.ndarray | None = None,
+    names: Sequence[str] | None = None,
+) -> None:
     """Refuse a path in which any joint moves more than ``max_step`` rad in one control period.
 
     This is the safety net under the speed limits: a posture flip, a stale start or a planning
@@ -336,8 +341,9 @@ def check_steps(path: Path, max_step: float, start: np.ndarray | None = None) ->
     worst = float(jumps.max())
     if worst > max_step + 1e-9:
         step, joint = (int(v[0]) for v in np.nonzero(jumps == jumps.max()))
+        who = repr(names[joint]) if names is not None else f"#{joint}"
         raise MotionError(
-            f"planned step {step} moves joint #{joint} by {math.degrees(worst):.1f} deg in one "
+            f"planned step {step} moves joint {who} by {math.degrees(worst):.1f} deg in one "
             f"control period, above the {math.degrees(max_step):.1f} deg cap",
             hint="the path is not smooth there (a posture flip?); try another target or --path",
         )
