@@ -86,12 +86,35 @@ def parse_limits(
 
 def as_point(target: Any, dim: int) -> tuple[float, ...]:
     """A target as ``dim`` Python floats (fast for the scalar solvers); shape errors are typed."""
+    if isinstance(target, np.ndarray) and target.dtype == np.float64 and target.shape == (dim,):
+        return tuple(target.tolist())
     try:
         vals = tuple(float(v) for v in target)
     except (TypeError, ValueError) as exc:
         raise KinematicsError(f"target must be {dim} numbers (metres), got {target!r}") from exc
     if len(vals) != dim:
         raise KinematicsError(f"target must be {dim} numbers (metres), got {len(vals)}")
+    return vals
+
+
+def as_angles_tuple(angles: Any, n: int, what: str = "angles") -> tuple[float, ...]:
+    """``as_angles`` as Python floats, for the scalar solvers; a float64 array or a sequence of
+    floats skips numpy's conversion (the common case, and several microseconds of a solve)."""
+    if isinstance(angles, np.ndarray):
+        if angles.shape == (n,) and angles.dtype == np.float64:
+            vals = tuple(angles.tolist())
+        else:
+            vals = tuple(as_angles(angles, n, what).tolist())
+    elif isinstance(angles, (list, tuple)) and len(angles) == n:
+        try:
+            vals = tuple(float(v) for v in angles)
+        except (TypeError, ValueError):
+            vals = tuple(as_angles(angles, n, what).tolist())
+    else:
+        vals = tuple(as_angles(angles, n, what).tolist())
+    for v in vals:
+        if not math.isfinite(v):
+            raise KinematicsError(f"{what} must be finite, got {list(vals)}")
     return vals
 
 

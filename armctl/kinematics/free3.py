@@ -21,12 +21,14 @@ mirrors it step for step for batches.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 from numpy.typing import NDArray
 
 from armctl.kinematics._common import (
+    ANGLE_TOL,
     COS_TOL,
     INV_2PI,
     TWO_PI,
@@ -69,34 +71,180 @@ def arcs(l1: float, l2: float, l3: float, x: float, y: float) -> tuple[float, fl
     return thp, math.acos(min(1.0, max(-1.0, b))), math.acos(min(1.0, max(-1.0, a)))
 
 
+def _a_window(lo: float, hi: float) -> tuple[float, float] | None:
+    """Hull of the A in [0, pi] with some whole-turn equivalent of A in [lo, hi] (padded)."""
+    lo -= ANGLE_TOL
+    hi += ANGLE_TOL
+    if not hi - lo < TWO_PI:
+        return 0.0, math.pi
+    amin, amax = _INF, -_INF
+    for k in range(math.ceil(-hi / TWO_PI), math.floor((math.pi - lo) / TWO_PI) + 1):
+        a = max(0.0, lo + TWO_PI * k)
+        b = min(math.pi, hi + TWO_PI * k)
+        if a <= b:
+            amin, amax = min(amin, a), max(amax, b)
+    return None if amin > amax else (amin, amax)
+
+
+@functools.lru_cache(maxsize=64)
+def elbow_window(lo2: float, hi2: float, elbow: str) -> tuple[float, float] | None:
+    """Hull of the elbow magnitudes A = |q2| that joint 2's limits allow (up: q2 = -A, down:
+    q2 = A), or None if none.
+
+    Along each arc the wrist's distance grows with |psi - theta_p|, so A falls monotonically
+    from the folded to the straight end: this window is one sub-range of each arc, and the search
+    samples only there. Limits such as the SO-101's +-1.7 rad elbow rule out nearly half of the
+    arc, where samples would only be wasted (and where a coarse search finds nothing, forcing
+    the dense one).
+    """
+    wins = []
+    if elbow != "down":
+        wins.append(_a_window(-hi2, -lo2))
+    if elbow != "up":
+        wins.append(_a_window(lo2, hi2))
+    got = [w for w in wins if w is not None]
+    if not got:
+        return None
+    return min(w[0] for w in got), max(w[1] for w in got)
+
+
+LB_FACTOR = (1.0 - 1e-9) / 3.0
+
+
+@functools.lru_cache(maxsize=64)
+def _consts(
+    lengths: tuple[float, ...], lo: tuple[float, ...], hi: tuple[float, ...], elbow: str
+) -> (
+    tuple[
+        float,
+        float,
+        float,
+        float | None,
+        float | None,
+        tuple[float, ...],
+        tuple[float, float, float, float] | None,
+    ]
+    | None
+):
+    """Per-chain constants of the scalar search, once: (k1, k2, inner snap, 2 l1 l2 cos of the
+    elbow window's ends (None if the window is the whole arc), fast-reject bounds, the shoulder
+    test's constants (None if the shoulder spans a full turn)), or None if the elbow's limits
+    allow no posture at all.
+
+    Fast reject: an angle below lo - tol but above hi + tol - 2 pi (or above hi + tol but below
+    lo - tol + 2 pi) has no whole-turn equivalent inside; ``wrap_scalar`` would say so too, at a
+    function call's cost, and in limited arms most candidates end there. A margin keeps the test
+    strictly inside wrap_scalar's verdict.
+    """
+    l1, l2 = lengths[0], lengths[1]
+    win = elbow_window(lo[1], hi[1], elbow)
+    if win is None:
+        return None
+    cw_lo = cw_hi = None
+    if win[0] > 0.0 or win[1] < math.pi:
+        cw_lo = 2.0 * l1 * l2 * math.cos(win[0])
+        cw_hi = 2.0 * l1 * l2 * math.cos(win[1])
+    m = 1e-9
+    lt = tuple(v - ANGLE_TOL for v in lo[:3])
+    ht = tuple(v + ANGLE_TOL for v in hi[:3])
+    rb = tuple(h + ANGLE_TOL - TWO_PI + m for h in hi[:3])
+    ra = tuple(v - ANGLE_TOL + TWO_PI - m for v in lo[:3])
+    k1 = l1 * l1 + l2 * l2
+    l3 = lengths[2]
+    sh = None
+    slo, shi = lo[0] - SHOULDER_PAD, hi[0] + SHOULDER_PAD
+    if shi - slo < TWO_PI:
+        sh = (slo, shi, (l2 + l3) ** 2, (l2 - l3) ** 2)
+    return (
+        k1,
+        1.0 / (2.0 * l1 * l2),
+        inner_snap2(l1, l2),
+        cw_lo,
+        cw_hi,
+        lt + ht + rb + ra,
+        sh,
+    )
+
+
+# Padding (rad) of the shoulder test's limits: far wider than rounding in its acos (~1e-8 rad
+# where a cosine is near +-1) and than ``ANGLE_TOL``, so the test never rules out a posture the
+# search would accept.
+SHOULDER_PAD = 1e-6
+
+
+def _shoulder_can(
+    sh: tuple[float, float, float, float], l1: float, x: float, y: float, thp: float
+) -> bool:
+    """False only if no shoulder angle inside its limits can be part of any posture reaching
+    (x, y), whatever the other joints do.
+
+    The elbow joint sits on the circle of radius l1; the target must be within l2 +- l3 of it,
+    which confines q1 - theta_p to +-[g0, g1] (law of cosines). With a limited shoulder this
+    rules out, in one closed-form step, e.g. the yaw arm's back-reaching candidate when the
+    shoulder cannot lean back far enough: without it the search samples the whole arc (coarse,
+    then dense) only to find nothing, and that was most of the slow solves.
+    """
+    slo, shi, far2, near2 = sh
+    r = math.hypot(x, y)
+    if r < R_ZERO:
+        return True
+    inv = 1.0 / (2.0 * l1 * r)
+    base = l1 * l1 + r * r
+    ca = (base - far2) * inv - 1e-12
+    cb = (base - near2) * inv + 1e-12
+    if ca > 1.0 or cb < -1.0:
+        return True  # leave unreachable targets to the search's own verdict
+    g0 = math.acos(min(1.0, max(-1.0, cb)))
+    g1 = math.acos(min(1.0, max(-1.0, ca)))
+    # does a whole-turn shift of [thp + g0, thp + g1] or of [thp - g1, thp - g0] meet the limits?
+    ceil, floor = math.ceil, math.floor
+    if ceil((slo - thp - g1) * INV_2PI) <= floor((shi - thp - g0) * INV_2PI):
+        return True
+    return ceil((slo - thp + g0) * INV_2PI) <= floor((shi - thp + g1) * INV_2PI)
+
+
+def sub_arc(
+    l3: float,
+    k1: float,
+    cw_lo: float,
+    cw_hi: float,
+    x: float,
+    y: float,
+    al: float,
+    span: float,
+) -> tuple[float, float]:
+    """(alpha, span) of the part of the arc where the elbow magnitude is inside the window whose
+    ends give ``cw_lo = 2 l1 l2 cos(A_min)``, ``cw_hi = 2 l1 l2 cos(A_max)``."""
+    r = math.hypot(x, y)
+    if r < R_ZERO:
+        return al, span
+    e0 = r * r + l3 * l3 - k1
+    inv = 1.0 / (2.0 * l3 * r)
+    d0 = math.acos(min(1.0, max(-1.0, (e0 - cw_hi) * inv)))
+    d1 = math.acos(min(1.0, max(-1.0, (e0 - cw_lo) * inv)))
+    t0 = max(0.0, min(1.0, max(0.0, (d0 - al) / span)) - T_PAD)
+    t1 = min(1.0, min(1.0, max(0.0, (d1 - al) / span)) + T_PAD)
+    return al + span * t0, span * max(0.0, t1 - t0)
+
+
+# padding of the elbow window in the arc parameter, against rounding of its mapping
+T_PAD = 1e-9
+
+
 def _sample_ts(count: int = SAMPLES) -> list[tuple[float, float]]:
     return [(sg, (k + 0.5) / count) for sg in (1.0, -1.0) for k in range(count)]
 
 
 _TS = _sample_ts()
+_TS_DENSE = _sample_ts(DENSE_SAMPLES)
 
 
-def _wrap3(
-    a1: float,
-    a2: float,
-    a3: float,
-    ref: tuple[float, float, float],
-    lo: tuple[float, ...],
-    hi: tuple[float, ...],
-) -> tuple[float, float, float] | None:
-    """``wrap_scalar`` on three joints, with the all-inside case inlined (it is the common one)."""
-    r1, r2, r3 = ref
-    w1 = a1 + TWO_PI * round((r1 - a1) * INV_2PI)
-    w2 = a2 + TWO_PI * round((r2 - a2) * INV_2PI)
-    w3 = a3 + TWO_PI * round((r3 - a3) * INV_2PI)
-    if lo[0] <= w1 <= hi[0] and lo[1] <= w2 <= hi[1] and lo[2] <= w3 <= hi[2]:
-        return w1, w2, w3
-    v1 = wrap_scalar(a1, r1, lo[0], hi[0])
-    v2 = wrap_scalar(a2, r2, lo[1], hi[1])
-    v3 = wrap_scalar(a3, r3, lo[2], hi[2])
-    if v1 is None or v2 is None or v3 is None:
-        return None
-    return v1, v2, v3
+def _grid(samples: int) -> list[tuple[float, float]]:
+    if samples == SAMPLES:
+        return _TS
+    if samples == DENSE_SAMPLES:
+        return _TS_DENSE
+    return _sample_ts(samples)
 
 
 def solve_free_scalar(
@@ -108,25 +256,45 @@ def solve_free_scalar(
     ref: tuple[float, float, float],
     have_ref: bool,
     elbow: str,
+    samples: int = SAMPLES,
 ) -> tuple[float, tuple[float, float, float]] | None:
-    """(cost, angles) nearest ``ref`` within limits, or None if the search finds no in-limit one."""
+    """(cost, angles) nearest ``ref`` within limits, or None if the search finds no in-limit one.
+
+    Step for step the same candidates and choices as ``solve_free_vec`` (so batch and single
+    agree), but a candidate is dropped as soon as a partial sum of its cost reaches the best so
+    far: the elbow (one acos) is wrapped and costed first, the shoulder and wrist (two atan2) only
+    if it can still win. That is exact pruning (adding non-negative floats never decreases a sum)
+    and is what makes the dense search affordable on floats.
+    """
     l1, l2, l3 = lengths
     arc = arcs(l1, l2, l3, x, y)
     if arc is None:
         return None
     thp, al, be = arc
     span = be - al
+    k = _consts(lengths, lo, hi, elbow)
+    if k is None:
+        return None
+    k1, k2, kin, cw_lo, cw_hi, bnd, sh = k
+    if sh is not None and not _shoulder_can(sh, l1, x, y, thp):
+        return None
+    if span > 0.0 and cw_lo is not None and cw_hi is not None:
+        al, span = sub_arc(l3, k1, cw_lo, cw_hi, x, y, al, span)
     r1, r2, r3 = ref
-    k1 = l1 * l1 + l2 * l2
-    k2 = 1.0 / (2.0 * l1 * l2)
-    kin = inner_snap2(l1, l2)
+    lo1, lo2, lo3 = lo[0], lo[1], lo[2]
+    hi1, hi2, hi3 = hi[0], hi[1], hi[2]
+    lt1, lt2, lt3, ht1, ht2, ht3, rb1, rb2, rb3, ra1, ra2, ra3 = bnd
     use_up = elbow != "down"
     use_dn = elbow != "up"
     pen_dn = NO_REF_DOWN_PENALTY if (not have_ref and elbow == "nearest") else 0.0
     cos, sin, acos, atan2, sqrt = math.cos, math.sin, math.acos, math.atan2, math.sqrt
+    wrap = wrap_scalar
 
-    def pose(psi: float, branch: int) -> tuple[float, float, float, float, int] | None:
-        """Best in-limit (cost, q1, q2, q3, branch) at this pitch; ``branch`` -1 means either."""
+    def pose(
+        psi: float, branch: int, bound: float
+    ) -> tuple[float, float, float, float, int] | None:
+        """Best in-limit (cost, q1, q2, q3, branch) at this pitch costing less than ``bound``;
+        ``branch`` -1 means either."""
         wx = x - l3 * cos(psi)
         wy = y - l3 * sin(psi)
         rw2 = wx * wx + wy * wy
@@ -136,21 +304,88 @@ def solve_free_scalar(
         elif c <= -1.0 + COS_TOL and (c < -1.0 or rw2 <= kin):
             c = -1.0
         q2a = acos(c)
-        th = atan2(wy, wx)
-        b = atan2(l2 * sqrt(1.0 - c * c), l1 + l2 * c)
-        out = None
+        th = b = 0.0
+        have_tb = False
+        out: tuple[float, float, float, float, int] | None = None
         if use_up and branch != 1:
-            ws = _wrap3(th + b, -q2a, psi - th - b + q2a, ref, lo, hi)
-            if ws is not None:
-                w1, w2, w3 = ws
-                out = ((w1 - r1) ** 2 + (w2 - r2) ** 2 + (w3 - r3) ** 2, w1, w2, w3, 0)
+            a2 = -q2a
+            w2 = a2 + TWO_PI * round((r2 - a2) * INV_2PI)
+            ok = True
+            if not lo2 <= w2 <= hi2:
+                if rb2 < w2 < lt2 or ht2 < w2 < ra2:
+                    ok = False  # no whole turn brings it inside (wrap_scalar's verdict)
+                else:
+                    wv = wrap(a2, r2, lo2, hi2)
+                    ok = wv is not None
+                    w2 = 0.0 if wv is None else wv
+            d2 = (w2 - r2) ** 2
+            if ok and d2 < bound:
+                th = atan2(wy, wx)
+                b = atan2(l2 * sqrt(1.0 - c * c), l1 + l2 * c)
+                have_tb = True
+                a1 = th + b
+                w1 = a1 + TWO_PI * round((r1 - a1) * INV_2PI)
+                if not lo1 <= w1 <= hi1:
+                    if rb1 < w1 < lt1 or ht1 < w1 < ra1:
+                        ok = False  # no whole turn brings it inside (wrap_scalar's verdict)
+                    else:
+                        wv = wrap(a1, r1, lo1, hi1)
+                        ok = wv is not None
+                        w1 = 0.0 if wv is None else wv
+                d12 = (w1 - r1) ** 2 + d2
+                if ok and d12 < bound:
+                    a3 = psi - th - b + q2a
+                    w3 = a3 + TWO_PI * round((r3 - a3) * INV_2PI)
+                    if not lo3 <= w3 <= hi3:
+                        if rb3 < w3 < lt3 or ht3 < w3 < ra3:
+                            ok = False  # no whole turn brings it inside (wrap_scalar's verdict)
+                        else:
+                            wv = wrap(a3, r3, lo3, hi3)
+                            ok = wv is not None
+                            w3 = 0.0 if wv is None else wv
+                    cost = d12 + (w3 - r3) ** 2
+                    if ok and cost < bound:
+                        bound = cost
+                        out = (cost, w1, w2, w3, 0)
         if use_dn and branch != 0:
-            ws = _wrap3(th - b, q2a, psi - th + b - q2a, ref, lo, hi)
-            if ws is not None:
-                w1, w2, w3 = ws
-                cd = (w1 - r1) ** 2 + (w2 - r2) ** 2 + (w3 - r3) ** 2 + pen_dn
-                if out is None or cd < out[0]:
-                    out = (cd, w1, w2, w3, 1)
+            a2 = q2a
+            w2 = a2 + TWO_PI * round((r2 - a2) * INV_2PI)
+            ok = True
+            if not lo2 <= w2 <= hi2:
+                if rb2 < w2 < lt2 or ht2 < w2 < ra2:
+                    ok = False  # no whole turn brings it inside (wrap_scalar's verdict)
+                else:
+                    wv = wrap(a2, r2, lo2, hi2)
+                    ok = wv is not None
+                    w2 = 0.0 if wv is None else wv
+            d2 = (w2 - r2) ** 2
+            if ok and d2 + pen_dn < bound:
+                if not have_tb:
+                    th = atan2(wy, wx)
+                    b = atan2(l2 * sqrt(1.0 - c * c), l1 + l2 * c)
+                a1 = th - b
+                w1 = a1 + TWO_PI * round((r1 - a1) * INV_2PI)
+                if not lo1 <= w1 <= hi1:
+                    if rb1 < w1 < lt1 or ht1 < w1 < ra1:
+                        ok = False  # no whole turn brings it inside (wrap_scalar's verdict)
+                    else:
+                        wv = wrap(a1, r1, lo1, hi1)
+                        ok = wv is not None
+                        w1 = 0.0 if wv is None else wv
+                d12 = (w1 - r1) ** 2 + d2
+                if ok and d12 + pen_dn < bound:
+                    a3 = psi - th + b - q2a
+                    w3 = a3 + TWO_PI * round((r3 - a3) * INV_2PI)
+                    if not lo3 <= w3 <= hi3:
+                        if rb3 < w3 < lt3 or ht3 < w3 < ra3:
+                            ok = False  # no whole turn brings it inside (wrap_scalar's verdict)
+                        else:
+                            wv = wrap(a3, r3, lo3, hi3)
+                            ok = wv is not None
+                            w3 = 0.0 if wv is None else wv
+                    cost = d12 + (w3 - r3) ** 2 + pen_dn
+                    if ok and cost < bound:
+                        out = (cost, w1, w2, w3, 1)
         return out
 
     # candidates: (sign, t); the first is the current pitch projected onto the nearer arc
@@ -161,9 +396,18 @@ def solve_free_scalar(
     best_cost = _INF
     best: tuple[float, float, float] = (0.0, 0.0, 0.0)
     best_sg, best_t, best_br = 1.0, 0.0, 0
-    for sg, t in [(sgc, tc), *_TS]:
-        p = pose(thp + sg * (al + span * t), -1)
-        if p is not None and p[0] < best_cost:
+    # The joint angles sum to the pitch (mod 2 pi), so by Cauchy-Schwarz a candidate costs at
+    # least (its pitch's distance from the current one)^2 / 3: a pitch that cannot win is skipped
+    # before any trigonometry (the factor keeps rounding from skipping one that ties)
+    sref = r1 + r2 + r3
+    for sg, t in [(sgc, tc), *_grid(samples)]:
+        psi = thp + sg * (al + span * t)
+        dp = psi - sref
+        dp -= TWO_PI * round(dp * INV_2PI)
+        if dp * dp * LB_FACTOR >= best_cost:
+            continue
+        p = pose(psi, -1, best_cost)
+        if p is not None:
             best_cost = p[0]
             best = (p[1], p[2], p[3])
             best_sg, best_t, best_br = sg, t, p[4]
@@ -171,6 +415,7 @@ def solve_free_scalar(
         return None
     if span > 0.0:
         sgb = 1.0 if best_br == 0 else -1.0  # sign of q1's beta term
+        lim_dt = 1.0 / samples
         for _ in range(GN_STEPS):
             psi = thp + best_sg * (al + span * best_t)
             wx = x - l3 * cos(psi)
@@ -192,13 +437,12 @@ def solve_free_scalar(
             den = d1 * d1 + d2 * d2 + d3 * d3
             dpsi = -(e1 * d1 + e2 * d2 + e3 * d3) / den
             dt = best_sg * dpsi / span
-            lim_dt = 1.0 / SAMPLES
             dt = min(lim_dt, max(-lim_dt, dt))
             t_new = min(1.0, max(0.0, best_t + dt))
             if t_new == best_t:
                 break
-            p = pose(thp + best_sg * (al + span * t_new), best_br)
-            if p is None or not p[0] < best_cost:
+            p = pose(thp + best_sg * (al + span * t_new), best_br, best_cost)
+            if p is None:
                 break
             best_cost = p[0]
             best = (p[1], p[2], p[3])
@@ -206,6 +450,24 @@ def solve_free_scalar(
     if best_br == 1:
         best_cost -= pen_dn
     return best_cost, best
+
+
+def solve_free_scalar_dense(
+    lengths: tuple[float, ...],
+    lo: tuple[float, ...],
+    hi: tuple[float, ...],
+    x: float,
+    y: float,
+    ref: tuple[float, float, float],
+    have_ref: bool,
+    elbow: str,
+) -> tuple[float, tuple[float, float, float]] | None:
+    """The coarse search, then (only if it found nothing in limits) the dense one: the same two
+    stages as ``solve_free_rows`` does for a batch."""
+    res = solve_free_scalar(lengths, lo, hi, x, y, ref, have_ref, elbow)
+    if res is None:
+        res = solve_free_scalar(lengths, lo, hi, x, y, ref, have_ref, elbow, DENSE_SAMPLES)
+    return res
 
 
 def _wrap_cols(
@@ -269,6 +531,23 @@ def solve_free_vec(
     al[zero] = 0.0
     be[zero] = math.pi
     span = be - al
+    win = elbow_window(float(lim[1, 0]), float(lim[1, 1]), elbow)
+    if win is None:
+        return np.full((nb, 3), np.nan), np.zeros(nb, dtype=np.bool_)
+    if win[0] > 0.0 or win[1] < math.pi:
+        # the same sub-arc as the scalar search (see ``elbow_window``)
+        sub = has_arc & ~zero & (span > 0.0)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            k0 = r * r + l3 * l3 - (l1 * l1 + l2 * l2)
+            den = 2.0 * l3 * r
+            cmax = (k0 - 2.0 * l1 * l2 * math.cos(win[1])) / den
+            cmin = (k0 - 2.0 * l1 * l2 * math.cos(win[0])) / den
+            t0 = np.clip((np.arccos(np.clip(cmax, -1.0, 1.0)) - al) / span, 0.0, 1.0)
+            t1 = np.clip((np.arccos(np.clip(cmin, -1.0, 1.0)) - al) / span, 0.0, 1.0)
+        t0 = np.maximum(0.0, t0 - T_PAD)
+        t1 = np.minimum(1.0, t1 + T_PAD)
+        al = np.where(sub, al + span * t0, al)
+        span = np.where(sub, span * np.maximum(0.0, t1 - t0), span)
     dc = ref.sum(axis=1) - thp
     dc -= TWO_PI * np.round(dc / TWO_PI)
     sgc = np.where(dc < 0.0, -1.0, 1.0)

@@ -42,8 +42,7 @@ def eval_pitch(
     # reference: q1 + q3 is fixed there (psi - q2), so move q1 into what both ranges allow.
     at_root = (wx * wx + wy * wy) <= ROOT_TOL2 * (l1 + l2) ** 2
     if at_root.any():
-        q1, q3 = _free_shoulder(q1, q3, at_root[..., None] & np.ones_like(q1, dtype=bool), ref,
-                                lim)
+        q1, q3 = _free_shoulder(q1, q3, at_root[..., None] & np.ones_like(q1, dtype=bool), ref, lim)
     ok = np.repeat(reach[..., None], 2, axis=-1)
     out = []
     cost = np.zeros(q1.shape)

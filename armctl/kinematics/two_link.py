@@ -62,6 +62,29 @@ def solve2_scalar(
     elbow: str,
 ) -> tuple[float, float]:
     """Solve a target the caller has checked is in the band; JointLimitError if blocked."""
+    res = solve2_opt(l1, l2, lo, hi, x, y, ref, elbow)
+    if res is not None:
+        return res
+    th, b, q2 = _raw2(l1, l2, lo, hi, x, y, ref)
+    lim = np.array([[lo[0], hi[0]], [lo[1], hi[1]]])
+    cands = []
+    if elbow != "down":
+        cands.append(("the elbow-up posture", np.array([th + b, -q2])))
+    if elbow != "up":
+        cands.append(("the elbow-down posture", np.array([th - b, q2])))
+    raise _blocked(cands, lim)
+
+
+def _raw2(
+    l1: float,
+    l2: float,
+    lo: tuple[float, ...],
+    hi: tuple[float, ...],
+    x: float,
+    y: float,
+    ref: tuple[float, float] | None,
+) -> tuple[float, float, float]:
+    """(theta, beta, q2): up = (theta + beta, -q2), down = (theta - beta, q2), not yet wrapped."""
     r2 = x * x + y * y
     c = (r2 - (l1 * l1 + l2 * l2)) * (1.0 / (2.0 * l1 * l2))
     if c >= 1.0 - COS_TOL:
@@ -70,14 +93,27 @@ def solve2_scalar(
         c = -1.0
     q2 = math.acos(c)
     s = math.sqrt(1.0 - c * c)
-    r1, rr2 = (0.0, 0.0) if ref is None else ref
     if r2 <= ROOT_TOL2 * (l1 + l2) ** 2:
         # target on the root (l1 == l2): joint 0 does not move the tip; keep it where it is
-        th = clamp_free(r1, lo[0], hi[0])
-        b = 0.0
-    else:
-        th = math.atan2(y, x)
-        b = math.atan2(l2 * s, l1 + l2 * c)
+        return clamp_free(0.0 if ref is None else ref[0], lo[0], hi[0]), 0.0, q2
+    return math.atan2(y, x), math.atan2(l2 * s, l1 + l2 * c), q2
+
+
+def solve2_opt(
+    l1: float,
+    l2: float,
+    lo: tuple[float, ...],
+    hi: tuple[float, ...],
+    x: float,
+    y: float,
+    ref: tuple[float, float] | None,
+    elbow: str,
+) -> tuple[float, float] | None:
+    """``solve2_scalar`` returning None where it would raise: a blocked posture is a normal
+    outcome for callers that try several (the yaw arm's two yaws), and building the error costs
+    more than the solve."""
+    th, b, q2 = _raw2(l1, l2, lo, hi, x, y, ref)
+    r1, rr2 = (0.0, 0.0) if ref is None else ref
     up1 = wrap_scalar(th + b, r1, lo[0], hi[0])
     up2 = wrap_scalar(-q2, rr2, lo[1], hi[1])
     dn1 = wrap_scalar(th - b, r1, lo[0], hi[0])
@@ -97,13 +133,7 @@ def solve2_scalar(
     if dn_ok:
         assert dn1 is not None and dn2 is not None
         return dn1, dn2
-    lim = np.array([[lo[0], hi[0]], [lo[1], hi[1]]])
-    cands = []
-    if elbow != "down":
-        cands.append(("the elbow-up posture", np.array([th + b, -q2])))
-    if elbow != "up":
-        cands.append(("the elbow-down posture", np.array([th - b, q2])))
-    raise _blocked(cands, lim)
+    return None
 
 
 def _blocked(cands: list[tuple[str, FloatArray]], lim: FloatArray) -> Exception:

@@ -23,11 +23,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from armctl.errors import JointLimitError, KinematicsError
+from armctl.errors import KinematicsError
 from armctl.kinematics import free3
 from armctl.kinematics._common import (
     FloatArray,
     as_angles,
+    as_angles_tuple,
     as_batch,
     as_batch_current,
     as_point,
@@ -41,7 +42,7 @@ from armctl.kinematics._common import (
     wrap_vec,
 )
 from armctl.kinematics.planar import PlanarChain
-from armctl.kinematics.two_link import check_elbow, solve2_scalar
+from armctl.kinematics.two_link import check_elbow, solve2_opt
 
 BoolArray = NDArray[np.bool_]
 # Horizontal distance (m) below which the target counts as on the yaw axis (yaw undetermined).
@@ -71,6 +72,10 @@ class YawArm:
         self.shoulder_height = h
         self.planar = PlanarChain(probe.lengths, self.limits[1 : 1 + probe.n])
         self._np = probe.n
+        # the single-solve path works on floats: everything per-arm it needs, once
+        self._ylo, self._yhi = float(self.limits[0, 0]), float(self.limits[0, 1])
+        self._rlo, self._rhi = float(self.limits[-1, 0]), float(self.limits[-1, 1])
+        self._inner, self._outer = self.planar.reach()
 
     def __repr__(self) -> str:
         return (
@@ -127,18 +132,19 @@ class YawArm:
         check_elbow(elbow)
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             raise not_finite((x, y, z))
-        inner, outer = self.planar.reach()
+        inner, outer = self._inner, self._outer
         dist = math.hypot(math.hypot(x, y), z - self.shoulder_height)
         tol = self.planar._tol
         if dist > outer + tol or dist < inner - tol:
             raise unreachable(dist, inner, outer, "shoulder", (x, y, z))
         if pitch is not None and not math.isfinite(float(pitch)):
             raise KinematicsError(f"pitch must be finite (radians), got {pitch}")
-        cur = None if current is None else as_angles(current, self.n, "current")[None, :]
+        ct = None if current is None else as_angles_tuple(current, self.n, "current")
         if pitch is None and method in (None, "exact") and self._np in (2, 3):
-            fast = self._ik_scalar(x, y, z, None if cur is None else cur[0], elbow)
+            fast = self._ik_scalar(x, y, z, ct, elbow)
             if fast is not None:
-                return fast
+                return np.array(fast)
+        cur = None if ct is None else np.array(ct)[None, :]
         psi = None if pitch is None else np.array([float(pitch)])
         q, ok, info = self._solve_rows(np.array([[x, y, z]]), cur, elbow, psi, method)
         if ok[0]:
@@ -147,19 +153,22 @@ class YawArm:
         raise self._diagnose(info, cur, elbow, psi, method)
 
     def _ik_scalar(
-        self, x: float, y: float, z: float, cur: FloatArray | None, elbow: str
-    ) -> FloatArray | None:
+        self, x: float, y: float, z: float, cur: tuple[float, ...] | None, elbow: str
+    ) -> tuple[float, ...] | None:
         """Single solve on floats (the common 4/5-joint case); None: let the batch path decide.
 
-        Same choice rule as ``_solve_rows``. The yaw candidate nearer the current yaw is solved
-        first, and the other only if its yaw change alone could still beat the first's total cost.
+        Same choice rule as ``_solve_rows``: for each yaw (facing the target, and facing away with
+        the chain reaching back), the coarse pitch search, then the dense one only where the coarse
+        found nothing in limits; least total cost wins. Yaws are tried in order of their own cost,
+        and one is skipped once that alone cannot beat the best total; the dense searches run after
+        every coarse one, so a yaw the coarse search solved can make another's dense search moot.
         """
         pl = self.planar
         npl = self._np
-        ylo, yhi = float(self.limits[0, 0]), float(self.limits[0, 1])
+        ylo, yhi = self._ylo, self._yhi
         have = cur is not None
-        yref = float(cur[0]) if cur is not None else 0.0
-        pref = tuple(float(v) for v in cur[1 : 1 + npl]) if cur is not None else (0.0,) * npl
+        yref = cur[0] if cur is not None else 0.0
+        pref = cur[1 : 1 + npl] if cur is not None else (0.0,) * npl
         rho = math.hypot(x, y)
         v = z - self.shoulder_height
         cands: list[tuple[float, float, float]] = []  # (yaw cost incl. penalty, yaw, u)
@@ -168,65 +177,62 @@ class YawArm:
             cands.append(((wf - yref) ** 2, wf, rho))
         else:
             yd = math.atan2(y, x)
-            for yaw, u, pen in ((yd, rho, 0.0), (yd + math.pi, -rho, BACK_PENALTY)):
-                w = wrap_scalar(yaw, yref, ylo, yhi)
-                if w is not None:
-                    cands.append(((w - yref) ** 2 + (0.0 if have else pen), w, u))
-        cands.sort(key=lambda c: c[0])
+            w = wrap_scalar(yd, yref, ylo, yhi)
+            if w is not None:
+                cands.append(((w - yref) ** 2, w, rho))
+            w = wrap_scalar(yd + math.pi, yref, ylo, yhi)
+            if w is not None:
+                cands.append(((w - yref) ** 2 + (0.0 if have else BACK_PENALTY), w, -rho))
+            if len(cands) == 2 and cands[1][0] < cands[0][0]:
+                cands.reverse()
         best_total = math.inf
         best: tuple[float, ...] | None = None
-        qp: tuple[float, ...]
-        for ycost, yaw, u in cands:
-            if ycost >= best_total:
-                break
-            if npl == 3:
+        if npl == 3:
+            p3 = (pref[0], pref[1], pref[2])
+            lo, hi, ll = pl._lo, pl._hi, pl._l
+            dense: list[tuple[float, float, float]] = []
+            for cand in cands:
+                ycost, yaw, u = cand
+                if ycost >= best_total:
+                    break
+                res = free3.solve_free_scalar(ll, lo, hi, u, v, p3, have, elbow)
+                if res is None:
+                    dense.append(cand)
+                    continue
+                total = ycost + res[0]
+                if total < best_total:
+                    best_total = total
+                    best = (yaw, *res[1])
+            for ycost, yaw, u in dense:
+                if ycost >= best_total:
+                    continue
                 res = free3.solve_free_scalar(
-                    pl._l, pl._lo, pl._hi, u, v, (pref[0], pref[1], pref[2]), have, elbow
+                    ll, lo, hi, u, v, p3, have, elbow, free3.DENSE_SAMPLES
                 )
                 if res is None:
-                    # the coarse search found nothing in limits: the dense one, as the batch does
-                    # (DLS, the last resort, only if no yaw works: then the batch path decides)
-                    qd, okd = free3.solve_free_vec(
-                        pl.lengths,
-                        pl.limits,
-                        np.array([[u, v]]),
-                        np.array([pref]),
-                        have,
-                        elbow,
-                        free3.DENSE_SAMPLES,
-                    )
-                    if not okd[0]:
-                        continue
-                    qp = tuple(float(a) for a in qd[0])
-                    pcost = sum((a - b) ** 2 for a, b in zip(qp, pref, strict=True))
-                else:
-                    pcost, qp3 = res
-                    qp = qp3
-            else:
-                try:
-                    qp = solve2_scalar(
-                        pl._l[0],
-                        pl._l[1],
-                        pl._lo,
-                        pl._hi,
-                        u,
-                        v,
-                        (pref[0], pref[1]) if have else None,
-                        elbow,
-                    )
-                except JointLimitError:
                     continue
-                pcost = sum((a - b) ** 2 for a, b in zip(qp, pref, strict=True))
-            total = ycost + pcost
-            if total < best_total:
-                best_total = total
-                best = (yaw, *qp)
+                total = ycost + res[0]
+                if total < best_total:
+                    best_total = total
+                    best = (yaw, *res[1])
+        else:
+            p2 = (pref[0], pref[1]) if have else None
+            for ycost, yaw, u in cands:
+                if ycost >= best_total:
+                    break
+                qp = solve2_opt(pl._l[0], pl._l[1], pl._lo, pl._hi, u, v, p2, elbow)
+                if qp is None:
+                    continue
+                total = ycost + ((qp[0] - pref[0]) ** 2 + (qp[1] - pref[1]) ** 2)
+                if total < best_total:
+                    best_total = total
+                    best = (yaw, *qp)
         if best is None:
             return None
         if self.wrist_roll:
-            rref = float(cur[-1]) if cur is not None else 0.0
-            best = (*best, clamp_free(rref, float(self.limits[-1, 0]), float(self.limits[-1, 1])))
-        return np.array(best)
+            rref = cur[-1] if cur is not None else 0.0
+            best = (*best, clamp_free(rref, self._rlo, self._rhi))
+        return best
 
     def ik_batch(
         self,
