@@ -162,6 +162,10 @@ def assign_ids(
     from armctl.bus.models import model_by_name
 
     names = list(joints) if joints is not None else [j.name for j in cfg.joints]
+    # The config's id -> model map describes the finished arm, not the bus as it is now (new
+    # servos all sit at id 1): forget it, and learn each servo's model from its ping instead.
+    bus.models.clear()
+    bus.forget_plans()
     done: list[tuple[str, Found]] = []
     speeds = [cfg.bus.baudrate, *_FACTORY_BAUDS.get(cfg.bus.family, ()), *type(bus).BAUDRATES]
     for name in names:
@@ -188,3 +192,27 @@ def assign_ids(
         )
         done.append((name, found))
     return done
+
+
+def factory_servo_plugger(cfg: ArmConfig, bus: Bus) -> Callable[[str], None]:
+    """For ``setup-ids --dry-run``: each prompt "connects" a new servo of the joint's model, as
+    it ships (id 1, factory speed), to the simulated bus, after "unplugging" the previous one."""
+    from armctl.bus.models import model_by_name
+
+    wire = bus.sim  # type: ignore[attr-defined]
+    for sid in list(wire.servos):
+        wire.servos.pop(sid)
+
+    def plug(prompt: str) -> None:
+        name = prompt.split("'")[1]
+        j = cfg.joint(name)
+        for sid in list(wire.servos):
+            wire.servos.pop(sid)
+        table = model_by_name(j.model)
+        servo = wire.add_servo(1, table)
+        factory = _FACTORY_BAUDS.get(table.vendor, (1_000_000,))[0]
+        value = table.baud_value(factory)
+        if value is not None:
+            servo.set("baud_rate", value)
+
+    return plug

@@ -192,6 +192,10 @@ class Bus(abc.ABC):
     def set_baudrate(self, baudrate: int) -> None:
         """Talk at another speed on the same open port (``scan --all-baudrates``)."""
 
+    def forget_plans(self) -> None:
+        """Drop cached sync plans (after ids or models changed)."""
+        self._forget_plans()
+
     def _forget_plans(self) -> None:
         """SDK group objects are bound to one port object: drop them when it goes."""
         self._write_plans.clear()

@@ -6,6 +6,8 @@ skip) and verify every write by talking to the servo at its new id or speed.
 
 from __future__ import annotations
 
+import sys
+
 import typer
 
 from armctl.cli.app import app, state, user_errors
@@ -90,19 +92,22 @@ def setup_ids_cmd(
     """Guided: connect each joint's servo alone, and it gets the config's id and baud rate."""
     from armctl.cli.common import announce, load_config
     from armctl.connect import make_bus
-    from armctl.servo_setup import assign_ids
+    from armctl.servo_setup import assign_ids, factory_servo_plugger
 
     st = state(ctx)
     cfg = load_config(st)
     announce(cfg, st)
     _confirm(f"Set the id and baud rate of each servo of {cfg.name} (EEPROM writes)?", yes)
     bus = make_bus(cfg, port=st.port, simulate=st.dry_run)
+    plug = factory_servo_plugger(cfg, bus) if st.dry_run else None
 
     def wait(prompt: str) -> None:
         typer.echo(prompt, err=True)
-        line = typer.get_text_stream("stdin").readline()
+        line = sys.stdin.readline()
         if line == "":
             raise typer.Exit(1)
+        if plug is not None:
+            plug(prompt)  # dry run: a factory-new emulated servo is "connected"
 
     with bus:
         assign_ids(cfg, bus, wait=wait, say=typer.echo, joints=joint or None)

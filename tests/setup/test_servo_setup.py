@@ -134,3 +134,40 @@ def test_a_servo_at_an_unexpected_id_and_speed_is_found_by_the_scan() -> None:
     with bus:
         found = find_single_servo(bus, [1_000_000, 57_600], likely_ids=(1,))
     assert (found.servo_id, found.baudrate, found.model.name) == (42, 57_600, "xl430-w250")
+
+
+@pytest.mark.parametrize("name", ["planar-3link.toml", "koch.toml"])
+def test_setup_ids_dry_run_through_the_cli(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Through make_bus(cfg) (whose model map lists the finished arm) and the CLI's stdin."""
+    import armctl.connect as connect
+
+    made: list[Any] = []
+    real = connect.make_bus
+
+    def spy(*a: Any, **k: Any) -> Any:
+        made.append(real(*a, **k))
+        return made[-1]
+
+    monkeypatch.setattr(connect, "make_bus", spy)
+    cfg = config.load(ROOT / "config" / name)
+    res = CliRunner().invoke(app, ["--config", str(ROOT / "config" / name), "--dry-run",
+                                   "setup-ids", "--yes"], input="\n" * len(cfg.joints))
+    assert res.exit_code == 0, res.output
+    assert res.stdout.count("verified") == len(cfg.joints)
+    id_addr = model_by_name(cfg.joints[0].model).registers["id"].address
+    ids = [p for p in made[-1].sim.instructions()
+           if p.instruction == "write" and p.address == id_addr]
+    assert len(ids) == sum(1 for j in cfg.joints if j.servo_id != 1)
+
+
+def test_assign_ids_through_make_bus_with_the_configs_models() -> None:
+    import armctl.connect as connect
+    from armctl.servo_setup import factory_servo_plugger
+
+    cfg = config.load(ROOT / "config" / "so101.toml")
+    bus = connect.make_bus(cfg, simulate=True)
+    plug = factory_servo_plugger(cfg, bus)
+    with bus:
+        done = assign_ids(cfg, bus, wait=plug, say=lambda s: None)
+    assert [n for n, _ in done] == [j.name for j in cfg.joints]
+    assert list(bus.sim.servos) == [6]  # the last one, at its new id
