@@ -83,6 +83,7 @@ class _Joint:
     direction: int | None = None
     old_offset: int | None = None
     plan: HomingPlan | None = None
+    kept: tuple[int, int] | None = None  # --zero-only: the range in ticks, as configured
 
 
 class Calibration:
@@ -100,6 +101,7 @@ class Calibration:
         write_servo_limits: bool = False,
         on_sample: SampleHook | None = None,
         min_range_deg: float = MIN_RANGE_DEG,
+        zero_only: bool = False,
     ) -> None:
         self.cfg = cfg
         self.bus = bus
@@ -109,6 +111,7 @@ class Calibration:
         self.write_servo_limits = write_servo_limits
         self.on_sample = on_sample
         self.min_range_deg = min_range_deg
+        self.zero_only = zero_only
         names = list(joints) if joints else [j.name for j in cfg.joints]
         self.all_joints = not joints
         from armctl.bus.models import model_by_name
@@ -134,8 +137,11 @@ class Calibration:
         try:
             self._torque_off()
             self._zero_step()
-            self._direction_step()
-            self._range_step()
+            if self.zero_only:
+                self._keep_direction_and_range()
+            else:
+                self._direction_step()
+                self._range_step()
             return self._finish()
         except BaseException:
             self._undo_offsets()
@@ -203,11 +209,37 @@ class Calibration:
         self._step = "zero"
         pose = self.cfg.zero_pose or "every joint at its 0 degrees"
         self.op.wait_for_enter(
-            f"Step 1/3: move the arm to its zero pose ({pose}), then press Enter.", self._sample
+            f"Step 1/{1 if self.zero_only else 3}: move the arm to its zero pose ({pose}), "
+            "then press Enter.",
+            self._sample,
         )
         for j in self.joints.values():
             assert j.tracker is not None
             j.zero = j.tracker.value
+
+    def _keep_direction_and_range(self) -> None:
+        """``--zero-only``: keep each joint's direction and its range *in ticks* (where the arm
+        can physically go does not change when the zero does), re-expressed from the new zero.
+
+        For a config whose ranges and directions are right but whose zero is not this config's
+        zero pose: after ``--import-lerobot`` (LeRobot's zero is the middle of each range), or
+        after re-seating a horn by a spline.
+        """
+        for name, j in self.joints.items():
+            jc = j.cfg
+            assert j.zero is not None
+            tpr = j.tpt / (2.0 * math.pi)
+            a = jc.zero_ticks + jc.direction * jc.min_rad * tpr
+            b = jc.zero_ticks + jc.direction * jc.max_rad * tpr
+            lo, hi = round(min(a, b)), round(max(a, b))
+            if not lo <= j.zero <= hi:
+                raise CalibrationError(
+                    f"{name}: the zero pose reads {j.zero} ticks, outside the joint's recorded "
+                    f"range {lo}..{hi} ticks",
+                    hint="check the pose, or run the full calibration (without --zero-only)",
+                )
+            j.direction = jc.direction
+            j.kept = (lo, hi)
 
     # ------------------------------------------------------------------ step 3
     def _direction_step(self) -> None:
@@ -274,6 +306,22 @@ class Calibration:
     # ------------------------------------------------------------------ step 5 (and 6)
     def _results(self) -> dict[str, JointResult]:
         out = {}
+        if self.zero_only:
+            for name, j in self.joints.items():
+                assert j.kept is not None and j.zero is not None and j.direction is not None
+                # a gripper's open/closed positions stay where they physically are, too
+                shift = (j.cfg.zero_ticks - j.zero) * j.direction * 360.0 / j.tpt
+                out[name] = JointResult(
+                    name=name, servo_id=j.cfg.servo_id, zero_ticks=j.zero,
+                    direction=j.direction, lo_ticks=j.kept[0], hi_ticks=j.kept[1],
+                    ticks_per_turn=j.tpt, homing_offset=j.cfg.homing_offset,
+                    old_homing_offset=j.cfg.homing_offset,
+                    open_deg=None if j.cfg.open_rad is None
+                    else math.degrees(j.cfg.open_rad) + shift,
+                    closed_deg=None if j.cfg.closed_rad is None
+                    else math.degrees(j.cfg.closed_rad) + shift,
+                )
+            return out
         for name, j in self.joints.items():
             t, plan = j.tracker, j.plan
             assert t is not None and plan is not None and j.zero is not None

@@ -38,6 +38,9 @@ class JointResult:
     ticks_per_turn: float
     homing_offset: int | None  # the servo's offset the ticks assume (None: not managed)
     old_homing_offset: int | None = None  # what the servo had before (None: no register)
+    # gripper: open/closed angles to write (None: leave the config's as they are)
+    open_deg: float | None = None
+    closed_deg: float | None = None
 
     def angle_deg(self, ticks: float) -> float:
         return (ticks - self.zero_ticks) * self.direction * 360.0 / self.ticks_per_turn
@@ -137,6 +140,10 @@ def apply_to_text(text: str, results: Mapping[str, JointResult], *, all_joints: 
         tbl["direction"] = r.direction
         tbl["min_deg"] = _number(r.min_deg)
         tbl["max_deg"] = _number(r.max_deg)
+        for key in ("open_deg", "closed_deg"):
+            v = getattr(r, key)
+            if v is not None and key in tbl:
+                tbl[key] = _number(round(v, _DEG_DECIMALS))
         if r.homing_offset is not None and (r.homing_offset != 0 or "homing_offset" in tbl):
             tbl["homing_offset"] = r.homing_offset
         elif r.homing_offset is None and "homing_offset" in tbl:

@@ -50,6 +50,9 @@ def calibrate(
                              "use); Enter prompts still read a line each."),
     check: bool = typer.Option(False, "--check", help="Compare the servos with the config "
                                "(answering? model? inside the recorded range?); change nothing."),
+    zero_only: bool = typer.Option(
+        False, "--zero-only", help="Record only the zero pose; keep each joint's direction "
+        "and its range in ticks (e.g. after --import-lerobot)."),
     import_lerobot: Path | None = typer.Option(
         None, "--import-lerobot", metavar="FILE", help="Import a LeRobot calibration JSON "
         "instead of measuring."),
@@ -92,7 +95,8 @@ def calibrate(
     with bus:
         outcome = Calibration(cfg, bus, operator, source_text=source_text, output=target,
                               joints=joint or None,
-                              write_servo_limits=write_servo_limits).run()
+                              write_servo_limits=write_servo_limits,
+                              zero_only=zero_only).run()
     if st.json:
         emit(st, {"saved": outcome.saved, "output": outcome.output, "backup": outcome.backup,
                   "joints": {n: _result_dict(r) for n, r in outcome.results.items()}}, "")
@@ -134,10 +138,13 @@ def _import(cfg: ArmConfig, src: Path, source_text: str, target: Path, yes: bool
     operator = make_operator(yes, st.json)
     say = operator.say
     results, notes = lerobot.to_results(cfg, lerobot.read_file(src))
-    text = apply_to_text(source_text, results, all_joints=len(results) == len(cfg.joints),
-                         path=target)
+    # LeRobot's zero is the middle of each range, not this config's zero pose, which the
+    # kinematics assume: the import keeps the arm marked as needing calibration until
+    # `calibrate --zero-only` has recorded the real zero pose.
+    text = apply_to_text(source_text, results, all_joints=False, path=target)
     validate(text, target)
-    say(f"From {src} (LeRobot): zero = the middle of each recorded range")
+    say(f"From {src} (LeRobot): ranges, directions and offsets imported; zero = the middle "
+        "of each recorded range (LeRobot's convention)")
     say(describe(results))
     changes = diff(cfg, results)
     say("Changes from the config:\n" + ("\n".join(changes) if changes else "  (none)"))
@@ -148,6 +155,9 @@ def _import(cfg: ArmConfig, src: Path, source_text: str, target: Path, yes: bool
         raise typer.Exit(1)
     backup = atomic_write(target, text, backup=True)
     say(f"Saved {target}" + (f" (previous version: {backup})" if backup else ""))
+    pose = cfg.zero_pose or "every joint at 0 degrees"
+    say(f"Next: `armctl --config {target} calibrate --zero-only` to record this config's zero "
+        f"pose ({pose}); until then the arm stays marked as needing calibration.")
     if st.json:
         emit(st, {"saved": True, "output": target, "backup": backup, "notes": notes,
                   "joints": {n: _result_dict(r) for n, r in results.items()}}, "")

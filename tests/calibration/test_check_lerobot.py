@@ -145,3 +145,50 @@ def test_lerobot_file_errors(so101_file: Path, tmp_path: Path) -> None:
 def test_demo_arm_cannot_be_overwritten(tmp_path: Path) -> None:
     r = runner.invoke(app, ["calibrate"], env={"ARMCTL_CONFIG": ""})
     assert r.exit_code == 7 and "--output" in r.output
+
+
+def test_lerobot_import_then_zero_only_records_the_zero_pose(so101_file: Path,
+                                                             tmp_path: Path) -> None:
+    """The import keeps the arm marked as needing calibration (LeRobot's zero is mid-range, not
+    the zero pose); --zero-only then records the pose and keeps ranges and directions in ticks."""
+    from calib_helpers import ScriptedOperator, open_sim
+
+    from armctl.calibration.flow import Calibration
+
+    src = tmp_path / "follower.json"
+    src.write_text(json.dumps(SO101_LEROBOT, indent=4))
+    so101_file.write_text(so101_file.read_text().replace("open_deg = 80", "open_deg = 60"))
+    r = runner.invoke(app, ["--config", str(so101_file), "calibrate", "--import-lerobot",
+                            str(src), "--yes"])
+    assert r.exit_code == 0, r.output
+    assert "--zero-only" in r.output
+    imported = config.load(so101_file)
+    assert imported.needs_calibration
+
+    def ticks_range(j: config.JointConfig) -> tuple[int, int]:
+        a = j.zero_ticks + j.direction * j.min_rad * 4096 / (2 * math.pi)
+        b = j.zero_ticks + j.direction * j.max_rad * 4096 / (2 * math.pi)
+        return round(min(a, b)), round(max(a, b))
+
+    cfg, bus = open_sim(so101_file)
+    try:
+        # the hand puts every joint a little off the imported (mid-range) zero: that is the pose
+        wire = bus.sim
+        offsets = {j.servo_id: 100 + 10 * j.servo_id for j in cfg.joints}
+        op = ScriptedOperator(bus, waits=[[offsets]], answers=[True])
+        out = Calibration(cfg, bus, op, source_text=so101_file.read_text(), output=so101_file,
+                          zero_only=True).run()
+        assert out.saved
+        present = bus.read_positions([j.servo_id for j in cfg.joints])
+    finally:
+        bus.close()
+    assert len(op.prompts) == 1 and "Step 1/1" in op.prompts[0]
+    done = config.load(so101_file)
+    assert not done.needs_calibration
+    for j_old, j_new in zip(imported.joints, done.joints, strict=True):
+        assert abs(j_new.zero_ticks - present[j_new.servo_id]) <= 1
+        assert j_new.direction == j_old.direction
+        lo_old, hi_old = ticks_range(j_old)
+        lo_new, hi_new = ticks_range(j_new)
+        assert abs(lo_new - lo_old) <= 1 and abs(hi_new - hi_old) <= 1, j_new.name
+    assert wire is not None
