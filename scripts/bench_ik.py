@@ -205,8 +205,9 @@ def main() -> None:
         arm.ik(t5[i], cur5[i])
         p90.append(time.perf_counter_ns() - t0)
     print(
-        f"  (p90 {np.percentile(p90, 90) / 1e3:.1f} us, max {max(p90) / 1e3:.0f} us: rows where "
-        "limits leave only narrow windows fall back to DLS)"
+        f"  (single pass: median {np.median(p90) / 1e3:.1f} us, p90 "
+        f"{np.percentile(p90, 90) / 1e3:.1f} us, max {max(p90) / 1e3:.0f} us; the slow rows "
+        "search both yaws, or densely where limits leave only a narrow window)"
     )
     t0 = time.perf_counter()
     _, ok5 = arm.ik_batch(t5, cur5)

@@ -192,10 +192,10 @@ class PlanarChain:
             if have:
                 c3 = as_angles(current, 3, "current")
                 r3 = (float(c3[0]), float(c3[1]), float(c3[2]))
-            res = free3.solve_free_scalar(self._l, self._lo, self._hi, x, y, r3, have, elbow)
+            res = free3.solve_free_scalar_dense(self._l, self._lo, self._hi, x, y, r3, have, elbow)
             if res is not None:
                 return np.array(res[1])
-            # else the batch path below runs the dense search (and diagnoses if that fails too)
+            # else the batch path below: the same two searches, then DLS (and a diagnosis)
         cur = None if current is None else as_angles(current, self.n, "current")[None, :]
         pts = np.array([[x, y]])
         psi = None if pitch is None else np.array([float(pitch)])
