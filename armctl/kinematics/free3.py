@@ -289,12 +289,78 @@ def solve_free_scalar(
     pen_dn = NO_REF_DOWN_PENALTY if (not have_ref and elbow == "nearest") else 0.0
     cos, sin, acos, atan2, sqrt = math.cos, math.sin, math.acos, math.atan2, math.sqrt
     wrap = wrap_scalar
-
-    def pose(
-        psi: float, branch: int, bound: float
-    ) -> tuple[float, float, float, float, int] | None:
-        """Best in-limit (cost, q1, q2, q3, branch) at this pitch costing less than ``bound``;
-        ``branch`` -1 means either."""
+    # candidates: (sign, t); the first is the current pitch projected onto the nearer arc
+    dc = r1 + r2 + r3 - thp
+    dc -= TWO_PI * round(dc / TWO_PI)
+    sgc = -1.0 if dc < 0.0 else 1.0
+    tc = 0.0 if span <= 0.0 else min(1.0, max(0.0, (abs(dc) - al) / span))
+    best_cost = _INF
+    best: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    best_sg, best_t, best_br = 1.0, 0.0, 0
+    # The joint angles sum to the pitch (mod 2 pi), so by Cauchy-Schwarz a candidate costs at
+    # least (its pitch's distance from the current one)^2 / 3: a pitch that cannot win is skipped
+    # before any trigonometry (the factor keeps rounding from skipping one that ties)
+    sref = r1 + r2 + r3
+    cands = [(sgc, tc), *_grid(samples)]
+    ncand = len(cands)
+    lim_dt = 1.0 / samples
+    sgb = 1.0
+    fc = f1 = f2 = f3 = 0.0
+    fbr = 0
+    # One loop, two phases, no inner function (a closure would make every variable here a cell):
+    # first each sampled pitch, any posture; then up to GN_STEPS Gauss-Newton steps in psi from the
+    # best, on its posture, stopping at the first step that does not improve.
+    ci = 0
+    while True:
+        if ci < ncand:
+            sg, t = cands[ci]
+            ci += 1
+            psi = thp + sg * (al + span * t)
+            dp = psi - sref
+            dp -= TWO_PI * round(dp * INV_2PI)
+            if dp * dp * LB_FACTOR >= best_cost:
+                continue
+            branch = -1
+        else:
+            if ci == ncand:
+                if best_cost == _INF:
+                    return None
+                if not span > 0.0:
+                    break
+                sgb = 1.0 if best_br == 0 else -1.0  # sign of q1's beta term
+            if ci - ncand >= GN_STEPS:
+                break
+            ci += 1
+            psi = thp + best_sg * (al + span * best_t)
+            wx = x - l3 * cos(psi)
+            wy = y - l3 * sin(psi)
+            rw2 = wx * wx + wy * wy
+            c = (rw2 - k1) * k2
+            s = sqrt(max(0.0, 1.0 - c * c))
+            if s < S_MIN or rw2 == 0.0:
+                break
+            dwx, dwy = l3 * sin(psi), -l3 * cos(psi)
+            dc_ = 2.0 * (wx * dwx + wy * dwy) * k2
+            dq2a = -dc_ / s
+            dth = (wx * dwy - wy * dwx) / rw2
+            dbe = dq2a * (l2 * l2 + l1 * l2 * c) / rw2
+            d1 = dth + sgb * dbe
+            d2 = -sgb * dq2a
+            d3 = 1.0 - d1 - d2
+            e1, e2, e3 = best[0] - r1, best[1] - r2, best[2] - r3
+            den = d1 * d1 + d2 * d2 + d3 * d3
+            dpsi = -(e1 * d1 + e2 * d2 + e3 * d3) / den
+            dt = best_sg * dpsi / span
+            dt = min(lim_dt, max(-lim_dt, dt))
+            t = min(1.0, max(0.0, best_t + dt))
+            if t == best_t:
+                break
+            sg = best_sg
+            psi = thp + sg * (al + span * t)
+            branch = best_br
+        bound = best_cost
+        # the best in-limit posture at this pitch costing less than ``bound`` (``branch`` -1:
+        # either elbow)
         wx = x - l3 * cos(psi)
         wy = y - l3 * sin(psi)
         rw2 = wx * wx + wy * wy
@@ -306,7 +372,7 @@ def solve_free_scalar(
         q2a = acos(c)
         th = b = 0.0
         have_tb = False
-        out: tuple[float, float, float, float, int] | None = None
+        found = False
         if use_up and branch != 1:
             a2 = -q2a
             w2 = a2 + TWO_PI * round((r2 - a2) * INV_2PI)
@@ -346,7 +412,8 @@ def solve_free_scalar(
                     cost = d12 + (w3 - r3) ** 2
                     if ok and cost < bound:
                         bound = cost
-                        out = (cost, w1, w2, w3, 0)
+                        found = True
+                        fc, f1, f2, f3, fbr = cost, w1, w2, w3, 0
         if use_dn and branch != 0:
             a2 = q2a
             w2 = a2 + TWO_PI * round((r2 - a2) * INV_2PI)
@@ -385,68 +452,14 @@ def solve_free_scalar(
                             w3 = 0.0 if wv is None else wv
                     cost = d12 + (w3 - r3) ** 2 + pen_dn
                     if ok and cost < bound:
-                        out = (cost, w1, w2, w3, 1)
-        return out
-
-    # candidates: (sign, t); the first is the current pitch projected onto the nearer arc
-    dc = r1 + r2 + r3 - thp
-    dc -= TWO_PI * round(dc / TWO_PI)
-    sgc = -1.0 if dc < 0.0 else 1.0
-    tc = 0.0 if span <= 0.0 else min(1.0, max(0.0, (abs(dc) - al) / span))
-    best_cost = _INF
-    best: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    best_sg, best_t, best_br = 1.0, 0.0, 0
-    # The joint angles sum to the pitch (mod 2 pi), so by Cauchy-Schwarz a candidate costs at
-    # least (its pitch's distance from the current one)^2 / 3: a pitch that cannot win is skipped
-    # before any trigonometry (the factor keeps rounding from skipping one that ties)
-    sref = r1 + r2 + r3
-    for sg, t in [(sgc, tc), *_grid(samples)]:
-        psi = thp + sg * (al + span * t)
-        dp = psi - sref
-        dp -= TWO_PI * round(dp * INV_2PI)
-        if dp * dp * LB_FACTOR >= best_cost:
-            continue
-        p = pose(psi, -1, best_cost)
-        if p is not None:
-            best_cost = p[0]
-            best = (p[1], p[2], p[3])
-            best_sg, best_t, best_br = sg, t, p[4]
-    if best_cost == _INF:
-        return None
-    if span > 0.0:
-        sgb = 1.0 if best_br == 0 else -1.0  # sign of q1's beta term
-        lim_dt = 1.0 / samples
-        for _ in range(GN_STEPS):
-            psi = thp + best_sg * (al + span * best_t)
-            wx = x - l3 * cos(psi)
-            wy = y - l3 * sin(psi)
-            rw2 = wx * wx + wy * wy
-            c = (rw2 - k1) * k2
-            s = sqrt(max(0.0, 1.0 - c * c))
-            if s < S_MIN or rw2 == 0.0:
-                break
-            dwx, dwy = l3 * sin(psi), -l3 * cos(psi)
-            dc_ = 2.0 * (wx * dwx + wy * dwy) * k2
-            dq2a = -dc_ / s
-            dth = (wx * dwy - wy * dwx) / rw2
-            dbe = dq2a * (l2 * l2 + l1 * l2 * c) / rw2
-            d1 = dth + sgb * dbe
-            d2 = -sgb * dq2a
-            d3 = 1.0 - d1 - d2
-            e1, e2, e3 = best[0] - r1, best[1] - r2, best[2] - r3
-            den = d1 * d1 + d2 * d2 + d3 * d3
-            dpsi = -(e1 * d1 + e2 * d2 + e3 * d3) / den
-            dt = best_sg * dpsi / span
-            dt = min(lim_dt, max(-lim_dt, dt))
-            t_new = min(1.0, max(0.0, best_t + dt))
-            if t_new == best_t:
-                break
-            p = pose(thp + best_sg * (al + span * t_new), best_br, best_cost)
-            if p is None:
-                break
-            best_cost = p[0]
-            best = (p[1], p[2], p[3])
-            best_t = t_new
+                        found = True
+                        fc, f1, f2, f3, fbr = cost, w1, w2, w3, 1
+        if found:
+            best_cost = fc
+            best = (f1, f2, f3)
+            best_sg, best_t, best_br = sg, t, fbr
+        elif ci > ncand:
+            break
     if best_br == 1:
         best_cost -= pen_dn
     return best_cost, best
