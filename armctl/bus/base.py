@@ -18,17 +18,17 @@ from __future__ import annotations
 
 import abc
 import contextlib
-import functools
 import logging
-import operator
 import threading
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from types import TracebackType
 from typing import Any, ClassVar, Literal, TypeVar
 
 from armctl.bus import sdk_errors
 from armctl.bus.models import ModelTable, Register, model_by_name, model_by_number
+from armctl.bus.status import ServoStatus
+from armctl.bus.values import as_int
 from armctl.errors import (
     BusError,
     BusTimeoutError,
@@ -44,26 +44,6 @@ log = logging.getLogger(__name__)
 
 T = TypeVar("T")
 ByteOrder = Literal["little", "big"]
-
-# The registers ``read_status`` reports, read in one block where they sit close together.
-_STATUS_REGS = ("present_position", "present_voltage", "present_temperature", "present_load",
-                "moving")
-_MAX_BLOCK = 64  # bytes; beyond this the status registers are read one by one
-
-
-@dataclass(frozen=True)
-class ServoStatus:
-    """One servo's health, in SI units where the model says how to convert."""
-
-    servo_id: int
-    position: int  # ticks
-    voltage: float | None  # volts
-    temperature: float | None  # degrees Celsius
-    load: float | None  # percent of max, signed, where the model reports it
-    moving: bool | None
-    torque_enabled: bool | None
-    error_flags: tuple[str, ...] = field(default=())
-
 
 @dataclass(eq=False)
 class SyncPlan:
@@ -355,7 +335,7 @@ class Bus(abc.ABC):
 
     def write(self, servo_id: int, name: str, value: int) -> None:
         reg = self.register(servo_id, name)
-        v = _as_int(value, name, servo_id)
+        v = as_int(value, name, servo_id)
         reg.check(v, servo_id)
         data = self.encode(reg, v).to_bytes(reg.size, self.byteorder(servo_id))
         what = f"write of {name}={v}"
@@ -382,7 +362,7 @@ class Bus(abc.ABC):
         for (lo, hi), reg, order, (sid, value) in zip(
             plan.bounds, plan.regs, plan.orders, values.items(), strict=True
         ):
-            v = value if type(value) is int else _as_int(value, name, sid)
+            v = value if type(value) is int else as_int(value, name, sid)
             if not lo <= v <= hi:
                 reg.check(v, sid)  # raises with the register's own message
             if v < 0:
@@ -450,61 +430,12 @@ class Bus(abc.ABC):
             raise first
 
     def read_status(self, servo_id: int) -> ServoStatus:
-        """Position, voltage, temperature, load, moving, torque and error flags of one servo.
+        """Position, voltage, temperature, load, moving, torque and error flags of one servo
+        (``armctl.bus.status``). A servo with a hardware alarm still answers: the alarm is
+        reported in ``error_flags`` instead of raised."""
+        from armctl.bus.status import read_status
 
-        A servo with a hardware alarm still answers (with its error byte set): the alarm is
-        reported in ``error_flags`` here instead of raised.
-        """
-        model = self.model_of(servo_id)
-        regs = [model.registers[n] for n in _STATUS_REGS if n in model.registers]
-        if "present_position" not in model.registers:
-            raise UnsupportedError(f"{model.name} has no present_position", servo_id=servo_id)
-        order = self.byteorder(servo_id)
-        values: dict[str, int] = {}
-        errors = 0
-        start = min(r.address for r in regs)
-        end = max(r.address + r.size for r in regs)
-        chunks = [(start, end, regs)] if end - start <= _MAX_BLOCK else [
-            (r.address, r.address + r.size, [r]) for r in regs
-        ]
-        for lo, hi, group in chunks:
-            data, error = self._retry(
-                functools.partial(self._raw_read_bytes, servo_id, lo, hi - lo, "status read")
-            )
-            errors |= error
-            for r in group:
-                off = r.address - lo
-                raw = int.from_bytes(data[off : off + r.size], order)
-                values[r.name] = self.decode(r, raw)
-        torque: bool | None = None
-        if "torque_enable" in model.registers:
-            torque = bool(self._read_tolerant(servo_id, model.registers["torque_enable"]))
-            self._note_torque(servo_id, torque)
-        flags = [f for f in sdk_errors.status_flags(model, errors, self._status_protocol())
-                 if f != "hardware_alert"]
-        hw_reg = model.registers.get("hardware_error_status")
-        if hw_reg is not None:
-            hw = self._read_tolerant(servo_id, hw_reg)
-            flags.extend(f for f in sdk_errors.hardware_flags(model, hw) if f not in flags)
-
-        def scaled(name: str) -> float | None:
-            if name not in values:
-                return None
-            reg = model.registers[name]
-            # loads are tabled as a fraction of the maximum; ServoStatus speaks percent
-            return values[name] * reg.scale * (100.0 if reg.unit == "fraction" else 1.0)
-
-        moving = values.get("moving")
-        return ServoStatus(
-            servo_id=servo_id,
-            position=values["present_position"],
-            voltage=scaled("present_voltage"),
-            temperature=scaled("present_temperature"),
-            load=scaled("present_load"),
-            moving=None if moving is None else bool(moving),
-            torque_enabled=torque,
-            error_flags=tuple(flags),
-        )
+        return read_status(self, servo_id)
 
     def set_profile(
         self, ids: Iterable[int], velocity: int | None, acceleration: int | None
@@ -526,75 +457,11 @@ class Bus(abc.ABC):
                 self.write(sid, name, value)
 
     def write_eeprom(self, servo_id: int, name: str, value: int) -> None:
-        """Write a persistent register the vendor's way and verify it by reading it back.
+        """Write a persistent register the vendor's way and verify it by reading it back
+        (``armctl.bus.eeprom``); writing ``id`` moves the servo and is verified at the new id."""
+        from armctl.bus.eeprom import write_eeprom
 
-        Torque must be off (Dynamixel refuses EEPROM writes otherwise; armctl applies the same rule
-        to Feetech rather than letting an arm drop when it switches torque off by itself). The
-        backend's ``_unlock_eeprom``/``_lock_eeprom`` add the vendor's steps (Feetech's Lock).
-        Writing ``id`` moves the servo: the read-back is done at the new id. ``baud_rate`` cannot
-        be read back at the old speed and is not verified here.
-        """
-        reg = self.register(servo_id, name)
-        if not reg.eeprom:
-            raise UnsupportedError(
-                f"{name!r} is not an EEPROM register", servo_id=servo_id, hint="use write()"
-            )
-        v = _as_int(value, name, servo_id)
-        reg.check(v, servo_id)
-        if "torque_enable" in self.model_of(servo_id).registers and self.read(
-            servo_id, "torque_enable"
-        ):
-            raise BusError(
-                f"servo {servo_id} has torque on; EEPROM ({name}) can only be written with "
-                "torque off",
-                servo_id=servo_id,
-                hint="turn torque off first (armctl torque off), with the arm supported",
-            )
-        if name == "id" and v != servo_id and v in self.models:
-            raise ConfigError(f"id {v} is already taken by another servo on this bus")
-        unlocked = self._unlock_eeprom(servo_id)
-        target = servo_id
-        try:
-            if name == "id" and v != servo_id:
-                self._move_id(servo_id, v, reg)
-                target = v
-            else:
-                self.write(servo_id, name, v)
-        finally:
-            if unlocked:
-                self._lock_eeprom(target)
-        if name == "baud_rate":
-            log.info("servo %d: baud_rate written, not verified at the old speed", servo_id)
-            return
-        back = self.read(target, name)
-        if back != v:
-            raise BusError(
-                f"servo {target}: {name} reads back {back} after writing {v}",
-                servo_id=target,
-                hint="the EEPROM may be locked (power-cycle the servo) or the value refused",
-            )
-
-    def _move_id(self, old: int, new: int, reg: Register) -> None:
-        """Write a new id. Firmware answers that write from the old or the new id (manuals differ
-        and the SDKs only accept the old): one try, a missing reply tolerated, then the servo
-        must answer a ping at ``new`` with the same model."""
-        model = self.models[old]
-        data = new.to_bytes(reg.size, self.byteorder(old))
-        try:
-            error = self._raw_write_bytes(old, reg.address, data, f"write of id={new}")
-            if error:
-                raise self._status_error(old, error, f"write of id={new}")
-        except BusTimeoutError:
-            log.debug("no reply from servo %d to its id change; checking id %d", old, new)
-        self.models[new] = self.models.pop(old)
-        self._torque_on.discard(old)
-        self._forget_plans()
-        number = self.ping(new)
-        if number != model.model_number:
-            raise UnknownModelError(
-                f"after moving servo {old} to id {new}, id {new} answers as model {number}",
-                servo_id=new,
-            )
+        write_eeprom(self, servo_id, name, value)
 
     def _unlock_eeprom(self, servo_id: int) -> bool:
         """Backend hook before an EEPROM write; returns True if ``_lock_eeprom`` must follow."""
@@ -659,18 +526,6 @@ class Bus(abc.ABC):
     @staticmethod
     def unknown_model(servo_id: int, number: int) -> UnknownModelError:
         return UnknownModelError(f"servo {servo_id} reports unknown model number {number}")
-
-
-def _as_int(value: object, name: str, servo_id: int) -> int:
-    """Registers hold integers: refuse a float (3.7 ticks) rather than truncate it silently."""
-    try:
-        return operator.index(value)  # type: ignore[arg-type]
-    except TypeError:
-        raise ServoError(
-            f"value {value!r} for {name} of servo {servo_id} is not an integer",
-            servo_id=servo_id,
-            hint="registers hold whole ticks; round explicitly",
-        ) from None
 
 
 __all__ = ["Bus", "BusError", "ServoStatus", "SyncPlan"]
