@@ -130,7 +130,15 @@ def port_holders(device: str, host: Host) -> list[tuple[int, str]]:
     return out
 
 
+def _is_pty(device: str) -> bool:
+    return os.path.realpath(device).startswith("/dev/pts/")
+
+
 def check_port_holders(device: str, host: Host) -> Check:
+    if _is_pty(device):
+        # the other end of a pseudo-terminal (armctl sim-bus, a test rig) holds it by design
+        return Check("holders", "skip", f"{device} is a pseudo-terminal: the program serving "
+                     "it (e.g. armctl sim-bus) is expected to hold it")
     holders = port_holders(device, host)
     if not holders:
         return Check("holders", "ok", "no other process has the port open")
@@ -178,6 +186,8 @@ def check_latency(device: str, host: Host, configured_ms: float | None = None) -
     sizes armctl's reply timeouts), also that the timeouts are not shorter than the adapter."""
     tty = os.path.basename(os.path.realpath(device))
     path = host.sysfs / "bus" / "usb-serial" / "devices" / tty / "latency_timer"
+    if _is_pty(device):
+        return Check("latency", "skip", f"{device} is a pseudo-terminal (no USB adapter)")
     if not path.exists():
         if tty.startswith("ttyACM"):
             why = "a USB CDC-ACM device (no latency timer to tune)"
