@@ -10,13 +10,18 @@ Nearest means least sum of squared joint differences to the current posture (ang
 nearest in-limit equivalents). The search: the current pitch projected onto the arcs (so a posture
 that already reaches the target comes back unchanged), plus ``SAMPLES`` evenly spaced pitches on
 each arc, both postures at each; the best in-limit candidate is then polished by Gauss-Newton steps
-in psi (analytic derivatives of the closed form). A coarse global search, then a local polish: it is
-deterministic and every answer is exact, but "nearest" is not guaranteed. Measured on random targets
-and unrelated current postures, the answer is farther from the current posture than the posture that
-generated the target in ~0.5% of cases without limits and ~3% with SO-101-like limits: the polish
-stops where the two postures meet (wrist at the band's edge) and at joint limits. The scalar version
-serves single solves (numpy's per-call overhead would cost ~10x on one row); the vectorised one
-mirrors it step for step for batches.
+in psi (analytic derivatives of the closed form), a step that leaves the limits or does not improve
+being halved (``GN_HALVINGS``) rather than abandoned. Two closed forms narrow the search first:
+along each arc the elbow's magnitude falls monotonically, so only the sub-arc where joint 1 can be
+in limits is sampled (``elbow_window``); and a target no in-limit shoulder angle can serve is
+rejected outright (``_shoulder_can``). A coarse global search, then a local polish: it is
+deterministic and every answer is exact, but "nearest" is not guaranteed. Measured on random chains
+(lengths 0.05..0.4 m), random targets and unrelated current postures, the answer is farther from
+the current posture than the posture that generated the target in ~0.7% of cases without limits and
+~1.6% with SO-101-like limits (before the sub-arc and the halving: ~1.0% and ~4.5%); what remains is
+mostly the polish stopping where the two postures meet (wrist at the band's edge) and local minima
+between samples. The scalar version serves single solves (numpy's per-call overhead would cost ~10x
+on one row); the vectorised one mirrors it step for step for batches.
 """
 
 from __future__ import annotations
@@ -45,6 +50,9 @@ SAMPLES = 5  # per arc
 # looks again before the target is declared blocked: limits can leave a narrow window open.
 DENSE_SAMPLES = 48
 GN_STEPS = 3
+# a Gauss-Newton step that fails (leaves the limits, or does not improve) is halved this many
+# times in all, not abandoned: the nearest posture often has a joint right at its limit
+GN_HALVINGS = 2
 # Gauss-Newton stops where the wrist is this close (in sin of the elbow angle) to the band's edge:
 # the psi parametrisation is singular there (the two postures meet), and the margin keeps the scalar
 # and vectorised versions from deciding differently on last-bit differences of their trig functions.
@@ -311,6 +319,9 @@ def solve_free_scalar(
     # first each sampled pitch, any posture; then up to GN_STEPS Gauss-Newton steps in psi from the
     # best, on its posture, stopping at the first step that does not improve.
     ci = 0
+    halve = False
+    nhalf = 0
+    dt = 0.0
     while True:
         if ci < ncand:
             sg, t = cands[ci]
@@ -328,36 +339,47 @@ def solve_free_scalar(
                 if not span > 0.0:
                     break
                 sgb = 1.0 if best_br == 0 else -1.0  # sign of q1's beta term
-            if ci - ncand >= GN_STEPS:
-                break
-            ci += 1
-            psi = thp + best_sg * (al + span * best_t)
-            wx = x - l3 * cos(psi)
-            wy = y - l3 * sin(psi)
-            rw2 = wx * wx + wy * wy
-            c = (rw2 - k1) * k2
-            s = sqrt(max(0.0, 1.0 - c * c))
-            if s < S_MIN or rw2 == 0.0:
-                break
-            dwx, dwy = l3 * sin(psi), -l3 * cos(psi)
-            dc_ = 2.0 * (wx * dwx + wy * dwy) * k2
-            dq2a = -dc_ / s
-            dth = (wx * dwy - wy * dwx) / rw2
-            dbe = dq2a * (l2 * l2 + l1 * l2 * c) / rw2
-            d1 = dth + sgb * dbe
-            d2 = -sgb * dq2a
-            d3 = 1.0 - d1 - d2
-            e1, e2, e3 = best[0] - r1, best[1] - r2, best[2] - r3
-            den = d1 * d1 + d2 * d2 + d3 * d3
-            dpsi = -(e1 * d1 + e2 * d2 + e3 * d3) / den
-            dt = best_sg * dpsi / span
-            dt = min(lim_dt, max(-lim_dt, dt))
-            t = min(1.0, max(0.0, best_t + dt))
-            if t == best_t:
-                break
-            sg = best_sg
-            psi = thp + sg * (al + span * t)
-            branch = best_br
+            if halve:
+                # the last step left the limits or did not improve: try half of it
+                dt *= 0.5
+                t = min(1.0, max(0.0, best_t + dt))
+                if t == best_t:
+                    break
+                sg = best_sg
+                psi = thp + sg * (al + span * t)
+                branch = best_br
+                halve = False
+            else:
+                if ci - ncand >= GN_STEPS:
+                    break
+                ci += 1
+                psi = thp + best_sg * (al + span * best_t)
+                wx = x - l3 * cos(psi)
+                wy = y - l3 * sin(psi)
+                rw2 = wx * wx + wy * wy
+                c = (rw2 - k1) * k2
+                s = sqrt(max(0.0, 1.0 - c * c))
+                if s < S_MIN or rw2 == 0.0:
+                    break
+                dwx, dwy = l3 * sin(psi), -l3 * cos(psi)
+                dc_ = 2.0 * (wx * dwx + wy * dwy) * k2
+                dq2a = -dc_ / s
+                dth = (wx * dwy - wy * dwx) / rw2
+                dbe = dq2a * (l2 * l2 + l1 * l2 * c) / rw2
+                d1 = dth + sgb * dbe
+                d2 = -sgb * dq2a
+                d3 = 1.0 - d1 - d2
+                e1, e2, e3 = best[0] - r1, best[1] - r2, best[2] - r3
+                den = d1 * d1 + d2 * d2 + d3 * d3
+                dpsi = -(e1 * d1 + e2 * d2 + e3 * d3) / den
+                dt = best_sg * dpsi / span
+                dt = min(lim_dt, max(-lim_dt, dt))
+                t = min(1.0, max(0.0, best_t + dt))
+                if t == best_t:
+                    break
+                sg = best_sg
+                psi = thp + sg * (al + span * t)
+                branch = best_br
         bound = best_cost
         # the best in-limit posture at this pitch costing less than ``bound`` (``branch`` -1:
         # either elbow)
@@ -459,7 +481,10 @@ def solve_free_scalar(
             best = (f1, f2, f3)
             best_sg, best_t, best_br = sg, t, fbr
         elif ci > ncand:
-            break
+            if nhalf >= GN_HALVINGS:
+                break
+            nhalf += 1
+            halve = True
     if best_br == 1:
         best_cost -= pen_dn
     return best_cost, best
@@ -601,9 +626,16 @@ def solve_free_vec(
     k1 = l1 * l1 + l2 * l2
     k2 = 1.0 / (2.0 * l1 * l2)
     lim_dt = 1.0 / samples
-    for _ in range(GN_STEPS):
+    # the scalar search's Gauss-Newton steps and halvings, row by row in lock step
+    halve = np.zeros(nb, dtype=np.bool_)
+    nhalf = np.zeros(nb, dtype=np.int64)
+    nder = np.zeros(nb, dtype=np.int64)
+    dt = np.zeros(nb)
+    for _ in range(GN_STEPS + GN_HALVINGS):
+        active &= halve | (nder < GN_STEPS)
         if not active.any():
             break
+        der = active & ~halve
         psi_b = thp + best_sg * (al + span * best_t)
         sn, cs = np.sin(psi_b), np.cos(psi_b)
         wx = x - l3 * cs
@@ -611,7 +643,7 @@ def solve_free_vec(
         rw2 = wx * wx + wy * wy
         c = (rw2 - k1) * k2
         s = np.sqrt(np.maximum(0.0, 1.0 - c * c))
-        active &= (s >= S_MIN) & (rw2 != 0.0)
+        active &= ~der | ((s >= S_MIN) & (rw2 != 0.0))
         with np.errstate(divide="ignore", invalid="ignore"):
             dwx, dwy = l3 * sn, -l3 * cs
             dq2a = -(2.0 * (wx * dwx + wy * dwy) * k2) / s
@@ -623,9 +655,12 @@ def solve_free_vec(
             e = best - ref
             den = d1 * d1 + d2 * d2 + d3 * d3
             dpsi = -(e[:, 0] * d1 + e[:, 1] * d2 + e[:, 2] * d3) / den
-            dt = np.clip(best_sg * dpsi / span, -lim_dt, lim_dt)
+            dt_der = np.clip(best_sg * dpsi / span, -lim_dt, lim_dt)
+        dt = np.where(der, dt_der, np.where(halve, dt * 0.5, dt))
+        nder += der
         t_new = np.clip(best_t + dt, 0.0, 1.0)
         active &= t_new != best_t
+        halve[:] = False
         if not active.any():
             break
         psi_n = thp + best_sg * (al + span * t_new)
@@ -639,7 +674,10 @@ def solve_free_vec(
         best[acc] = wn[acc]
         best_cost = np.where(acc, cn, best_cost)
         best_t = np.where(acc, t_new, best_t)
-        active &= acc
+        can = active & ~acc & (nhalf < GN_HALVINGS)
+        nhalf += can
+        halve = can
+        active = acc | can
     best[~good] = np.nan
     return best, good
 
