@@ -275,7 +275,7 @@ def test_doctor_on_a_pty_through_the_real_port_code(pty_arm: tuple[str, Any]) ->
     report = doctor.run(cfg, port=path)
     checks = by_name(report.checks)
     assert checks["port"].status == "ok" and checks["lock"].status == "ok"
-    assert checks["holders"].status == "ok"  # the pty server is this process
+    assert checks["holders"].status == "skip"  # a pty is held by its server by design
     assert checks["servo shoulder"].status == "ok"
     assert "answers at 57600 bps" in checks["servo elbow"].message
     assert report.exit_code == 2
