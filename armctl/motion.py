@@ -228,7 +228,7 @@ def _time_optimal_nodes(
     m = len(q) - 1
     d1 = np.gradient(q, ds, axis=0)  # (m+1, n)
     d2 = np.gradient(d1, ds, axis=0)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         x_v = np.min(np.where(np.abs(d1) > 1e-12, (vmax / np.abs(d1)) ** 2, np.inf), axis=1)
     x_cap = np.minimum(x_v, sdot_max**2)
 
