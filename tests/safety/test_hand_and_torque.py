@@ -10,6 +10,7 @@ gripper. Audited from the simulated wire's trace:
 
 from __future__ import annotations
 
+import contextlib
 import math
 from pathlib import Path
 from typing import Any
@@ -101,9 +102,9 @@ def audit(wire: Any, arm: Arm) -> list[str]:
                 if models[sid].vendor == "feetech":
                     torque[sid] = True  # an STS goal switches torque on: same check as below
                     regs = {**regs, "torque_enable": 1}
-            if regs.get("torque_enable") and not torque.get(sid, False) or (
-                "torque_enable" in regs and regs["torque_enable"] and "goal_position" in regs
-            ):
+            switching_on = bool(regs.get("torque_enable")) and not torque.get(sid, False)
+            feetech_goal = bool(regs.get("torque_enable")) and "goal_position" in regs
+            if switching_on or feetech_goal:
                 here = present.get(sid)
                 g = goal.get(sid)
                 if here is None or g is None:
@@ -129,10 +130,9 @@ def test_hand_moves_and_torque_on_never_drive_a_horn(
         wire: Any = arm.bus.sim  # type: ignore[attr-defined]
         arm.bus.set_torque(list(arm.joints.ids), False)  # as found on a fresh arm: limp
         for cmd in commands:
-            try:
+            # refusals are audited elsewhere; here: what did reach the wire
+            with contextlib.suppress(ArmError):
                 run(arm, cmd)
-            except ArmError:
-                pass  # refusals are audited elsewhere; here: what did reach the wire
         bad = audit(wire, arm)
         assert not bad, "\n".join(bad[:10])
 
