@@ -37,7 +37,9 @@ def atomic_write(path: str | Path, data: str | bytes, *, backup: bool = True,
     interrupted save leaves either the old backup or the new one, and the config itself untouched.
     The new file keeps the old one's permission bits.
     """
-    target = Path(path)
+    # a symlinked config (a dotfiles repo, a shared arm description) is updated where it lives:
+    # replacing the link itself with a regular file would silently fork it
+    target = Path(os.path.realpath(path)) if Path(path).is_symlink() else Path(path)
     raw = data.encode(encoding) if isinstance(data, str) else data
     directory = target.parent if str(target.parent) else Path(".")
     if not directory.is_dir():

@@ -40,3 +40,14 @@ def test_failure_before_the_rename_leaves_the_file_intact(tmp_path: Path,
         atomic_write(p, "half-written garbage")
     assert p.read_bytes() == b"original\n"
     assert not [x for x in tmp_path.iterdir() if x.name.endswith(".tmp")]
+
+
+def test_a_symlinked_config_is_updated_where_it_lives(tmp_path: Path) -> None:
+    real = tmp_path / "shared" / "arm.toml"
+    real.parent.mkdir()
+    real.write_text("old\n")
+    link = tmp_path / "arm.toml"
+    link.symlink_to(real)
+    atomic_write(link, "new\n")
+    assert link.is_symlink() and real.read_text() == "new\n"
+    assert (real.parent / "arm.toml.bak").read_text() == "old\n"
