@@ -406,7 +406,8 @@ def solve_free_scalar(
                     wv = wrap(a2, r2, lo2, hi2)
                     ok = wv is not None
                     w2 = 0.0 if wv is None else wv
-            d2 = (w2 - r2) ** 2
+            e2 = w2 - r2
+            d2 = e2 * e2
             if ok and d2 < bound:
                 th = atan2(wy, wx)
                 b = atan2(l2 * sqrt(1.0 - c * c), l1 + l2 * c)
@@ -420,7 +421,8 @@ def solve_free_scalar(
                         wv = wrap(a1, r1, lo1, hi1)
                         ok = wv is not None
                         w1 = 0.0 if wv is None else wv
-                d12 = (w1 - r1) ** 2 + d2
+                e1 = w1 - r1
+                d12 = e1 * e1 + d2
                 if ok and d12 < bound:
                     a3 = psi - th - b + q2a
                     w3 = a3 + TWO_PI * round((r3 - a3) * INV_2PI)
@@ -431,7 +433,8 @@ def solve_free_scalar(
                             wv = wrap(a3, r3, lo3, hi3)
                             ok = wv is not None
                             w3 = 0.0 if wv is None else wv
-                    cost = d12 + (w3 - r3) ** 2
+                    e3 = w3 - r3
+                    cost = d12 + e3 * e3
                     if ok and cost < bound:
                         bound = cost
                         found = True
@@ -447,7 +450,8 @@ def solve_free_scalar(
                     wv = wrap(a2, r2, lo2, hi2)
                     ok = wv is not None
                     w2 = 0.0 if wv is None else wv
-            d2 = (w2 - r2) ** 2
+            e2 = w2 - r2
+            d2 = e2 * e2
             if ok and d2 + pen_dn < bound:
                 if not have_tb:
                     th = atan2(wy, wx)
@@ -461,7 +465,8 @@ def solve_free_scalar(
                         wv = wrap(a1, r1, lo1, hi1)
                         ok = wv is not None
                         w1 = 0.0 if wv is None else wv
-                d12 = (w1 - r1) ** 2 + d2
+                e1 = w1 - r1
+                d12 = e1 * e1 + d2
                 if ok and d12 + pen_dn < bound:
                     a3 = psi - th + b - q2a
                     w3 = a3 + TWO_PI * round((r3 - a3) * INV_2PI)
@@ -472,7 +477,8 @@ def solve_free_scalar(
                             wv = wrap(a3, r3, lo3, hi3)
                             ok = wv is not None
                             w3 = 0.0 if wv is None else wv
-                    cost = d12 + (w3 - r3) ** 2 + pen_dn
+                    e3 = w3 - r3
+                    cost = d12 + e3 * e3 + pen_dn
                     if ok and cost < bound:
                         found = True
                         fc, f1, f2, f3, fbr = cost, w1, w2, w3, 1
