@@ -40,18 +40,25 @@ RICH = (
 
 def main() -> None:
     py = sys.executable
+    # Normal use: Python caches compiled bytecode (.pyc) after the first run. Some sandboxes set
+    # PYTHONDONTWRITEBYTECODE=1, so an editable (source) install would compile every module on
+    # every run (~25 ms more here), while an installed wheel such as feetech-cli has its .pyc
+    # files from install time. Measure what a user sees: let the first run write them.
+    cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    subprocess.run([py, "-m", "armctl", "--help"], env=cached, stdout=subprocess.DEVNULL,
+                   check=True)  # writes the .pyc files
     rows: list[tuple[str, float]] = []
-    rows.append(("python -c pass (interpreter floor)", measure([py, "-c", "pass"])))
-    rows.append(("armctl --help", measure([py, "-m", "armctl", "--help"])))
+    rows.append(("python -c pass (interpreter floor)", measure([py, "-c", "pass"], cached)))
+    rows.append(("armctl --help", measure([py, "-m", "armctl", "--help"], cached)))
     try:
         import rich  # noqa: F401
 
-        rows.append(("armctl --help, rich formatting on", measure([py, "-c", RICH])))
+        rows.append(("armctl --help, rich formatting on", measure([py, "-c", RICH], cached)))
     except ImportError:
         pass
     feetech = shutil.which("feetech") or shutil.which("feetech-cli")
     if feetech:
-        rows.append(("feetech --help (feetech-cli)", measure([feetech, "--help"])))
+        rows.append(("feetech --help (feetech-cli)", measure([feetech, "--help"], cached)))
     else:
         print("feetech-cli not installed (pip install -e '.[bench]'): no reference figure")
     ref = dict(rows).get("feetech --help (feetech-cli)")
