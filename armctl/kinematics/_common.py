@@ -201,10 +201,13 @@ def deg(x: float) -> str:
 def unreachable(
     dist: float, inner: float, outer: float, origin: str, target: Sequence[float]
 ) -> UnreachableError:
-    pt = ", ".join(f"{v:.4g}" for v in target)
+    # millimetres, the unit users give targets in, with enough digits that a target a hair
+    # outside the band does not print as if it were on its edge
+    pt = ", ".join(f"{v * 1e3:.2f}" for v in target)
+    where = "beyond the arm's reach" if dist > outer else "inside the arm's inner dead zone"
     return UnreachableError(
-        f"target ({pt}) m is {dist:.4f} m ({dist * 1e3:.1f} mm) from the {origin}, outside the "
-        f"reachable band {inner:.4f}..{outer:.4f} m ({inner * 1e3:.1f}..{outer * 1e3:.1f} mm)"
+        f"target ({pt}) mm is {dist * 1e3:.3f} mm from the {origin}: {where}; the reachable "
+        f"band is {inner * 1e3:.3f}..{outer * 1e3:.3f} mm from it"
     )
 
 

@@ -178,7 +178,8 @@ def test_beyond_reach_raises_unreachable_with_distance_and_band(lengths, angle, 
     with pytest.raises(UnreachableError) as info:
         chain.ik((r * math.cos(angle), r * math.sin(angle)))
     msg = str(info.value)
-    assert f"{r:.4f} m" in msg and f"{inner:.4f}..{outer:.4f} m" in msg
+    assert f"{r * 1e3:.3f} mm" in msg and f"{inner * 1e3:.3f}..{outer * 1e3:.3f} mm" in msg
+    assert "beyond the arm's reach" in msg
 
 
 @FAST
@@ -195,7 +196,7 @@ def test_inside_dead_zone_raises_unreachable(long, short, frac, angle):
     r = inner * frac
     with pytest.raises(UnreachableError) as info:
         chain.ik((r * math.cos(angle), r * math.sin(angle)))
-    assert f"{inner:.4f}" in str(info.value)
+    assert f"{inner * 1e3:.3f}" in str(info.value) and "dead zone" in str(info.value)
 
 
 @pytest.mark.parametrize("bad", [(math.nan, 0.1), (0.1, math.inf), (-math.inf, 0.0)])

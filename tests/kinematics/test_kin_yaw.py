@@ -105,7 +105,7 @@ def test_unreachable_yaw_targets(target):
         arm.ik(target)
     if math.isfinite(target[0]):
         assert "from the shoulder" in str(info.value)
-        assert "0.1100..0.2900 m" in str(info.value)
+        assert "110.000..290.000 mm" in str(info.value)
 
 
 @settings(max_examples=20, deadline=None)

@@ -67,7 +67,7 @@ ARMS = ["planar-2link", "planar-3link"]
 
 # (arguments, words the one error line must contain, exit code)
 BAD = [
-    (["move-to-xy", "500", "0"], ["outside the reachable band"], 4),
+    (["move-to-xy", "500", "0"], ["beyond the arm's reach", "reachable band"], 4),
     (["move-to-xy", "nan", "100"], ["not a finite number"], 4),
     (["move-to-xy", "100", "inf"], ["not a finite number"], 4),
     (["move-to-xy", "-1e309", "0"], ["not a finite number"], 4),
