@@ -150,8 +150,12 @@ def plan_line_move(
     tip_speed: float,
     duration: float | None = None,
     max_step: float | None = None,
+    solve_many: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Path:
     """Straight tip line p0 -> p1 starting from posture ``q0`` (whose tip is p0).
+
+    ``solve_many(points (N, d)) -> postures (N, n)``, where the arm can solve a whole line in one
+    vectorised call (its posture branch fixed), replaces the sample-by-sample ``solve``.
 
     ``solve(p, q_prev)`` is IK nearest ``q_prev``; it raises ``KinematicsError`` where the line
     leaves the workspace or the joint ranges, and the whole move is refused.
@@ -177,7 +181,7 @@ def plan_line_move(
     # 1. the geometric path, finely sampled (every 0.25 mm), to learn dq/ds along it.
     m = min(max(64, math.ceil(length / 0.00025)), 8000)
     s_geo = np.linspace(0.0, 1.0, m + 1)
-    q_geo = _solve_along(q0, p0, p1, s_geo, solve)
+    q_geo = _solve_along(q0, p0, p1, s_geo, solve, solve_many)
     ds = 1.0 / m
     t_nodes = _time_optimal_nodes(q_geo, ds, vmax, amax, tip_speed / length)
 
@@ -207,7 +211,7 @@ def plan_line_move(
             hint="the line passes near a singular posture; try --path joint",
         )
     # the samples that will be sent are solved exactly on the line, not interpolated
-    angles = _solve_along(q0, p0, p1, s, solve)
+    angles = _solve_along(q0, p0, p1, s, solve, solve_many)
     tips = p0[None, :] + s[:, None] * (p1 - p0)[None, :]
     path = Path(times=times, angles=angles, tips=tips)
     if max_step is not None:
@@ -303,9 +307,20 @@ def _solve_along(
     p1: np.ndarray,
     s: np.ndarray,
     solve: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    solve_many: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> np.ndarray:
     out = np.empty((len(s), len(q0)))
     out[0] = q0
+    if solve_many is not None and len(s) > 1:
+        points = p0[None, :] + s[1:, None] * (p1 - p0)[None, :]
+        try:
+            out[1:] = solve_many(points)
+        except KinematicsError as exc:
+            raise type(exc)(
+                f"the straight line to the target leaves the arm's reach: {exc.message}",
+                hint="try --path joint, or a target that keeps the line inside the workspace",
+            ) from None
+        return out
     prev = q0
     for i in range(1, len(s)):
         p = p0 + s[i] * (p1 - p0)

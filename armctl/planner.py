@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from armctl import motion
-from armctl.errors import ArmError, ConfigError, JointLimitError, MotionError
+from armctl.errors import ArmError, ConfigError, JointLimitError, MotionError, UnreachableError
 from armctl.joints import JointMap
 
 if TYPE_CHECKING:
@@ -220,6 +220,7 @@ class Planner:
                 self.dt,
                 tip_speed=speed or self.config.motion.tip_speed,
                 duration=duration,
+                solve_many=self._line_solver(q0, q_goal, p0, p1, pitch_at),
             )
         else:
             mp = motion.plan_joint_move(q0, q_goal, self.vmax, self.amax, self.dt, duration)
@@ -229,6 +230,49 @@ class Planner:
                 tips=np.array([self.tip(q) for q in mp.angles]),
             )
         return self._finish_plan(mp, kind, p1, notes)
+
+    def _line_solver(
+        self,
+        q0: np.ndarray,
+        q_goal: np.ndarray,
+        p0: np.ndarray,
+        p1: np.ndarray,
+        pitch_at: Callable[[np.ndarray], float | None],
+    ) -> Callable[[np.ndarray], np.ndarray] | None:
+        """The whole line in one vectorised IK call, for arms of 2 or 3 planar joints.
+
+        Along a straight line inside the workspace the elbow cannot change side (it would have
+        to pass full extension), and with the pitch scheduled the answer in that branch is
+        unique: so every sample can be solved at once, in the branch of the goal (or of the
+        start, if the goal is straight). The per-step cap still checks the result.
+        """
+        planar = [self.names.index(j.name) for j in self.config.joints if j.role == "planar"]
+        if len(planar) not in (2, 3) or not hasattr(self.kinematics, "ik_batch"):
+            return None
+        elbow_q = float(q_goal[planar[1]]) or float(q0[planar[1]])
+        branch = "up" if elbow_q < 0 else "down" if elbow_q > 0 else "nearest"
+        idx = self._chain_idx
+        start = self.chain_angles(q0)
+        redundant = len(planar) == 3
+
+        def solve_many(points: np.ndarray) -> np.ndarray:
+            pitches = np.array([pitch_at(p) for p in points]) if redundant else None
+            q, ok = self.kinematics.ik_batch(points, start, elbow=branch, pitch=pitches)
+            if not np.all(ok):
+                k = int(np.argmin(ok))
+                p = points[k]
+                # the single solve raises the precise error for the first failing sample
+                self._ik(p, start, pitch=None if pitches is None else float(pitches[k]),
+                         elbow=branch)
+                raise UnreachableError(
+                    f"no posture reaches ({', '.join(f'{v * 1000:.1f}' for v in p)}) mm in "
+                    "this elbow posture"
+                )
+            out = np.tile(q0, (len(points), 1))
+            out[:, idx] = q
+            return out
+
+        return solve_many
 
     def _pitch_schedule(
         self,

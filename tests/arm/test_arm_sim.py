@@ -161,3 +161,21 @@ def test_elbow_choice_is_honoured() -> None:
         assert np.sign(up) != np.sign(down)
         tip = arm.tip()
         assert np.linalg.norm(tip - np.array([0.15, 0.08])) < 1.5e-3
+
+
+def test_yaw_arm_line_is_straight_on_the_wire() -> None:
+    so101 = PLANAR_CONFIGS[0].parent / "so101.toml"
+    with Arm.from_config(so101, dry_run=True) as arm:
+        arm.move_to([0.22, 0.0, 0.15])
+        arm.bus.sim.clear_trace()  # type: ignore[attr-defined]
+        start = arm.tip()
+        end = np.array([0.18, 0.08, 0.08])
+        arm.move_to(end)
+        d = (end - start) / np.linalg.norm(end - start)
+        writes = goal_writes(arm)
+        assert len(writes) > 10
+        for _, goals in writes:
+            tip = tip_from_wire(so101, goals)
+            off_line = np.linalg.norm(np.cross(tip - start, d))
+            assert off_line < 1.5e-3
+        assert np.linalg.norm(tip_from_wire(so101, writes[-1][1]) - end) < 1e-3
