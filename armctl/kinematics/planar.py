@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from armctl.errors import KinematicsError, UnreachableError
-from armctl.kinematics import free3, numeric, three_link
+from armctl.kinematics import free3, free3_vec, numeric, three_link
 from armctl.kinematics._common import (
     REACH_RTOL,
     FloatArray,
@@ -295,7 +295,9 @@ class PlanarChain:
                 )
             return self._solve_pitch_long(pts, cur, elbow, psi)
         if m == "exact" and n == 3:
-            q, good = free3.solve_free_rows(self.lengths, self.limits, pts, ref, have_ref, elbow)
+            q, good = free3_vec.solve_free_rows(
+                self.lengths, self.limits, pts, ref, have_ref, elbow
+            )
             if fallback and not good.all():
                 # limits can leave a window too narrow for the sampled search: ask DLS
                 idx = np.nonzero(~good)[0]
