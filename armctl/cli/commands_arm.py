@@ -157,3 +157,35 @@ def pose(ctx: typer.Context) -> None:
     lines = [f"  {n:<14} {v:8.2f} deg" for n, v in joints.items()]
     lines.append(f"tip at ({', '.join(f'{v * 1000:.1f}' for v in tip)}) mm")
     emit(st, data, "\n".join(lines))
+
+
+@app.command("move-joints", context_settings=NUMERIC_ARGS)
+@user_errors
+def move_joints(
+    ctx: typer.Context,
+    assignments: list[str] = typer.Argument(..., metavar="JOINT=DEG...",
+                                            help="Target angles in degrees, e.g. shoulder=30 "
+                                            "elbow=-45; joints not named stay where they are."),
+    duration: float | None = typer.Option(None, "--duration", help="Move duration, s."),
+    plot: Path | None = typer.Option(None, "--plot", help="Draw the move to this PNG file."),
+) -> None:
+    """Move joints to absolute angles (deg) together, in joint space, within their limits."""
+    from armctl.errors import ConfigError
+
+    st = state(ctx)
+    targets: dict[str, float] = {}
+    for item in assignments:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            targets[name.strip()] = math.radians(float(value))
+        except ValueError:
+            raise ConfigError(f"{item!r} is not JOINT=DEGREES",
+                              hint="write e.g. shoulder=30 elbow=-45") from None
+    from armctl.cli.common import make_arm
+
+    with make_arm(st) as arm:
+        for name in targets:
+            arm.joints.index(name)
+        _run(st, arm, arm.plan_move_joints(targets, duration=duration), plot)

@@ -166,3 +166,17 @@ def test_ik_previews_what_move_to_xy_does(captured_buses: list[Any]) -> None:
     mv = json.loads(run("--json", "move-to-xy", "150", "80").stdout.strip().splitlines()[-1])
     for name, j in ik["joints"].items():
         assert mv["joints"][name]["goal_ticks"] == j["ticks"]
+
+
+def test_move_joints_sets_absolute_angles(captured_buses: list[Any]) -> None:
+    res = run("--config", str(PLANAR_CONFIGS[1]), "--dry-run", "--json", "move-joints",
+              "shoulder=30", "wrist=-45")
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout.strip().splitlines()[-1])
+    assert data["final_deg"]["shoulder"] == pytest.approx(30, abs=0.2)
+    assert data["final_deg"]["wrist"] == pytest.approx(-45, abs=0.2)
+    assert data["final_deg"]["elbow"] == pytest.approx(0, abs=0.2)
+    for bad in (["elbow=200"], ["knee=10"], ["shoulder"], ["shoulder=abc"]):
+        res = run("--config", str(PLANAR_CONFIGS[1]), "--dry-run", "move-joints", *bad)
+        assert res.exit_code not in (0, 2), (bad, res.output)
+        assert res.stderr.count("armctl: error") == 1
