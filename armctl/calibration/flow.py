@@ -84,6 +84,8 @@ class _Joint:
     old_offset: int | None = None
     plan: HomingPlan | None = None
     kept: tuple[int, int] | None = None  # --zero-only: the range in ticks, as configured
+    open_ticks: int | None = None  # a gripper's open / closed positions, where re-recorded
+    closed_ticks: int | None = None
 
 
 class Calibration:
@@ -290,6 +292,7 @@ class Calibration:
             self.op.say("  refused: " + "; ".join(refused))
             prompt = ("Move the joint(s) named above through their whole range, then press "
                       "Enter (what was already recorded is kept).")
+        self._gripper_step()
         for name, j in self.joints.items():
             t = j.tracker
             assert t is not None and j.zero is not None
@@ -302,6 +305,32 @@ class Calibration:
             if j.plan.near_wrap:
                 self.op.say(f"  note: {name}'s range ends within a few degrees of the encoder's "
                             "wrap-around; re-seating its horn by a spline would give it margin")
+
+    def _gripper_step(self) -> None:
+        """A gripper's open and closed angles are relative to its zero: where the configured ones
+        no longer fall inside the newly recorded range, ask the hand to show them instead of
+        saving a config that would not load (or guessing)."""
+        for name, j in self.joints.items():
+            if j.cfg.role != "gripper" or j.cfg.open_rad is None or j.cfg.closed_rad is None:
+                continue
+            t = j.tracker
+            assert t is not None and j.zero is not None and j.direction is not None
+            a, b = self._deg(j, min(t.lo, j.zero)), self._deg(j, max(t.hi, j.zero))
+            lo_deg, hi_deg = min(a, b), max(a, b)
+            for which in ("open", "closed"):
+                rad = j.cfg.open_rad if which == "open" else j.cfg.closed_rad
+                if lo_deg <= math.degrees(rad) <= hi_deg:
+                    continue
+                self.op.wait_for_enter(
+                    f"  {name}: its configured {which} angle ({math.degrees(rad):.1f} deg) is "
+                    f"outside the range just recorded ({lo_deg:.1f}..{hi_deg:.1f} deg). Move the "
+                    f"gripper to fully {which.upper()}, then press Enter.",
+                    self._sample,
+                )
+                if which == "open":
+                    j.open_ticks = t.value
+                else:
+                    j.closed_ticks = t.value
 
     # ------------------------------------------------------------------ step 5 (and 6)
     def _results(self) -> dict[str, JointResult]:
@@ -332,8 +361,21 @@ class Calibration:
                 zero_ticks=j.zero + plan.shift, direction=j.direction,
                 lo_ticks=lo + plan.shift, hi_ticks=hi + plan.shift, ticks_per_turn=j.tpt,
                 homing_offset=plan.offset, old_homing_offset=plan.old_offset,
+                open_deg=self._inside(j, j.open_ticks),
+                closed_deg=self._inside(j, j.closed_ticks),
             )
         return out
+
+    def _inside(self, j: _Joint, ticks: int | None) -> float | None:
+        """A recorded gripper position in degrees, nudged inward by the rounding the saved range
+        gets (it was recorded inside the range, so it must load inside it)."""
+        if ticks is None:
+            return None
+        assert j.tracker is not None and j.zero is not None
+        a = self._deg(j, min(j.tracker.lo, j.zero))
+        b = self._deg(j, max(j.tracker.hi, j.zero))
+        lo, hi = math.ceil(min(a, b) * 100) / 100, math.floor(max(a, b) * 100) / 100
+        return min(max(self._deg(j, ticks), lo), hi)
 
     def _finish(self) -> Outcome:
         self._step = "save"

@@ -11,7 +11,6 @@ from calib_helpers import ScriptedOperator, open_sim, sweep
 from armctl import config
 from armctl.calibration.flow import calibrate
 from armctl.calibration.unwrap import WrapError
-from armctl.errors import CalibrationError
 
 TPT = 4096
 
@@ -204,13 +203,20 @@ def test_dynamixel_flow_saves(koch_file: Path) -> None:
     assert abs(lo - 800) <= 1 and abs(hi - 3300) <= 1
 
 
-def test_zero_outside_the_gripper_range_is_refused_before_saving(so101_file: Path) -> None:
+def test_gripper_open_outside_the_new_range_is_asked_for(so101_file: Path) -> None:
+    """open_deg = 80 no longer fits the range the hand recorded: the flow asks the hand to show
+    the open position (instead of saving a config that would not load), and saves that."""
     cfg, bus = open_sim(so101_file)
     plan = dict(PLAN)
-    plan[6] = (1000, +1, -100, 400)  # open_deg = 80 would be outside the new range
+    plan[6] = (1000, +1, -100, 400)  # 400 ticks = 35 deg: open_deg = 80 is outside
     place(bus, plan)
-    before = so101_file.read_bytes()
-    with pytest.raises(CalibrationError, match="open_deg"):
-        calibrate(cfg, bus, ScriptedOperator(bus, hand_script(plan), answers=[True]),
-                  source_text=before.decode(), output=so101_file)
-    assert so101_file.read_bytes() == before
+    # the range sweep leaves the gripper where the direction step put it (+80 raw ticks from
+    # the zero pose); the hand opens it 350 more
+    waits = [*hand_script(plan), [{6: 175}, {6: 175}]]
+    op = ScriptedOperator(bus, waits, answers=[True])
+    out = calibrate(cfg, bus, op, source_text=so101_file.read_text(), output=so101_file)
+    assert out.saved
+    assert "fully OPEN" in op.prompts[-1]
+    grip = config.load(so101_file).joint("gripper")
+    assert math.degrees(grip.open_rad or 0) == pytest.approx(430 * 360 / TPT, abs=0.1)
+    assert grip.min_rad <= (grip.open_rad or 0) <= grip.max_rad
