@@ -15,7 +15,6 @@ for ``armctl doctor``).
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import os
 import sys
 from dataclasses import dataclass
@@ -23,6 +22,13 @@ from pathlib import Path
 from types import TracebackType
 
 from armctl.errors import PortBusyError, PortUnavailableError
+
+try:
+    import fcntl
+
+    HAVE_FLOCK = True
+except ImportError:  # pragma: no cover - Windows: the OS opens a COM port for one process only
+    HAVE_FLOCK = False
 
 ENV_DIR = "ARMCTL_LOCK_DIR"
 _CANDIDATE_DIRS = ("/run/lock", "/var/lock", "/tmp")
@@ -62,6 +68,8 @@ def lock_path(device: str) -> Path:
 
 def read_holder(device: str) -> LockHolder | None:
     """Who holds ``device`` right now, or None if nobody does (checked with a probe lock)."""
+    if not HAVE_FLOCK:  # pragma: no cover - Windows
+        return None
     path = lock_path(device)
     try:
         fd = os.open(path, os.O_RDONLY)
@@ -127,6 +135,9 @@ class PortLock:
         """Take the lock or raise ``PortBusyError`` naming the holder's pid and command line."""
         if self._fd is not None:
             return
+        if not HAVE_FLOCK:  # pragma: no cover - Windows: opening the COM port is exclusive
+            self._fd = -1
+            return
         fd = self._open()
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -165,7 +176,7 @@ class PortLock:
     def release(self) -> None:
         """Idempotent. Empties the file first so nobody reads a stale owner from it."""
         fd, self._fd = self._fd, None
-        if fd is None:
+        if fd is None or fd < 0:
             return
         with contextlib.suppress(OSError):
             os.ftruncate(fd, 0)

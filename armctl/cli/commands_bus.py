@@ -250,8 +250,14 @@ def sim_bus(ctx: typer.Context) -> None:
 
     Prints the tty path and serves until Ctrl-C: point ``armctl --port PATH`` (with a config for
     real hardware of the same servos) or the vendors' own tools at it."""
+    import sys
     import time
 
+    if sys.platform == "win32":
+        from armctl.errors import UnsupportedError
+
+        raise UnsupportedError("sim-bus needs pseudo-terminals, which Windows does not have",
+                               hint="use --dry-run, or run sim-bus on Linux or macOS")
     from armctl.bus.sim.pty import PtyServer
     from armctl.clock import RealClock
     from armctl.connect import make_bus, resolve_config
