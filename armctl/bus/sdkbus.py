@@ -63,6 +63,31 @@ class PortExtras:
         self.tx_time_per_byte = (1000.0 / baudrate) * 10.0
 
 
+def _open_error(port: str, exc: BaseException) -> PortUnavailableError:
+    """Why a port would not open, in words a user can act on (pyserial repeats itself)."""
+    import errno
+
+    code = getattr(exc, "errno", None)
+    if code == errno.ENOENT:
+        return PortUnavailableError(
+            f"no such port: {port}",
+            hint="is the adapter plugged in? list candidates with `ls /dev/ttyUSB* /dev/ttyACM*` "
+            "(or /dev/serial/by-id/), then pass --port",
+        )
+    if code in (errno.EACCES, errno.EPERM):
+        return PortUnavailableError(
+            f"permission denied opening {port}",
+            hint="add yourself to the port's group: sudo usermod -aG dialout $USER, then log in "
+            "again (armctl doctor checks this)",
+        )
+    if code == errno.EBUSY:
+        return PortUnavailableError(
+            f"{port} is busy: another program has it open",
+            hint="close it (brltty is known to grab CH340 adapters; armctl doctor finds it)",
+        )
+    return PortUnavailableError(f"cannot open {port}: {exc}")
+
+
 class SdkBus(Bus):
     """The life cycle of a bus on a vendor SDK's port handler.
 
@@ -109,7 +134,7 @@ class SdkBus(Bus):
                     raise ConfigError(f"baud rate {self.baudrate} rejected by {self.SDK_NAME}")
             except PORT_ERRORS as exc:
                 lock.release()
-                raise PortUnavailableError(f"cannot open {self.port}: {exc}") from None
+                raise _open_error(self.port, exc) from None
             except BaseException:
                 lock.release()
                 raise

@@ -96,7 +96,7 @@ def test_backend_takes_the_lock_on_a_real_device(pty_device: str) -> None:
 
 def test_missing_device_is_port_unavailable_and_leaves_no_lock(tmp_path: Path) -> None:
     dev = str(tmp_path / "ttyNOPE")
-    with pytest.raises(PortUnavailableError, match="cannot open"):
+    with pytest.raises(PortUnavailableError, match="no such port"):
         DynamixelBus(dev).open()
     assert read_holder(dev) is None
     with PortLock(dev):
