@@ -9,7 +9,6 @@ one read per servo. ``scripts/bench_bus.py`` measures the two fallbacks against 
 
 from __future__ import annotations
 
-import functools
 import logging
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -129,34 +128,6 @@ class DynamixelBus(SdkBus):
                 log.debug("broadcast ping failed (%s); scanning id by id", exc)
         return super().scan(ids)
 
-    def _raw_read_bytes(self, servo_id: int, address: int, length: int, what: str
-                        ) -> tuple[bytes, int]:
-        with self._transaction():
-            port, ph = self._io()
-            try:
-                data, result, error = ph.readTxRx(port, servo_id, address, length)
-            except PORT_ERRORS as exc:
-                raise self._vanished(port, exc) from None
-        if result != _OK:
-            raise sdk_errors.comm_error("dynamixel", result, servo_id, what)
-        if len(data) != length:
-            raise CorruptReplyError(
-                f"servo {servo_id}: short reply ({len(data)} of {length} bytes) during {what}",
-                servo_id=servo_id,
-            )
-        return bytes(data), int(error)
-
-    def _raw_write_bytes(self, servo_id: int, address: int, data: bytes, what: str) -> int:
-        with self._transaction():
-            port, ph = self._io()
-            try:
-                result, error = ph.writeTxRx(port, servo_id, address, len(data), data)
-            except PORT_ERRORS as exc:
-                raise self._vanished(port, exc) from None
-        if result != _OK:
-            raise sdk_errors.comm_error("dynamixel", result, servo_id, what)
-        return int(error)
-
     def _new_sync_write(self, port: Any, address: int, size: int) -> Any:
         return dxl.GroupSyncWrite(port, self._ph, address, size)
 
@@ -213,19 +184,6 @@ class DynamixelBus(SdkBus):
                 raise self._vanished(port, exc) from None
         if fault is not None:
             raise self._status_error(fault[0], fault[1], what)
-        return out
-
-    def _sequential_read(self, plan: SyncPlan) -> list[int]:
-        """No sync or bulk read on this protocol/model: one read per servo, each retried."""
-        what = f"read of {plan.name}"
-        out: list[int] = []
-        for sid in plan.ids:
-            data, error = self._retry(
-                functools.partial(self._raw_read_bytes, sid, plan.address, plan.size, what)
-            )
-            if error:
-                raise self._status_error(sid, error, what)
-            out.append(int.from_bytes(data, "little"))
         return out
 
     # ----------------------------------------------------------------- EEPROM

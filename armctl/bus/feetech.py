@@ -22,7 +22,6 @@ around in exactly one place below, with a comment naming the quirk:
 
 from __future__ import annotations
 
-import functools
 import logging
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -109,10 +108,6 @@ class FeetechBus(SdkBus):
     def _new_port(self) -> _Port:
         return _Port(self.port, self._latency_ms)
 
-    def _io(self) -> _Port:
-        port: _Port = self._require_port()
-        return port
-
     # ----------------------------------------------------------------- raw access
     def _raw_ping(self, servo_id: int) -> int:
         packet = [0] * 6
@@ -120,7 +115,7 @@ class FeetechBus(SdkBus):
         packet[scs.PKT_LENGTH] = 2
         packet[scs.PKT_INSTRUCTION] = scs.INST_PING
         with self._transaction():
-            port = self._io()
+            port = self._require_port()
             try:
                 _, result, _ = self._ph.txRxPacket(port, packet)
                 if result == _OK:
@@ -145,34 +140,6 @@ class FeetechBus(SdkBus):
             return big
         return little
 
-    def _raw_read_bytes(self, servo_id: int, address: int, length: int, what: str
-                        ) -> tuple[bytes, int]:
-        with self._transaction():
-            port = self._io()
-            try:
-                data, result, error = self._ph.readTxRx(port, servo_id, address, length)
-            except PORT_ERRORS as exc:
-                raise self._vanished(port, exc) from None
-        if result != _OK:
-            raise sdk_errors.comm_error("feetech", result, servo_id, what)
-        if len(data) != length:
-            raise CorruptReplyError(
-                f"servo {servo_id}: short reply ({len(data)} of {length} bytes) during {what}",
-                servo_id=servo_id,
-            )
-        return bytes(data), int(error)
-
-    def _raw_write_bytes(self, servo_id: int, address: int, data: bytes, what: str) -> int:
-        with self._transaction():
-            port = self._io()
-            try:
-                result, error = self._ph.writeTxRx(port, servo_id, address, len(data), data)
-            except PORT_ERRORS as exc:
-                raise self._vanished(port, exc) from None
-        if result != _OK:
-            raise sdk_errors.comm_error("feetech", result, servo_id, what)
-        return int(error)
-
     def _new_sync_write(self, port: Any, address: int, size: int) -> Any:
         return scs.GroupSyncWrite(port, self._ph, address, size)
 
@@ -190,7 +157,7 @@ class FeetechBus(SdkBus):
         out: list[int] = []
         fault: tuple[int, int] | None = None
         with self._transaction():
-            port = self._io()
+            port = self._require_port()
             group = plan.handle
             if group is None:
                 group = plan.handle = scs.GroupSyncRead(port, self._ph, plan.address, size)
@@ -221,18 +188,6 @@ class FeetechBus(SdkBus):
                 raise self._vanished(port, exc) from None
         if fault is not None:
             raise self._status_error(fault[0], fault[1], what)
-        return out
-
-    def _sequential_read(self, plan: SyncPlan) -> list[int]:
-        what = f"read of {plan.name}"
-        out: list[int] = []
-        for sid, order in zip(plan.ids, plan.orders, strict=True):
-            data, error = self._retry(
-                functools.partial(self._raw_read_bytes, sid, plan.address, plan.size, what)
-            )
-            if error:
-                raise self._status_error(sid, error, what)
-            out.append(int.from_bytes(data, order))
         return out
 
     # ----------------------------------------------------------------- goals and torque

@@ -7,6 +7,7 @@ one life cycle serves both; each backend supplies its SDK's port class and packe
 
 from __future__ import annotations
 
+import functools
 import logging
 from collections.abc import Sequence
 from typing import Any, ClassVar
@@ -16,7 +17,7 @@ import serial
 from armctl.bus import sdk_errors
 from armctl.bus.base import Bus, SyncPlan
 from armctl.bus.portlock import PortLock
-from armctl.errors import ConfigError, PortUnavailableError
+from armctl.errors import ConfigError, CorruptReplyError, PortUnavailableError
 
 log = logging.getLogger(__name__)
 
@@ -170,6 +171,52 @@ class SdkBus(Bus):
             except PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
             self.baudrate = int(baudrate)
+
+    # The SDKs' packet handlers share these calls and their return shapes; ``_ph`` is the
+    # backend's packet handler, result 0 is COMM_SUCCESS in both.
+    _ph: Any
+
+    def _raw_read_bytes(self, servo_id: int, address: int, length: int, what: str
+                        ) -> tuple[bytes, int]:
+        with self._transaction():
+            port = self._require_port()
+            try:
+                data, result, error = self._ph.readTxRx(port, servo_id, address, length)
+            except PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+        if result != 0:
+            raise sdk_errors.comm_error(self.backend, result, servo_id, what)
+        if len(data) != length:
+            raise CorruptReplyError(
+                f"servo {servo_id}: short reply ({len(data)} of {length} bytes) during {what}",
+                servo_id=servo_id,
+            )
+        return bytes(data), int(error)
+
+    def _raw_write_bytes(self, servo_id: int, address: int, data: bytes, what: str) -> int:
+        with self._transaction():
+            port = self._require_port()
+            try:
+                result, error = self._ph.writeTxRx(port, servo_id, address, len(data), data)
+            except PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+        if result != 0:
+            raise sdk_errors.comm_error(self.backend, result, servo_id, what)
+        return int(error)
+
+    def _sequential_read(self, plan: SyncPlan) -> list[int]:
+        """Where there is no sync or bulk read (protocol 1.0 AX, Feetech SCS): one read per
+        servo, each retried, each decoded in its servo's byte order."""
+        what = f"read of {plan.name}"
+        out: list[int] = []
+        for sid, order in zip(plan.ids, plan.orders, strict=True):
+            data, error = self._retry(
+                functools.partial(self._raw_read_bytes, sid, plan.address, plan.size, what)
+            )
+            if error:
+                raise self._status_error(sid, error, what)
+            out.append(int.from_bytes(data, order))
+        return out
 
     def _new_sync_write(self, port: Any, address: int, size: int) -> Any:
         """The SDK's ``GroupSyncWrite`` for one register."""
