@@ -12,27 +12,19 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from armctl.cli.app import app, emit, state, user_errors
+from armctl.cli.common import (
+    BACKEND_OPTION,
+    BAUD_OPTION,
+    PORT_OPTION,
+    PROTOCOL_OPTION,
+    open_tool_bus,
+)
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus, ServoStatus
     from armctl.cli.app import State
 
-_BACKEND = typer.Option(None, "--backend", help="dynamixel or feetech: use the options below "
-                        "instead of a config (no config needed).")
-_PROTOCOL = typer.Option(None, "--protocol", help="Dynamixel protocol, 1.0 or 2.0 (default 2.0).")
-_PORT = typer.Option(None, "--port", "-p", help="Serial device (overrides the config's).")
-_BAUD = typer.Option(None, "--baudrate", "-b", help="Bus speed in bit/s (default: the config's, "
-                     "or 1000000).")
 _IDS = typer.Option(None, "--ids", help="Servo ids to ask, e.g. 1-6 or 1,3,7 (default 0-252).")
-
-
-def _open(st: State, backend: str | None, protocol: float | None, port: str | None,
-          baudrate: int | None) -> tuple[Bus, dict[int, str]]:
-    from armctl.cli.common import announce
-    from armctl.connect import open_bus_for_cli
-
-    return open_bus_for_cli(st, backend=backend, protocol=protocol, port=port, baudrate=baudrate,
-                            on_config=lambda cfg: announce(cfg, st))
 
 
 def parse_ids(text: str) -> list[int]:
@@ -72,10 +64,10 @@ def _model_name(bus: Bus, number: int) -> str:
 @user_errors
 def scan(
     ctx: typer.Context,
-    backend: str | None = _BACKEND,
-    protocol: float | None = _PROTOCOL,
-    port: str | None = _PORT,
-    baudrate: int | None = _BAUD,
+    backend: str | None = BACKEND_OPTION,
+    protocol: float | None = PROTOCOL_OPTION,
+    port: str | None = PORT_OPTION,
+    baudrate: int | None = BAUD_OPTION,
     ids: str | None = _IDS,
     all_baudrates: bool = typer.Option(False, "--all-baudrates", help="Try every speed the "
                                        "servos can be set to (when the bus speed is unknown)."),
@@ -83,7 +75,7 @@ def scan(
     """List the servos that answer: id, model, and (with --all-baudrates) the speed they use."""
     st = state(ctx)
     wanted = parse_ids(ids) if ids else list(range(0, 253))
-    bus, names = _open(st, backend, protocol, port, baudrate)
+    bus, names = open_tool_bus(st, backend, protocol, port, baudrate)
     found: list[dict[str, Any]] = []
     with bus:
         speeds = list(bus.BAUDRATES) if all_baudrates else [bus.baudrate]
@@ -127,10 +119,10 @@ def _fmt(value: float | None, spec: str, unit: str) -> str:
 @user_errors
 def status(
     ctx: typer.Context,
-    backend: str | None = _BACKEND,
-    protocol: float | None = _PROTOCOL,
-    port: str | None = _PORT,
-    baudrate: int | None = _BAUD,
+    backend: str | None = BACKEND_OPTION,
+    protocol: float | None = PROTOCOL_OPTION,
+    port: str | None = PORT_OPTION,
+    baudrate: int | None = BAUD_OPTION,
     ids: str | None = _IDS,
 ) -> None:
     """One line per servo: position (ticks), voltage, temperature, load, torque, error flags.
@@ -139,7 +131,7 @@ def status(
     from armctl.errors import ArmError, BusError, ConfigError, PortUnavailableError
 
     st = state(ctx)
-    bus, names = _open(st, backend, protocol, port, baudrate)
+    bus, names = open_tool_bus(st, backend, protocol, port, baudrate)
     rows: list[dict[str, Any]] = []
     failed: ArmError | None = None
     with bus:
@@ -185,10 +177,10 @@ def torque(
     switch: str = typer.Argument(..., metavar="on|off", help="on: hold position; off: limp."),
     joints: list[str] | None = typer.Argument(None, metavar="[JOINT...]",
                                               help="Joint names or servo ids (default: all)."),
-    backend: str | None = _BACKEND,
-    protocol: float | None = _PROTOCOL,
-    port: str | None = _PORT,
-    baudrate: int | None = _BAUD,
+    backend: str | None = BACKEND_OPTION,
+    protocol: float | None = PROTOCOL_OPTION,
+    port: str | None = PORT_OPTION,
+    baudrate: int | None = BAUD_OPTION,
 ) -> None:
     """Switch torque on or off for some or all joints (off: support the arm first!)."""
     from armctl.errors import ConfigError
@@ -197,7 +189,7 @@ def torque(
     word = switch.strip().lower()
     if word not in ("on", "off"):
         raise ConfigError(f"torque takes on or off, not {switch!r}")
-    bus, names = _open(st, backend, protocol, port, baudrate)
+    bus, names = open_tool_bus(st, backend, protocol, port, baudrate)
     by_name = {name: sid for sid, name in names.items()}
     targets: list[int] = []
     for j in joints or []:

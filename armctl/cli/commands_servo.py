@@ -11,12 +11,14 @@ import sys
 import typer
 
 from armctl.cli.app import app, state, user_errors
+from armctl.cli.common import (
+    BACKEND_OPTION,
+    BAUD_OPTION,
+    PORT_OPTION,
+    PROTOCOL_OPTION,
+    open_tool_bus,
+)
 
-_BACKEND = typer.Option(None, "--backend", help="dynamixel or feetech: use the options below "
-                        "instead of a config.")
-_PROTOCOL = typer.Option(None, "--protocol", help="Dynamixel protocol, 1.0 or 2.0 (default 2.0).")
-_PORT = typer.Option(None, "--port", "-p", help="Serial device (overrides the config's).")
-_BAUD = typer.Option(None, "--baudrate", "-b", help="Speed the servo talks at now, bit/s.")
 _YES = typer.Option(False, "--yes", "-y", help="Do not ask before writing EEPROM.")
 
 
@@ -33,20 +35,17 @@ def set_id_cmd(
     ctx: typer.Context,
     old: int = typer.Argument(..., help="The servo's present id (new servos: 1)."),
     new: int = typer.Argument(..., help="The id to give it (0..252)."),
-    backend: str | None = _BACKEND,
-    protocol: float | None = _PROTOCOL,
-    port: str | None = _PORT,
-    baudrate: int | None = _BAUD,
+    backend: str | None = BACKEND_OPTION,
+    protocol: float | None = PROTOCOL_OPTION,
+    port: str | None = PORT_OPTION,
+    baudrate: int | None = BAUD_OPTION,
     yes: bool = _YES,
 ) -> None:
     """Give the servo at id OLD the id NEW (EEPROM; torque is switched off first)."""
-    from armctl.cli.common import announce
-    from armctl.connect import open_bus_for_cli
     from armctl.servo_setup import set_id
 
     st = state(ctx)
-    bus, _ = open_bus_for_cli(st, backend=backend, protocol=protocol, port=port,
-                              baudrate=baudrate, on_config=lambda cfg: announce(cfg, st))
+    bus, _ = open_tool_bus(st, backend, protocol, port, baudrate)
     with bus:
         model = bus.model_of(old)
         _confirm(f"Write id {new} into the EEPROM of servo {old} ({model.name})? "
@@ -61,20 +60,17 @@ def set_baud_cmd(
     ctx: typer.Context,
     servo_id: int = typer.Argument(..., help="The servo's id."),
     bps: int = typer.Argument(..., help="The new speed, bit/s (e.g. 1000000)."),
-    backend: str | None = _BACKEND,
-    protocol: float | None = _PROTOCOL,
-    port: str | None = _PORT,
-    baudrate: int | None = _BAUD,
+    backend: str | None = BACKEND_OPTION,
+    protocol: float | None = PROTOCOL_OPTION,
+    port: str | None = PORT_OPTION,
+    baudrate: int | None = BAUD_OPTION,
     yes: bool = _YES,
 ) -> None:
     """Set the servo's bus speed to BPS (EEPROM; verified at the new speed)."""
-    from armctl.cli.common import announce
-    from armctl.connect import open_bus_for_cli
     from armctl.servo_setup import set_baudrate
 
     st = state(ctx)
-    bus, _ = open_bus_for_cli(st, backend=backend, protocol=protocol, port=port,
-                              baudrate=baudrate, on_config=lambda cfg: announce(cfg, st))
+    bus, _ = open_tool_bus(st, backend, protocol, port, baudrate)
     with bus:
         model = bus.model_of(servo_id)
         _confirm(f"Set servo {servo_id} ({model.name}) to {bps} bps (EEPROM)?", yes)

@@ -13,7 +13,27 @@ from armctl.cli.app import State
 
 if TYPE_CHECKING:
     from armctl.arm import Arm, Plan
+    from armctl.bus.base import Bus
     from armctl.config import ArmConfig
+
+
+# Options of the bus tools (scan, status, torque, set-id, set-baud) for a bus no config describes.
+BACKEND_OPTION = typer.Option(None, "--backend", help="dynamixel or feetech: use the options "
+                              "below instead of a config (no config needed).")
+PROTOCOL_OPTION = typer.Option(None, "--protocol", help="Dynamixel protocol, 1.0 or 2.0 "
+                               "(default 2.0).")
+PORT_OPTION = typer.Option(None, "--port", "-p", help="Serial device (overrides the config's).")
+BAUD_OPTION = typer.Option(None, "--baudrate", "-b", help="Bus speed in bit/s (default: the "
+                           "config's, or 1000000).")
+
+
+def open_tool_bus(st: State, backend: str | None, protocol: float | None, port: str | None,
+                  baudrate: int | None) -> tuple[Bus, dict[int, str]]:
+    """The (unopened) bus of a bus tool and id -> joint name, announcing a simulated arm."""
+    from armctl.connect import open_bus_for_cli
+
+    return open_bus_for_cli(st, backend=backend, protocol=protocol, port=port, baudrate=baudrate,
+                            on_config=lambda cfg: announce(cfg, st))
 
 
 def load_config(st: State) -> ArmConfig:
