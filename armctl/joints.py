@@ -124,12 +124,11 @@ class JointMap:
         a = np.asarray(angles, dtype=float)
         self.check(a)
         ticks = np.rint(self.zero + self.sign * self.scale * a)
-        if ((ticks < self.tick_lo) | (ticks > self.tick_hi)).any():
+        outside = np.atleast_2d((ticks < self.tick_lo) | (ticks > self.tick_hi)).any(axis=0)
+        if outside.any():
             # A range that maps outside the servo's encoder is a config error caught at load
             # time; this is the last line of defence, never expected to fire.
-            col = int(np.nonzero(((ticks < self.tick_lo) | (ticks > self.tick_hi)).any(axis=0)
-                                 if ticks.ndim > 1 else
-                                 (ticks < self.tick_lo) | (ticks > self.tick_hi))[0][0])
+            col = int(np.argmax(outside))
             raise JointLimitError(
                 f"joint {self.names[col]!r}: goal outside the servo's position range",
                 joint=self.names[col],

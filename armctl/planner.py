@@ -195,9 +195,9 @@ class Planner:
         q_goal = self.solve(p1, q0, pitch=pitch, elbow=elbow)
         notes: list[str] = []
         kind = path
-        if path == "line":
+        if path == "line" and elbow != "nearest":
             q_near = self.solve(p1, q0, pitch=pitch, elbow="nearest")
-            if elbow != "nearest" and not np.allclose(q_near, q_goal, atol=1e-6):
+            if not np.allclose(q_near, q_goal, atol=1e-6):
                 notes.append(f"elbow {elbow} differs from the present posture: joint-space path")
                 kind = "joint"
         if kind == "line":
