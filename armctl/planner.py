@@ -348,18 +348,13 @@ class Planner:
         # Rows after the first are what will be sent: each must be in range. Row 0 is where the
         # servos are: a joint resting a tick or two outside its range may be moved back in.
         self.joints.hold_ticks(mp.angles[0])
-        sent = mp.angles[1:] if mp.steps > 1 else mp.angles[:0]
-        if len(sent):
-            self.joints.check(sent)
+        sent = mp.angles[1:]
+        # to_ticks checks every sample against its joint's range before converting it
+        jm = self.joints
+        sent_ticks = jm.to_ticks(sent) if len(sent) else np.zeros((0, len(self.names)), int)
         motion.check_steps(mp, self.config.motion.max_step, names=self.names)
-        ticks = np.vstack(
-            [
-                np.rint(
-                    self.joints.zero + self.joints.sign * self.joints.scale * mp.angles[:1]
-                ).astype(np.int64),
-                self.joints.to_ticks(sent) if len(sent) else np.zeros((0, len(self.names)), int),
-            ]
-        )
+        start_ticks = np.rint(jm.zero + jm.sign * jm.scale * mp.angles[:1])
+        ticks = np.vstack([start_ticks.astype(np.int64), sent_ticks])
         return Plan(
             names=self.names,
             ids=self.joints.ids,
