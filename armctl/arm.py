@@ -229,7 +229,7 @@ class Arm(Planner):
         try:
             # Hold exactly where the servos are, then make sure torque is on: the first real
             # step is then at most one control period away from the present position.
-            self._engage(hold)
+            self.bus.engage(hold)  # torque on holding it, in the vendor's safe order
             self._moved = True
             self._apply_profile()
             t0 = self.clock.now()
@@ -260,11 +260,6 @@ class Arm(Planner):
             ) from None
         final, arrived = (self._wait_arrival(plan) if wait else (self.read_vector(), False))
         return MoveResult(plan, final, sent, arrived, list(plan.notes))
-
-    def _engage(self, hold: dict[int, int]) -> None:
-        """Torque on, holding exactly ``hold``, in the order that never moves a horn (the
-        order is the backend's: it differs between Dynamixel and Feetech firmware)."""
-        self.bus.engage(hold)
 
     def _apply_profile(self) -> None:
         """Firmware speed caps as a second guard under the planner (once per session).
