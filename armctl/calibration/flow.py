@@ -314,9 +314,8 @@ class Calibration:
             if j.cfg.role != "gripper" or j.cfg.open_rad is None or j.cfg.closed_rad is None:
                 continue
             t = j.tracker
-            assert t is not None and j.zero is not None and j.direction is not None
-            a, b = self._deg(j, min(t.lo, j.zero)), self._deg(j, max(t.hi, j.zero))
-            lo_deg, hi_deg = min(a, b), max(a, b)
+            assert t is not None
+            lo_deg, hi_deg = self._range_deg(j)
             for which in ("open", "closed"):
                 rad = j.cfg.open_rad if which == "open" else j.cfg.closed_rad
                 if lo_deg <= math.degrees(rad) <= hi_deg:
@@ -371,11 +370,16 @@ class Calibration:
         gets (it was recorded inside the range, so it must load inside it)."""
         if ticks is None:
             return None
+        lo_deg, hi_deg = self._range_deg(j)
+        lo, hi = math.ceil(lo_deg * 100) / 100, math.floor(hi_deg * 100) / 100
+        return min(max(self._deg(j, ticks), lo), hi)
+
+    def _range_deg(self, j: _Joint) -> tuple[float, float]:
+        """The range recorded so far (the zero pose included), in degrees, low end first."""
         assert j.tracker is not None and j.zero is not None
         a = self._deg(j, min(j.tracker.lo, j.zero))
         b = self._deg(j, max(j.tracker.hi, j.zero))
-        lo, hi = math.ceil(min(a, b) * 100) / 100, math.floor(max(a, b) * 100) / 100
-        return min(max(self._deg(j, ticks), lo), hi)
+        return min(a, b), max(a, b)
 
     def _finish(self) -> Outcome:
         self._step = "save"
