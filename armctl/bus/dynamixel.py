@@ -128,9 +128,6 @@ class DynamixelBus(SdkBus):
                 log.debug("broadcast ping failed (%s); scanning id by id", exc)
         return super().scan(ids)
 
-    def _new_sync_write(self, port: Any, address: int, size: int) -> Any:
-        return dxl.GroupSyncWrite(port, self._ph, address, size)
-
     def _prepare_read_plan(self, plan: SyncPlan) -> None:
         if self.protocol == 2.0:
             plan.mode = "sync"
@@ -140,9 +137,6 @@ class DynamixelBus(SdkBus):
             # Bulk Read exists on MX-series protocol 1.0 firmware only (AX-12A: "not supported").
             families = {self.models[sid].family for sid in plan.ids}
             plan.mode = "bulk" if families <= {"mx"} else "sequential"
-
-    def _new_sync_read(self, port: Any, address: int, size: int) -> Any:
-        return dxl.GroupSyncRead(port, self._ph, address, size)
 
     def _send_bulk_read(self, plan: SyncPlan, port: Any) -> int:
         # SDK quirk (dynamixel-sdk 4.1.0): GroupBulkRead.txPacket passes protocol 1.0's

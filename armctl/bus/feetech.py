@@ -7,8 +7,9 @@ around in exactly one place below, with a comment naming the quirk:
   ``reset_input_buffer()``: a late reply is then read as the answer to the next request, and every
   answer after it is off by one. -> ``_Port.clearPort``.
 - ``GroupSyncRead``: when one servo is missing, the servos after it keep the previous cycle's data
-  and ``isAvailable`` still says yes. -> ``SdkBus._receive_all`` checks every reply and never
-  reads the group's stored data: a failed cycle is discarded whole.
+  and ``isAvailable`` still says yes. -> armctl does not use the group: a sync read is framed
+  and checked by ``armctl.bus.hotpath`` (every reply, or ``SdkBus._receive_all`` says what is
+  wrong), and a failed cycle is discarded whole.
 - Endianness is a module-wide global set by ``PacketHandler(end)``, consulted by ``SCS_MAKEWORD``
   and friends: an STS bus and an SCS bus in one process would corrupt each other's values. ->
   armctl never calls ``PacketHandler()`` nor any SDK helper that reads the global (``ping``,
@@ -121,21 +122,11 @@ class FeetechBus(SdkBus):
             return big
         return little
 
-    def _new_sync_write(self, port: Any, address: int, size: int) -> Any:
-        return scs.GroupSyncWrite(port, self._ph, address, size)
-
     def _prepare_read_plan(self, plan: SyncPlan) -> None:
         # SCS firmware has no Sync Read instruction: read those servo by servo.
         scs_like = any(self.models[sid].big_endian or self.models[sid].family == "scs"
                        for sid in plan.ids)
         plan.mode = "sequential" if scs_like else "sync"
-
-    def _new_sync_read(self, port: Any, address: int, size: int) -> Any:
-        # SDK quirk (feetech-servo-sdk 1.0.0): after a missing servo, GroupSyncRead keeps the
-        # previous cycle's data for the servos after it and reports it available. Only its
-        # request is used: ``_receive_all`` takes and checks each reply, and a failure discards
-        # the whole cycle; the group's stored data is never read.
-        return scs.GroupSyncRead(port, self._ph, address, size)
 
     # ----------------------------------------------------------------- goals and torque
     def sync_write(self, name: str, values: Mapping[int, int]) -> None:

@@ -20,7 +20,9 @@ import serial
 
 from armctl.bus import sdk_errors
 from armctl.bus.base import Bus, SyncPlan
+from armctl.bus.hotpath import ReadFrames, Replay, WriteFrames
 from armctl.bus.portlock import PortLock
+from armctl.bus.protocol import Wire, wire_for
 from armctl.errors import (
     BusError,
     ConfigError,
@@ -134,6 +136,8 @@ _V1_LAYOUT = (2, 3, 4, 5, 6)
 _V2_STATUS = 0x55
 _BROADCAST = 0xFE
 _TIMEOUT = {"dynamixel": -3001, "feetech": -6}  # the SDKs' COMM_RX_TIMEOUT
+_TX_FAIL = {"dynamixel": -1001, "feetech": -2}  # COMM_TX_FAIL: fewer bytes written than sent
+_TX_ERROR = {"dynamixel": -2000, "feetech": -4}  # COMM_TX_ERROR: a packet too long to send
 
 
 def _open_error(port: str, exc: BaseException) -> PortUnavailableError:
@@ -224,6 +228,11 @@ class SdkBus(Bus):
         self._portlock: PortLock | None = None
         self._return_delay_s = self._longest_return_delay()
         self._txn = _Transaction(self)
+
+    @functools.cached_property
+    def _wire(self) -> Wire:
+        """The wire format (``armctl.bus.protocol``) the hot path frames its packets in."""
+        return wire_for(self.backend, self.protocol)
 
     def _transaction(self) -> _Transaction:
         """One SDK transaction, under the port lock (see ``_Transaction``)."""
@@ -463,13 +472,13 @@ class SdkBus(Bus):
     def _receive_all(self, port: Any, plan: SyncPlan) -> list[int]:
         """The replies to one sync or bulk read, in ``plan.ids`` order: every one checked by
         ``_receive``, all or an exception (a nonzero error field raises once every reply is
-        in, so that none is left on the line). The one reply loop for every backend."""
+        in, so that none is left on the line). The one reply loop for every backend; the caller
+        has started the reply timer (``port.expect``)."""
         rx = plan.rx
         if rx is None:
             rx = plan.rx = self._rx_plan(plan)
-        wire_bytes, what, replies = rx
+        what, replies = rx[1], rx[2]
         size = plan.size
-        port.expect(wire_bytes, len(replies), self._return_delay_s)
         out: list[int] = []
         fault: tuple[int, int] | None = None
         receive = self._receive
@@ -497,9 +506,9 @@ class SdkBus(Bus):
                 replies)
 
     def _raw_sync_read(self, plan: SyncPlan) -> list[int]:
-        """The one sync/bulk read for every backend: the request (``_send_sync_read`` or, on
-        Dynamixel 1.0 MX, ``_send_bulk_read``), then ``_receive_all`` takes the replies; where
-        the firmware has neither, one read per servo (``_sequential_read``)."""
+        """The one sync/bulk read for every backend: a Sync Read (``_fast_sync_read``) or, on
+        Dynamixel 1.0 MX, a Bulk Read (``_send_bulk_read``, then ``_receive_all`` takes the
+        replies); where the firmware has neither, one read per servo (``_sequential_read``)."""
         mode = plan.mode
         if mode == "sequential":
             return self._sequential_read(plan)
@@ -507,12 +516,15 @@ class SdkBus(Bus):
             port = self._require_port()
             try:
                 if mode == "sync":
-                    result = self._send_sync_read(plan, port)
-                else:
-                    result = self._send_bulk_read(plan, port)
+                    return self._fast_sync_read(plan, port)
+                result = self._send_bulk_read(plan, port)
                 if result != 0:
                     raise sdk_errors.comm_error(self.backend, result, None,
                                                 f"sync read of {plan.name}")
+                rx = plan.rx
+                if rx is None:
+                    rx = plan.rx = self._rx_plan(plan)
+                port.expect(rx[0], len(plan.ids), self._return_delay_s)
                 return self._receive_all(port, plan)
             except BusError:  # ours (an OSError too): not a vanished port
                 port.is_using = False
@@ -520,20 +532,36 @@ class SdkBus(Bus):
             except PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
 
-    def _new_sync_read(self, port: Any, address: int, size: int) -> Any:
-        """The SDK's ``GroupSyncRead`` for one register."""
-        raise NotImplementedError
-
-    def _send_sync_read(self, plan: SyncPlan, port: Any) -> int:
-        """Put a Sync Read request on the wire (the SDK result). Only the SDK group's request
-        is used: ``_receive_all`` takes and checks each reply, the group's stored data is never
-        read (see ``FeetechBus._new_sync_read`` for why)."""
-        group = plan.handle
-        if group is None:
-            group = plan.handle = self._new_sync_read(port, plan.address, plan.size)
-            for sid in plan.ids:
-                group.addParam(sid)
-        return int(group.txPacket())
+    def _fast_sync_read(self, plan: SyncPlan, port: Any) -> list[int]:
+        """A Sync Read (``armctl.bus.hotpath``): the plan's prebuilt request, then every reply
+        read at once (until all are in or the reply timer runs out) and checked in one pass.
+        Replies that do not pass are read again, from the bytes already taken, by the SDK path
+        (``_receive_all``), which says what is wrong with them; so is a reply the one-pass
+        check cannot place (a stuffed protocol 2.0 reply, which is still good)."""
+        frames = plan.frames
+        if frames is None:
+            frames = plan.frames = ReadFrames(self._wire, plan.address, plan.size, plan.ids,
+                                              plan.orders)
+        port.clearPort()  # the SDKs' own step before a request (Feetech's fixed: _Port)
+        ser = port.ser
+        request = frames.request
+        if ser.write(request) != len(request):
+            raise sdk_errors.comm_error(self.backend, _TX_FAIL[self.backend], None,
+                                        f"sync read of {plan.name}")
+        port.expect(frames.wire_bytes, len(plan.ids), self._return_delay_s)
+        total = frames.total
+        buf = ser.read(total)
+        while len(buf) < total and not port.isPacketTimeout():
+            buf += ser.read(total - len(buf))
+        values = frames.parse(buf)
+        if values is None:
+            port.ser = Replay(ser, buf)
+            try:
+                return self._receive_all(port, plan)
+            finally:
+                port.ser = ser
+        self._end_of_exchange(port, None, f"sync read of {plan.name}")
+        return values
 
     def _send_bulk_read(self, plan: SyncPlan, port: Any) -> int:
         """Put a Bulk Read request on the wire (backends whose firmware has one)."""
@@ -588,31 +616,28 @@ class SdkBus(Bus):
             out.append(int.from_bytes(data, order))
         return out
 
-    def _new_sync_write(self, port: Any, address: int, size: int) -> Any:
-        """The SDK's ``GroupSyncWrite`` for one register."""
-        raise NotImplementedError
-
     def _raw_sync_write(self, plan: SyncPlan, data: Sequence[bytes]) -> None:
-        """One packet for all servos, no replies. The SDK group object is built once per plan
-        and only its parameters change from one control period to the next (hot path)."""
+        """One packet for all servos, no replies, framed by ``armctl.bus.hotpath`` (only the
+        goals change from one control period to the next) and sent as the SDKs send it: input
+        cleared, then every byte written or ``COMM_TX_FAIL``; a packet longer than the SDK's
+        limit is refused as the SDK refuses it (``COMM_TX_ERROR``)."""
+        frames = plan.frames
+        if frames is None:
+            frames = plan.frames = WriteFrames(self._wire, plan.address, plan.size, plan.ids)
+        packet = frames.packet(data)
+        result = 0
         with self._transaction():
             port = self._require_port()
-            group = plan.handle
-            if group is None:
-                group = plan.handle = self._new_sync_write(port, plan.address, plan.size)
-                for sid, d in zip(plan.ids, data, strict=True):
-                    group.addParam(sid, d)
+            if len(packet) > frames.limit:
+                result = _TX_ERROR[self.backend]
             else:
-                # what the SDK's changeParam does for each id (both SDKs), in one update: the
-                # ids are the group's own (added above) and each value is exactly ``plan.size``
-                # bytes (``RegisterBus.sync_write``), the two cases changeParam would refuse
-                group.data_dict.update(zip(plan.ids, data, strict=True))
-                group.is_param_changed = True
-            try:
-                result = group.txPacket()
-            except PORT_ERRORS as exc:
-                raise self._vanished(port, exc) from None
-        if result != 0:  # COMM_SUCCESS in both SDKs
+                try:
+                    port.clearPort()
+                    if port.ser.write(packet) != len(packet):
+                        result = _TX_FAIL[self.backend]
+                except PORT_ERRORS as exc:
+                    raise self._vanished(port, exc) from None
+        if result != 0:
             raise sdk_errors.comm_error(self.backend, result, None, f"sync write of {plan.name}")
 
     def _require_port(self) -> Any:

@@ -4,10 +4,11 @@
 (``_raw_*``, implemented by ``armctl.bus.sdkbus`` on the vendor SDKs), register lookup in the
 control tables, value checking and the tables' codec (``Register.to_raw``/``from_raw``), byte
 order, single and sync reads and writes (on cached ``SyncPlan``s: the register lookups, bounds
-and SDK group objects for one (register, ids) pair are built once, so a control cycle costs little
-more than the SDK's own packet work; ``scripts/bench_bus.py`` measures it), bounded retries and
-the translation of a status packet's error field. What a controller asks of servos built on
-these (model checks, torque, status, units, speed caps, EEPROM) is ``armctl.bus.base.Bus``.
+and prebuilt packets (``armctl.bus.hotpath``) for one (register, ids) pair are built once, so a
+control cycle costs less than the SDK's own packet work; ``scripts/bench_bus.py`` measures it),
+bounded retries and the translation of a status packet's error field. What a controller asks
+of servos built on these (model checks, torque, status, units, speed caps, EEPROM) is
+``armctl.bus.base.Bus``.
 """
 
 from __future__ import annotations
@@ -49,7 +50,8 @@ ByteOrder = Literal["little", "big"]
 class SyncPlan:
     """Everything one sync packet for (register, ids) needs, computed once and cached.
 
-    ``handle`` is the backend's SDK group object (GroupSyncWrite/GroupSyncRead) for these ids.
+    ``handle`` is the backend's own per-plan object where it needs one (Dynamixel 1.0's Bulk
+    Read parameter list).
     """
 
     name: str
@@ -66,6 +68,9 @@ class SyncPlan:
     #: count, each reply's id, byte order and the ids answering after it, the error wording),
     #: computed on the plan's first use so that a control cycle re-derives none of them
     rx: Any = None
+    #: the backend's prebuilt packet work for this plan (``SdkBus``: ``armctl.bus.hotpath``'s
+    #: ``ReadFrames`` or ``WriteFrames``), built on first use
+    frames: Any = None
     #: every servo's bounds and byte order are the same (one model on the bus): ``sync_write``
     #: checks all values against ``bounds[0]`` in one pass
     uniform: bool = False
