@@ -105,11 +105,15 @@ class WriteFrames:
         self.id_bytes = tuple(bytes((sid,)) for sid in ids)
         self.limit = MAX_PACKET[wire]
 
-    def packet(self, data: Sequence[bytes]) -> bytes:
-        """The whole packet for one value per id (each already ``size`` bytes, in ids order)."""
+    def packet(self, data: Sequence[bytes]) -> bytes | None:
+        """The whole packet for one value per id (each already ``size`` bytes, in ids order),
+        or None if it is longer than the SDK would send (``limit``)."""
         params = self.prefix + b"".join(map(bytes.__add__, self.id_bytes, data))
         if self.v2:
-            return encode_v2(BROADCAST_ID, self.code, params)
+            packet = encode_v2(BROADCAST_ID, self.code, params)
+            return packet if len(packet) <= self.limit else None
+        if len(params) + 6 > self.limit:  # FF FF ID LEN INST ... CHK
+            return None
         return encode_v1(BROADCAST_ID, self.code, params)
 
 

@@ -628,7 +628,7 @@ class SdkBus(Bus):
         result = 0
         with self._transaction():
             port = self._require_port()
-            if len(packet) > frames.limit:
+            if packet is None:
                 result = _TX_ERROR[self.backend]
             else:
                 try:
