@@ -116,12 +116,35 @@ def test_ctrl_c_with_limp_policy_goes_limp_as_configured() -> None:
     assert all(s.get("torque_enable") == 0 for s in wire.servos.values())
 
 
+def reads_in_a_move(cfg_path: Path) -> int:
+    """How many times the host reads the port during the whole move of the test below."""
+    arm = Arm.from_config(cfg_path, dry_run=True)
+    wire: Any = arm.bus.sim
+    real = wire.read
+    count = [0]
+
+    def read(size: int = 1) -> bytes:
+        count[0] += 1
+        return bytes(real(size))
+
+    wire.read = read
+    with arm:
+        arm.move_to([0.15, 0.05])
+    return count[0]
+
+
 @pytest.mark.parametrize("cfg_path", CONFIGS, ids=lambda p: p.stem)
-@pytest.mark.parametrize("nth_read", [120, 121, 257])
-def test_ctrl_c_inside_a_bus_transaction_still_holds(cfg_path: Path, nth_read: int) -> None:
+@pytest.mark.parametrize("where", [(0.3, 0), (0.3, 1), (0.7, 0), (0.7, 2)])
+def test_ctrl_c_inside_a_bus_transaction_still_holds(
+    cfg_path: Path, where: tuple[float, int],
+) -> None:
     """A real control loop spends most of its time in the SDK waiting for replies, so that is
     where Ctrl-C usually lands. The arm must still write its hold there, and the bus must stay
-    usable (the SDK's own busy flag must not be left set)."""
+    usable (the SDK's own busy flag must not be left set). Ctrl-C lands on the port read a
+    fraction of the way through the move, and on the reads just after it (within one reply,
+    or between two)."""
+    fraction, extra = where
+    nth_read = int(fraction * reads_in_a_move(cfg_path)) + extra
     arm = Arm.from_config(cfg_path, dry_run=True)
     wire: Any = arm.bus.sim
     real = wire.read
