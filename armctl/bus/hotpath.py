@@ -45,12 +45,13 @@ class ReadFrames:
     __slots__ = ("heads", "ids", "orders", "request", "size", "step", "total", "v2", "wire_bytes")
 
     def __init__(self, wire: Wire, address: int, size: int, ids: Sequence[int],
-                 orders: Sequence[str]) -> None:
+                 orders: Sequence[str], request: bytes | None = None) -> None:
         self.v2 = v2 = wire == "dxl2"
         self.size = size
         self.ids = tuple(ids)
         self.orders = tuple(orders)
-        self.request = instructions.sync_read(wire, address, size, ids)
+        self.request = (instructions.sync_read(wire, address, size, ids) if request is None
+                        else request)
         if v2:
             length = size + 4  # instruction, error, CRC
             self.heads = tuple(HEADER_V2 + bytes((sid, length & 0xFF, length >> 8, STATUS, 0))
@@ -61,6 +62,19 @@ class ReadFrames:
             self.step = 6 + size
         self.total = self.step * len(self.ids)
         self.wire_bytes = len(self.request) + self.total
+
+    @classmethod
+    def single(cls, wire: Wire, servo_id: int, address: int, size: int) -> ReadFrames:
+        """A Read of one servo: the same reply check, for a Read request."""
+        return cls(wire, address, size, (servo_id,), ("little",),
+                   instructions.read(wire, servo_id, address, size))
+
+    def data_of(self, buf: bytes) -> bytes | None:
+        """A single read's data bytes, if ``buf`` is exactly its reply as it must be."""
+        if self.parse(buf) is None:
+            return None
+        end = self.total - (2 if self.v2 else 1)
+        return bytes(buf[end - self.size:end])
 
     def parse(self, buf: bytes) -> list[int] | None:
         """The values, in ``ids`` order, if ``buf`` is exactly every reply as it must be; else

@@ -228,6 +228,7 @@ class SdkBus(Bus):
         self._portlock: PortLock | None = None
         self._return_delay_s = self._longest_return_delay()
         self._txn = _Transaction(self)
+        self._single_reads: dict[tuple[int, int, int], ReadFrames] = {}
 
     @functools.cached_property
     def _wire(self) -> Wire:
@@ -421,9 +422,54 @@ class SdkBus(Bus):
 
     def _raw_read_bytes(self, servo_id: int, address: int, length: int, what: str
                         ) -> tuple[bytes, int]:
-        return self._exchange(
-            servo_id, lambda port, ph: ph.readTx(port, servo_id, address, length), length, what
-        )
+        """One Read, on the hot path as a sync read is (``armctl.bus.hotpath``): the request
+        built once per (id, address, length), the reply taken if it is exactly as it must be,
+        else handed with its bytes to ``_receive``, which says what is wrong (or takes a good
+        reply it could not place: a stuffed 2.0 reply, an error field for the caller)."""
+        key = (servo_id, address, length)
+        frames = self._single_reads.get(key)
+        if frames is None:
+            if len(self._single_reads) >= 4096:  # bounded: a scan of every id and register
+                self._single_reads.clear()
+            frames = self._single_reads[key] = ReadFrames.single(self._wire, servo_id,
+                                                                 address, length)
+        with self._transaction():
+            port = self._require_port()
+            try:
+                buf = self._request(port, frames, servo_id, what)
+                data = frames.data_of(buf)
+                if data is not None:
+                    self._end_of_exchange(port, servo_id, what)
+                    return data, 0
+                ser = port.ser
+                port.ser = Replay(ser, buf)
+                try:
+                    data, error = self._receive(port, servo_id, length, what)
+                    self._end_of_exchange(port, servo_id, what)
+                finally:
+                    port.ser = ser
+                return data, error
+            except BusError:  # ours (an OSError too): not a vanished port
+                port.is_using = False
+                raise
+            except PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+
+    def _request(self, port: Any, frames: ReadFrames, servo_id: int | None, what: str) -> bytes:
+        """Send ``frames.request`` as the SDKs send (input cleared first, every byte written or
+        ``COMM_TX_FAIL``), start the reply timer, and read until every reply byte expected is in
+        or the timer runs out: the bytes, not yet judged."""
+        port.clearPort()  # the SDKs' own step before a request (Feetech's fixed: _Port)
+        ser = port.ser
+        request = frames.request
+        if ser.write(request) != len(request):
+            raise sdk_errors.comm_error(self.backend, _TX_FAIL[self.backend], servo_id, what)
+        port.expect(frames.wire_bytes, len(frames.ids), self._return_delay_s)
+        total = frames.total
+        buf = ser.read(total)
+        while len(buf) < total and not port.isPacketTimeout():
+            buf += ser.read(total - len(buf))
+        return bytes(buf)
 
     def _raw_write_bytes(self, servo_id: int, address: int, data: bytes, what: str,
                          accept: tuple[int, ...] = ()) -> int:
@@ -542,25 +588,17 @@ class SdkBus(Bus):
         if frames is None:
             frames = plan.frames = ReadFrames(self._wire, plan.address, plan.size, plan.ids,
                                               plan.orders)
-        port.clearPort()  # the SDKs' own step before a request (Feetech's fixed: _Port)
-        ser = port.ser
-        request = frames.request
-        if ser.write(request) != len(request):
-            raise sdk_errors.comm_error(self.backend, _TX_FAIL[self.backend], None,
-                                        f"sync read of {plan.name}")
-        port.expect(frames.wire_bytes, len(plan.ids), self._return_delay_s)
-        total = frames.total
-        buf = ser.read(total)
-        while len(buf) < total and not port.isPacketTimeout():
-            buf += ser.read(total - len(buf))
+        what = f"sync read of {plan.name}"
+        buf = self._request(port, frames, None, what)
         values = frames.parse(buf)
         if values is None:
+            ser = port.ser
             port.ser = Replay(ser, buf)
             try:
                 return self._receive_all(port, plan)
             finally:
                 port.ser = ser
-        self._end_of_exchange(port, None, f"sync read of {plan.name}")
+        self._end_of_exchange(port, None, what)
         return values
 
     def _send_bulk_read(self, plan: SyncPlan, port: Any) -> int:

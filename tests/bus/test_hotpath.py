@@ -88,6 +88,35 @@ def test_the_sync_read_request_is_the_sdks_byte_for_byte(
     assert frames.request == bytes(port.ser.sent)
 
 
+@settings(max_examples=100, deadline=None)
+@given(wire=st.sampled_from(["feetech", "dxl1", "dxl2"]), sid=st.integers(0, 253), size=SIZES,
+       address=st.integers(0, 255))
+def test_a_single_read_request_is_the_sdks_byte_for_byte(
+    wire: str, sid: int, size: int, address: int,
+) -> None:
+    port, ph, _ = sdk_port(wire)
+    assert ph.readTx(port, sid, address, size) == 0
+    frames = ReadFrames.single(wire, sid, address, size)  # type: ignore[arg-type]
+    assert frames.request == bytes(port.ser.sent)
+
+
+@settings(max_examples=200, deadline=None)
+@given(wire=st.sampled_from(["feetech", "dxl1", "dxl2"]), size=st.sampled_from([1, 2]),
+       data=st.data())
+def test_a_single_reply_is_taken_whole_or_declined(
+    wire: str, size: int, data: st.DataObject,
+) -> None:
+    sid = data.draw(st.integers(0, 253))
+    value = data.draw(st.binary(min_size=size, max_size=size))
+    frames = ReadFrames.single(wire, sid, 30, size)  # type: ignore[arg-type]
+    good = encode_status(wire, sid, 0, value)  # type: ignore[arg-type]
+    assert frames.data_of(good) == value
+    at = data.draw(st.integers(0, len(good) - 1))
+    byte = data.draw(st.integers(0, 255).filter(lambda b: b != good[at]))
+    assert frames.data_of(good[:at] + bytes((byte,)) + good[at + 1:]) is None
+    assert frames.data_of(good[:-1]) is None
+
+
 @settings(max_examples=150, deadline=None)
 @given(wire=st.sampled_from(["feetech", "dxl1", "dxl2"]), size=SIZES,
        address=st.integers(0, 255), data=st.data())
@@ -179,6 +208,7 @@ def test_replay_gives_back_the_bytes_already_read_then_the_port() -> None:
 
 
 BUSES = [("feetech", None, "sts3215"), ("dynamixel", 2.0, "xl430-w250")]
+SINGLE = [*BUSES, ("dynamixel", 1.0, "ax-12a"), ("feetech", None, "scs0009")]
 
 
 def sim_bus(family: str, protocol: float | None, model: str) -> Any:
@@ -211,6 +241,40 @@ def test_a_healthy_sync_read_and_write_never_reach_the_sdks_packet_code(
     (sent,) = [e for e in bus.sim.instructions() if e.instruction == "sync_write"]
     assert sent.ids == (1, 2, 3)
     assert dict(sent.values) == {1: 1500, 2: 1600, 3: 1700}
+
+
+@pytest.mark.parametrize("family,protocol,model", SINGLE, ids=[b[2] for b in SINGLE])
+def test_a_healthy_single_read_never_reaches_the_sdks_packet_code(
+    family: str, protocol: float | None, model: str,
+) -> None:
+    # AX-12A and SCS have no sync read: their control loop is one read per servo
+    bus = sim_bus(family, protocol, model)
+
+    def refuse(*args: Any, **kwargs: Any) -> Any:
+        raise AssertionError("the SDK's packet code was used on the hot path")
+
+    for name in ("rxPacket", "txPacket", "txRxPacket", "readTx", "readTxRx"):
+        setattr(bus._ph, name, refuse)
+    assert bus.read(2, "present_position") == bus.sim.servo(2).get("present_position")
+    got = bus.read_positions([1, 2, 3])
+    assert got == {sid: bus.sim.servo(sid).get("present_position") for sid in (1, 2, 3)}
+
+
+@pytest.mark.parametrize("family,protocol,model", SINGLE, ids=[b[2] for b in SINGLE])
+def test_what_a_single_read_declines_is_still_named(
+    family: str, protocol: float | None, model: str,
+) -> None:
+    bus = sim_bus(family, protocol, model)
+    bus.retries = 0
+    bus.sim.faults.mute(2)
+    with pytest.raises(BusTimeoutError) as err:
+        bus.read(2, "present_position")
+    assert err.value.servo_id == 2
+    bus.sim.faults.unmute(2)
+    bus.sim.faults.corrupt_replies(count=1, id=2)
+    with pytest.raises(CorruptReplyError):
+        bus.read(2, "present_position")
+    assert bus.read(2, "present_position") == bus.sim.servo(2).get("present_position")
 
 
 @pytest.mark.parametrize("family,protocol,model", BUSES, ids=[b[2] for b in BUSES])
