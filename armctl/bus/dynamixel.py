@@ -16,7 +16,8 @@ from typing import Any, ClassVar
 import dynamixel_sdk as dxl
 
 from armctl.bus import sdk_errors
-from armctl.bus.sdkbus import PORT_ERRORS, PortExtras, SdkBus
+from armctl.bus.port import PORT_ERRORS, PortExtras
+from armctl.bus.sdkbus import SdkBus
 from armctl.bus.settings import (
     DEFAULT_BAUDRATE,
     DEFAULT_LATENCY_MS,
