@@ -220,19 +220,24 @@ def sim_bus(family: str, protocol: float | None, model: str) -> Any:
     return bus
 
 
+def refuse_sdk_packets(bus: Any, *names: str) -> None:
+    """From here on, these packet-handler calls of the SDK fail the test."""
+
+    def refuse(*args: Any, **kwargs: Any) -> Any:
+        raise AssertionError("the SDK's packet code was used on the hot path")
+
+    for name in names:
+        setattr(bus._ph, name, refuse)
+
+
 @pytest.mark.parametrize("family,protocol,model", BUSES, ids=[b[2] for b in BUSES])
 def test_a_healthy_sync_read_and_write_never_reach_the_sdks_packet_code(
     family: str, protocol: float | None, model: str,
 ) -> None:
     bus = sim_bus(family, protocol, model)
-
-    def refuse(*args: Any, **kwargs: Any) -> Any:
-        raise AssertionError("the SDK's packet code was used on the hot path")
-
     bus.set_torque([1, 2, 3], True)
-    ph = bus._ph
-    for name in ("rxPacket", "txPacket", "txRxPacket", "syncReadTx", "syncWriteTxOnly"):
-        setattr(ph, name, refuse)
+    refuse_sdk_packets(bus, "rxPacket", "txPacket", "txRxPacket", "syncReadTx",
+                       "syncWriteTxOnly")
     got = bus.read_positions([1, 2, 3])
     assert got == {sid: bus.sim.servo(sid).get("present_position") for sid in (1, 2, 3)}
     bus.sim.record_trace = True
@@ -249,49 +254,37 @@ def test_a_healthy_single_read_never_reaches_the_sdks_packet_code(
 ) -> None:
     # AX-12A and SCS have no sync read: their control loop is one read per servo
     bus = sim_bus(family, protocol, model)
-
-    def refuse(*args: Any, **kwargs: Any) -> Any:
-        raise AssertionError("the SDK's packet code was used on the hot path")
-
-    for name in ("rxPacket", "txPacket", "txRxPacket", "readTx", "readTxRx"):
-        setattr(bus._ph, name, refuse)
+    refuse_sdk_packets(bus, "rxPacket", "txPacket", "txRxPacket", "readTx", "readTxRx")
     assert bus.read(2, "present_position") == bus.sim.servo(2).get("present_position")
     got = bus.read_positions([1, 2, 3])
     assert got == {sid: bus.sim.servo(sid).get("present_position") for sid in (1, 2, 3)}
 
 
-@pytest.mark.parametrize("family,protocol,model", SINGLE, ids=[b[2] for b in SINGLE])
-def test_what_a_single_read_declines_is_still_named(
-    family: str, protocol: float | None, model: str,
+DECLINED = [(*b, "sync") for b in BUSES] + [(*b, "single") for b in SINGLE]
+
+
+@pytest.mark.parametrize("family,protocol,model,kind", DECLINED,
+                         ids=[f"{d[2]}-{d[3]}" for d in DECLINED])
+def test_what_the_one_pass_check_declines_is_still_named_by_the_sdk_path(
+    family: str, protocol: float | None, model: str, kind: str,
 ) -> None:
     bus = sim_bus(family, protocol, model)
     bus.retries = 0
+
+    def read() -> int:
+        if kind == "sync":
+            return int(bus.read_positions([1, 2, 3])[2])
+        return int(bus.read(2, "present_position"))
+
     bus.sim.faults.mute(2)
     with pytest.raises(BusTimeoutError) as err:
-        bus.read(2, "present_position")
+        read()
     assert err.value.servo_id == 2
     bus.sim.faults.unmute(2)
     bus.sim.faults.corrupt_replies(count=1, id=2)
     with pytest.raises(CorruptReplyError):
-        bus.read(2, "present_position")
-    assert bus.read(2, "present_position") == bus.sim.servo(2).get("present_position")
-
-
-@pytest.mark.parametrize("family,protocol,model", BUSES, ids=[b[2] for b in BUSES])
-def test_what_the_one_pass_check_declines_is_still_named_by_the_sdk_path(
-    family: str, protocol: float | None, model: str,
-) -> None:
-    bus = sim_bus(family, protocol, model)
-    bus.retries = 0
-    bus.sim.faults.mute(2)
-    with pytest.raises(BusTimeoutError) as err:
-        bus.read_positions([1, 2, 3])
-    assert err.value.servo_id == 2
-    bus.sim.faults.unmute(2)
-    bus.sim.faults.corrupt_replies(count=1, id=3)
-    with pytest.raises(CorruptReplyError):
-        bus.read_positions([1, 2, 3])
-    assert bus.read_positions([1, 2, 3])[3] == bus.sim.servo(3).get("present_position")
+        read()
+    assert read() == bus.sim.servo(2).get("present_position")
 
 
 def test_a_stuffed_protocol_2_reply_is_still_a_good_reply() -> None:
