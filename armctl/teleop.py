@@ -64,6 +64,9 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 DEFAULT_READBACK_HZ = 30.0
+#: the oldest a reading asked for ahead (``_LeaderReader.pipelined``) may be when it is taken;
+#: older (a slow periodic read in between, the scheduler), it is dropped and read afresh
+PIPELINE_MAX_AGE = 0.005
 
 
 class _LeaderReader:
@@ -86,6 +89,12 @@ class _LeaderReader:
         self.stop = threading.Event()
         self.period = 0.0
         self.thread: threading.Thread | None = None
+        #: ask for the next reading as soon as this one is in (``Bus.ask_positions``), so the
+        #: leader's wire carries it while the follower's goals are computed and written; one
+        #: thread, both wires busy at once. Only when the loop runs as fast as the buses allow
+        #: (with ``--hz`` a reading asked for a period ahead would be a period old)
+        self.pipelined = False
+        self._asked: float | None = None  # when the reading in flight was asked for
 
     @property
     def q(self) -> list[float] | None:
@@ -97,16 +106,27 @@ class _LeaderReader:
         return jm.to_angles([ticks[sid] for sid in jm.ids]).tolist()  # type: ignore[no-any-return]
 
     def read_once(self) -> bool:
+        """Take the newest reading: the one asked for ahead if there is one and it is recent
+        (``PIPELINE_MAX_AGE``), else a read now; then, pipelined, ask for the next."""
         now = self.arm.clock.now
-        t0 = now()
-        if self.hook is not None:
-            self.hook(t0)
+        bus = self.arm.bus
+        t0 = self._asked
+        self._asked = None
+        if t0 is not None and now() - t0 <= PIPELINE_MAX_AGE:
+            read = bus.take_positions
+        else:  # nothing in flight, or asked too long ago: the bus drops its replies first
+            t0 = now()
+            if self.hook is not None:
+                self.hook(t0)
+            read = bus.read_positions
         try:
-            ticks = self.arm.bus.read_positions(self._ids)
+            ticks = read(self._ids)
         except BusError as exc:
             self.error = exc
             return False
         t1 = now()
+        if self.pipelined:
+            self._ask_next(t1)
         if not self.threaded:  # nobody else looks: no lock to take
             self.ticks, self.t_read, self.t_ok, self.error = ticks, t0, t1, None
             self.seq += 1
@@ -116,6 +136,15 @@ class _LeaderReader:
             self.seq += 1
             self.cond.notify_all()
         return True
+
+    def _ask_next(self, now: float) -> None:
+        if self.hook is not None:
+            self.hook(now)
+        try:
+            self.arm.bus.ask_positions(self._ids)
+        except BusError:
+            return  # nothing in flight: the next read_once reads afresh and says what is wrong
+        self._asked = now
 
     def start(self, period: float) -> None:
         self.period = period
@@ -148,6 +177,7 @@ class _LeaderReader:
 
     def close(self) -> None:
         self.stop.set()
+        self._asked = None  # a reading in flight: the bus drops its replies before anything else
         if self.thread is not None:
             self.thread.join(timeout=2.0)
             self.thread = None
@@ -258,6 +288,8 @@ class Teleop:
         self._present, self._present_ticks = result.final, None
         self.stream.start(present=result.final)
         f.watch.reset(None)  # a stream from here: watched by the clock (``_periodic``)
+        # as fast as the buses allow, one thread: ask for each reading as the last one is in
+        self.reader.pipelined = not self.threaded and self.hz is None
 
     def _target(self, q_leader: np.ndarray) -> np.ndarray:
         s = self.stream

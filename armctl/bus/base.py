@@ -145,6 +145,14 @@ class Bus(RegisterBus):
     def read_positions(self, ids: Sequence[int]) -> dict[int, int]:
         return self.sync_read("present_position", ids)
 
+    def ask_positions(self, ids: Sequence[int]) -> None:
+        """Ask for ``read_positions(ids)`` now, take it with ``take_positions`` (see
+        ``sync_read_ask``: the wire carries the read while the caller works)."""
+        self.sync_read_ask("present_position", ids)
+
+    def take_positions(self, ids: Sequence[int]) -> dict[int, int]:
+        return self.sync_read_take("present_position", ids)
+
     def engage(self, hold: Mapping[int, int]) -> None:
         """Switch torque on so that each servo holds exactly ``hold`` (its present position).
 

@@ -61,6 +61,13 @@ class _Transaction:
 
     def __enter__(self) -> None:
         self._lock.acquire()
+        bus = self._bus
+        if bus._pending is not None:  # a sync read asked for and not taken: its replies first
+            try:
+                bus._settle()
+            except BaseException:
+                self._lock.release()
+                raise
 
     def __exit__(
         self,
@@ -102,6 +109,8 @@ class SdkBus(Bus):
         self._return_delay_s = self._longest_return_delay()
         self._txn = _Transaction(self)
         self._single_reads: dict[tuple[int, int, int], ReadFrames] = {}
+        #: the sync read asked for (``sync_read_ask``) whose replies are not yet taken
+        self._pending: SyncPlan | None = None
 
     @functools.cached_property
     def _wire(self) -> Wire:
@@ -181,6 +190,7 @@ class SdkBus(Bus):
 
     def close(self) -> None:
         with self._lock:
+            self._pending = None  # the port goes: nobody will ask it anything again
             port, self._port = self._port, None
             self.is_open = False
             self.forget_plans()
@@ -329,20 +339,80 @@ class SdkBus(Bus):
                 raise self._vanished(port, exc) from None
 
     def _request(self, port: Any, frames: ReadFrames, servo_id: int | None, what: str) -> bytes:
+        """``_send`` then ``_collect``: the reply bytes, not yet judged."""
+        self._send(port, frames, servo_id, what)
+        return self._collect(port, frames)
+
+    def _send(self, port: Any, frames: ReadFrames, servo_id: int | None, what: str) -> None:
         """Send ``frames.request`` as the SDKs send (input cleared first, every byte written or
-        ``COMM_TX_FAIL``), start the reply timer, and read until every reply byte expected is in
-        or the timer runs out: the bytes, not yet judged."""
+        ``COMM_TX_FAIL``) and start the reply timer."""
         port.clearPort()  # the SDKs' own step before a request (Feetech's fixed: _Port)
-        ser = port.ser
         request = frames.request
-        if ser.write(request) != len(request):
+        if port.ser.write(request) != len(request):
             raise sdk_errors.comm_error(self.backend, _TX_FAIL[self.backend], servo_id, what)
         port.expect(frames.wire_bytes, len(frames.ids), self._return_delay_s)
+
+    def _collect(self, port: Any, frames: ReadFrames) -> bytes:
+        """Read until every reply byte expected is in or the reply timer runs out."""
+        ser = port.ser
         total = frames.total
         buf = ser.read(total)
         while len(buf) < total and not port.isPacketTimeout():
             buf += ser.read(total - len(buf))
         return bytes(buf)
+
+    def _raw_sync_ask(self, plan: SyncPlan) -> None:
+        """A Sync Read's request now, its replies for ``_raw_sync_take`` (see
+        ``RegisterBus.sync_read_ask``). A failure to send raises here, with nothing left
+        pending, so the take reads afresh."""
+        if plan.mode != "sync":
+            return
+        with self._transaction():  # (settles an earlier ask that was not taken)
+            port = self._require_port()
+            frames = plan.frames
+            if frames is None:
+                frames = plan.frames = ReadFrames(self._wire, plan.address, plan.size,
+                                                  plan.ids, plan.orders)
+            try:
+                self._send(port, frames, None, f"sync read of {plan.name}")
+            except BusError:
+                port.is_using = False
+                raise
+            except PORT_ERRORS as exc:
+                raise self._vanished(port, exc) from None
+            self._pending = plan
+
+    def _raw_sync_take(self, plan: SyncPlan) -> list[int]:
+        with self._lock:
+            pending, self._pending = self._pending, None
+            if pending is not plan:  # nothing asked (or asked for another plan): read now
+                if pending is not None:
+                    self._pending = pending  # the transaction below settles it
+                return self._raw_sync_read(plan)
+            with self._transaction():
+                port = self._require_port()
+                try:
+                    frames = plan.frames
+                    return self._take_replies(port, plan, frames, self._collect(port, frames))
+                except BusError:
+                    port.is_using = False
+                    raise
+                except PORT_ERRORS as exc:
+                    raise self._vanished(port, exc) from None
+
+    def _settle(self) -> None:
+        """A sync read was asked for and is not being taken: wait for its replies (bounded by
+        its reply timer) and drop them, so that none answers the next request. Called with the
+        lock held, before any other transaction."""
+        plan, self._pending = self._pending, None
+        port = self._port
+        if plan is None or port is None:
+            return
+        try:
+            self._collect(port, plan.frames)
+            port.ser.reset_input_buffer()
+        except PORT_ERRORS as exc:
+            raise self._vanished(port, exc) from None
 
     def _raw_write_bytes(self, servo_id: int, address: int, data: bytes, what: str,
                          accept: tuple[int, ...] = ()) -> int:
@@ -462,7 +532,14 @@ class SdkBus(Bus):
             frames = plan.frames = ReadFrames(self._wire, plan.address, plan.size, plan.ids,
                                               plan.orders)
         what = f"sync read of {plan.name}"
-        buf = self._request(port, frames, None, what)
+        self._send(port, frames, None, what)
+        return self._take_replies(port, plan, frames, self._collect(port, frames))
+
+    def _take_replies(self, port: Any, plan: SyncPlan, frames: ReadFrames, buf: bytes
+                      ) -> list[int]:
+        """The values in ``buf`` if the one-pass check takes them, else what the SDK path
+        makes of the same bytes (a value or the error that names what is wrong)."""
+        what = f"sync read of {plan.name}"
         values = frames.parse(buf)
         if values is None:
             ser = port.ser

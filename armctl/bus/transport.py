@@ -169,6 +169,16 @@ class RegisterBus(abc.ABC):
         """Unsigned values in ``plan.ids`` order: all ids or an exception, never a partial result.
         A nonzero status error byte raises ``self._status_error``."""
 
+    def _raw_sync_ask(self, plan: SyncPlan) -> None:
+        """Put ``plan``'s request on the wire now, for ``_raw_sync_take`` to collect (see
+        ``sync_read_ask``). Backends that cannot split a read do nothing here."""
+        return None
+
+    def _raw_sync_take(self, plan: SyncPlan) -> list[int]:
+        """The replies to the request ``_raw_sync_ask`` sent for ``plan``, as
+        ``_raw_sync_read`` returns them; with nothing asked, a whole read now."""
+        return self._raw_sync_read(plan)
+
     def _recover(self) -> None:
         """Backend hook after a failed transaction, before the next: make sure no late reply
         to it can be read as the answer to the next request (``SdkBus`` drains the line)."""
@@ -359,14 +369,48 @@ class RegisterBus(abc.ABC):
         """Read ``name`` from many servos at once (or the protocol's fastest correct fallback)."""
         if not ids:
             return {}
-        key = (name, tuple(ids))
-        plan = self._read_plans.get(key)
-        if plan is None:
-            plan = self._read_plans[key] = self._make_plan(name, key[1], write=False)
+        plan = self._read_plan(name, ids)
         try:
             raws = self._raw_sync_read(plan)
         except (BusTimeoutError, CorruptReplyError) as exc:
             raws = self._sync_read_again(plan, exc)
+        return self._values_read(name, plan, raws)
+
+    def sync_read_ask(self, name: str, ids: Sequence[int]) -> None:
+        """Send the request of ``sync_read(name, ids)`` now and return at once; the replies
+        cross the wire while the caller does other work, and ``sync_read_take`` collects them.
+
+        A control loop that reads one bus and writes another (teleop) asks for its next reading
+        as soon as it has this one, so the leader's wire carries the next read while the goals
+        are computed and written: the two wires overlap in one thread. The reading is the
+        servos' state when they answered, as with ``sync_read``; the reply timer runs from the
+        request. Anything else done on this bus before the take first waits for those replies
+        and drops them, so a reply can never answer another request; the take then reads
+        again. Where the protocol has no sync read, this does nothing and the take reads."""
+        if ids:
+            self._raw_sync_ask(self._read_plan(name, ids))
+
+    def sync_read_take(self, name: str, ids: Sequence[int]) -> dict[int, int]:
+        """The values ``sync_read_ask(name, ids)`` asked for, checked as ``sync_read``'s are
+        and retried the same way (a retry is a whole new read); with nothing asked, a
+        ``sync_read`` now."""
+        if not ids:
+            return {}
+        plan = self._read_plan(name, ids)
+        try:
+            raws = self._raw_sync_take(plan)
+        except (BusTimeoutError, CorruptReplyError) as exc:
+            raws = self._sync_read_again(plan, exc)
+        return self._values_read(name, plan, raws)
+
+    def _read_plan(self, name: str, ids: Sequence[int]) -> SyncPlan:
+        key = (name, tuple(ids))
+        plan = self._read_plans.get(key)
+        if plan is None:
+            plan = self._read_plans[key] = self._make_plan(name, key[1], write=False)
+        return plan
+
+    def _values_read(self, name: str, plan: SyncPlan, raws: list[int]) -> dict[int, int]:
         if plan.signed:
             triples = zip(plan.ids, plan.regs, raws, strict=True)
             out = {sid: reg.from_raw(raw) for sid, reg, raw in triples}
