@@ -4,7 +4,10 @@ SDK examples and tools) can talk to a virtual arm through a real tty path.
 The server reads what the program writes to the tty, feeds it to the wire, and copies the wire's
 replies back. It follows the speed the program sets on the tty (termios), so a program at the wrong
 baud rate gets silence, as on a real bus. Replies are released in real time (``wire.realtime``):
-return delays and byte times are honoured, give or take the scheduler.
+return delays and byte times are honoured, give or take the scheduler. The server sleeps until
+the next reply on its way is due (``SimWire.next_reply_in``) and writes it then: a 1 Mbps reply
+of a few bytes takes under 0.1 ms on the wire, so a fixed poll (0.5 ms here before) would add
+more than the reply itself to every exchange (``tests/bus/test_pty_timing.py``).
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import contextlib
 import logging
 import os
 import select
+import sys
 import termios
 import threading
 import tty
@@ -30,7 +34,22 @@ _SPEEDS = {
     )
     if hasattr(termios, f"B{rate}")
 }  # fmt: skip
-_POLL_S = 0.0005
+_IDLE_S = 0.01  # nothing on its way: how often the server looks whether it was stopped
+_PR_SET_TIMERSLACK = 29  # linux/prctl.h
+
+
+def _fine_timer_slack() -> None:
+    """Linux lets a sleeping thread wake up to 50 us late (its timer slack) to save power; a
+    1 Mbps reply of 8 bytes takes 80 us, so the server's thread asks for 1 us instead. Nothing
+    breaks where this is not available: replies are then later by that slack."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).prctl(_PR_SET_TIMERSLACK, 1000, 0, 0, 0)  # ns, this thread only
+    except (OSError, AttributeError):  # pragma: no cover - a libc without prctl
+        pass
 
 
 class PtyServer:
@@ -71,9 +90,12 @@ class PtyServer:
     def serve_forever(self) -> None:
         """Bridge until ``stop()`` (or Ctrl-C when called directly)."""
         log.info("sim bus serving on %s", self.path)
+        _fine_timer_slack()
+        wire = self.wire
+        wait = _IDLE_S
         while not self._stop.is_set():
             try:
-                ready, _, _ = select.select([self._master], [], [], _POLL_S)
+                ready, _, _ = select.select([self._master], [], [], wait)
             except (OSError, ValueError):
                 break
             if ready:
@@ -83,11 +105,15 @@ class PtyServer:
                     data = b""
                 if data:
                     self._follow_speed()
-                    self.wire.write(data)
-            out = self.wire.read(self.wire.in_waiting) if self.wire.in_waiting else b""
+                    wire.write(data)
+            out = wire.read(wire.in_waiting) if wire.in_waiting else b""
             if out:
                 with contextlib.suppress(OSError):
                     os.write(self._master, out)
+            # wake when the next reply is due, or at once for more host bytes (on a virtual
+            # clock a due time means nothing in wall time: then no longer than the idle poll)
+            due = wire.next_reply_in()
+            wait = _IDLE_S if due is None else min(due, _IDLE_S)
 
     def _follow_speed(self) -> None:
         try:

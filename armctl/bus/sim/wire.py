@@ -214,6 +214,20 @@ class SimWire:
             while self._later and self._later[0][0] <= now:
                 self._rx += self._later.pop(0)[1]
 
+    def next_reply_in(self) -> float | None:
+        """Seconds until the next reply on its way becomes readable (0.0: one is readable now),
+        or None when none is: a server in real time (the pty's) sleeps exactly that long instead
+        of polling, so a reply leaves when it is due, not up to a poll period later."""
+        with self._lock:
+            if self._rx:
+                return 0.0
+            waits = []
+            if self._later:
+                waits.append(self._later[0][0] - self.clock.now())
+            if self._held:
+                waits.append(self._held[0][0] - time.monotonic())
+            return max(0.0, min(waits)) if waits else None
+
     def reset_output_buffer(self) -> None:
         pass  # writes are delivered at once: nothing is ever waiting to go out
 
