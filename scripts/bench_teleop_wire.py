@@ -9,7 +9,9 @@ time): a request's bytes, each servo's return delay and each reply's bytes (10 b
 their time before the reply is written to the tty, and the loops open those ttys as they would
 open a USB adapter (the raw SDK's ``PortHandler``, armctl configs whose ``[bus] port`` is the
 tty). The tty path itself adds what a pty costs (two context switches, 0.05-0.3 ms a reply on a
-2-core machine), standing in for a USB adapter's own latency.
+2-core machine), standing in for a USB adapter's own latency. The bus processes run at real-time
+priority where allowed (``_servo_priority``): real servos do not wait for the host's CPU, and
+the SDKs' replies are waited for by polling, which keeps a core busy.
 
 The loops, side by side in one run, taking turns in blocks (the order rotating):
 
@@ -28,6 +30,7 @@ at 30 Hz, the watch's torque and health reads) run on a clock that moves only wh
 its turn, so they come as often as running alone.
 
     python scripts/bench_teleop_wire.py [--cycles 1000] [--repeats 5] [--block 100]
+                                        [--switch-interval S]
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ import argparse
 import atexit
 import contextlib
 import multiprocessing as mp
+import os
 import signal
 import statistics
 import sys
@@ -63,14 +67,28 @@ def serve(role: str, conn: Connection) -> None:
     if role.startswith("leader"):
         for servo in wire.servos.values():
             servo.set("torque_enable", 0)  # a person moves the leader
-    server = PtyServer(wire, realtime=True)
-    conn.send(server.start())
+    policy = _servo_priority()
+    server = PtyServer(wire, realtime=True)  # its thread inherits the policy
+    conn.send((server.start(), policy))
     try:
         conn.recv()  # "stop", or EOF when the bench has died
     except (EOFError, OSError):
         pass
     finally:
         server.stop()
+
+
+def _servo_priority() -> str:
+    """Real servos answer on their own silicon whatever the host is doing; emulated ones share
+    the host's CPUs with the loops under test (and a loop that polls for its replies keeps a
+    core busy). So the bus processes ask for real-time priority (SCHED_FIFO, where allowed:
+    root or CAP_SYS_NICE): a reply then leaves when it is due even on a busy machine. They
+    sleep between replies, so they take little from anyone. Without it they run as usual, and
+    the header says so."""
+    with contextlib.suppress(AttributeError, OSError):
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+        return "real-time priority (SCHED_FIFO)"
+    return "normal priority (no permission for real time: a busy machine delays the replies)"
 
 
 class Buses:
@@ -81,6 +99,7 @@ class Buses:
     def __init__(self, roles: list[str]) -> None:
         self.procs: list[tuple[Any, Connection]] = []
         self.path: dict[str, str] = {}
+        self.priority = ""
         atexit.register(self.close)
         ctx = mp.get_context("spawn")  # a clean interpreter: nothing of the bench's state
         for role in roles:
@@ -92,7 +111,7 @@ class Buses:
         for role, (_proc, parent) in zip(roles, self.procs, strict=True):
             if not parent.poll(30):
                 raise RuntimeError(f"the emulated {role} bus did not start")
-            self.path[role] = parent.recv()
+            self.path[role], self.priority = parent.recv()
 
     def close(self) -> None:
         procs, self.procs = self.procs, []
@@ -327,7 +346,8 @@ def main() -> None:
     ap.add_argument("--block", type=int, default=100,
                     help="cycles a loop runs before the next takes its turn")
     ap.add_argument("--switch-interval", type=float, default=None,
-                    help="sys.setswitchinterval for the bench process (experiment)")
+                    help="sys.setswitchinterval(S) for the bench process: how long a thread "
+                    "holds the interpreter before another waiting one gets it (default 5 ms)")
     args = ap.parse_args()
     if args.switch_interval:
         sys.setswitchinterval(args.switch_interval)
@@ -353,17 +373,19 @@ def main() -> None:
             tele_t = armctl_loop(lb_, fb_, True, thr)
         closers.insert(0, tele_t.reader.close)
         loops = (raw, seq, thr)
+        load0 = os.getloadavg()[0]
         for lp in loops:
             lp.block(200)  # warm up (plan caches, SDK groups, the servers' first packets)
             lp.clear()
         blocks = max(1, args.cycles // args.block)
         for _ in range(args.repeats):
             for k in range(blocks):
-                for lp in loops[k % 3:] + loops[:k % 3]:  # each goes first, second, third in turn
+                m = k % len(loops)
+                for lp in loops[m:] + loops[:m]:  # each goes first, second, third in turn
                     lp.block(args.block)
             for lp in loops:
                 lp.end_run()
-        report(args, loops, raw)
+        report(args, loops, raw, (load0, os.getloadavg()[0]), buses.priority)
     finally:
         for close in closers:
             with contextlib.suppress(Exception):
@@ -371,12 +393,16 @@ def main() -> None:
         buses.close()
 
 
-def report(args: argparse.Namespace, loops: tuple[Loop, ...], raw: Loop) -> None:
+def report(args: argparse.Namespace, loops: tuple[Loop, ...], raw: Loop,
+           load: tuple[float, float], priority: str) -> None:
     base = statistics.median(raw.rates)
     print("teleop on wire-paced buses: leader + follower, 6 STS3215 each at 1 Mbps, each bus a "
-          "SimWire in its own process on a pty (bytes and return delays take real time);")
+          "SimWire in its own process on a pty (bytes and return delays take real time), "
+          f"at {priority};")
     print(f"{args.repeats} runs x {args.cycles} cycles per loop, taking turns in blocks of "
-          f"{args.block} (the order rotating)")
+          f"{args.block} (the order rotating); load average {load[0]:.2f} at the start, "
+          f"{load[1]:.2f} at the end, {os.cpu_count()} CPUs; switch interval "
+          f"{sys.getswitchinterval() * 1e3:g} ms")
     print("rate: median over the runs of wall-clock cycles per second (range in brackets); "
           "ratio: to the raw loop's median")
     print("latency: leader read start -> follower write end, wall, in ms and in cycles of the "
@@ -406,4 +432,8 @@ def report(args: argparse.Namespace, loops: tuple[Loop, ...], raw: Loop) -> None
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except KeyboardInterrupt:  # the buses' processes are already ended (main's finally)
+        print("bench_teleop_wire: interrupted", file=sys.stderr)
+        sys.exit(130)
