@@ -170,6 +170,7 @@ class Loop:
     def __init__(self, label: str) -> None:
         self.label = label
         self.lat: list[float] = []
+        self.reads: list[float] = []  # each cycle's leader read, request to last reply (s)
         self.errors: list[str] = []  # cycles that failed (the raw loop's; armctl retries)
         self.rates: list[float] = []  # one per run: cycles / wall seconds of its blocks
         self.run_cycles = 0
@@ -195,6 +196,7 @@ class Loop:
 
     def clear(self) -> None:
         self.lat.clear()
+        self.reads.clear()
         self.rates.clear()
         self.run_cycles, self.run_wall = 0, 0.0
 
@@ -233,13 +235,14 @@ def raw_loop(leader_tty: str, follower_tty: str, loop: Loop) -> Callable[[], Non
         gsr.addParam(i)
     gsw = scs.GroupSyncWrite(fp, ph, goal.address, goal.size)
     now = time.perf_counter
-    lat = loop.lat
+    lat, reads = loop.lat, loop.reads
 
     def cycles(n: int) -> None:
         done = 0
         while done < n:
             t0 = now()
             res = gsr.txRxPacket()
+            reads.append(now() - t0)
             if res != scs.COMM_SUCCESS:
                 # the SDK looks at its 34 ms timer after a read that found nothing, not before
                 # another: a bench process scheduled out that long fails a sync read whose
@@ -276,6 +279,9 @@ def armctl_loop(la: Any, fa: Any, threaded: bool, loop: Loop) -> Any:
     own: OwnTime = fa.clock
     loop.around = own.running
 
+    r = tele.reader
+    reads = loop.reads
+
     def cycles(n: int) -> None:
         cycle = tele.cycle
         tele.latencies.clear()
@@ -283,12 +289,12 @@ def armctl_loop(la: Any, fa: Any, threaded: bool, loop: Loop) -> Any:
         while done < n:
             if cycle():
                 done += 1
+                reads.append(r.t_ok - r.t_read)  # the reading this cycle used (arm clock)
         loop.lat.extend(tele.latencies)
 
     loop.cycles = cycles
     if threaded:
         tele.reader.start(0.0)
-        r = tele.reader
 
         def idle() -> None:
             """Wait until the reader's read in flight has landed: it then waits for the
@@ -407,14 +413,15 @@ def report(args: argparse.Namespace, loops: tuple[Loop, ...], raw: Loop,
           "ratio: to the raw loop's median")
     print("latency: leader read start -> follower write end, wall, in ms and in cycles of the "
           "loop's median period")
+    print("read: the leader's sync read alone (request to last reply), median, ms")
     print(f"{'loop':40} {'cycles/s':>18} {'ratio':>6} {'p50 ms':>7} {'p99 ms':>7} "
-          f"{'p50 cyc':>7} {'p99 cyc':>7}")
+          f"{'p50 cyc':>7} {'p99 cyc':>7} {'read':>6}")
     for lp in loops:
         r = statistics.median(lp.rates)
         p50, p99 = (float(np.percentile(np.array(lp.lat), q)) for q in (50, 99))
         rates = f"{r:.0f} ({min(lp.rates):.0f}-{max(lp.rates):.0f})"
         print(f"{lp.label:40} {rates:>18} {r / base:6.3f} {p50 * 1e3:7.3f} {p99 * 1e3:7.3f} "
-              f"{p50 * r:7.2f} {p99 * r:7.2f}")
+              f"{p50 * r:7.2f} {p99 * r:7.2f} {statistics.median(lp.reads) * 1e3:6.3f}")
     for lp in loops:
         if lp.errors:
             print(f"{lp.label}: {len(lp.errors)} failed cycles, done again "
