@@ -38,6 +38,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from typing import TYPE_CHECKING
@@ -64,6 +65,10 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 DEFAULT_READBACK_HZ = 30.0
+#: threaded, as fast as the buses allow: how long the follower's thread lets go of the
+#: interpreter after taking a reading, so the leader's thread sends its next request at once
+#: (see ``Teleop.cycle``)
+HANDOVER_S = 0.0001
 
 
 class _LeaderReader:
@@ -86,6 +91,7 @@ class _LeaderReader:
         self.stop = threading.Event()
         self.period = 0.0
         self.thread: threading.Thread | None = None
+        self.handover_s = HANDOVER_S
 
     @property
     def q(self) -> list[float] | None:
@@ -346,6 +352,16 @@ class Teleop:
                 ticks, t_read = r.ticks, r.t_read
                 self._used_seq = r.consumed = r.seq
                 r.cond.notify_all()
+            if r.period == 0 and r.handover_s > 0:
+                # The leader's thread, woken, needs the interpreter to send its next request;
+                # this thread would hold it through the goals' arithmetic, and the reads poll
+                # holding it too, so the request left only when this thread reached its own
+                # write: no overlap at all. A short sleep lets it go now, and the leader's wire
+                # carries the next read while the goals are computed. Measured side by side on
+                # wire-paced buses (``scripts/bench_teleop_wire.py --compare-handover``): 0.81-0.89
+                # of the raw loop's rate without it, 0.88-1.07 with it; each goal's reading is
+                # 0.3 ms older. Real time, not the arm's clock: it is the interpreter that waits
+                time.sleep(r.handover_s)
         else:
             ticks, t_read = r.ticks, r.t_read
             self._used_seq = r.seq

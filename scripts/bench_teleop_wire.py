@@ -30,7 +30,7 @@ at 30 Hz, the watch's torque and health reads) run on a clock that moves only wh
 its turn, so they come as often as running alone.
 
     python scripts/bench_teleop_wire.py [--cycles 1000] [--repeats 5] [--block 100]
-                                        [--switch-interval S]
+                                        [--switch-interval S] [--compare-handover]
 """
 
 from __future__ import annotations
@@ -354,13 +354,17 @@ def main() -> None:
     ap.add_argument("--switch-interval", type=float, default=None,
                     help="sys.setswitchinterval(S) for the bench process: how long a thread "
                     "holds the interpreter before another waiting one gets it (default 5 ms)")
+    ap.add_argument("--compare-handover", action="store_true",
+                    help="also run --threads without its hand-over pause (Teleop.cycle), on a "
+                    "third pair of buses")
     args = ap.parse_args()
     if args.switch_interval:
         sys.setswitchinterval(args.switch_interval)
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, _exit_on)
 
-    buses = Buses(["leader", "follower", "leader-threaded", "follower-threaded"])
+    buses = Buses(["leader", "follower", "leader-threaded", "follower-threaded"]
+                  + (["leader-plain", "follower-plain"] if args.compare_handover else []))
     closers: list[Callable[[], None]] = []
     try:
         p = buses.path
@@ -378,7 +382,17 @@ def main() -> None:
         with clock_b.running():
             tele_t = armctl_loop(lb_, fb_, True, thr)
         closers.insert(0, tele_t.reader.close)
-        loops = (raw, seq, thr)
+        loops: tuple[Loop, ...] = (raw, seq, thr)
+        if args.compare_handover:
+            plain = Loop("  the same without the hand-over pause")
+            clock_c = OwnTime()
+            lc, fc = arm_on(p["leader-plain"], clock_c), arm_on(p["follower-plain"], clock_c)
+            closers += [lc.close, fc.close]
+            with clock_c.running():
+                tele_p = armctl_loop(lc, fc, True, plain)
+            tele_p.reader.handover_s = 0.0
+            closers.insert(0, tele_p.reader.close)
+            loops = (raw, seq, thr, plain)
         load0 = os.getloadavg()[0]
         for lp in loops:
             lp.block(200)  # warm up (plan caches, SDK groups, the servers' first packets)
