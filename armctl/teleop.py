@@ -183,7 +183,12 @@ class _LeaderReader:
 
     def close(self) -> None:
         self.stop.set()
-        self._asked = None  # a reading in flight: the bus drops its replies before anything else
+        if self._asked is not None:  # a reading in flight: its replies off the line
+            self._asked = None
+            try:
+                self.arm.bus.sync_read_drop()
+            except ArmError as exc:  # on the way out (maybe of that very port's fault)
+                log.debug("leader: dropping the reading in flight: %s", exc)
         if self.thread is not None:
             self.thread.join(timeout=2.0)
             self.thread = None

@@ -293,6 +293,12 @@ def armctl_loop(la: Any, fa: Any, threaded: bool, loop: Loop) -> Any:
         loop.lat.extend(tele.latencies)
 
     loop.cycles = cycles
+    if not threaded:
+        # the default loop asks for its next leader reading as it takes one (pipelined): at the
+        # end of its block that request's replies are dropped, so the next loop on these buses
+        # starts on a clean line (scservo_sdk's clearPort does not clear input: the raw loop
+        # would take them as its own answers, and stay one request behind from then on)
+        loop.after = la.bus.sync_read_drop
     if threaded:
         tele.reader.start(0.0)
 

@@ -400,6 +400,11 @@ class SdkBus(Bus):
                 except PORT_ERRORS as exc:
                     raise self._vanished(port, exc) from None
 
+    def _raw_sync_drop(self) -> None:
+        if self._pending is not None:
+            with self._transaction():  # entering it settles the read in flight
+                pass
+
     def _settle(self) -> None:
         """A sync read was asked for and is not being taken: wait for its replies (bounded by
         its reply timer) and drop them, so that none answers the next request. Called with the

@@ -179,6 +179,9 @@ class RegisterBus(abc.ABC):
         ``_raw_sync_read`` returns them; with nothing asked, a whole read now."""
         return self._raw_sync_read(plan)
 
+    def _raw_sync_drop(self) -> None:
+        return None
+
     def _recover(self) -> None:
         """Backend hook after a failed transaction, before the next: make sure no late reply
         to it can be read as the answer to the next request (``SdkBus`` drains the line)."""
@@ -402,6 +405,13 @@ class RegisterBus(abc.ABC):
         except (BusTimeoutError, CorruptReplyError) as exc:
             raws = self._sync_read_again(plan, exc)
         return self._values_read(name, plan, raws)
+
+    def sync_read_drop(self) -> None:
+        """Leave the line clean: a read asked for (``sync_read_ask``) and not taken has its
+        replies waited for (bounded by its reply timer) and dropped now, not at the next
+        transaction. For a loop that stops asking, and before the port is handed to another
+        program."""
+        self._raw_sync_drop()
 
     def _read_plan(self, name: str, ids: Sequence[int]) -> SyncPlan:
         key = (name, tuple(ids))
