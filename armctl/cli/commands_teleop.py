@@ -12,12 +12,37 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
+from armctl.bounds import CONTROL_HZ, Bound
 from armctl.cli.app import State, app, emit, state, user_errors
+from armctl.cli.checks import OptionValueError, bounded, plot_file
 
 if TYPE_CHECKING:
     from armctl.arm import Arm
     from armctl.config import ArmConfig
     from armctl.teleop import Status, Summary
+
+#: how long a session may be asked to last (--seconds): a week is beyond any session
+SESSION_S = Bound("s", 0.0, 7 * 24 * 3600.0, positive=True)
+#: the leader's silence before the follower holds (--leader-timeout-ms); as teleop_map checks
+LEADER_TIMEOUT_MS = Bound("ms", 1.0, 10_000.0)
+#: replay's pace factor (--speed), as ``record.plan_replay`` checks it
+SPEED_FACTOR = Bound("", 0.05, 10.0)
+#: a LeRobot dataset's frame rate (--fps), as ``lerobot_export`` checks it
+FPS = Bound("fps", 1.0, 1000.0)
+
+
+def _recording_file(value: Path) -> Path:
+    """FILE of ``record``: refused while the command line is parsed (exit 2), before any arm is
+    opened or its torque switched off, if it cannot be written there."""
+    parent = value.parent if str(value.parent) else Path(".")
+    if not parent.is_dir():
+        raise OptionValueError(f"the directory {parent} does not exist",
+                               hint="create it first, or give another path")
+    if value.is_dir():
+        raise OptionValueError(f"{value} is a directory",
+                               hint="give a file name, e.g. take1.csv")
+    return value
+
 
 _LEADER = typer.Option(None, "--leader", help="The leader arm's config (TOML); its torque "
                        "goes off and a person moves it.")
@@ -27,9 +52,10 @@ _LEADER_PORT = typer.Option(None, "--leader-port", help="The leader's serial dev
 _FOLLOWER_PORT = typer.Option(None, "--follower-port", help="The follower's serial device "
                               "(overrides its config's port).")
 _HZ = typer.Option(None, "--hz", help="Follower goal rate, Hz (default: as fast as both "
-                   "buses allow).")
+                   "buses allow).", callback=bounded("--hz", CONTROL_HZ))
 _SECONDS = typer.Option(None, "--seconds", help="Stop by itself after this many seconds "
-                        "(exit 0); default: until Ctrl-C.")
+                        "(exit 0); default: until Ctrl-C.",
+                        callback=bounded("--seconds", SESSION_S))
 _DRY = typer.Option(False, "--dry-run", "-n", help="Both arms on the simulated bus, the "
                     "leader moved by a scripted hand: see it work without hardware.")
 _THREADS = typer.Option(False, "--threads", help="Read the leader on its own thread, pipelined "
@@ -37,7 +63,8 @@ _THREADS = typer.Option(False, "--threads", help="Read the leader on its own thr
                         "turn, which measured faster; see the README's benchmarks).")
 _TIMEOUT = typer.Option(None, "--leader-timeout-ms", help="Hold the follower after the leader "
                         "has been unreadable this long (default: the follower config's "
-                        "teleop.leader_timeout_ms, else 100).")
+                        "teleop.leader_timeout_ms, else 100).",
+                        callback=bounded("--leader-timeout-ms", LEADER_TIMEOUT_MS))
 
 
 def _demo() -> ArmConfig:
@@ -227,14 +254,16 @@ def teleop(
 @user_errors
 def record(
     ctx: typer.Context,
-    file: Path = typer.Argument(..., help="CSV file to write (t_s, then JOINT_deg columns)."),
+    file: Path = typer.Argument(..., help="CSV file to write (t_s, then JOINT_deg columns).",
+                                callback=_recording_file),
     leader: Path | None = _LEADER,
     follower: Path | None = _FOLLOWER,
     leader_port: str | None = _LEADER_PORT,
     follower_port: str | None = _FOLLOWER_PORT,
     hz: float | None = typer.Option(None, "--hz", help="Teleop: the follower goal rate "
                                     "(default: as fast as possible). Hand-guided: samples per "
-                                    "second (default: the config's control rate)."),
+                                    "second (default: the config's control rate).",
+                                    callback=bounded("--hz", CONTROL_HZ)),
     seconds: float | None = _SECONDS,
     dry_run: bool = _DRY,
     threads: bool = _THREADS,
@@ -262,6 +291,16 @@ def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | No
     if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
         raise ConfigError(f"--seconds must be a positive number, not {seconds}")
     cfg = load_config(st)
+    if cfg.needs_calibration and not (dry or st.allow_uncalibrated):
+        # the angles recorded would be nominal ones, which no calibrated arm can replay; and
+        # the torque goes off: refused before the port is opened
+        from armctl.errors import CalibrationError
+
+        where = f" --config {cfg.path}" if cfg.path else ""
+        raise CalibrationError(
+            f"{cfg.name} is not calibrated (needs_calibration = true): its angles would be "
+            "recorded wrong", hint=f"calibrate it first: armctl{where} calibrate "
+            "(or --allow-uncalibrated, if you know what you do)")
     rate = cfg.motion.control_hz if hz is None else hz
     if not (math.isfinite(rate) and 0 < rate <= 1000):
         raise ConfigError(f"--hz must be a rate from 1 to 1000, not {rate}")
@@ -304,18 +343,23 @@ def replay(
     ctx: typer.Context,
     file: Path = typer.Argument(..., help="A recording (CSV from armctl record)."),
     speed: float = typer.Option(1.0, "--speed", help="Pace factor: 2 plays twice as fast, "
-                                "0.5 at half (never beyond the joints' limits)."),
+                                "0.5 at half (never beyond the joints' limits).",
+                                callback=bounded("--speed", SPEED_FACTOR,
+                                                 "1 plays at the recorded pace, 0.5 at half")),
     plot: Path | None = typer.Option(None, "--plot", help="Draw the replayed tip path to this "
-                                     "PNG file (needs armctl[plot])."),
+                                     "PNG file (needs armctl[plot]).", callback=plot_file),
 ) -> None:
     """Play a recording back: a planned approach to its first pose, then the recording,
     re-timed within every joint's limits and checked whole before the first byte."""
     st = state(ctx)
     from armctl import record as recmod
-    from armctl.cli.common import make_arm
+    from armctl.cli.common import load_config, make_arm
 
     rec = recmod.load(file)  # a bad file is refused before any port is opened
+    # so is a recording of another arm's joints, and an arm that may not move
+    rec.for_joints([j.name for j in load_config(st).joints])
     with make_arm(st) as arm:
+        arm.require_calibrated()
         rp = recmod.plan_replay(arm, rec, speed)
         data: dict[str, Any] = {
             "arm": arm.config.name, "simulated": arm.simulated, "samples": len(rec.times),
@@ -352,7 +396,8 @@ def export_lerobot(
     outdir: Path = typer.Argument(..., help="The dataset directory to create (must not "
                                   "exist)."),
     fps: float = typer.Option(30.0, "--fps", help="Frames per second of the dataset (the "
-                              "recording is resampled on that grid)."),
+                              "recording is resampled on that grid).",
+                              callback=bounded("--fps", FPS)),
     task: str = typer.Option("teleoperated with armctl", "--task", help="The task, in words "
                              "(what a language-conditioned policy is told)."),
     robot_type: str | None = typer.Option(None, "--robot-type", help="info.json's robot_type "

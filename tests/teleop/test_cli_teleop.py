@@ -60,8 +60,6 @@ def test_teleop_dry_run_with_configs_and_hz(tmp_path: Path) -> None:
           str(ROOT / "config/so101.toml"), "--dry-run", "--seconds", "1"), 7, "calibration"),
         (("teleop", "--leader", str(ROOT / "config/so101.toml")), 3, "--follower"),
         (("--port", "/dev/null", "teleop", "--dry-run"), 3, "--leader-port"),
-        (("teleop", "--dry-run", "--seconds", "-1"), 3, "seconds"),
-        (("teleop", "--dry-run", "--hz", "0"), 3, "hz"),
     ],
 )
 def test_bad_teleop_commands_are_one_line(args: tuple[str, ...], code: int, words: str) -> None:
@@ -69,6 +67,68 @@ def test_bad_teleop_commands_are_one_line(args: tuple[str, ...], code: int, word
     assert res.exit_code == code, res.output
     assert words in res.stderr and "Traceback" not in res.output
     assert res.stderr.strip().splitlines()[-1].startswith("armctl: error:")
+
+
+BAD_VALUES = [
+    ("teleop", "--dry-run", "--seconds", "-1"), ("teleop", "--dry-run", "--seconds", "0"),
+    ("teleop", "--dry-run", "--seconds", "nan"), ("teleop", "--dry-run", "--hz", "0"),
+    ("teleop", "--dry-run", "--hz", "-5"), ("teleop", "--dry-run", "--hz", "inf"),
+    ("teleop", "--dry-run", "--leader-timeout-ms", "0"),
+    ("record", "r.csv", "--dry-run", "--leader", "L", "--follower", "F", "--seconds", "0"),
+    ("record", "r.csv", "--dry-run", "--hz", "0"),
+    ("record", "no-such-dir/r.csv", "--dry-run", "--seconds", "1"),
+    ("record", ".", "--dry-run", "--seconds", "1"),
+    ("replay", "take.csv", "--speed", "0"), ("replay", "take.csv", "--speed", "-1"),
+    ("replay", "take.csv", "--speed", "nan"), ("replay", "take.csv", "--speed", "100"),
+    ("replay", "take.csv", "--plot", "."), ("replay", "take.csv", "--plot", "no-such-dir/p.png"),
+    ("export-lerobot", "take.csv", "out", "--fps", "0"),
+]
+
+
+@pytest.mark.parametrize("args", BAD_VALUES, ids=" ".join)
+def test_a_value_out_of_its_domain_is_a_usage_error_before_any_bus(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, captured_buses: list[Any],
+    args: tuple[str, ...],
+) -> None:
+    # the README's exit code for a value out of its domain (2), one line, and no arm opened:
+    # nothing on the bus, no torque switched off, no file left
+    monkeypatch.chdir(tmp_path)
+    cfg = calibrated(tmp_path)
+    (tmp_path / "take.csv").write_text("t_s,elbow_flex_deg\n0,1\n0.1,2\n")
+    res = run("--config", str(cfg), *args)
+    assert res.exit_code == 2, res.output
+    assert "Traceback" not in res.output
+    lines = [ln for ln in res.stderr.strip().splitlines() if "SIMULATED" not in ln]
+    assert len(lines) == 1 and lines[0].startswith("armctl: error:"), res.stderr
+    assert captured_buses == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["arm.toml", "take.csv"]
+
+
+def test_replay_of_another_arms_recording_is_refused_before_any_bus(
+    tmp_path: Path, captured_buses: list[Any]
+) -> None:
+    cfg = calibrated(tmp_path)
+    take = tmp_path / "planar.csv"
+    take.write_text("t_s,shoulder_deg,elbow_deg\n0,1,2\n0.1,2,3\n")
+    res = run("--config", str(cfg), "replay", str(take))
+    assert res.exit_code == 3, res.output
+    assert res.stderr.count("\n") == 1 and "shoulder_pan" in res.stderr
+    assert "its joints are: shoulder, elbow" in res.stderr
+    assert captured_buses == []
+
+
+def test_hand_guided_recording_of_an_uncalibrated_arm_is_refused_before_any_bus(
+    tmp_path: Path, captured_buses: list[Any]
+) -> None:
+    bad = tmp_path / "arm.toml"
+    bad.write_text(demo_text().replace('backend = "sim"', 'backend = "feetech"').replace(
+        "kind = ", "needs_calibration = true\nkind = ", 1))
+    take = tmp_path / "take.csv"
+    res = run("--config", str(bad), "--port", "/dev/null", "record", str(take), "--seconds", "1")
+    assert res.exit_code == 7, res.output
+    assert res.stderr.strip().splitlines()[-1].startswith("armctl: error:")
+    assert "not calibrated" in res.stderr and "calibrate" in res.stderr
+    assert captured_buses == [] and not take.exists()
 
 
 def test_uncalibrated_follower_is_refused_before_any_port(tmp_path: Path) -> None:
