@@ -12,9 +12,9 @@ which is fsynced and renamed into place at the end (after Ctrl-C too), so a read
 half a file and a crash never leaves a truncated one under the real name.
 
 Replay (``plan_replay``) reads a recording back, refuses it whole if a sample is outside a
-joint's range (naming the first one), re-times it so that no joint exceeds its speed or
-acceleration limit (slowing down only where the recording was faster than the arm may go),
-resamples it at the control rate and checks it like any planned move.
+joint's range or the arm's workspace (naming the first one), re-times it so that no joint
+exceeds its speed or acceleration limit (slowing down only where the recording was faster than
+the arm may go), resamples it at the control rate and checks it like any planned move.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from armctl import motion
-from armctl.errors import ConfigError, JointLimitError, MotionError
+from armctl.errors import ConfigError, JointLimitError, MotionError, WorkspaceError
 
 if TYPE_CHECKING:
     from armctl.arm import Arm, Plan
@@ -201,6 +201,34 @@ def _check_samples(arm: Arm, rec: Recording, angles: np.ndarray) -> None:
         )
 
 
+def _check_workspace(arm: Arm, rec: Recording, angles: np.ndarray) -> None:
+    """Every recorded pose inside the arm's workspace (floor, keep-outs), else refused naming
+    the first sample outside, as a range refusal names its sample (the re-timed path is checked
+    again by the planner; this says where in the recording)."""
+    model = arm.model
+    ws = model.workspace
+    if ws is None or ws.empty:
+        return
+    from armctl.workspace import Points, check, violations
+
+    pts = model.workspace_points(model.chain_angles_batch(angles))
+    bad = violations(ws, pts.xyz).any(axis=1)
+    if not bad.any():
+        return
+    row = int(np.nonzero(bad)[0][0])
+    try:
+        check(ws, Points(pts.xyz[row:row + 1], pts.labels), None, from_start=False)
+    except WorkspaceError as exc:
+        raise WorkspaceError(
+            f"sample {row + 1} (t = {rec.times[row]:.3f} s): {exc.message}; nothing was sent",
+            point=exc.point, limit=exc.limit, time=float(rec.times[row]),
+            position=exc.position,
+            hint="record within this arm's workspace, or replay on the arm it was recorded "
+                 "with",
+        ) from None
+    raise AssertionError("a violation that check() does not find")  # pragma: no cover
+
+
 def retime(times: np.ndarray, angles: np.ndarray, vmax: np.ndarray, amax: np.ndarray,
            dt: float) -> tuple[np.ndarray, np.ndarray, bool]:
     """Sample times stretched, where needed only, so the path keeps within speed and
@@ -248,6 +276,7 @@ def plan_replay(arm: Arm, rec: Recording, speed: float = 1.0,
                           hint="1 plays at the recorded pace, 0.5 at half")
     angles = rec.for_joints(arm.names)
     _check_samples(arm, rec, angles)
+    _check_workspace(arm, rec, angles)
     times, path, slowed = retime(rec.times / speed, angles, arm.vmax, arm.amax, arm.dt)
     q0 = arm.read_vector() if start is None else np.asarray(start, float)
     approach = arm.plan_move_joints(dict(zip(arm.names, angles[0].tolist(), strict=True)),

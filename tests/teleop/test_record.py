@@ -182,3 +182,21 @@ def test_speed_factor_changes_the_pace(tmp_path: Path) -> None:
         with pytest.raises(Exception, match="speed"):
             record.plan_replay(a, rec, speed=0.0)
     assert math.isfinite(slow.recorded_seconds)
+
+
+def test_replay_refuses_a_sample_outside_the_workspace_naming_it() -> None:
+    from armctl.errors import WorkspaceError
+
+    # the hand lowered the arm into the table of an arm with a floor at z = 0
+    t = np.arange(0.0, 3.0, 0.02)
+    deg = np.zeros((len(t), 6))
+    deg[:, 1] = -60 * np.sin(np.pi * t / 3)
+    with Arm.from_config(so101("[workspace]\nz_min_mm = 0\n"), clock=VirtualClock()) as a:
+        below = [i for i, q in enumerate(np.radians(deg)) if a.tip(q)[2] < -1e-6]
+        assert below  # the premise, by FK: some samples put the tip under the floor
+        first = below[0]
+        rec = record.Recording(t, NAMES, np.radians(deg))
+        with pytest.raises(WorkspaceError,
+                           match=rf"sample {first + 1} \(t = {t[first]:.3f} s\).*below the floor"):
+            record.plan_replay(a, rec)
+        assert a.bus.sim.goal_writes() == []  # nothing sent
