@@ -304,7 +304,7 @@ class Follow:
         seed = self._ik_seed if self._ik_seed is not None else self.target
         if self._posture is None:
             q = arm.solve(xyz, seed, pitch=pitch, elbow="nearest")
-            self._posture = _posture(arm, q)  # the stream's posture: its first solution's
+            posture = _posture(arm, q)  # the stream's posture: its first solution's
         else:
             elbow_sign, reach_sign = self._posture
             elbow: Elbow = "up" if elbow_sign < 0 else "down" if elbow_sign > 0 else "nearest"
@@ -321,8 +321,14 @@ class Follow:
                     "the target is reachable only in the other elbow posture",
                     hint="stream targets that keep the elbow on its side",
                 )
+            # a stream that started at a pose of neither side (the arm straight, the SO-101's
+            # zero pose; the tip on the base axis) keeps the side it first leaves that pose to,
+            # once that target is taken (else, back through straight, it could go on in the
+            # other elbow posture)
+            posture = (elbow_sign or e2, reach_sign or r2)
         self.set_vector(q)
         self._ik_seed = q
+        self._posture = posture
 
     # ------------------------------------------------------------------ stepping
     def step(self, now: float | None = None) -> np.ndarray:

@@ -131,3 +131,29 @@ def test_a_joint_resting_a_hair_outside_its_range_is_ramped_back_not_pulled() ->
         assert all(g[sid] <= engaged for g in goals)  # never further out than that
         first = next(g[sid] for g in goals[1:] if g[sid] != engaged)
         assert engaged - first <= 2  # back in along the ramp from rest, not by a jump
+
+
+@pytest.mark.parametrize("pitch", [None, 0.0], ids=["free-pitch", "level"])
+def test_a_stream_from_the_straight_arm_keeps_the_side_it_first_took(
+    pitch: float | None,
+) -> None:
+    # the SO-101's zero pose is the arm straight out: an elbow of neither side. In and up,
+    # back to straight, then in and down: the elbow stays on the side the stream first took
+    # (it flipped to the other one on the way down before the posture was fixed there)
+    with yaw_arm() as arm, arm.follow(thread=False) as f:
+        tip0 = arm.tip(f.q_cmd)
+        assert _posture(arm, f.q_cmd)[0] == 0.0  # straight: the premise
+        ks = [*range(40), *range(40, 0, -1)]
+        line = [tip0 + np.array([-0.002 * k, 0.0, 0.0005 * k]) for k in ks]
+        line += [tip0 + np.array([-0.002 * k, 0.0, -0.0005 * k]) for k in range(40)]
+        sides = []
+        for p in line:
+            try:
+                f.set_tip(p, pitch=pitch)
+            except KinematicsError:
+                continue  # refused: reachable only on the other side; the stream goes on
+            q = f.target
+            assert np.linalg.norm(arm.tip(q) - p) < 1e-6  # IK checked by FK
+            sides.append(_posture(arm, q)[0])
+        taken = [s for s in sides if s != 0.0]
+        assert taken and len(set(taken)) == 1, sides
