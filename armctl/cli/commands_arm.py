@@ -129,7 +129,8 @@ def jog(
     if delta is None and not (math.isfinite(step) and 0 < step <= 45):
         from armctl.errors import UsageError
 
-        raise UsageError(f"--step must be a positive number of degrees up to 45, not {step}")
+        unit = "mm (and degrees of tool pitch)" if cartesian else "degrees"
+        raise UsageError(f"--step must be a positive number of {unit} up to 45, not {step}")
     if cartesian:
         from armctl.errors import UsageError
 
