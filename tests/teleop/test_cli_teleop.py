@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 from pathlib import Path
 from typing import Any
@@ -151,6 +152,9 @@ def test_record_during_teleop_then_replay(tmp_path: Path) -> None:
     assert rows[0][0] == "t_s" and "elbow_flex_deg" in rows[0]
     assert "leader_elbow_flex_deg" in rows[0]
     assert len(rows) > 10
+    # the README's 30 rows a second (the follower's read-back rate)
+    gaps = sorted(float(b[0]) - float(a[0]) for a, b in itertools.pairwise(rows[1:]))
+    assert 1 / 36 < gaps[len(gaps) // 2] < 1 / 26
     res = run("--config", str(foll), "--dry-run", "--json", "replay", str(take), "--speed", "2")
     assert res.exit_code == 0, res.output
     data = json.loads(res.stdout.strip().splitlines()[-1])
@@ -207,3 +211,101 @@ def test_status_line_shows_rate_latency_and_held_joints(
     assert "812 Hz" in first and "p50 0.41 ms" in first and "p99 1.37 ms" in first
     assert "elbow_flex held at 96.0 deg (max edge; leader 110.3)" in first
     assert "HOLDING: leader silent 180 ms" in second
+
+
+def scripted_hand_that(after: int, then: Any, captured: list[Any]) -> type:
+    """The dry run's scripted hand, which ``then(follower_wire)`` after that many leader reads
+    (inside the teleop loop, where a Ctrl-C or a fault lands). The follower's wire keeps its
+    trace (a dry run switches it off), so the test reads its goals."""
+    from armctl.teleop_hand import ScriptedHand
+
+    class Hand(ScriptedHand):
+        calls = 0
+
+        def __call__(self, t: float) -> None:
+            super().__call__(t)
+            follower = captured[1].sim  # the leader's bus is made first, then the follower's
+            Hand.calls += 1
+            if Hand.calls == 1:
+                follower.record_trace = True
+            if Hand.calls == after:
+                then(follower)
+
+    return Hand
+
+
+def test_ctrl_c_in_a_recorded_teleop_leaves_the_follower_holding_and_saves(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, captured_buses: list[Any]
+) -> None:
+    import armctl.teleop
+
+    seen: dict[str, int] = {}
+
+    def ctrl_c(wire: Any) -> None:
+        seen["goals"] = len(wire.goal_writes())
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(armctl.teleop, "ScriptedHand",
+                        scripted_hand_that(400, ctrl_c, captured_buses))
+    lead = calibrated(tmp_path, "leader.toml")
+    foll = calibrated(tmp_path, "follower.toml")
+    take = tmp_path / "take.csv"
+    res = run("record", str(take), "--leader", str(lead), "--follower", str(foll), "--dry-run",
+              "--hz", "200")
+    assert res.exit_code == 130, res.output
+    assert "teleop:" in res.stdout and "recording:" in res.stdout  # the summary, then 130
+    assert res.stderr.strip().splitlines()[-1].startswith("armctl: error: interrupted")
+    wire = captured_buses[1].sim
+    goals = wire.goal_writes()
+    assert seen["goals"] > 50 and len(goals) == seen["goals"]  # nothing written after Ctrl-C
+    last = goals[-1][1]
+    for sid, tick in last.items():  # holding its last goal: torque on, there
+        servo = wire.servo(sid)
+        assert servo.get("torque_enable") == 1 and servo.get("goal_position") == tick
+    rows = list(csv.reader(take.open()))
+    assert rows[0][0] == "t_s" and len(rows) > 5  # saved, Ctrl-C included
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["follower.toml", "leader.toml",
+                                                         "take.csv"]
+
+
+def test_a_follower_fault_stops_teleop_naming_the_servo(
+    monkeypatch: pytest.MonkeyPatch, captured_buses: list[Any]
+) -> None:
+    import armctl.teleop
+
+    monkeypatch.setattr(armctl.teleop, "ScriptedHand", scripted_hand_that(
+        200, lambda wire: wire.faults.mute(3), captured_buses))
+    res = run("teleop", "--dry-run", "--seconds", "5")
+    assert res.exit_code == 6, res.output
+    err = [ln for ln in res.stderr.splitlines() if ln.startswith("armctl: error:")]
+    assert len(err) == 1 and "servo 3" in err[0] and "elbow_flex" in err[0], res.stderr
+    assert "Traceback" not in res.output
+
+
+def test_sigterm_ends_a_recorded_teleop_with_130_and_the_file_saved(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    lead = calibrated(tmp_path, "leader.toml")
+    foll = calibrated(tmp_path, "follower.toml")
+    take = tmp_path / "take.csv"
+    proc = subprocess.Popen([sys.executable, "-m", "armctl", "record", str(take), "--leader",
+                             str(lead), "--follower", str(foll), "--dry-run"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=tmp_path)
+    try:
+        time.sleep(3.0)  # the start-up, the approach, then about a second of following
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err.strip().splitlines()[-1]
+    assert "teleop:" in out and "recording:" in out  # the summary
+    rows = list(csv.reader(take.open()))
+    assert rows[0][0] == "t_s" and "leader_elbow_flex_deg" in rows[0] and len(rows) > 5
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["follower.toml", "leader.toml",
+                                                         "take.csv"]
