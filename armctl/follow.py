@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import TracebackType
@@ -31,6 +32,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from armctl.clock import VirtualClock
 from armctl.errors import ArmError, JointLimitError, UnreachableError
 
 if TYPE_CHECKING:
@@ -189,12 +191,22 @@ class Follow:
 
     def _run(self) -> None:
         clock = self.arm.clock
-        next_t = clock.now()
+        # A simulated arm's virtual clock moves only when somebody sleeps on it, so a thread
+        # sleeping on it would not wait at all: it would step thousands of times a second of
+        # real time, starving the producer, and ``wait`` would time out in virtual seconds
+        # before the arm got there. The stream is paced in real time instead (the producer's),
+        # each step moving the virtual time on by one period, as the arm's own time.
+        virtual = isinstance(clock, VirtualClock)
+        next_t = time.monotonic() if virtual else clock.now()
         try:
             while not self._stop.is_set():
                 self.step()
                 next_t += self.period
-                clock.sleep(next_t - clock.now())
+                if virtual:
+                    clock.sleep(self.period)
+                    time.sleep(max(0.0, next_t - time.monotonic()))
+                else:
+                    clock.sleep(next_t - clock.now())
         except BaseException as exc:  # reported to the caller at the next set_* or at exit
             self._error = exc
 
@@ -430,16 +442,24 @@ class Follow:
     def wait(self, timeout: float = 10.0) -> None:
         """Until the commanded pose has reached the target (threaded streams)."""
         clock = self.arm.clock
+        if self._threaded:
+            # the stepping thread owns the arm's time (``_run``): wait in real time, and never
+            # sleep on a virtual clock, which would move the stream's time on under it
+            end = time.monotonic() + timeout
+            while not self.settled:
+                self._raise_pending()
+                if time.monotonic() > end:
+                    raise ArmError("the stream did not reach its target in time")
+                time.sleep(self.period)
+            self._raise_pending()
+            return
         end = clock.now() + timeout
         while not self.settled:
             self._raise_pending()
             if clock.now() > end:
                 raise ArmError("the stream did not reach its target in time")
-            if self._threaded:
-                clock.sleep(self.period)
-            else:
-                self.step()
-                clock.sleep(self.period)
+            self.step()
+            clock.sleep(self.period)
 
 
 def _posture(arm: Arm, q: np.ndarray) -> tuple[float, float]:

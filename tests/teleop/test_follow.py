@@ -157,3 +157,23 @@ def test_a_stream_from_the_straight_arm_keeps_the_side_it_first_took(
             sides.append(_posture(arm, q)[0])
         taken = [s for s in sides if s != 0.0]
         assert taken and len(set(taken)) == 1, sides
+
+
+def test_a_threaded_stream_on_a_simulated_arm_arrives_paced_in_real_time() -> None:
+    # a simulated arm's clock is virtual (it moves when somebody sleeps on it): the README's
+    # stream on a dry-run arm must still arrive (wait() timed out in virtual seconds before)
+    # and step at the control rate, not as fast as the thread can spin
+    import time
+
+    with yaw_arm() as arm:
+        arm.bus.sim.clear_trace()
+        with arm.follow() as f:
+            t0 = time.monotonic()
+            f.set_tip([0.30, 0.05, 0.15])
+            f.wait(timeout=5.0)
+            elapsed = time.monotonic() - t0
+            steps = f.steps_written
+        assert np.linalg.norm(arm.tip(arm.read_vector()) - [0.30, 0.05, 0.15]) < 2e-3
+        check_steps(arm)
+        # about control_hz steps a second of real time (generous bounds: a loaded machine)
+        assert steps <= arm.config.motion.control_hz * elapsed * 1.5 + 5
