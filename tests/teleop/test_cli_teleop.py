@@ -309,3 +309,40 @@ def test_sigterm_ends_a_recorded_teleop_with_130_and_the_file_saved(tmp_path: Pa
     assert rows[0][0] == "t_s" and "leader_elbow_flex_deg" in rows[0] and len(rows) > 5
     assert sorted(p.name for p in tmp_path.iterdir()) == ["follower.toml", "leader.toml",
                                                          "take.csv"]
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        (None, "recording not found"),
+        ("garbage\x00,,\n1,2\n", "first column must be 't_s'"),
+        ("t_s,elbow_flex_deg\n0,abc\n", "sample 1 has a value that is not a number"),
+        ("t_s,elbow_flex_deg\n0,1\n0,2\n", "is not later than the one before"),
+        ("", "empty"),
+    ],
+    ids=["missing", "garbage", "not-a-number", "time-backwards", "empty"],
+)
+def test_a_bad_recording_is_one_line_exit_3_before_any_bus(
+    tmp_path: Path, captured_buses: list[Any], text: str | None, words: str
+) -> None:
+    cfg = calibrated(tmp_path)
+    take = tmp_path / "take.csv"
+    if text is not None:
+        take.write_text(text)
+    res = run("--config", str(cfg), "replay", str(take), "--speed", "0.5")
+    assert res.exit_code == 3, res.output
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("armctl: error:") and words in lines[0]
+    assert str(take) in lines[0] and "Traceback" not in res.output
+    assert captured_buses == []
+
+
+def test_hand_guided_recording_of_an_uncalibrated_arm_passes_in_a_dry_run(
+    tmp_path: Path,
+) -> None:
+    bad = tmp_path / "arm.toml"
+    bad.write_text(demo_text().replace("kind = ", "needs_calibration = true\nkind = ", 1))
+    take = tmp_path / "take.csv"
+    res = run("--config", str(bad), "--dry-run", "record", str(take), "--seconds", "0.3")
+    assert res.exit_code == 0, res.output
+    assert len(list(csv.reader(take.open()))) > 3
