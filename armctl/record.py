@@ -230,9 +230,10 @@ def _check_workspace(arm: Arm, rec: Recording, angles: np.ndarray) -> None:
 
 
 def retime(times: np.ndarray, angles: np.ndarray, vmax: np.ndarray, amax: np.ndarray,
-           dt: float) -> tuple[np.ndarray, np.ndarray, bool]:
+           dt: float) -> tuple[np.ndarray, np.ndarray, bool, np.ndarray]:
     """Sample times stretched, where needed only, so the path keeps within speed and
-    acceleration, then resampled every ``dt``. Returns (times, angles, slowed)."""
+    acceleration, then resampled every ``dt``. Returns (times, angles, slowed, knots): knots are
+    the recorded samples' own times on the new time line (to say which sample a step is at)."""
     h = np.diff(times).astype(float)
     slowed = False
     if len(h):
@@ -261,7 +262,7 @@ def retime(times: np.ndarray, angles: np.ndarray, vmax: np.ndarray, amax: np.nda
         out[0], out[-1] = angles[0], angles[-1]
         over = float(motion._overshoot(ts, out, vmax, amax).max()) if len(ts) > 1 else 0.0
         if over <= 1.0 + 1e-6:
-            return ts, out, slowed or k > 1.0
+            return ts, out, slowed or k > 1.0, t_new * k
         k *= over * 1.02
     raise MotionError("could not time the recording within the joints' limits",
                       hint="the recording is too jerky to replay; try --speed 0.5")
@@ -270,37 +271,47 @@ def retime(times: np.ndarray, angles: np.ndarray, vmax: np.ndarray, amax: np.nda
 def plan_replay(arm: Arm, rec: Recording, speed: float = 1.0,
                 start: np.ndarray | None = None) -> ReplayPlan:
     """The approach from the present pose to the first sample, and the re-timed recording, both
-    checked (ranges, step cap) before anything is sent."""
+    checked (ranges, workspace, step cap) before anything is sent."""
     if not (math.isfinite(speed) and 0.05 <= speed <= 10.0):
         raise MotionError(f"--speed must be a factor from 0.05 to 10, not {speed}",
                           hint="1 plays at the recorded pace, 0.5 at half")
     angles = rec.for_joints(arm.names)
     _check_samples(arm, rec, angles)
     _check_workspace(arm, rec, angles)
-    times, path, slowed = retime(rec.times / speed, angles, arm.vmax, arm.amax, arm.dt)
+    # the per-step cap is a limit like the speed: a recording is slowed to keep within it too
+    # (a config whose cap is below max_speed / control_hz would otherwise refuse every replay)
+    cap = float(arm.config.motion.max_step)
+    vmax = np.minimum(arm.vmax, 0.999 * cap / arm.dt)
+    times, path, slowed, knots = retime(rec.times / speed, angles, vmax, arm.amax, arm.dt)
+    _check_step_cap(arm, rec, times, path, knots, cap)
     q0 = arm.read_vector() if start is None else np.asarray(start, float)
     approach = arm.plan_move_joints(dict(zip(arm.names, angles[0].tolist(), strict=True)),
                                     start=q0)
     tips = np.array([arm.tip(q) for q in path])
     mp = motion.Path(times=times, angles=path, tips=tips)
-    try:
-        replay = arm.planner.finish_plan(mp, "replay", None,
-                                         ["slowed where the recording was faster than the "
-                                          "limits"] if slowed else [])
-    except MotionError as exc:  # the step cap: say where in the recording
-        step = _step_of(exc.message)
-        if step is None:
-            raise
-        t = float(times[min(step, len(times) - 1)])
-        i = int(np.searchsorted(rec.times / speed, t * (rec.times[-1] / speed) /
-                                max(float(times[-1]), 1e-12)))
-        raise MotionError(f"sample {min(i + 1, len(rec.times))} of the recording: "
-                          f"{exc.message}; nothing was sent", hint=exc.hint) from None
+    replay = arm.planner.finish_plan(mp, "replay", None,
+                                     ["slowed where the recording was faster than the "
+                                      "limits"] if slowed else [])
     return ReplayPlan(approach, replay, float(rec.times[-1] / speed), slowed)
 
 
-def _step_of(message: str) -> int | None:
-    import re
-
-    m = re.search(r"planned step (\d+)", message)
-    return int(m.group(1)) if m else None
+def _check_step_cap(arm: Arm, rec: Recording, times: np.ndarray, path: np.ndarray,
+                    knots: np.ndarray, cap: float) -> None:
+    """No step of the re-timed path above the per-step cap, else refused naming the recorded
+    sample at the first such step (the planner's own check, run again in ``finish_plan``, names
+    the worst step of the re-timed path, not a place in the recording)."""
+    jumps = np.abs(np.diff(path, axis=0))
+    over = np.nonzero((jumps > cap + 1e-9).any(axis=1))[0]
+    if not len(over):
+        return
+    k = int(over[0])
+    j = int(np.argmax(jumps[k]))
+    # step k ends at times[k + 1], moving toward the first recorded sample at or after that
+    # time on the re-timed line (the stretch is not uniform: the knots, not a scale)
+    i = min(int(np.searchsorted(knots, float(times[k + 1]) - 1e-9)), len(rec.times) - 1)
+    raise MotionError(
+        f"sample {i + 1} (t = {rec.times[i]:.3f} s) of the recording: step {k + 1} of the replay "
+        f"would move joint {arm.names[j]!r} by {math.degrees(jumps[k, j]):.1f} deg in one "
+        f"control period, above the {math.degrees(cap):.1f} deg cap; nothing was sent",
+        hint="the recording jumps there (a lost reading?); cut or smooth it, then replay",
+    )

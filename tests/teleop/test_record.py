@@ -200,3 +200,46 @@ def test_replay_refuses_a_sample_outside_the_workspace_naming_it() -> None:
                            match=rf"sample {first + 1} \(t = {t[first]:.3f} s\).*below the floor"):
             record.plan_replay(a, rec)
         assert a.bus.sim.goal_writes() == []  # nothing sent
+
+
+def test_a_step_cap_below_the_speed_limit_slows_the_replay_within_it() -> None:
+    # max_step_deg 0.5 is below what 60 deg/s allows in a 50 Hz period (1.2 deg): the replay is
+    # slowed to keep every step within the cap (it was refused whole, naming the wrong sample)
+    t = np.arange(0.0, 3.0, 0.02)
+    deg = np.zeros((len(t), 6))
+    deg[:, 0] = 40 * np.sin(2 * np.pi * t / 1.5)
+    cfg = so101(**{"max_step_deg = 4": "max_step_deg = 0.5"})
+    with Arm.from_config(cfg, clock=VirtualClock()) as a:
+        rp = record.plan_replay(a, record.Recording(t, NAMES, np.radians(deg)))
+        assert rp.slowed
+        a.execute(rp.approach)
+        a.bus.sim.clear_trace()
+        a.execute(rp.replay)
+        goals = follower_goals(a)
+        cap = a.config.motion.max_step
+        tick = a.joints.tick_step()
+        for (_, q0), (_, q1) in itertools.pairwise(goals):
+            assert np.all(np.abs(q1 - q0) <= cap + tick)
+        assert max(math.degrees(q[0]) for _, q in goals) == pytest.approx(40, abs=0.5)
+
+
+def test_a_step_above_the_cap_is_refused_naming_the_first_sample_there(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # the net under the re-timing: a step above the cap (here made by hand) is refused,
+    # naming the recorded sample it moves to
+    t, deg = smooth_recording()
+    real = record.retime
+
+    def jumpy(*args: object, **kwargs: object) -> object:
+        ts, out, slowed, knots = real(*args, **kwargs)  # type: ignore[arg-type]
+        out = out.copy()
+        out[60:, 2] += np.radians(6.0)  # one 6 deg jump of the elbow into sample 61
+        return ts, out, slowed, knots
+
+    monkeypatch.setattr(record, "retime", jumpy)
+    with arm() as a:
+        rec = record.Recording(t, NAMES, np.radians(deg))
+        with pytest.raises(Exception, match=r"sample 61 \(t = 1.200 s\).*elbow_flex.*cap"):
+            record.plan_replay(a, rec)
+        assert a.bus.sim.goal_writes() == []
