@@ -120,6 +120,15 @@ class Recording:
             )
         return self.angles[:, [self.names.index(n) for n in names]]
 
+    def check_replayable(self, names: Sequence[str]) -> None:
+        """What a replay on an arm with these joints needs, checked without the arm (so before
+        any port is opened): a column for each joint, and a path (two samples at least)."""
+        self.for_joints(names)
+        if len(self.times) < 2:
+            raise ConfigError("the recording has one sample: there is no path to replay",
+                              path=str(self.path) if self.path else None,
+                              hint="to go to that pose, use armctl move-joints")
+
 
 def load(path: str | Path, prefix: str = "") -> Recording:
     """Read and check a recording: header, numbers, time order. ``prefix``: the angle columns
@@ -275,6 +284,7 @@ def plan_replay(arm: Arm, rec: Recording, speed: float = 1.0,
     if not (math.isfinite(speed) and 0.05 <= speed <= 10.0):
         raise MotionError(f"--speed must be a factor from 0.05 to 10, not {speed}",
                           hint="1 plays at the recorded pace, 0.5 at half")
+    rec.check_replayable(arm.names)
     angles = rec.for_joints(arm.names)
     _check_samples(arm, rec, angles)
     _check_workspace(arm, rec, angles)

@@ -357,7 +357,7 @@ def replay(
 
     rec = recmod.load(file)  # a bad file is refused before any port is opened
     # so is a recording of another arm's joints, and an arm that may not move
-    rec.for_joints([j.name for j in load_config(st).joints])
+    rec.check_replayable([j.name for j in load_config(st).joints])
     with make_arm(st) as arm:
         arm.require_calibrated()
         rp = recmod.plan_replay(arm, rec, speed)
