@@ -265,6 +265,11 @@ def retime(times: np.ndarray, angles: np.ndarray, vmax: np.ndarray, amax: np.nda
     k = 1.0
     for _ in range(20):
         total = float(t_new[-1]) * k
+        if not total / dt <= motion.MAX_SAMPLES:  # bounded before it is allocated
+            raise MotionError(
+                f"the replay would last {total:.4g} s: more than the {motion.MAX_SAMPLES} "
+                f"control samples at {1 / dt:g} Hz a plan may have; nothing was sent",
+                hint="replay part of the recording (cut it into shorter files)")
         n = max(1, math.ceil(total / dt - 1e-9))
         ts = np.linspace(0.0, total, n + 1)
         out = np.array([np.interp(ts, t_new * k, angles[:, j]) for j in range(angles.shape[1])]).T

@@ -243,3 +243,13 @@ def test_a_step_above_the_cap_is_refused_naming_the_first_sample_there(
         with pytest.raises(Exception, match=r"sample 61 \(t = 1.200 s\).*elbow_flex.*cap"):
             record.plan_replay(a, rec)
         assert a.bus.sim.goal_writes() == []
+
+
+@pytest.mark.parametrize("t_end", [1e12, 1e300])
+def test_a_recording_too_long_to_plan_is_refused_not_allocated(t_end: float) -> None:
+    from armctl.errors import MotionError
+
+    rec = record.Recording(np.array([0.0, t_end]), NAMES, np.zeros((2, 6)))
+    with arm() as a, pytest.raises(MotionError, match=r"the replay would last .* control samples"):
+        record.plan_replay(a, rec)
+    assert a.bus.sim.goal_writes() == []
