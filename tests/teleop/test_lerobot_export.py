@@ -140,3 +140,12 @@ def test_without_pyarrow_it_says_how_to_install_it(tmp_path: Path,
     assert res.exit_code == 1
     assert "needs pyarrow" in res.output and "armctl[lerobot]" in res.output
     assert not (tmp_path / "ds").exists()
+
+
+def test_cli_refuses_a_recording_too_long_to_export(tmp_path: Path) -> None:
+    take = tmp_path / "take.csv"
+    take.write_text("t_s,elbow_flex_deg\n0,1\n1e12,2\n")
+    res = CliRunner().invoke(app, ["export-lerobot", str(take), str(tmp_path / "ds")])
+    assert res.exit_code == 3, res.output
+    assert res.stderr.count("\n") == 1 and "frames" in res.stderr and "Traceback" not in res.output
+    assert not (tmp_path / "ds").exists()
