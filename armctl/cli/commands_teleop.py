@@ -5,6 +5,7 @@ opens the arms, shows the status line and writes the files."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 from pathlib import Path
@@ -19,6 +20,7 @@ from armctl.cli.checks import OptionValueError, bounded, plot_file
 if TYPE_CHECKING:
     from armctl.arm import Arm
     from armctl.config import ArmConfig
+    from armctl.errors import BusError
     from armctl.teleop import Status, Summary
 
 #: how long a session may be asked to last (--seconds): a week is beyond any session
@@ -98,10 +100,8 @@ def _configs(st: State, leader: Path | None, follower: Path | None,
 
 def _open_pair(st: State, leader: Path | None, follower: Path | None, leader_port: str | None,
                follower_port: str | None, dry: bool) -> tuple[Arm, Arm]:
-    from armctl.arm import Arm
     from armctl.cli.common import announce
     from armctl.clock import RealClock
-    from armctl.connect import trace_printer
     from armctl.teleop import check_calibrated
 
     lcfg, fcfg = _configs(st, leader, follower, dry)
@@ -110,21 +110,65 @@ def _open_pair(st: State, leader: Path | None, follower: Path | None, leader_por
     sub = State(config=None, dry_run=dry, json=st.json, trace=st.trace)
     announce(lcfg, sub)
     announce(fcfg, sub)
-    clock = RealClock()  # one time base for both arms, the real one (also in a dry run)
-    arms = []
-    for role, cfg, port in (("leader", lcfg, leader_port), ("follower", fcfg, follower_port)):
-        trace = trace_printer(cfg) if st.trace else None
-        start = None
-        if dry and cfg.bus.backend != "sim":
-            # with a port, the real arm's pose is read (read-only) and the simulation starts there
-            from armctl.connect import dry_run_start
+    roles = (("leader", lcfg, leader_port), ("follower", fcfg, follower_port))
+    for role, cfg, port in roles:  # both, before either port is opened
+        if not (dry or cfg.bus.backend == "sim" or port or cfg.bus.port):
+            from armctl.errors import PortUnavailableError
 
-            start = dry_run_start(cfg, port, trace=trace)
-            said = start.describe().replace("--port", f"--{role}-port")
-            typer.echo(f"armctl: {role} {cfg.name}: dry run: {said}", err=True)
-        arms.append(Arm.from_config(cfg, port=port, dry_run=dry, clock=clock, trace=trace,
-                                    start=start))
+            raise PortUnavailableError(
+                f"no serial port configured for the {role} arm {cfg.name!r}",
+                hint=f"pass --{role}-port DEVICE (e.g. /dev/ttyACM0), set bus.port in its "
+                "config, or add --dry-run to simulate")
+    clock = RealClock()  # one time base for both arms, the real one (also in a dry run)
+    arms: list[Arm] = []
+    try:
+        for role, cfg, port in roles:
+            arms.append(_open_one(st, role, cfg, port, dry, clock))
+    except BaseException:
+        for arm in arms:  # the leader's port, when the follower's cannot be opened
+            arm.close()
+        raise
     return arms[0], arms[1]
+
+
+def _open_one(st: State, role: str, cfg: ArmConfig, port: str | None, dry: bool,
+              clock: Any) -> Arm:
+    from armctl.arm import Arm
+    from armctl.connect import trace_printer
+    from armctl.errors import BusError
+
+    trace = trace_printer(cfg) if st.trace else None
+    start = None
+    if dry and cfg.bus.backend != "sim":
+        # with a port, the real arm's pose is read (read-only) and the simulation starts there
+        from armctl.connect import dry_run_start
+
+        try:
+            start = dry_run_start(cfg, port, trace=trace)
+        except BusError as exc:
+            raise _for_role(exc, role) from None
+        said = start.describe().replace("--port", f"--{role}-port")
+        typer.echo(f"armctl: {role} {cfg.name}: dry run: {said}", err=True)
+    return Arm.from_config(cfg, port=port, dry_run=dry, clock=clock, trace=trace, start=start)
+
+
+def _for_role(exc: BusError, role: str) -> BusError:
+    """A port error of one of the two arms: which arm, and the option that names its port."""
+    from armctl.errors import rephrased
+
+    err = rephrased(exc, f"the {role} arm: {exc.message}")
+    err.hint = exc.hint.replace("--port", f"--{role}-port")
+    return err
+
+
+def _enter(stack: contextlib.ExitStack[Any], role: str, arm: Arm) -> None:
+    """Open one arm of the pair (closed again by ``stack``), its port errors said for it."""
+    from armctl.errors import BusError
+
+    try:
+        stack.enter_context(arm)
+    except BusError as exc:
+        raise _for_role(exc, role) from None
 
 
 class _StatusLine:
@@ -194,7 +238,9 @@ def _session(
     la, fa = _open_pair(st, leader, follower, leader_port, follower_port, dry)
     line = _StatusLine()
     rec: Recorder | None = None
-    with la, fa:
+    with contextlib.ExitStack() as stack:
+        _enter(stack, "leader", la)
+        _enter(stack, "follower", fa)
         hook = ScriptedHand(la) if dry else None
         if dry and fa.bus.sim is not None:
             fa.bus.sim.record_trace = False  # an endless dry run must not grow a trace

@@ -348,3 +348,31 @@ def test_hand_guided_recording_of_an_uncalibrated_arm_passes_in_a_dry_run(
     res = run("--config", str(bad), "--dry-run", "record", str(take), "--seconds", "0.3")
     assert res.exit_code == 0, res.output
     assert len(list(csv.reader(take.open()))) > 3
+
+
+def hardware(tmp_path: Path, name: str) -> Path:
+    """A calibrated SO-101 config for real servos (no port in it)."""
+    p = tmp_path / name
+    p.write_text(demo_text().replace('backend = "sim"', 'backend = "feetech"'))
+    return p
+
+
+@pytest.mark.parametrize("given", ["none", "leader", "both-missing"])
+def test_a_port_problem_names_the_arm_and_its_option(
+    tmp_path: Path, captured_buses: list[Any], given: str
+) -> None:
+    lead, foll = hardware(tmp_path, "leader.toml"), hardware(tmp_path, "follower.toml")
+    args = ["teleop", "--leader", str(lead), "--follower", str(foll), "--seconds", "1"]
+    if given == "leader":  # the follower has no port: refused before the leader's is opened
+        args += ["--leader-port", str(tmp_path / "ttyLEADER")]
+    if given == "both-missing":  # the leader's is opened first, and is not there
+        args += ["--leader-port", str(tmp_path / "ttyL"), "--follower-port", str(tmp_path / "ttyF")]
+    res = run(*args)
+    assert res.exit_code == 6, res.output
+    err = res.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("armctl: error:"), res.stderr
+    role = "follower" if given == "leader" else "leader"
+    assert f"the {role} arm" in err[0] and f"--{role}-port" in err[0]
+    assert "--port " not in err[0] and "Traceback" not in res.output
+    if given != "both-missing":
+        assert captured_buses == []  # refused before any port is opened
