@@ -16,11 +16,13 @@ import typer
 from armctl.bounds import CONTROL_HZ, Bound
 from armctl.cli.app import State, app, emit, state, user_errors
 from armctl.cli.checks import OptionValueError, bounded, plot_file
+from armctl.errors import ArmError
 
 if TYPE_CHECKING:
     from armctl.arm import Arm
     from armctl.config import ArmConfig
     from armctl.errors import BusError
+    from armctl.record import Recorder
     from armctl.teleop import Status, Summary
 
 #: how long a session may be asked to last (--seconds): a week is beyond any session
@@ -266,6 +268,11 @@ def _session(
             _summary(st, tele.summary(),
                      {"recording": str(saved)} if saved else None)
             raise
+        except ArmError:
+            line.end()
+            if rec is not None:
+                _keep_until_fault(rec)
+            raise
         except BaseException:
             line.end()
             if rec is not None:
@@ -276,6 +283,18 @@ def _session(
         if rec is not None:
             extra = {"recording": f"{rec.commit()} ({rec.rows} samples)"}
         _summary(st, summary, extra)
+
+
+def _keep_until_fault(rec: Recorder) -> None:
+    """A session ended by a fault (a servo gone, a port unplugged): what was recorded up to it
+    is a whole recording of a shorter session, kept (minutes of teaching are not thrown away
+    for a loose cable); one without a sample leaves no file."""
+    if rec.rows == 0:
+        rec.abort()
+        return
+    path = rec.commit()
+    typer.echo(f"armctl: the recording up to the fault is kept: {rec.rows} samples in {path}",
+               err=True)
 
 
 @app.command("teleop")
@@ -376,6 +395,9 @@ def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | No
         except KeyboardInterrupt:
             rec.commit()
             typer.echo(f"recorded {rec.rows} samples to {file}", err=True)
+            raise
+        except ArmError:
+            _keep_until_fault(rec)
             raise
         except BaseException:
             rec.abort()

@@ -376,3 +376,25 @@ def test_a_port_problem_names_the_arm_and_its_option(
     assert "--port " not in err[0] and "Traceback" not in res.output
     if given != "both-missing":
         assert captured_buses == []  # refused before any port is opened
+
+
+def test_a_follower_fault_keeps_the_recording_made_until_then(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, captured_buses: list[Any]
+) -> None:
+    import armctl.teleop
+
+    monkeypatch.setattr(armctl.teleop, "ScriptedHand", scripted_hand_that(
+        400, lambda wire: wire.faults.mute(3), captured_buses))
+    lead = calibrated(tmp_path, "leader.toml")
+    foll = calibrated(tmp_path, "follower.toml")
+    take = tmp_path / "take.csv"
+    res = run("record", str(take), "--leader", str(lead), "--follower", str(foll), "--dry-run",
+              "--hz", "200")
+    assert res.exit_code == 6, res.output
+    assert res.stderr.strip().splitlines()[-1].startswith("armctl: error:")
+    assert "servo 3" in res.stderr and "recording up to the fault is kept" in res.stderr
+    rows = list(csv.reader(take.open()))
+    assert rows[0][0] == "t_s" and len(rows) > 5  # a whole, shorter recording
+    assert all(len(r) == len(rows[0]) for r in rows)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["follower.toml", "leader.toml",
+                                                         "take.csv"]
