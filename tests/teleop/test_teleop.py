@@ -238,3 +238,24 @@ def test_a_follower_joint_without_a_leader_is_refused() -> None:
         settings_for(leader, so101())
     with pytest.raises(ConfigError, match="unknown key"):
         settings_for(so101(), so101("[teleop]\nspeed = 3\n"))
+
+
+def test_a_teleop_margin_holds_the_follower_further_inside() -> None:
+    # [teleop] margin_deg = 5: the edge is the usable range (stop less range_margin_deg) less
+    # 5 deg more, by the goals on the follower's wire
+    la, fa, clock = pair(leader_cfg=wide_leader(), follower_cfg=so101("[teleop]\nmargin_deg = 5\n"))
+    with la, fa:
+        elbow = fa.names.index("elbow_flex")
+        pose = np.zeros(6)
+        pose[5] = math.radians(40)
+        pose[elbow] = math.radians(120.0)  # beyond the follower's range
+        tele = Teleop(la, fa, leader_hook=Hand(la, lambda t: pose))
+        tele.prepare()
+        run(tele, clock, 2.0)
+        goals = follower_goals(fa)
+        check_limits(fa, goals)
+        edge = fa.joints.upper[elbow] - math.radians(5.0)
+        half_tick = 0.5 * fa.joints.tick_step()[elbow]
+        assert max(q[elbow] for _, q in goals) <= edge + half_tick + 1e-9
+        assert math.degrees(abs(goals[-1][1][elbow] - edge)) < 0.1
+        assert tele.status().held[0].joint == "elbow_flex"
