@@ -423,7 +423,7 @@ def replay(
     re-timed within every joint's limits and checked whole before the first byte."""
     st = state(ctx)
     from armctl import record as recmod
-    from armctl.cli.common import load_config, make_arm
+    from armctl.cli.common import MoveProgress, load_config, make_arm
 
     rec = recmod.load(file)  # a bad file is refused before any port is opened
     # so is a recording of another arm's joints, and an arm that may not move
@@ -448,14 +448,17 @@ def replay(
             plot_plan(arm, rp.replay, plot)
             data["plot"] = str(plot)
             text += f"\n  plot written to {plot}"
-        arm.execute(rp.approach)
-        result = arm.execute(rp.replay)
+        # as every move: the plan is shown before the first goal (an interrupted or failed
+        # replay still shows what was planned), a progress bar on a terminal while it plays
+        typer.echo(text, err=st.json)
+        for plan in (rp.approach, rp.replay):
+            with MoveProgress.for_terminal(arm, plan):
+                result = arm.execute(plan)
         data["arrived"] = result.arrived
         data["final_deg"] = {n: round(math.degrees(v), 3)
                              for n, v in zip(arm.names, result.final, strict=True)}
-        text += ("\narrived" if result.arrived else "\nstopped") + (
-            " (simulated)" if arm.simulated else "")
-    emit(st, data, text)
+    emit(st, data, ("arrived" if result.arrived else "stopped") + (
+        " (simulated)" if arm.simulated else ""))
 
 
 @app.command("export-lerobot")

@@ -398,3 +398,28 @@ def test_a_follower_fault_keeps_the_recording_made_until_then(
     assert all(len(r) == len(rows[0]) for r in rows)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["follower.toml", "leader.toml",
                                                          "take.csv"]
+
+
+def test_replay_shows_its_plan_before_the_first_goal(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # as every move: an interrupted replay has already said what it planned
+    from armctl.arm import Arm
+
+    cfg = calibrated(tmp_path)
+    take = tmp_path / "take.csv"
+    cols = "shoulder_pan_deg,shoulder_lift_deg,elbow_flex_deg,wrist_flex_deg,wrist_roll_deg"
+    take.write_text(f"t_s,{cols},gripper_deg\n0,0,0,0,0,0,10\n0.5,10,0,0,0,0,10\n")
+    real = Arm.execute
+    calls = []
+
+    def execute(self: Arm, plan: Any, *a: Any, **k: Any) -> Any:
+        calls.append(plan.kind)
+        if plan.kind == "replay":
+            raise KeyboardInterrupt
+        return real(self, plan, *a, **k)
+
+    monkeypatch.setattr(Arm, "execute", execute)
+    res = run("--config", str(cfg), "--dry-run", "replay", str(take))
+    assert res.exit_code == 130, res.output
+    assert calls[-1] == "replay" and "replay of" in res.stdout and "approach" in res.stdout
