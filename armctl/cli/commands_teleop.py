@@ -334,10 +334,17 @@ def record(
     seconds: float | None = _SECONDS,
     dry_run: bool = _DRY,
     threads: bool = _THREADS,
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace FILE if it exists "
+                                   "(default: refused, so a take is never lost to a re-run)."),
 ) -> None:
     """Record a session to FILE: during teleop (--leader/--follower: the follower's present
     angles and the leader's), or hand-guided (--config: that arm's torque off, moved by hand)."""
     st = state(ctx)
+    if file.exists() and not overwrite:  # before any arm is opened or its torque switched off
+        from armctl.errors import ConfigError
+
+        raise ConfigError("the recording already exists; nothing was recorded", path=str(file),
+                          hint="give a new file name, or add --overwrite to replace it")
     if leader is not None or follower is not None:
         _session(st, leader, follower, leader_port, follower_port, None if hz is None else hz,
                  seconds, dry_run, None, file, threads)

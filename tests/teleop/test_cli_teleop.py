@@ -423,3 +423,19 @@ def test_replay_shows_its_plan_before_the_first_goal(
     res = run("--config", str(cfg), "--dry-run", "replay", str(take))
     assert res.exit_code == 130, res.output
     assert calls[-1] == "replay" and "replay of" in res.stdout and "approach" in res.stdout
+
+
+def test_an_existing_recording_is_not_overwritten_unless_asked(
+    tmp_path: Path, captured_buses: list[Any]
+) -> None:
+    cfg = calibrated(tmp_path)
+    take = tmp_path / "take.csv"
+    take.write_text("t_s,a_deg\n0,1\n0.1,2\n")
+    res = run("--config", str(cfg), "--dry-run", "record", str(take), "--seconds", "0.3")
+    assert res.exit_code == 3, res.output
+    assert "already exists" in res.stderr and "--overwrite" in res.stderr
+    assert take.read_text() == "t_s,a_deg\n0,1\n0.1,2\n" and captured_buses == []
+    res = run("--config", str(cfg), "--dry-run", "record", str(take), "--seconds", "0.3",
+              "--overwrite")
+    assert res.exit_code == 0, res.output
+    assert next(csv.reader(take.open()))[1] == "shoulder_pan_deg"
