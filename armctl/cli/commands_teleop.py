@@ -97,7 +97,14 @@ def _configs(st: State, leader: Path | None, follower: Path | None,
     if leader is None or follower is None:
         raise ConfigError("teleop needs both --leader LEADER.toml and --follower FOLLOWER.toml",
                           hint="or add --dry-run to see it on the simulated bus")
-    return resolve_config(leader), resolve_config(follower)
+    out = []
+    for option, path in (("--leader", leader), ("--follower", follower)):
+        try:
+            out.append(resolve_config(path))
+        except ConfigError as exc:  # the option that named the file, not --config
+            exc.hint = exc.hint.replace("--config", option)
+            raise
+    return out[0], out[1]
 
 
 def _open_pair(st: State, leader: Path | None, follower: Path | None, leader_port: str | None,
@@ -220,9 +227,12 @@ def _summary(st: State, s: Summary, extra: dict[str, Any] | None = None) -> None
             f"p99 {s.latency_p99_ms:.2f} ms")
     if s.holds:
         text += f"; held {s.holds} time(s) for a silent leader"
-    if s.saturated:
+    joints = {n: c for n, c in s.saturated.items() if n != "workspace"}
+    if joints:
         text += "; held at a range edge: " + ", ".join(
-            f"{n} ({c} cycles)" for n, c in s.saturated.items())
+            f"{n} ({c} cycles)" for n, c in joints.items())
+    if "workspace" in s.saturated:  # Teleop counts the workspace holds under this key
+        text += f"; held at the workspace edge ({s.saturated['workspace']} cycles)"
     for k, v in (extra or {}).items():
         text += f"\n{k}: {v}"
     emit(st, data, text)

@@ -439,3 +439,25 @@ def test_an_existing_recording_is_not_overwritten_unless_asked(
               "--overwrite")
     assert res.exit_code == 0, res.output
     assert next(csv.reader(take.open()))[1] == "shoulder_pan_deg"
+
+
+def test_the_summary_tells_a_workspace_hold_from_a_range_edge(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from armctl.cli.app import State
+    from armctl.cli.commands_teleop import _summary
+    from armctl.teleop import Summary
+
+    _summary(State(), Summary(100, 1.0, 100.0, 0.4, 0.9, 0, {"elbow_flex": 30, "workspace": 5}))
+    out = capsys.readouterr().out
+    assert "held at a range edge: elbow_flex (30 cycles)" in out
+    assert "held at the workspace edge (5 cycles)" in out and "workspace (5" not in out
+
+
+def test_a_missing_follower_config_names_its_option(tmp_path: Path) -> None:
+    lead = calibrated(tmp_path, "leader.toml")
+    res = run("teleop", "--leader", str(lead), "--follower", str(tmp_path / "nope.toml"),
+              "--dry-run", "--seconds", "1")
+    assert res.exit_code == 3, res.output
+    assert "not found" in res.stderr and "--follower" in res.stderr
+    assert "--config" not in res.stderr
