@@ -129,15 +129,9 @@ def _open_pair(st: State, leader: Path | None, follower: Path | None, leader_por
                 hint=f"pass --{role}-port DEVICE (e.g. /dev/ttyACM0), set bus.port in its "
                 "config, or add --dry-run to simulate")
     clock = RealClock()  # one time base for both arms, the real one (also in a dry run)
-    arms: list[Arm] = []
-    try:
-        for role, cfg, port in roles:
-            arms.append(_open_one(st, role, cfg, port, dry, clock))
-    except BaseException:
-        for arm in arms:  # the leader's port, when the follower's cannot be opened
-            arm.close()
-        raise
-    return arms[0], arms[1]
+    # the ports are opened by ``_enter`` (the leader's closed again if the follower's fails)
+    la, fa = (_open_one(st, role, cfg, port, dry, clock) for role, cfg, port in roles)
+    return la, fa
 
 
 def _open_one(st: State, role: str, cfg: ArmConfig, port: str | None, dry: bool,
