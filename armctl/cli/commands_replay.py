@@ -1,0 +1,112 @@
+"""``replay`` and ``export-lerobot``: a recording (``armctl record``) played back within the
+arm's limits, or written as a LeRobot dataset. The logic is in ``armctl.record`` and
+``armctl.lerobot_export``; this module checks the command line and the file before any arm is
+opened, and reports."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from armctl.bounds import Bound
+from armctl.cli.app import app, emit, state, user_errors
+from armctl.cli.checks import bounded, plot_file
+
+#: replay's pace factor (--speed), as ``record.plan_replay`` checks it
+SPEED_FACTOR = Bound("", 0.05, 10.0)
+#: a LeRobot dataset's frame rate (--fps), as ``lerobot_export`` checks it
+FPS = Bound("fps", 1.0, 1000.0)
+#: the most frames an exported episode may have (46 hours at 30 fps; a few hundred MB)
+MAX_FRAMES = 5_000_000
+
+
+@app.command("replay")
+@user_errors
+def replay(
+    ctx: typer.Context,
+    file: Path = typer.Argument(..., help="A recording (CSV from armctl record)."),
+    speed: float = typer.Option(1.0, "--speed", help="Pace factor: 2 plays twice as fast, "
+                                "0.5 at half (never beyond the joints' limits).",
+                                callback=bounded("--speed", SPEED_FACTOR,
+                                                 "1 plays at the recorded pace, 0.5 at half")),
+    plot: Path | None = typer.Option(None, "--plot", help="Draw the replayed tip path to this "
+                                     "PNG file (needs armctl[plot]).", callback=plot_file),
+) -> None:
+    """Play a recording back: a planned approach to its first pose, then the recording,
+    re-timed within every joint's limits and checked whole before the first byte."""
+    st = state(ctx)
+    from armctl import record as recmod
+    from armctl.cli.common import MoveProgress, load_config, make_arm
+
+    rec = recmod.load(file)  # a bad file is refused before any port is opened
+    # so is a recording of another arm's joints, and an arm that may not move
+    rec.check_replayable([j.name for j in load_config(st).joints])
+    with make_arm(st) as arm:
+        arm.require_calibrated()
+        rp = recmod.plan_replay(arm, rec, speed)
+        data: dict[str, Any] = {
+            "arm": arm.config.name, "simulated": arm.simulated, "samples": len(rec.times),
+            "approach_s": round(rp.approach.path.duration, 3),
+            "replay_s": round(rp.replay.path.duration, 3),
+            "recorded_s": round(rp.recorded_seconds, 3), "slowed": rp.slowed,
+            "steps": rp.replay.path.steps - 1,
+        }
+        text = (f"replay of {file}: {len(rec.times)} samples; approach "
+                f"{rp.approach.path.duration:.2f} s, then {rp.replay.path.duration:.2f} s "
+                f"({rp.replay.path.steps - 1} steps; recorded pace {rp.recorded_seconds:.2f} s"
+                + (", slowed where it was faster than the limits)" if rp.slowed else ")"))
+        if plot is not None:
+            from armctl.plot import plot_plan
+
+            plot_plan(arm, rp.replay, plot)
+            data["plot"] = str(plot)
+            text += f"\n  plot written to {plot}"
+        # as every move: the plan is shown before the first goal (an interrupted or failed
+        # replay still shows what was planned), a progress bar on a terminal while it plays
+        typer.echo(text, err=st.json)
+        for plan in (rp.approach, rp.replay):
+            with MoveProgress.for_terminal(arm, plan):
+                result = arm.execute(plan)
+        data["arrived"] = result.arrived
+        data["final_deg"] = {n: round(math.degrees(v), 3)
+                             for n, v in zip(arm.names, result.final, strict=True)}
+    emit(st, data, ("arrived" if result.arrived else "stopped") + (
+        " (simulated)" if arm.simulated else ""))
+
+
+@app.command("export-lerobot")
+@user_errors
+def export_lerobot(
+    ctx: typer.Context,
+    file: Path = typer.Argument(..., help="A recording (CSV from armctl record)."),
+    outdir: Path = typer.Argument(..., help="The dataset directory to create (must not "
+                                  "exist)."),
+    fps: float = typer.Option(30.0, "--fps", help="Frames per second of the dataset (the "
+                              "recording is resampled on that grid).",
+                              callback=bounded("--fps", FPS)),
+    task: str = typer.Option("teleoperated with armctl", "--task", help="The task, in words "
+                             "(what a language-conditioned policy is told)."),
+    robot_type: str | None = typer.Option(None, "--robot-type", help="info.json's robot_type "
+                                          "(e.g. so101_follower)."),
+) -> None:
+    """Write a recording as a LeRobot dataset (format v2.1: meta/info.json, one Parquet file a
+    episode), for training a LeRobot policy. Needs pyarrow: pip install 'armctl[lerobot]'."""
+    st = state(ctx)
+    from armctl import record as recmod
+    from armctl.errors import ConfigError
+    from armctl.lerobot_export import export
+
+    rec = recmod.load(file)
+    frames = math.floor(float(rec.times[-1]) * fps + 1e-9) + 1
+    if frames > MAX_FRAMES:  # the resampled grid is allocated whole: bounded first
+        raise ConfigError(f"the recording lasts {float(rec.times[-1]):.4g} s: {frames} frames at "
+                          f"{fps:g} fps, more than the {MAX_FRAMES} an episode may have here",
+                          path=str(file), hint="export part of it (cut it into shorter files)")
+    info = export(file, outdir, fps=fps, task=task, robot_type=robot_type)
+    emit(st, {"dataset": str(outdir), "frames": info["total_frames"], "fps": info["fps"],
+              "codebase_version": info["codebase_version"]},
+         f"wrote a LeRobot dataset ({info['codebase_version']}, {info['total_frames']} frames "
+         f"at {info['fps']} fps) to {outdir}")
