@@ -347,6 +347,14 @@ def record(
         _session(st, leader, follower, leader_port, follower_port, None if hz is None else hz,
                  seconds, dry_run, None, file, threads)
         return
+    given = [o for o, v in (("--leader-port", leader_port), ("--follower-port", follower_port),
+                            ("--threads", threads)) if v]
+    if given:  # not silently ignored: the user meant something by it
+        from armctl.errors import UsageError
+
+        raise UsageError(f"{given[0]} applies to a teleop recording only",
+                         hint="add --leader and --follower, or use --config (and --port) to "
+                              "record one arm by hand")
     _record_by_hand(st, file, hz, seconds, dry_run or st.dry_run)
 
 

@@ -79,6 +79,8 @@ BAD_VALUES = [
     ("record", "r.csv", "--dry-run", "--hz", "0"),
     ("record", "no-such-dir/r.csv", "--dry-run", "--seconds", "1"),
     ("record", ".", "--dry-run", "--seconds", "1"),
+    ("record", "r.csv", "--dry-run", "--leader-port", "/dev/null"),
+    ("record", "r.csv", "--dry-run", "--threads"),
     ("replay", "take.csv", "--speed", "0"), ("replay", "take.csv", "--speed", "-1"),
     ("replay", "take.csv", "--speed", "nan"), ("replay", "take.csv", "--speed", "100"),
     ("replay", "take.csv", "--plot", "."), ("replay", "take.csv", "--plot", "no-such-dir/p.png"),
