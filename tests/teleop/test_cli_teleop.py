@@ -297,10 +297,29 @@ def test_sigterm_ends_a_recorded_teleop_with_130_and_the_file_saved(tmp_path: Pa
                              str(lead), "--follower", str(foll), "--dry-run"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             cwd=tmp_path)
+    import threading
+
+    lines: list[str] = []
+    started = threading.Event()
+
+    def read_stderr() -> None:
+        assert proc.stderr is not None
+        for ln in proc.stderr:
+            lines.append(ln)
+            if ln.startswith("teleop: leader torque off"):
+                started.set()
+
+    reader = threading.Thread(target=read_stderr, daemon=True)
+    reader.start()
     try:
-        time.sleep(3.0)  # the start-up, the approach, then about a second of following
+        assert started.wait(60), "".join(lines)  # however loaded the machine: in the session
+        time.sleep(1.5)  # the approach, then some following
         proc.send_signal(signal.SIGTERM)
-        out, err = proc.communicate(timeout=30)
+        proc.wait(timeout=30)
+        assert proc.stdout is not None
+        out = proc.stdout.read()  # a few lines: never enough to fill the pipe meanwhile
+        reader.join(5)
+        err = "".join(lines)
     finally:
         if proc.poll() is None:
             proc.kill()
