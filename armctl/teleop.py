@@ -279,10 +279,18 @@ class Teleop:
                 self.reader.start(period)
             next_t = clock.now()
             while clock.now() < end and not (stop is not None and stop.is_set()):
-                self.cycle()
+                wrote = self.cycle()
                 if period and not self.threaded:
+                    now = clock.now()
+                    # on the grid; but after a stall of more than a period the missed slots
+                    # are dropped, not made up for by a burst of goals (--hz is the most goals
+                    # a second): the next one is a period after the late one
                     next_t += period
-                    clock.sleep(next_t - clock.now())
+                    if next_t < now - period:
+                        next_t = now + period
+                    clock.sleep(next_t - now)
+                elif not wrote and not self.threaded and self.reader.error is not None:
+                    clock.sleep(0.001)  # a dead port fails at once: do not spin (as the reader)
         finally:
             self.close()
         return self.summary()

@@ -259,3 +259,52 @@ def test_a_teleop_margin_holds_the_follower_further_inside() -> None:
         assert max(q[elbow] for _, q in goals) <= edge + half_tick + 1e-9
         assert math.degrees(abs(goals[-1][1][elbow] - edge)) < 0.1
         assert tele.status().held[0].joint == "elbow_flex"
+
+
+def test_a_leader_port_gone_does_not_spin_the_loop() -> None:
+    # the port vanished: every read fails at once. Without --hz the loop must still wait a
+    # little between attempts (it spun a core at 100 %; on a virtual clock it never ended)
+    la, fa, _clock = pair()
+    with la, fa:
+        tele = Teleop(la, fa, leader_hook=Hand(la, smooth))
+        tele.prepare()
+        calls = [0]
+
+        def gone(ids: object) -> object:
+            calls[0] += 1
+            if calls[0] > 100_000:
+                raise RuntimeError("the loop spins without waiting")  # fail, never hang
+            raise BusError("port /dev/ttyACM1 vanished")
+
+        la.bus.read_positions = gone  # type: ignore[method-assign]
+        tele.prepare = lambda: None  # type: ignore[method-assign]  # already done above
+        summary = tele.run(seconds=0.5)
+        assert summary.holds == 1
+        assert 50 <= calls[0] <= 1000  # about one attempt a millisecond
+
+
+def test_hz_paces_the_goals_after_a_stall_without_a_burst() -> None:
+    # a stalled cycle (a slow read, the machine busy) must not be made up for by a burst of
+    # goals at once: --hz is the most goals a second, also right after
+    la, fa, clock = pair()
+    with la, fa:
+        hand = Hand(la, smooth)
+        stalled = [False]
+
+        def hook(t: float) -> None:
+            hand(t)
+            if not stalled[0] and t > t_stall:
+                stalled[0] = True
+                clock.advance(0.5)
+
+        tele = Teleop(la, fa, hz=100, leader_hook=hook)
+        t_stall = clock.now() + 1e9
+        tele.prepare()
+        tele.prepare = lambda: None  # type: ignore[method-assign]
+        fa.bus.sim.clear_trace()
+        t_stall = clock.now() + 0.3
+        tele.run(seconds=1.2)
+        times = [t for t, _ in follower_goals(fa)]
+        assert stalled[0] and len(times) > 50
+        gaps = np.diff(times)
+        assert gaps.min() >= 0.5 / 100, gaps.min()  # never two goals at once
