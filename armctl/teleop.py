@@ -280,6 +280,8 @@ class Teleop:
             next_t = clock.now()
             while clock.now() < end and not (stop is not None and stop.is_set()):
                 wrote = self.cycle()
+                if not wrote and self.holding:
+                    self._watch_while_holding()
                 if period and not self.threaded:
                     now = clock.now()
                     # on the grid; but after a stall of more than a period the missed slots
@@ -389,6 +391,18 @@ class Teleop:
         if self.on_status is not None:
             self._maybe_status(t_w, None)
         return True
+
+    def _watch_while_holding(self) -> None:
+        """While the follower holds for a silent leader no goal is written, but it is still read
+        back and watched at the same rates (``_periodic``): a follower fault during the silence
+        stops the session then, naming the servo, not when the leader comes back."""
+        now = self.follower.clock.now()
+        if now < self._next_periodic:
+            return
+        try:
+            self._periodic(now)
+        except BusError as exc:
+            raise self._follower_fault(exc) from None
 
     def _periodic(self, now: float) -> None:
         """The one extra read a cycle may carry, whichever is due first (a read put off by a

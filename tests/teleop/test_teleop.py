@@ -308,3 +308,32 @@ def test_hz_paces_the_goals_after_a_stall_without_a_burst() -> None:
         assert stalled[0] and len(times) > 50
         gaps = np.diff(times)
         assert gaps.min() >= 0.5 / 100, gaps.min()  # never two goals at once
+
+
+def test_a_follower_fault_while_holding_for_a_silent_leader_stops_teleop() -> None:
+    # the follower holds (no goals) while the leader is silent, but is still read back and
+    # watched: a follower servo that stops answering then ends the session, naming it, without
+    # waiting for the leader to come back
+    la, fa, clock = pair()
+    with la, fa:
+        t_mute = [math.inf]
+        real_read = la.bus.read_positions
+
+        def leader_read(ids: object) -> object:
+            if clock.now() >= t_mute[0]:
+                raise BusError("no reply from the leader")  # silent from here on, at once
+            return real_read(ids)  # type: ignore[arg-type]
+
+        la.bus.read_positions = leader_read  # type: ignore[method-assign]
+
+        def hook(t: float) -> None:
+            if t >= t_mute[0] + 0.3:
+                fa.bus.sim.faults.mute(3)
+
+        tele = Teleop(la, fa, hz=250, leader_hook=hook)
+        tele.prepare()
+        tele.prepare = lambda: None  # type: ignore[method-assign]
+        t_mute[0] = clock.now() + 0.2
+        with pytest.raises(BusError, match=r"servo 3.*elbow_flex"):
+            tele.run(seconds=3.0)
+        assert tele.holding and clock.now() < t_mute[0] + 0.6  # found while holding
