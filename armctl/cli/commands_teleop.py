@@ -262,9 +262,12 @@ def _session(
             summary = tele.run(seconds)
         except KeyboardInterrupt:
             line.end()
-            saved = rec.commit() if rec is not None else None
-            _summary(st, tele.summary(),
-                     {"recording": str(saved)} if saved else None)
+            extra = None
+            if rec is not None:
+                saved = _keep(rec)
+                extra = {"recording": f"{saved} ({rec.rows} samples)" if saved else
+                         "none (interrupted before the first sample; no file written)"}
+            _summary(st, tele.summary(), extra)
             raise
         except ArmError:
             line.end()
@@ -283,16 +286,22 @@ def _session(
         _summary(st, summary, extra)
 
 
-def _keep_until_fault(rec: Recorder) -> None:
-    """A session ended by a fault (a servo gone, a port unplugged): what was recorded up to it
-    is a whole recording of a shorter session, kept (minutes of teaching are not thrown away
-    for a loose cable); one without a sample leaves no file."""
+def _keep(rec: Recorder) -> Path | None:
+    """A recording cut short (Ctrl-C, a fault) is kept as the whole file of a shorter session;
+    one without a sample leaves no file at all (a header alone is no recording)."""
     if rec.rows == 0:
         rec.abort()
-        return
-    path = rec.commit()
-    typer.echo(f"armctl: the recording up to the fault is kept: {rec.rows} samples in {path}",
-               err=True)
+        return None
+    return rec.commit()
+
+
+def _keep_until_fault(rec: Recorder) -> None:
+    """A session ended by a fault (a servo gone, a port unplugged): what was recorded up to it
+    is kept (minutes of teaching are not thrown away for a loose cable), and said."""
+    path = _keep(rec)
+    if path is not None:
+        typer.echo(f"armctl: the recording up to the fault is kept: {rec.rows} samples in "
+                   f"{path}", err=True)
 
 
 @app.command("teleop")
@@ -406,8 +415,10 @@ def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | No
                 next_t += 1.0 / rate
                 clock.sleep(next_t - clock.now())
         except KeyboardInterrupt:
-            rec.commit()
-            typer.echo(f"recorded {rec.rows} samples to {file}", err=True)
+            saved = _keep(rec)
+            typer.echo(f"recorded {rec.rows} samples to {saved}" if saved else
+                       "nothing recorded (interrupted before the first sample; no file written)",
+                       err=True)
             raise
         except ArmError:
             _keep_until_fault(rec)

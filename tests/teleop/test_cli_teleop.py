@@ -482,3 +482,22 @@ def test_a_missing_follower_config_names_its_option(tmp_path: Path) -> None:
     assert res.exit_code == 3, res.output
     assert "not found" in res.stderr and "--follower" in res.stderr
     assert "--config" not in res.stderr
+
+
+def test_ctrl_c_before_the_first_sample_leaves_no_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, captured_buses: list[Any]
+) -> None:
+    import armctl.teleop
+
+    def ctrl_c(wire: Any) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(armctl.teleop, "ScriptedHand", scripted_hand_that(1, ctrl_c,
+                                                                         captured_buses))
+    lead = calibrated(tmp_path, "leader.toml")
+    foll = calibrated(tmp_path, "follower.toml")
+    take = tmp_path / "take.csv"
+    res = run("record", str(take), "--leader", str(lead), "--follower", str(foll), "--dry-run")
+    assert res.exit_code == 130, res.output
+    assert "no file written" in res.stdout and not take.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["follower.toml", "leader.toml"]
