@@ -38,6 +38,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from typing import TYPE_CHECKING
@@ -64,6 +65,13 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 DEFAULT_READBACK_HZ = 30.0
+#: the oldest a reading asked for ahead (``_LeaderReader.pipelined``) may be when it is taken;
+#: older (a slow periodic read in between, the scheduler), it is dropped and read afresh
+PIPELINE_MAX_AGE = 0.005
+#: threaded, as fast as the buses allow: how long the follower's thread lets go of the
+#: interpreter after taking a reading, so the leader's thread sends its next request at once
+#: (see ``Teleop.cycle``)
+HANDOVER_S = 0.0001
 
 
 class _LeaderReader:
@@ -86,6 +94,13 @@ class _LeaderReader:
         self.stop = threading.Event()
         self.period = 0.0
         self.thread: threading.Thread | None = None
+        #: ask for the next reading as soon as this one is in (``Bus.ask_positions``), so the
+        #: leader's wire carries it while the follower's goals are computed and written; one
+        #: thread, both wires busy at once. Only when the loop runs as fast as the buses allow
+        #: (with ``--hz`` a reading asked for a period ahead would be a period old)
+        self.pipelined = False
+        self._asked: float | None = None  # when the reading in flight was asked for
+        self.handover_s = HANDOVER_S
 
     @property
     def q(self) -> list[float] | None:
@@ -97,16 +112,27 @@ class _LeaderReader:
         return jm.to_angles([ticks[sid] for sid in jm.ids]).tolist()  # type: ignore[no-any-return]
 
     def read_once(self) -> bool:
+        """Take the newest reading: the one asked for ahead if there is one and it is recent
+        (``PIPELINE_MAX_AGE``), else a read now; then, pipelined, ask for the next."""
         now = self.arm.clock.now
-        t0 = now()
-        if self.hook is not None:
-            self.hook(t0)
+        bus = self.arm.bus
+        t0 = self._asked
+        self._asked = None
+        if t0 is not None and now() - t0 <= PIPELINE_MAX_AGE:
+            read = bus.take_positions
+        else:  # nothing in flight, or asked too long ago: the bus drops its replies first
+            t0 = now()
+            if self.hook is not None:
+                self.hook(t0)
+            read = bus.read_positions
         try:
-            ticks = self.arm.bus.read_positions(self._ids)
+            ticks = read(self._ids)
         except BusError as exc:
             self.error = exc
             return False
         t1 = now()
+        if self.pipelined:
+            self._ask_next(t1)
         if not self.threaded:  # nobody else looks: no lock to take
             self.ticks, self.t_read, self.t_ok, self.error = ticks, t0, t1, None
             self.seq += 1
@@ -116,6 +142,15 @@ class _LeaderReader:
             self.seq += 1
             self.cond.notify_all()
         return True
+
+    def _ask_next(self, now: float) -> None:
+        if self.hook is not None:
+            self.hook(now)
+        try:
+            self.arm.bus.ask_positions(self._ids)
+        except BusError:
+            return  # nothing in flight: the next read_once reads afresh and says what is wrong
+        self._asked = now
 
     def start(self, period: float) -> None:
         self.period = period
@@ -148,6 +183,7 @@ class _LeaderReader:
 
     def close(self) -> None:
         self.stop.set()
+        self._asked = None  # a reading in flight: the bus drops its replies before anything else
         if self.thread is not None:
             self.thread.join(timeout=2.0)
             self.thread = None
@@ -258,6 +294,8 @@ class Teleop:
         self._present, self._present_ticks = result.final, None
         self.stream.start(present=result.final)
         f.watch.reset(None)  # a stream from here: watched by the clock (``_periodic``)
+        # as fast as the buses allow, one thread: ask for each reading as the last one is in
+        self.reader.pipelined = not self.threaded and self.hz is None
 
     def _target(self, q_leader: np.ndarray) -> np.ndarray:
         s = self.stream
@@ -356,6 +394,17 @@ class Teleop:
                 ticks, t_read = r.ticks, r.t_read
                 self._used_seq = r.consumed = r.seq
                 r.cond.notify_all()
+            if r.period == 0 and r.handover_s > 0:
+                # The leader's thread, woken, needs the interpreter to send its next request;
+                # this thread would hold it through the goals' arithmetic, and the reads poll
+                # holding it too, so the request left only when this thread reached its own
+                # write: no overlap at all. A short sleep lets it go now, and the leader's wire
+                # carries the next read while the goals are computed. Measured side by side on
+                # wire-paced buses (``scripts/bench_teleop_wire.py --compare-handover``, eight
+                # runs): 0.79-0.89 of the raw loop's rate without it, 0.87-1.07 with it; each
+                # goal's reading is 0.3 ms older. Real time, not the arm's clock: it is the
+                # interpreter that waits
+                time.sleep(r.handover_s)
         else:
             ticks, t_read = r.ticks, r.t_read
             self._used_seq = r.seq
