@@ -322,10 +322,20 @@ class Teleop:
                 self.reader.start(period)
             next_t = clock.now()
             while clock.now() < end and not (stop is not None and stop.is_set()):
-                self.cycle()
+                wrote = self.cycle()
+                if not wrote and self.holding:
+                    self._watch_while_holding()
                 if period and not self.threaded:
+                    now = clock.now()
+                    # on the grid; but after a stall of more than a period the missed slots
+                    # are dropped, not made up for by a burst of goals (--hz is the most goals
+                    # a second): the next one is a period after the late one
                     next_t += period
-                    clock.sleep(next_t - clock.now())
+                    if next_t < now - period:
+                        next_t = now + period
+                    clock.sleep(next_t - now)
+                elif not wrote and not self.threaded and self.reader.error is not None:
+                    clock.sleep(0.001)  # a dead port fails at once: do not spin (as the reader)
         finally:
             self.close()
         return self.summary()
@@ -435,6 +445,18 @@ class Teleop:
         if self.on_status is not None:
             self._maybe_status(t_w, None)
         return True
+
+    def _watch_while_holding(self) -> None:
+        """While the follower holds for a silent leader no goal is written, but it is still read
+        back and watched at the same rates (``_periodic``): a follower fault during the silence
+        stops the session then, naming the servo, not when the leader comes back."""
+        now = self.follower.clock.now()
+        if now < self._next_periodic:
+            return
+        try:
+            self._periodic(now)
+        except BusError as exc:
+            raise self._follower_fault(exc) from None
 
     def _periodic(self, now: float) -> None:
         """The one extra read a cycle may carry, whichever is due first (a read put off by a

@@ -1,10 +1,11 @@
-"""``teleop``, ``record``, ``replay`` and ``export-lerobot``: a leader arm drives a follower;
-sessions recorded to CSV, played back within the arm's limits, exported as a LeRobot dataset.
-The logic is in ``armctl.teleop``, ``armctl.record`` and ``armctl.lerobot_export``; this module
-opens the arms, shows the status line and writes the files."""
+"""``teleop`` and ``record``: a leader arm drives a follower, and sessions (teleop or
+hand-guided) are recorded to CSV. The logic is in ``armctl.teleop`` and ``armctl.record``; this
+module opens the arms, shows the status line and writes the files. Playing recordings back and
+exporting them: ``armctl.cli.commands_replay``."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 from pathlib import Path
@@ -12,12 +13,36 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
+from armctl.bounds import CONTROL_HZ, Bound
 from armctl.cli.app import State, app, emit, state, user_errors
+from armctl.cli.checks import OptionValueError, bounded
+from armctl.errors import ArmError
 
 if TYPE_CHECKING:
     from armctl.arm import Arm
     from armctl.config import ArmConfig
+    from armctl.errors import BusError
+    from armctl.record import Recorder
     from armctl.teleop import Status, Summary
+
+#: how long a session may be asked to last (--seconds): a week is beyond any session
+SESSION_S = Bound("s", 0.0, 7 * 24 * 3600.0, positive=True)
+#: the leader's silence before the follower holds (--leader-timeout-ms); as teleop_map checks
+LEADER_TIMEOUT_MS = Bound("ms", 1.0, 10_000.0)
+
+
+def _recording_file(value: Path) -> Path:
+    """FILE of ``record``: refused while the command line is parsed (exit 2), before any arm is
+    opened or its torque switched off, if it cannot be written there."""
+    parent = value.parent if str(value.parent) else Path(".")
+    if not parent.is_dir():
+        raise OptionValueError(f"the directory {parent} does not exist",
+                               hint="create it first, or give another path")
+    if value.is_dir():
+        raise OptionValueError(f"{value} is a directory",
+                               hint="give a file name, e.g. take1.csv")
+    return value
+
 
 _LEADER = typer.Option(None, "--leader", help="The leader arm's config (TOML); its torque "
                        "goes off and a person moves it.")
@@ -27,9 +52,10 @@ _LEADER_PORT = typer.Option(None, "--leader-port", help="The leader's serial dev
 _FOLLOWER_PORT = typer.Option(None, "--follower-port", help="The follower's serial device "
                               "(overrides its config's port).")
 _HZ = typer.Option(None, "--hz", help="Follower goal rate, Hz (default: as fast as both "
-                   "buses allow).")
+                   "buses allow).", callback=bounded("--hz", CONTROL_HZ))
 _SECONDS = typer.Option(None, "--seconds", help="Stop by itself after this many seconds "
-                        "(exit 0); default: until Ctrl-C.")
+                        "(exit 0); default: until Ctrl-C.",
+                        callback=bounded("--seconds", SESSION_S))
 _DRY = typer.Option(False, "--dry-run", "-n", help="Both arms on the simulated bus, the "
                     "leader moved by a scripted hand: see it work without hardware.")
 _THREADS = typer.Option(False, "--threads", help="Read the leader on its own thread, pipelined "
@@ -37,7 +63,8 @@ _THREADS = typer.Option(False, "--threads", help="Read the leader on its own thr
                         "turn, which measured faster; see the README's benchmarks).")
 _TIMEOUT = typer.Option(None, "--leader-timeout-ms", help="Hold the follower after the leader "
                         "has been unreadable this long (default: the follower config's "
-                        "teleop.leader_timeout_ms, else 100).")
+                        "teleop.leader_timeout_ms, else 100).",
+                        callback=bounded("--leader-timeout-ms", LEADER_TIMEOUT_MS))
 
 
 def _demo() -> ArmConfig:
@@ -64,15 +91,20 @@ def _configs(st: State, leader: Path | None, follower: Path | None,
     if leader is None or follower is None:
         raise ConfigError("teleop needs both --leader LEADER.toml and --follower FOLLOWER.toml",
                           hint="or add --dry-run to see it on the simulated bus")
-    return resolve_config(leader), resolve_config(follower)
+    out = []
+    for option, path in (("--leader", leader), ("--follower", follower)):
+        try:
+            out.append(resolve_config(path))
+        except ConfigError as exc:  # the option that named the file, not --config
+            exc.hint = exc.hint.replace("--config", option)
+            raise
+    return out[0], out[1]
 
 
 def _open_pair(st: State, leader: Path | None, follower: Path | None, leader_port: str | None,
                follower_port: str | None, dry: bool) -> tuple[Arm, Arm]:
-    from armctl.arm import Arm
     from armctl.cli.common import announce
     from armctl.clock import RealClock
-    from armctl.connect import trace_printer
     from armctl.teleop import check_calibrated
 
     lcfg, fcfg = _configs(st, leader, follower, dry)
@@ -81,21 +113,59 @@ def _open_pair(st: State, leader: Path | None, follower: Path | None, leader_por
     sub = State(config=None, dry_run=dry, json=st.json, trace=st.trace)
     announce(lcfg, sub)
     announce(fcfg, sub)
-    clock = RealClock()  # one time base for both arms, the real one (also in a dry run)
-    arms = []
-    for role, cfg, port in (("leader", lcfg, leader_port), ("follower", fcfg, follower_port)):
-        trace = trace_printer(cfg) if st.trace else None
-        start = None
-        if dry and cfg.bus.backend != "sim":
-            # with a port, the real arm's pose is read (read-only) and the simulation starts there
-            from armctl.connect import dry_run_start
+    roles = (("leader", lcfg, leader_port), ("follower", fcfg, follower_port))
+    for role, cfg, port in roles:  # both, before either port is opened
+        if not (dry or cfg.bus.backend == "sim" or port or cfg.bus.port):
+            from armctl.errors import PortUnavailableError
 
+            raise PortUnavailableError(
+                f"no serial port configured for the {role} arm {cfg.name!r}",
+                hint=f"pass --{role}-port DEVICE (e.g. /dev/ttyACM0), set bus.port in its "
+                "config, or add --dry-run to simulate")
+    clock = RealClock()  # one time base for both arms, the real one (also in a dry run)
+    # the ports are opened by ``_enter`` (the leader's closed again if the follower's fails)
+    la, fa = (_open_one(st, role, cfg, port, dry, clock) for role, cfg, port in roles)
+    return la, fa
+
+
+def _open_one(st: State, role: str, cfg: ArmConfig, port: str | None, dry: bool,
+              clock: Any) -> Arm:
+    from armctl.arm import Arm
+    from armctl.connect import trace_printer
+    from armctl.errors import BusError
+
+    trace = trace_printer(cfg) if st.trace else None
+    start = None
+    if dry and cfg.bus.backend != "sim":
+        # with a port, the real arm's pose is read (read-only) and the simulation starts there
+        from armctl.connect import dry_run_start
+
+        try:
             start = dry_run_start(cfg, port, trace=trace)
-            said = start.describe().replace("--port", f"--{role}-port")
-            typer.echo(f"armctl: {role} {cfg.name}: dry run: {said}", err=True)
-        arms.append(Arm.from_config(cfg, port=port, dry_run=dry, clock=clock, trace=trace,
-                                    start=start))
-    return arms[0], arms[1]
+        except BusError as exc:
+            raise _for_role(exc, role) from None
+        said = start.describe().replace("--port", f"--{role}-port")
+        typer.echo(f"armctl: {role} {cfg.name}: dry run: {said}", err=True)
+    return Arm.from_config(cfg, port=port, dry_run=dry, clock=clock, trace=trace, start=start)
+
+
+def _for_role(exc: BusError, role: str) -> BusError:
+    """A port error of one of the two arms: which arm, and the option that names its port."""
+    from armctl.errors import rephrased
+
+    err = rephrased(exc, f"the {role} arm: {exc.message}")
+    err.hint = exc.hint.replace("--port", f"--{role}-port")
+    return err
+
+
+def _enter(stack: contextlib.ExitStack[Any], role: str, arm: Arm) -> None:
+    """Open one arm of the pair (closed again by ``stack``), its port errors said for it."""
+    from armctl.errors import BusError
+
+    try:
+        stack.enter_context(arm)
+    except BusError as exc:
+        raise _for_role(exc, role) from None
 
 
 class _StatusLine:
@@ -145,9 +215,12 @@ def _summary(st: State, s: Summary, extra: dict[str, Any] | None = None) -> None
             f"p99 {s.latency_p99_ms:.2f} ms")
     if s.holds:
         text += f"; held {s.holds} time(s) for a silent leader"
-    if s.saturated:
+    joints = {n: c for n, c in s.saturated.items() if n != "workspace"}
+    if joints:
         text += "; held at a range edge: " + ", ".join(
-            f"{n} ({c} cycles)" for n, c in s.saturated.items())
+            f"{n} ({c} cycles)" for n, c in joints.items())
+    if "workspace" in s.saturated:  # Teleop counts the workspace holds under this key
+        text += f"; held at the workspace edge ({s.saturated['workspace']} cycles)"
     for k, v in (extra or {}).items():
         text += f"\n{k}: {v}"
     emit(st, data, text)
@@ -165,7 +238,9 @@ def _session(
     la, fa = _open_pair(st, leader, follower, leader_port, follower_port, dry)
     line = _StatusLine()
     rec: Recorder | None = None
-    with la, fa:
+    with contextlib.ExitStack() as stack:
+        _enter(stack, "leader", la)
+        _enter(stack, "follower", fa)
         hook = ScriptedHand(la) if dry else None
         if dry and fa.bus.sim is not None:
             fa.bus.sim.record_trace = False  # an endless dry run must not grow a trace
@@ -187,9 +262,17 @@ def _session(
             summary = tele.run(seconds)
         except KeyboardInterrupt:
             line.end()
-            saved = rec.commit() if rec is not None else None
-            _summary(st, tele.summary(),
-                     {"recording": str(saved)} if saved else None)
+            extra = None
+            if rec is not None:
+                saved = _keep(rec)
+                extra = {"recording": f"{saved} ({rec.rows} samples)" if saved else
+                         "none (interrupted before the first sample; no file written)"}
+            _summary(st, tele.summary(), extra)
+            raise
+        except ArmError:
+            line.end()
+            if rec is not None:
+                _keep_until_fault(rec)
             raise
         except BaseException:
             line.end()
@@ -201,6 +284,24 @@ def _session(
         if rec is not None:
             extra = {"recording": f"{rec.commit()} ({rec.rows} samples)"}
         _summary(st, summary, extra)
+
+
+def _keep(rec: Recorder) -> Path | None:
+    """A recording cut short (Ctrl-C, a fault) is kept as the whole file of a shorter session;
+    one without a sample leaves no file at all (a header alone is no recording)."""
+    if rec.rows == 0:
+        rec.abort()
+        return None
+    return rec.commit()
+
+
+def _keep_until_fault(rec: Recorder) -> None:
+    """A session ended by a fault (a servo gone, a port unplugged): what was recorded up to it
+    is kept (minutes of teaching are not thrown away for a loose cable), and said."""
+    path = _keep(rec)
+    if path is not None:
+        typer.echo(f"armctl: the recording up to the fault is kept: {rec.rows} samples in "
+                   f"{path}", err=True)
 
 
 @app.command("teleop")
@@ -227,25 +328,42 @@ def teleop(
 @user_errors
 def record(
     ctx: typer.Context,
-    file: Path = typer.Argument(..., help="CSV file to write (t_s, then JOINT_deg columns)."),
+    file: Path = typer.Argument(..., help="CSV file to write (t_s, then JOINT_deg columns).",
+                                callback=_recording_file),
     leader: Path | None = _LEADER,
     follower: Path | None = _FOLLOWER,
     leader_port: str | None = _LEADER_PORT,
     follower_port: str | None = _FOLLOWER_PORT,
     hz: float | None = typer.Option(None, "--hz", help="Teleop: the follower goal rate "
                                     "(default: as fast as possible). Hand-guided: samples per "
-                                    "second (default: the config's control rate)."),
+                                    "second (default: the config's control rate).",
+                                    callback=bounded("--hz", CONTROL_HZ)),
     seconds: float | None = _SECONDS,
     dry_run: bool = _DRY,
     threads: bool = _THREADS,
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace FILE if it exists "
+                                   "(default: refused, so a take is never lost to a re-run)."),
 ) -> None:
     """Record a session to FILE: during teleop (--leader/--follower: the follower's present
     angles and the leader's), or hand-guided (--config: that arm's torque off, moved by hand)."""
     st = state(ctx)
+    if file.exists() and not overwrite:  # before any arm is opened or its torque switched off
+        from armctl.errors import ConfigError
+
+        raise ConfigError("the recording already exists; nothing was recorded", path=str(file),
+                          hint="give a new file name, or add --overwrite to replace it")
     if leader is not None or follower is not None:
         _session(st, leader, follower, leader_port, follower_port, None if hz is None else hz,
                  seconds, dry_run, None, file, threads)
         return
+    given = [o for o, v in (("--leader-port", leader_port), ("--follower-port", follower_port),
+                            ("--threads", threads)) if v]
+    if given:  # not silently ignored: the user meant something by it
+        from armctl.errors import UsageError
+
+        raise UsageError(f"{given[0]} applies to a teleop recording only",
+                         hint="add --leader and --follower, or use --config (and --port) to "
+                              "record one arm by hand")
     _record_by_hand(st, file, hz, seconds, dry_run or st.dry_run)
 
 
@@ -262,6 +380,16 @@ def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | No
     if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
         raise ConfigError(f"--seconds must be a positive number, not {seconds}")
     cfg = load_config(st)
+    if cfg.needs_calibration and not (dry or st.allow_uncalibrated):
+        # the angles recorded would be nominal ones, which no calibrated arm can replay; and
+        # the torque goes off: refused before the port is opened
+        from armctl.errors import CalibrationError
+
+        where = f" --config {cfg.path}" if cfg.path else ""
+        raise CalibrationError(
+            f"{cfg.name} is not calibrated (needs_calibration = true): its angles would be "
+            "recorded wrong", hint=f"calibrate it first: armctl{where} calibrate "
+            "(or --allow-uncalibrated, if you know what you do)")
     rate = cfg.motion.control_hz if hz is None else hz
     if not (math.isfinite(rate) and 0 < rate <= 1000):
         raise ConfigError(f"--hz must be a rate from 1 to 1000, not {rate}")
@@ -287,8 +415,13 @@ def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | No
                 next_t += 1.0 / rate
                 clock.sleep(next_t - clock.now())
         except KeyboardInterrupt:
-            rec.commit()
-            typer.echo(f"recorded {rec.rows} samples to {file}", err=True)
+            saved = _keep(rec)
+            typer.echo(f"recorded {rec.rows} samples to {saved}" if saved else
+                       "nothing recorded (interrupted before the first sample; no file written)",
+                       err=True)
+            raise
+        except ArmError:
+            _keep_until_fault(rec)
             raise
         except BaseException:
             rec.abort()
@@ -296,75 +429,3 @@ def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | No
         path = rec.commit()
     emit(st, {"recording": str(path), "samples": rec.rows, "joints": list(arm.names)},
          f"recorded {rec.rows} samples of {', '.join(arm.names)} to {path}")
-
-
-@app.command("replay")
-@user_errors
-def replay(
-    ctx: typer.Context,
-    file: Path = typer.Argument(..., help="A recording (CSV from armctl record)."),
-    speed: float = typer.Option(1.0, "--speed", help="Pace factor: 2 plays twice as fast, "
-                                "0.5 at half (never beyond the joints' limits)."),
-    plot: Path | None = typer.Option(None, "--plot", help="Draw the replayed tip path to this "
-                                     "PNG file (needs armctl[plot])."),
-) -> None:
-    """Play a recording back: a planned approach to its first pose, then the recording,
-    re-timed within every joint's limits and checked whole before the first byte."""
-    st = state(ctx)
-    from armctl import record as recmod
-    from armctl.cli.common import make_arm
-
-    rec = recmod.load(file)  # a bad file is refused before any port is opened
-    with make_arm(st) as arm:
-        rp = recmod.plan_replay(arm, rec, speed)
-        data: dict[str, Any] = {
-            "arm": arm.config.name, "simulated": arm.simulated, "samples": len(rec.times),
-            "approach_s": round(rp.approach.path.duration, 3),
-            "replay_s": round(rp.replay.path.duration, 3),
-            "recorded_s": round(rp.recorded_seconds, 3), "slowed": rp.slowed,
-            "steps": rp.replay.path.steps - 1,
-        }
-        text = (f"replay of {file}: {len(rec.times)} samples; approach "
-                f"{rp.approach.path.duration:.2f} s, then {rp.replay.path.duration:.2f} s "
-                f"({rp.replay.path.steps - 1} steps; recorded pace {rp.recorded_seconds:.2f} s"
-                + (", slowed where it was faster than the limits)" if rp.slowed else ")"))
-        if plot is not None:
-            from armctl.plot import plot_plan
-
-            plot_plan(arm, rp.replay, plot)
-            data["plot"] = str(plot)
-            text += f"\n  plot written to {plot}"
-        arm.execute(rp.approach)
-        result = arm.execute(rp.replay)
-        data["arrived"] = result.arrived
-        data["final_deg"] = {n: round(math.degrees(v), 3)
-                             for n, v in zip(arm.names, result.final, strict=True)}
-        text += ("\narrived" if result.arrived else "\nstopped") + (
-            " (simulated)" if arm.simulated else "")
-    emit(st, data, text)
-
-
-@app.command("export-lerobot")
-@user_errors
-def export_lerobot(
-    ctx: typer.Context,
-    file: Path = typer.Argument(..., help="A recording (CSV from armctl record)."),
-    outdir: Path = typer.Argument(..., help="The dataset directory to create (must not "
-                                  "exist)."),
-    fps: float = typer.Option(30.0, "--fps", help="Frames per second of the dataset (the "
-                              "recording is resampled on that grid)."),
-    task: str = typer.Option("teleoperated with armctl", "--task", help="The task, in words "
-                             "(what a language-conditioned policy is told)."),
-    robot_type: str | None = typer.Option(None, "--robot-type", help="info.json's robot_type "
-                                          "(e.g. so101_follower)."),
-) -> None:
-    """Write a recording as a LeRobot dataset (format v2.1: meta/info.json, one Parquet file a
-    episode), for training a LeRobot policy. Needs pyarrow: pip install 'armctl[lerobot]'."""
-    st = state(ctx)
-    from armctl.lerobot_export import export
-
-    info = export(file, outdir, fps=fps, task=task, robot_type=robot_type)
-    emit(st, {"dataset": str(outdir), "frames": info["total_frames"], "fps": info["fps"],
-              "codebase_version": info["codebase_version"]},
-         f"wrote a LeRobot dataset ({info['codebase_version']}, {info['total_frames']} frames "
-         f"at {info['fps']} fps) to {outdir}")

@@ -238,3 +238,102 @@ def test_a_follower_joint_without_a_leader_is_refused() -> None:
         settings_for(leader, so101())
     with pytest.raises(ConfigError, match="unknown key"):
         settings_for(so101(), so101("[teleop]\nspeed = 3\n"))
+
+
+def test_a_teleop_margin_holds_the_follower_further_inside() -> None:
+    # [teleop] margin_deg = 5: the edge is the usable range (stop less range_margin_deg) less
+    # 5 deg more, by the goals on the follower's wire
+    la, fa, clock = pair(leader_cfg=wide_leader(), follower_cfg=so101("[teleop]\nmargin_deg = 5\n"))
+    with la, fa:
+        elbow = fa.names.index("elbow_flex")
+        pose = np.zeros(6)
+        pose[5] = math.radians(40)
+        pose[elbow] = math.radians(120.0)  # beyond the follower's range
+        tele = Teleop(la, fa, leader_hook=Hand(la, lambda t: pose))
+        tele.prepare()
+        run(tele, clock, 2.0)
+        goals = follower_goals(fa)
+        check_limits(fa, goals)
+        edge = fa.joints.upper[elbow] - math.radians(5.0)
+        half_tick = 0.5 * fa.joints.tick_step()[elbow]
+        assert max(q[elbow] for _, q in goals) <= edge + half_tick + 1e-9
+        assert math.degrees(abs(goals[-1][1][elbow] - edge)) < 0.1
+        assert tele.status().held[0].joint == "elbow_flex"
+
+
+def test_a_leader_port_gone_does_not_spin_the_loop() -> None:
+    # the port vanished: every read fails at once. Without --hz the loop must still wait a
+    # little between attempts (it spun a core at 100 %; on a virtual clock it never ended)
+    la, fa, _clock = pair()
+    with la, fa:
+        tele = Teleop(la, fa, leader_hook=Hand(la, smooth))
+        tele.prepare()
+        calls = [0]
+
+        def gone(ids: object) -> object:
+            calls[0] += 1
+            if calls[0] > 100_000:
+                raise RuntimeError("the loop spins without waiting")  # fail, never hang
+            raise BusError("port /dev/ttyACM1 vanished")
+
+        la.bus.read_positions = gone  # type: ignore[method-assign]
+        tele.prepare = lambda: None  # type: ignore[method-assign]  # already done above
+        summary = tele.run(seconds=0.5)
+        assert summary.holds == 1
+        assert 50 <= calls[0] <= 1000  # about one attempt a millisecond
+
+
+def test_hz_paces_the_goals_after_a_stall_without_a_burst() -> None:
+    # a stalled cycle (a slow read, the machine busy) must not be made up for by a burst of
+    # goals at once: --hz is the most goals a second, also right after
+    la, fa, clock = pair()
+    with la, fa:
+        hand = Hand(la, smooth)
+        stalled = [False]
+
+        def hook(t: float) -> None:
+            hand(t)
+            if not stalled[0] and t > t_stall:
+                stalled[0] = True
+                clock.advance(0.5)
+
+        tele = Teleop(la, fa, hz=100, leader_hook=hook)
+        t_stall = clock.now() + 1e9
+        tele.prepare()
+        tele.prepare = lambda: None  # type: ignore[method-assign]
+        fa.bus.sim.clear_trace()
+        t_stall = clock.now() + 0.3
+        tele.run(seconds=1.2)
+        times = [t for t, _ in follower_goals(fa)]
+        assert stalled[0] and len(times) > 50
+        gaps = np.diff(times)
+        assert gaps.min() >= 0.5 / 100, gaps.min()  # never two goals at once
+
+
+def test_a_follower_fault_while_holding_for_a_silent_leader_stops_teleop() -> None:
+    # the follower holds (no goals) while the leader is silent, but is still read back and
+    # watched: a follower servo that stops answering then ends the session, naming it, without
+    # waiting for the leader to come back
+    la, fa, clock = pair()
+    with la, fa:
+        t_mute = [math.inf]
+        real_read = la.bus.read_positions
+
+        def leader_read(ids: object) -> object:
+            if clock.now() >= t_mute[0]:
+                raise BusError("no reply from the leader")  # silent from here on, at once
+            return real_read(ids)  # type: ignore[arg-type]
+
+        la.bus.read_positions = leader_read  # type: ignore[method-assign]
+
+        def hook(t: float) -> None:
+            if t >= t_mute[0] + 0.3:
+                fa.bus.sim.faults.mute(3)
+
+        tele = Teleop(la, fa, hz=250, leader_hook=hook)
+        tele.prepare()
+        tele.prepare = lambda: None  # type: ignore[method-assign]
+        t_mute[0] = clock.now() + 0.2
+        with pytest.raises(BusError, match=r"servo 3.*elbow_flex"):
+            tele.run(seconds=3.0)
+        assert tele.holding and clock.now() < t_mute[0] + 0.6  # found while holding
