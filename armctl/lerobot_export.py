@@ -57,9 +57,29 @@ def _pyarrow() -> Any:
     return pa, pq
 
 
+#: the most frames an exported episode may have (46 hours at 30 fps; a few hundred MB)
+MAX_FRAMES = 5_000_000
+
+
+def frame_count(last_time: float, fps: float) -> int:
+    """How many frames the grid k / fps up to ``last_time`` (s) has."""
+    return math.floor(float(last_time) * fps + 1e-9) + 1
+
+
+def check_frames(last_time: float, fps: float, path: str | None = None) -> None:
+    """Refuse before anything is allocated: the resampled grid is allocated whole."""
+    frames = frame_count(last_time, fps)
+    if frames > MAX_FRAMES:
+        raise ConfigError(f"the recording lasts {float(last_time):.4g} s: {frames} frames at "
+                          f"{fps:g} fps, more than the {MAX_FRAMES} an episode may have here",
+                          path=path, hint="export part of it (cut it into shorter files)")
+
+
 def resample(times: np.ndarray, values: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
-    """``values`` (N, n) at ``times`` -> on the grid k / fps up to the last sample."""
-    n = math.floor(float(times[-1]) * fps + 1e-9) + 1
+    """``values`` (N, n) at ``times`` -> on the grid k / fps up to the last sample (at most
+    ``MAX_FRAMES``)."""
+    check_frames(float(times[-1]), fps)
+    n = frame_count(float(times[-1]), fps)
     grid = np.arange(n) / fps
     out = np.empty((n, values.shape[1]))
     for j in range(values.shape[1]):
@@ -89,6 +109,7 @@ def export(recording: str | Path, outdir: str | Path, *, fps: float = DEFAULT_FP
         raise ConfigError("the output directory already exists", path=str(out),
                           hint="name a new directory; nothing was written")
     rec = load(recording)
+    check_frames(float(rec.times[-1]), fps, str(rec.path))
     lead = load(recording, LEADER_PREFIX)
     names = list(rec.names)
     if not names:

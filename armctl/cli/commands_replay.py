@@ -19,8 +19,6 @@ from armctl.cli.checks import bounded, plot_file
 SPEED_FACTOR = Bound("", 0.05, 10.0)
 #: a LeRobot dataset's frame rate (--fps), as ``lerobot_export`` checks it
 FPS = Bound("fps", 1.0, 1000.0)
-#: the most frames an exported episode may have (46 hours at 30 fps; a few hundred MB)
-MAX_FRAMES = 5_000_000
 
 
 @app.command("replay")
@@ -96,15 +94,10 @@ def export_lerobot(
     episode), for training a LeRobot policy. Needs pyarrow: pip install 'armctl[lerobot]'."""
     st = state(ctx)
     from armctl import record as recmod
-    from armctl.errors import ConfigError
-    from armctl.lerobot_export import export
+    from armctl.lerobot_export import check_frames, export
 
     rec = recmod.load(file)
-    frames = math.floor(float(rec.times[-1]) * fps + 1e-9) + 1
-    if frames > MAX_FRAMES:  # the resampled grid is allocated whole: bounded first
-        raise ConfigError(f"the recording lasts {float(rec.times[-1]):.4g} s: {frames} frames at "
-                          f"{fps:g} fps, more than the {MAX_FRAMES} an episode may have here",
-                          path=str(file), hint="export part of it (cut it into shorter files)")
+    check_frames(float(rec.times[-1]), fps, str(file))  # before pyarrow is even imported
     info = export(file, outdir, fps=fps, task=task, robot_type=robot_type)
     emit(st, {"dataset": str(outdir), "frames": info["total_frames"], "fps": info["fps"],
               "codebase_version": info["codebase_version"]},

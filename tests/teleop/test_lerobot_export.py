@@ -149,3 +149,13 @@ def test_cli_refuses_a_recording_too_long_to_export(tmp_path: Path) -> None:
     assert res.exit_code == 3, res.output
     assert res.stderr.count("\n") == 1 and "frames" in res.stderr and "Traceback" not in res.output
     assert not (tmp_path / "ds").exists()
+
+
+def test_the_library_refuses_a_recording_too_long_to_export_too(tmp_path: Path) -> None:
+    # the bound lives in lerobot_export, not only in the CLI: a script calling export() gets
+    # the same one-line refusal, before the grid (here 30 million frames) is allocated
+    take = tmp_path / "take.csv"
+    take.write_text("t_s,elbow_flex_deg\n0,1\n1e6,2\n")
+    with pytest.raises(ConfigError, match="frames"):
+        export(take, tmp_path / "ds")
+    assert not (tmp_path / "ds").exists()
