@@ -97,7 +97,8 @@ class _LeaderReader:
         #: ask for the next reading as soon as this one is in (``Bus.ask_positions``), so the
         #: leader's wire carries it while the follower's goals are computed and written; one
         #: thread, both wires busy at once. Only when the loop runs as fast as the buses allow
-        #: (with ``--hz`` a reading asked for a period ahead would be a period old)
+        #: (with ``--hz`` a reading asked for a period ahead would be a period old) and the
+        #: leader's replies take wire time (``Bus.replies_take_time``)
         self.pipelined = False
         self._asked: float | None = None  # when the reading in flight was asked for
         self.handover_s = HANDOVER_S
@@ -299,8 +300,11 @@ class Teleop:
         self._present, self._present_ticks = result.final, None
         self.stream.start(present=result.final)
         f.watch.reset(None)  # a stream from here: watched by the clock (``_periodic``)
-        # as fast as the buses allow, one thread: ask for each reading as the last one is in
-        self.reader.pipelined = not self.threaded and self.hz is None
+        # as fast as the buses allow, one thread, on a wire whose replies take time: ask for
+        # each reading as the last one is in (on the in-process emulator a reply is there the
+        # moment it is asked for: asking ahead would only make it older)
+        self.reader.pipelined = (not self.threaded and self.hz is None
+                                 and self.leader.bus.replies_take_time)
 
     def _target(self, q_leader: np.ndarray) -> np.ndarray:
         s = self.stream

@@ -126,6 +126,14 @@ class RegisterBus(abc.ABC):
         """The servos behind this bus are emulated (``sim`` is their wire)."""
         return self.sim is not None
 
+    @property
+    def replies_take_time(self) -> bool:
+        """Whether a reply crosses a wire after its request (a real port, or an emulation in
+        real time, ``SimWire.realtime``), rather than being there the moment the request is
+        written (the in-process emulator answers inside the write). Asking ahead
+        (``sync_read_ask``) gains only where replies take time; elsewhere it only ages them."""
+        return self.sim is None or bool(self.sim.realtime)
+
     @abc.abstractmethod
     def open(self) -> None:
         """Open the port. Raises ``PortUnavailableError`` (or ``PortBusyError``)."""

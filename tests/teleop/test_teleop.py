@@ -63,14 +63,19 @@ def check_limits(fa: object, goals: list[tuple[float, np.ndarray]]) -> None:
         assert np.all(step <= vmax * dt + 1.01 * tick), (step, vmax * dt)
 
 
+@pytest.mark.parametrize("pipelined", [False, True], ids=["read", "asked-ahead"])
 @pytest.mark.parametrize("path", [smooth, jerky], ids=["smooth", "jerky"])
-def test_follower_tracks_the_leader_within_limits(path: Callable[[float], np.ndarray]) -> None:
+def test_follower_tracks_the_leader_within_limits(path: Callable[[float], np.ndarray],
+                                                  pipelined: bool) -> None:
     la, fa, clock = pair()
     with la, fa:
         hand = Hand(la, lambda t: path(t - t0))
         t0 = clock.now()
         tele = Teleop(la, fa, leader_hook=hand)
         tele.prepare()  # the planned approach move, then torque on and following
+        # asked ahead: each reading requested as the last one is in, as on a real port, whose
+        # replies take time (Bus.replies_take_time; the in-process emulator's do not)
+        tele.reader.pipelined = pipelined
         approach_end = clock.now()
         fa.bus.sim.clear_trace()
         run(tele, clock, 4.0 if path is smooth else 5.0)
@@ -337,3 +342,31 @@ def test_a_follower_fault_while_holding_for_a_silent_leader_stops_teleop() -> No
         with pytest.raises(BusError, match=r"servo 3.*elbow_flex"):
             tele.run(seconds=3.0)
         assert tele.holding and clock.now() < t_mute[0] + 0.6  # found while holding
+
+
+@pytest.mark.parametrize("cycle,fresh", [(0.004, False), (0.006, True)],
+                         ids=["recent", "too-old"])
+def test_a_reading_asked_ahead_is_used_only_while_recent(cycle: float, fresh: bool) -> None:
+    from armctl.teleop import PIPELINE_MAX_AGE
+
+    la, fa, clock = pair()
+    with la, fa:
+        tele = Teleop(la, fa, leader_hook=Hand(la, smooth))
+        tele.prepare()
+        tele.reader.pipelined = True
+        used = []
+        for _ in range(40):
+            t = clock.now()
+            assert tele.cycle()
+            used.append((t, tele.reader.t_read, tele.reader.ticks))
+            clock.advance(cycle)
+        assert (cycle > PIPELINE_MAX_AGE) == fresh
+        jm = la.joints
+        for t, t_read, ticks in used[2:]:
+            # asked at the end of the cycle before, or (too old by now) read afresh
+            assert t_read == pytest.approx(t if fresh else t - cycle)
+            # and the reading is the leader where the hand had it when it was asked for
+            want = jm.zero + jm.sign * jm.scale * smooth(t_read)
+            assert ticks is not None
+            got = np.array([ticks[sid] for sid in jm.ids], dtype=float)
+            assert np.max(np.abs(got - np.round(want))) <= 1
