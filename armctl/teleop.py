@@ -327,8 +327,6 @@ class Teleop:
             next_t = clock.now()
             while clock.now() < end and not (stop is not None and stop.is_set()):
                 wrote = self.cycle()
-                if not wrote and self.holding:
-                    self._watch_while_holding()
                 if period and not self.threaded:
                     now = clock.now()
                     # on the grid; but after a stall of more than a period the missed slots
@@ -393,6 +391,7 @@ class Teleop:
                     self.holds += 1
                     self.holding = True
                     self.stream.hold()
+                self._watch_while_holding()
                 self._maybe_status(now, silent)
                 return False
             if self.stream.settled:
