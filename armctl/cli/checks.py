@@ -64,18 +64,26 @@ def protocol(value: float | None) -> float | None:
 PLOT_FORMATS = ("png", "pdf", "svg", "svgz", "jpg", "jpeg", "tif", "tiff", "webp", "eps", "ps")
 
 
+def output_file(value: Path, what: str = "", example: str = "take1.csv") -> Path:
+    """A file to be written: not a directory, in a directory that exists (refused while the
+    command line is parsed, exit 2, before any arm is opened). ``what`` prefixes the message
+    (``--plot: ``), ``example`` is the hint's file name."""
+    parent = value.parent if str(value.parent) else Path(".")
+    if not parent.is_dir():
+        raise OptionValueError(f"{what}the directory {parent} does not exist",
+                               hint="create it first, or give another path")
+    if value.is_dir():
+        raise OptionValueError(f"{what}{value} is a directory",
+                               hint=f"give a file name, e.g. {example}")
+    return value
+
+
 def plot_file(value: Path | None) -> Path | None:
     """``--plot FILE``: a file (not a directory) in a directory that exists, of a format
     matplotlib writes."""
     if value is None:
         return None
-    parent = value.parent if str(value.parent) else Path(".")
-    if not parent.is_dir():
-        raise OptionValueError(f"--plot: the directory {parent} does not exist",
-                               hint="create it first, or give another path")
-    if value.is_dir():
-        raise OptionValueError(f"--plot: {value} is a directory",
-                               hint="give a file name, e.g. --plot plan.png")
+    output_file(value, "--plot: ", "--plot plan.png")
     suffix = value.suffix.lower().lstrip(".")
     if suffix and suffix not in PLOT_FORMATS:
         raise OptionValueError(f"--plot: cannot draw a .{suffix} file",

@@ -15,7 +15,7 @@ import typer
 
 from armctl.bounds import CONTROL_HZ, Bound
 from armctl.cli.app import State, app, emit, state, user_errors
-from armctl.cli.checks import OptionValueError, bounded
+from armctl.cli.checks import bounded, output_file
 from armctl.errors import ArmError
 
 if TYPE_CHECKING:
@@ -34,14 +34,7 @@ LEADER_TIMEOUT_MS = Bound("ms", 1.0, 10_000.0)
 def _recording_file(value: Path) -> Path:
     """FILE of ``record``: refused while the command line is parsed (exit 2), before any arm is
     opened or its torque switched off, if it cannot be written there."""
-    parent = value.parent if str(value.parent) else Path(".")
-    if not parent.is_dir():
-        raise OptionValueError(f"the directory {parent} does not exist",
-                               hint="create it first, or give another path")
-    if value.is_dir():
-        raise OptionValueError(f"{value} is a directory",
-                               hint="give a file name, e.g. take1.csv")
-    return value
+    return output_file(value)
 
 
 _LEADER = typer.Option(None, "--leader", help="The leader arm's config (TOML); its torque "
