@@ -132,8 +132,6 @@ class _LeaderReader:
             self.error = exc
             return False
         t1 = now()
-        if self.pipelined:
-            self._ask_next(t1)
         if not self.threaded:  # nobody else looks: no lock to take
             self.ticks, self.t_read, self.t_ok, self.error = ticks, t0, t1, None
             self.seq += 1
@@ -144,7 +142,11 @@ class _LeaderReader:
             self.cond.notify_all()
         return True
 
-    def _ask_next(self, now: float) -> None:
+    def ask_next(self) -> None:
+        """Ask for the next reading now (pipelined: ``Teleop.cycle`` calls this as soon as it
+        has one, or after the cycle's periodic read when there is one, so the reading is not
+        kept waiting behind it); ``read_once`` takes it."""
+        now = self.arm.clock.now()
         if self.hook is not None:
             self.hook(now)
         try:
@@ -426,9 +428,17 @@ class Teleop:
                 self.saturated[name] = self.saturated.get(name, 0) + 1
         if stream.workspace_hold is not None:
             self.saturated["workspace"] = self.saturated.get("workspace", 0) + 1
+        watch = self.follower.watch
+        torque_due = watch.torque_due(now)
+        # pipelined: the next leader reading is asked for now, to cross its wire while the
+        # goals are computed and written, unless this cycle carries a periodic read of the
+        # follower (a whole exchange on its wire): then after it, or the reading would wait
+        # behind it and be a cycle older when used
+        ask_now = r.pipelined and not torque_due and now < self._next_periodic
+        if ask_now:
+            r.ask_next()
         try:
-            watch = self.follower.watch
-            if watch.torque_due(now):
+            if torque_due:
                 # the torque check goes before the goal (a goal would switch a Feetech servo's
                 # torque back on, hiding the loss), and is then this cycle's one periodic read
                 watch.stream_torque(now)
@@ -441,6 +451,8 @@ class Teleop:
                     self._periodic(t_w)
         except BusError as exc:
             raise self._follower_fault(exc) from None
+        if r.pipelined and not ask_now:
+            r.ask_next()
         if fresh:
             self.latencies.append(t_w - t_read)
         self.cycles += 1
