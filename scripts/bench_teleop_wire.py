@@ -21,7 +21,9 @@ The loops, side by side in one run, taking turns in blocks (the order rotating):
 * armctl ``Teleop(threaded=True)`` (CLI ``--threads``): the leader read on its own thread,
   pipelined with the follower's writes; on a second pair of buses (its reader thread holds the
   leader's port; between its blocks it is left idle, its reading in hand thrown away, so each
-  block starts from a fresh read).
+  block starts from a fresh read);
+* with ``--compare-handover``, the same without the 0.1 ms hand-over pause that lets the leader's
+  thread send its next request while the follower's computes (``Teleop.cycle``), on a third pair.
 
 Rate is wall-clock cycles per second over each loop's own blocks (the wires' time is the point);
 latency is wall time from the start of the leader read to the end of the follower write, in ms
