@@ -93,3 +93,25 @@ def test_reply_arrives_at_its_wire_time(what: str, return_delay: int) -> None:
         f"median reply later than its wire time ({wire_time * 1e6:.0f} us) by "
         f"{', '.join(f'{r * 1e6:.0f}' for r in rounds)} us in {len(rounds)} rounds, beyond the "
         "pty path's own cost")
+
+
+def test_next_reply_in_counts_down_to_the_wire_time() -> None:
+    """What the server sleeps by: the time until the next reply's last byte is on the wire (on a
+    virtual clock, so exactly), 0 once it is readable, None when nothing is on its way."""
+    from armctl.clock import VirtualClock
+
+    clock = VirtualClock()
+    wire = SimWire("feetech", None, {1: "sts3215"}, clock=clock, baudrate=BAUD, realtime=True)
+    wire.servos[1].set("return_delay", 25)  # 50 us
+    assert wire.next_reply_in() is None
+    request = inst.ping("feetech", 1)
+    wire.write(request)
+    due = (len(request) + 6) * 10 / BAUD + 50e-6
+    assert wire.next_reply_in() == pytest.approx(due)
+    assert wire.read(6) == b""  # not yet on the wire
+    clock.advance(due / 2)
+    assert wire.next_reply_in() == pytest.approx(due / 2)
+    clock.advance(due / 2)
+    assert wire.next_reply_in() == 0.0
+    assert len(wire.read(6)) == 6
+    assert wire.next_reply_in() is None
