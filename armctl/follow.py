@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import TracebackType
@@ -31,6 +32,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from armctl.clock import VirtualClock
 from armctl.errors import ArmError, JointLimitError, UnreachableError
 
 if TYPE_CHECKING:
@@ -189,12 +191,22 @@ class Follow:
 
     def _run(self) -> None:
         clock = self.arm.clock
-        next_t = clock.now()
+        # A simulated arm's virtual clock moves only when somebody sleeps on it, so a thread
+        # sleeping on it would not wait at all: it would step thousands of times a second of
+        # real time, starving the producer, and ``wait`` would time out in virtual seconds
+        # before the arm got there. The stream is paced in real time instead (the producer's),
+        # each step moving the virtual time on by one period, as the arm's own time.
+        virtual = isinstance(clock, VirtualClock)
+        next_t = time.monotonic() if virtual else clock.now()
         try:
             while not self._stop.is_set():
                 self.step()
                 next_t += self.period
-                clock.sleep(next_t - clock.now())
+                if virtual:
+                    clock.sleep(self.period)
+                    time.sleep(max(0.0, next_t - time.monotonic()))
+                else:
+                    clock.sleep(next_t - clock.now())
         except BaseException as exc:  # reported to the caller at the next set_* or at exit
             self._error = exc
 
@@ -304,7 +316,7 @@ class Follow:
         seed = self._ik_seed if self._ik_seed is not None else self.target
         if self._posture is None:
             q = arm.solve(xyz, seed, pitch=pitch, elbow="nearest")
-            self._posture = _posture(arm, q)  # the stream's posture: its first solution's
+            posture = _posture(arm, q)  # the stream's posture: its first solution's
         else:
             elbow_sign, reach_sign = self._posture
             elbow: Elbow = "up" if elbow_sign < 0 else "down" if elbow_sign > 0 else "nearest"
@@ -321,8 +333,14 @@ class Follow:
                     "the target is reachable only in the other elbow posture",
                     hint="stream targets that keep the elbow on its side",
                 )
+            # a stream that started at a pose of neither side (the arm straight, the SO-101's
+            # zero pose; the tip on the base axis) keeps the side it first leaves that pose to,
+            # once that target is taken (else, back through straight, it could go on in the
+            # other elbow posture)
+            posture = (elbow_sign or e2, reach_sign or r2)
         self.set_vector(q)
         self._ik_seed = q
+        self._posture = posture
 
     # ------------------------------------------------------------------ stepping
     def step(self, now: float | None = None) -> np.ndarray:
@@ -424,16 +442,24 @@ class Follow:
     def wait(self, timeout: float = 10.0) -> None:
         """Until the commanded pose has reached the target (threaded streams)."""
         clock = self.arm.clock
+        if self._threaded:
+            # the stepping thread owns the arm's time (``_run``): wait in real time, and never
+            # sleep on a virtual clock, which would move the stream's time on under it
+            end = time.monotonic() + timeout
+            while not self.settled:
+                self._raise_pending()
+                if time.monotonic() > end:
+                    raise ArmError("the stream did not reach its target in time")
+                time.sleep(self.period)
+            self._raise_pending()
+            return
         end = clock.now() + timeout
         while not self.settled:
             self._raise_pending()
             if clock.now() > end:
                 raise ArmError("the stream did not reach its target in time")
-            if self._threaded:
-                clock.sleep(self.period)
-            else:
-                self.step()
-                clock.sleep(self.period)
+            self.step()
+            clock.sleep(self.period)
 
 
 def _posture(arm: Arm, q: np.ndarray) -> tuple[float, float]:

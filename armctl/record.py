@@ -12,9 +12,9 @@ which is fsynced and renamed into place at the end (after Ctrl-C too), so a read
 half a file and a crash never leaves a truncated one under the real name.
 
 Replay (``plan_replay``) reads a recording back, refuses it whole if a sample is outside a
-joint's range (naming the first one), re-times it so that no joint exceeds its speed or
-acceleration limit (slowing down only where the recording was faster than the arm may go),
-resamples it at the control rate and checks it like any planned move.
+joint's range or the arm's workspace (naming the first one), re-times it so that no joint
+exceeds its speed or acceleration limit (slowing down only where the recording was faster than
+the arm may go), resamples it at the control rate and checks it like any planned move.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from armctl import motion
-from armctl.errors import ConfigError, JointLimitError, MotionError
+from armctl.errors import ConfigError, JointLimitError, MotionError, WorkspaceError
 
 if TYPE_CHECKING:
     from armctl.arm import Arm, Plan
@@ -120,6 +120,15 @@ class Recording:
             )
         return self.angles[:, [self.names.index(n) for n in names]]
 
+    def check_replayable(self, names: Sequence[str]) -> None:
+        """What a replay on an arm with these joints needs, checked without the arm (so before
+        any port is opened): a column for each joint, and a path (two samples at least)."""
+        self.for_joints(names)
+        if len(self.times) < 2:
+            raise ConfigError("the recording has one sample: there is no path to replay",
+                              path=str(self.path) if self.path else None,
+                              hint="to go to that pose, use armctl move-joints")
+
 
 def load(path: str | Path, prefix: str = "") -> Recording:
     """Read and check a recording: header, numbers, time order. ``prefix``: the angle columns
@@ -201,10 +210,39 @@ def _check_samples(arm: Arm, rec: Recording, angles: np.ndarray) -> None:
         )
 
 
+def _check_workspace(arm: Arm, rec: Recording, angles: np.ndarray) -> None:
+    """Every recorded pose inside the arm's workspace (floor, keep-outs), else refused naming
+    the first sample outside, as a range refusal names its sample (the re-timed path is checked
+    again by the planner; this says where in the recording)."""
+    model = arm.model
+    ws = model.workspace
+    if ws is None or ws.empty:
+        return
+    from armctl.workspace import Points, check, violations
+
+    pts = model.workspace_points(model.chain_angles_batch(angles))
+    bad = violations(ws, pts.xyz).any(axis=1)
+    if not bad.any():
+        return
+    row = int(np.nonzero(bad)[0][0])
+    try:
+        check(ws, Points(pts.xyz[row:row + 1], pts.labels), None, from_start=False)
+    except WorkspaceError as exc:
+        raise WorkspaceError(
+            f"sample {row + 1} (t = {rec.times[row]:.3f} s): {exc.message}; nothing was sent",
+            point=exc.point, limit=exc.limit, time=float(rec.times[row]),
+            position=exc.position,
+            hint="record within this arm's workspace, or replay on the arm it was recorded "
+                 "with",
+        ) from None
+    raise AssertionError("a violation that check() does not find")  # pragma: no cover
+
+
 def retime(times: np.ndarray, angles: np.ndarray, vmax: np.ndarray, amax: np.ndarray,
-           dt: float) -> tuple[np.ndarray, np.ndarray, bool]:
+           dt: float) -> tuple[np.ndarray, np.ndarray, bool, np.ndarray]:
     """Sample times stretched, where needed only, so the path keeps within speed and
-    acceleration, then resampled every ``dt``. Returns (times, angles, slowed)."""
+    acceleration, then resampled every ``dt``. Returns (times, angles, slowed, knots): knots are
+    the recorded samples' own times on the new time line (to say which sample a step is at)."""
     h = np.diff(times).astype(float)
     slowed = False
     if len(h):
@@ -227,13 +265,18 @@ def retime(times: np.ndarray, angles: np.ndarray, vmax: np.ndarray, amax: np.nda
     k = 1.0
     for _ in range(20):
         total = float(t_new[-1]) * k
+        if not total / dt <= motion.MAX_SAMPLES:  # bounded before it is allocated
+            raise MotionError(
+                f"the replay would last {total:.4g} s: more than the {motion.MAX_SAMPLES} "
+                f"control samples at {1 / dt:g} Hz a plan may have; nothing was sent",
+                hint="replay part of the recording (cut it into shorter files)")
         n = max(1, math.ceil(total / dt - 1e-9))
         ts = np.linspace(0.0, total, n + 1)
         out = np.array([np.interp(ts, t_new * k, angles[:, j]) for j in range(angles.shape[1])]).T
         out[0], out[-1] = angles[0], angles[-1]
         over = float(motion._overshoot(ts, out, vmax, amax).max()) if len(ts) > 1 else 0.0
         if over <= 1.0 + 1e-6:
-            return ts, out, slowed or k > 1.0
+            return ts, out, slowed or k > 1.0, t_new * k
         k *= over * 1.02
     raise MotionError("could not time the recording within the joints' limits",
                       hint="the recording is too jerky to replay; try --speed 0.5")
@@ -242,36 +285,48 @@ def retime(times: np.ndarray, angles: np.ndarray, vmax: np.ndarray, amax: np.nda
 def plan_replay(arm: Arm, rec: Recording, speed: float = 1.0,
                 start: np.ndarray | None = None) -> ReplayPlan:
     """The approach from the present pose to the first sample, and the re-timed recording, both
-    checked (ranges, step cap) before anything is sent."""
+    checked (ranges, workspace, step cap) before anything is sent."""
     if not (math.isfinite(speed) and 0.05 <= speed <= 10.0):
         raise MotionError(f"--speed must be a factor from 0.05 to 10, not {speed}",
                           hint="1 plays at the recorded pace, 0.5 at half")
+    rec.check_replayable(arm.names)
     angles = rec.for_joints(arm.names)
     _check_samples(arm, rec, angles)
-    times, path, slowed = retime(rec.times / speed, angles, arm.vmax, arm.amax, arm.dt)
+    _check_workspace(arm, rec, angles)
+    # the per-step cap is a limit like the speed: a recording is slowed to keep within it too
+    # (a config whose cap is below max_speed / control_hz would otherwise refuse every replay)
+    cap = float(arm.config.motion.max_step)
+    vmax = np.minimum(arm.vmax, 0.999 * cap / arm.dt)
+    times, path, slowed, knots = retime(rec.times / speed, angles, vmax, arm.amax, arm.dt)
+    _check_step_cap(arm, rec, times, path, knots, cap)
     q0 = arm.read_vector() if start is None else np.asarray(start, float)
     approach = arm.plan_move_joints(dict(zip(arm.names, angles[0].tolist(), strict=True)),
                                     start=q0)
     tips = np.array([arm.tip(q) for q in path])
     mp = motion.Path(times=times, angles=path, tips=tips)
-    try:
-        replay = arm.planner.finish_plan(mp, "replay", None,
-                                         ["slowed where the recording was faster than the "
-                                          "limits"] if slowed else [])
-    except MotionError as exc:  # the step cap: say where in the recording
-        step = _step_of(exc.message)
-        if step is None:
-            raise
-        t = float(times[min(step, len(times) - 1)])
-        i = int(np.searchsorted(rec.times / speed, t * (rec.times[-1] / speed) /
-                                max(float(times[-1]), 1e-12)))
-        raise MotionError(f"sample {min(i + 1, len(rec.times))} of the recording: "
-                          f"{exc.message}; nothing was sent", hint=exc.hint) from None
+    replay = arm.planner.finish_plan(mp, "replay", None,
+                                     ["slowed where the recording was faster than the "
+                                      "limits"] if slowed else [])
     return ReplayPlan(approach, replay, float(rec.times[-1] / speed), slowed)
 
 
-def _step_of(message: str) -> int | None:
-    import re
-
-    m = re.search(r"planned step (\d+)", message)
-    return int(m.group(1)) if m else None
+def _check_step_cap(arm: Arm, rec: Recording, times: np.ndarray, path: np.ndarray,
+                    knots: np.ndarray, cap: float) -> None:
+    """No step of the re-timed path above the per-step cap, else refused naming the recorded
+    sample at the first such step (the planner's own check, run again in ``finish_plan``, names
+    the worst step of the re-timed path, not a place in the recording)."""
+    jumps = np.abs(np.diff(path, axis=0))
+    over = np.nonzero((jumps > cap + 1e-9).any(axis=1))[0]
+    if not len(over):
+        return
+    k = int(over[0])
+    j = int(np.argmax(jumps[k]))
+    # step k ends at times[k + 1], moving toward the first recorded sample at or after that
+    # time on the re-timed line (the stretch is not uniform: the knots, not a scale)
+    i = min(int(np.searchsorted(knots, float(times[k + 1]) - 1e-9)), len(rec.times) - 1)
+    raise MotionError(
+        f"sample {i + 1} (t = {rec.times[i]:.3f} s) of the recording: step {k + 1} of the replay "
+        f"would move joint {arm.names[j]!r} by {math.degrees(jumps[k, j]):.1f} deg in one "
+        f"control period, above the {math.degrees(cap):.1f} deg cap; nothing was sent",
+        hint="the recording jumps there (a lost reading?); cut or smooth it, then replay",
+    )

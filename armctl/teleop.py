@@ -65,6 +65,9 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 DEFAULT_READBACK_HZ = 30.0
+#: the oldest a reading asked for ahead (``_LeaderReader.pipelined``) may be when it is taken;
+#: older (a slow periodic read in between, the scheduler), it is dropped and read afresh
+PIPELINE_MAX_AGE = 0.005
 #: threaded, as fast as the buses allow: how long the follower's thread lets go of the
 #: interpreter after taking a reading, so the leader's thread sends its next request at once
 #: (see ``Teleop.cycle``)
@@ -91,6 +94,12 @@ class _LeaderReader:
         self.stop = threading.Event()
         self.period = 0.0
         self.thread: threading.Thread | None = None
+        #: ask for the next reading as soon as this one is in (``Bus.ask_positions``), so the
+        #: leader's wire carries it while the follower's goals are computed and written; one
+        #: thread, both wires busy at once. Only when the loop runs as fast as the buses allow
+        #: (with ``--hz`` a reading asked for a period ahead would be a period old)
+        self.pipelined = False
+        self._asked: float | None = None  # when the reading in flight was asked for
         self.handover_s = HANDOVER_S
 
     @property
@@ -103,16 +112,27 @@ class _LeaderReader:
         return jm.to_angles([ticks[sid] for sid in jm.ids]).tolist()  # type: ignore[no-any-return]
 
     def read_once(self) -> bool:
+        """Take the newest reading: the one asked for ahead if there is one and it is recent
+        (``PIPELINE_MAX_AGE``), else a read now; then, pipelined, ask for the next."""
         now = self.arm.clock.now
-        t0 = now()
-        if self.hook is not None:
-            self.hook(t0)
+        bus = self.arm.bus
+        t0 = self._asked
+        self._asked = None
+        if t0 is not None and now() - t0 <= PIPELINE_MAX_AGE:
+            read = bus.take_positions
+        else:  # nothing in flight, or asked too long ago: the bus drops its replies first
+            t0 = now()
+            if self.hook is not None:
+                self.hook(t0)
+            read = bus.read_positions
         try:
-            ticks = self.arm.bus.read_positions(self._ids)
+            ticks = read(self._ids)
         except BusError as exc:
             self.error = exc
             return False
         t1 = now()
+        if self.pipelined:
+            self._ask_next(t1)
         if not self.threaded:  # nobody else looks: no lock to take
             self.ticks, self.t_read, self.t_ok, self.error = ticks, t0, t1, None
             self.seq += 1
@@ -122,6 +142,15 @@ class _LeaderReader:
             self.seq += 1
             self.cond.notify_all()
         return True
+
+    def _ask_next(self, now: float) -> None:
+        if self.hook is not None:
+            self.hook(now)
+        try:
+            self.arm.bus.ask_positions(self._ids)
+        except BusError:
+            return  # nothing in flight: the next read_once reads afresh and says what is wrong
+        self._asked = now
 
     def start(self, period: float) -> None:
         self.period = period
@@ -154,6 +183,12 @@ class _LeaderReader:
 
     def close(self) -> None:
         self.stop.set()
+        if self._asked is not None:  # a reading in flight: its replies off the line
+            self._asked = None
+            try:
+                self.arm.bus.sync_read_drop()
+            except ArmError as exc:  # on the way out (maybe of that very port's fault)
+                log.debug("leader: dropping the reading in flight: %s", exc)
         if self.thread is not None:
             self.thread.join(timeout=2.0)
             self.thread = None
@@ -264,6 +299,8 @@ class Teleop:
         self._present, self._present_ticks = result.final, None
         self.stream.start(present=result.final)
         f.watch.reset(None)  # a stream from here: watched by the clock (``_periodic``)
+        # as fast as the buses allow, one thread: ask for each reading as the last one is in
+        self.reader.pipelined = not self.threaded and self.hz is None
 
     def _target(self, q_leader: np.ndarray) -> np.ndarray:
         s = self.stream
@@ -285,10 +322,20 @@ class Teleop:
                 self.reader.start(period)
             next_t = clock.now()
             while clock.now() < end and not (stop is not None and stop.is_set()):
-                self.cycle()
+                wrote = self.cycle()
+                if not wrote and self.holding:
+                    self._watch_while_holding()
                 if period and not self.threaded:
+                    now = clock.now()
+                    # on the grid; but after a stall of more than a period the missed slots
+                    # are dropped, not made up for by a burst of goals (--hz is the most goals
+                    # a second): the next one is a period after the late one
                     next_t += period
-                    clock.sleep(next_t - clock.now())
+                    if next_t < now - period:
+                        next_t = now + period
+                    clock.sleep(next_t - now)
+                elif not wrote and not self.threaded and self.reader.error is not None:
+                    clock.sleep(0.001)  # a dead port fails at once: do not spin (as the reader)
         finally:
             self.close()
         return self.summary()
@@ -398,6 +445,18 @@ class Teleop:
         if self.on_status is not None:
             self._maybe_status(t_w, None)
         return True
+
+    def _watch_while_holding(self) -> None:
+        """While the follower holds for a silent leader no goal is written, but it is still read
+        back and watched at the same rates (``_periodic``): a follower fault during the silence
+        stops the session then, naming the servo, not when the leader comes back."""
+        now = self.follower.clock.now()
+        if now < self._next_periodic:
+            return
+        try:
+            self._periodic(now)
+        except BusError as exc:
+            raise self._follower_fault(exc) from None
 
     def _periodic(self, now: float) -> None:
         """The one extra read a cycle may carry, whichever is due first (a read put off by a

@@ -182,3 +182,74 @@ def test_speed_factor_changes_the_pace(tmp_path: Path) -> None:
         with pytest.raises(Exception, match="speed"):
             record.plan_replay(a, rec, speed=0.0)
     assert math.isfinite(slow.recorded_seconds)
+
+
+def test_replay_refuses_a_sample_outside_the_workspace_naming_it() -> None:
+    from armctl.errors import WorkspaceError
+
+    # the hand lowered the arm into the table of an arm with a floor at z = 0
+    t = np.arange(0.0, 3.0, 0.02)
+    deg = np.zeros((len(t), 6))
+    deg[:, 1] = -60 * np.sin(np.pi * t / 3)
+    with Arm.from_config(so101("[workspace]\nz_min_mm = 0\n"), clock=VirtualClock()) as a:
+        below = [i for i, q in enumerate(np.radians(deg)) if a.tip(q)[2] < -1e-6]
+        assert below  # the premise, by FK: some samples put the tip under the floor
+        first = below[0]
+        rec = record.Recording(t, NAMES, np.radians(deg))
+        with pytest.raises(WorkspaceError,
+                           match=rf"sample {first + 1} \(t = {t[first]:.3f} s\).*below the floor"):
+            record.plan_replay(a, rec)
+        assert a.bus.sim.goal_writes() == []  # nothing sent
+
+
+def test_a_step_cap_below_the_speed_limit_slows_the_replay_within_it() -> None:
+    # max_step_deg 0.5 is below what 60 deg/s allows in a 50 Hz period (1.2 deg): the replay is
+    # slowed to keep every step within the cap (it was refused whole, naming the wrong sample)
+    t = np.arange(0.0, 3.0, 0.02)
+    deg = np.zeros((len(t), 6))
+    deg[:, 0] = 40 * np.sin(2 * np.pi * t / 1.5)
+    cfg = so101(**{"max_step_deg = 4": "max_step_deg = 0.5"})
+    with Arm.from_config(cfg, clock=VirtualClock()) as a:
+        rp = record.plan_replay(a, record.Recording(t, NAMES, np.radians(deg)))
+        assert rp.slowed
+        a.execute(rp.approach)
+        a.bus.sim.clear_trace()
+        a.execute(rp.replay)
+        goals = follower_goals(a)
+        cap = a.config.motion.max_step
+        tick = a.joints.tick_step()
+        for (_, q0), (_, q1) in itertools.pairwise(goals):
+            assert np.all(np.abs(q1 - q0) <= cap + tick)
+        assert max(math.degrees(q[0]) for _, q in goals) == pytest.approx(40, abs=0.5)
+
+
+def test_a_step_above_the_cap_is_refused_naming_the_first_sample_there(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # the net under the re-timing: a step above the cap (here made by hand) is refused,
+    # naming the recorded sample it moves to
+    t, deg = smooth_recording()
+    real = record.retime
+
+    def jumpy(*args: object, **kwargs: object) -> object:
+        ts, out, slowed, knots = real(*args, **kwargs)  # type: ignore[arg-type]
+        out = out.copy()
+        out[60:, 2] += np.radians(6.0)  # one 6 deg jump of the elbow into sample 61
+        return ts, out, slowed, knots
+
+    monkeypatch.setattr(record, "retime", jumpy)
+    with arm() as a:
+        rec = record.Recording(t, NAMES, np.radians(deg))
+        with pytest.raises(Exception, match=r"sample 61 \(t = 1.200 s\).*elbow_flex.*cap"):
+            record.plan_replay(a, rec)
+        assert a.bus.sim.goal_writes() == []
+
+
+@pytest.mark.parametrize("t_end", [1e12, 1e300])
+def test_a_recording_too_long_to_plan_is_refused_not_allocated(t_end: float) -> None:
+    from armctl.errors import MotionError
+
+    rec = record.Recording(np.array([0.0, t_end]), NAMES, np.zeros((2, 6)))
+    with arm() as a, pytest.raises(MotionError, match=r"the replay would last .* control samples"):
+        record.plan_replay(a, rec)
+    assert a.bus.sim.goal_writes() == []
