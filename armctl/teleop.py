@@ -408,10 +408,10 @@ class Teleop:
                 # holding it too, so the request left only when this thread reached its own
                 # write: no overlap at all. A short sleep lets it go now, and the leader's wire
                 # carries the next read while the goals are computed. Measured side by side on
-                # wire-paced buses (``scripts/bench_teleop_wire.py --compare-handover``, eight
-                # runs): 0.79-0.89 of the raw loop's rate without it, 0.87-1.07 with it; each
-                # goal's reading is 0.3 ms older. Real time, not the arm's clock: it is the
-                # interpreter that waits
+                # wire-paced buses (``scripts/bench_teleop_wire.py --compare-handover``, 18
+                # invocations, faster in each): 0.74-0.89 of the raw loop's rate without it,
+                # 0.83-1.07 with it; each goal's reading is 0.3 ms older. Real time, not the
+                # arm's clock: it is the interpreter that waits
                 time.sleep(r.handover_s)
         else:
             ticks, t_read = r.ticks, r.t_read
