@@ -142,6 +142,11 @@ class _LeaderReader:
             self.cond.notify_all()
         return True
 
+    @property
+    def in_flight(self) -> bool:
+        """A reading has been asked for ahead and not yet taken."""
+        return self._asked is not None
+
     def ask_next(self) -> None:
         """Ask for the next reading now (pipelined: ``Teleop.cycle`` calls this as soon as it
         has one, or after the cycle's periodic read when there is one, so the reading is not
@@ -375,6 +380,7 @@ class Teleop:
             raise self.fault
         r = self.reader
         clock = self.follower.clock
+        ahead = False  # this cycle's periodic read was (or was not, nothing being due) done first
         if self.threaded:
             with r.cond:
                 if r.seq == self._used_seq and r.fatal is None:
@@ -384,8 +390,16 @@ class Teleop:
             fresh = r.seq != self._used_seq
             now = clock.now()
         else:
+            # pipelined, with a leader reading in flight: this cycle's periodic read of the
+            # follower goes now, on the follower's wire while the reading crosses the leader's,
+            # so neither waits for the other (and the torque check still precedes the goal)
+            ahead = r.pipelined and r.in_flight
+            if ahead:
+                self._periodic_ahead()
             fresh = r.read_once()
             now = r.t_ok if fresh else clock.now()
+            if fresh and r.pipelined:
+                r.ask_next()  # the next reading crosses its wire while this one is used
         if not fresh:
             silent = now - r.t_ok
             if silent > self.settings.leader_timeout:
@@ -429,16 +443,11 @@ class Teleop:
         if stream.workspace_hold is not None:
             self.saturated["workspace"] = self.saturated.get("workspace", 0) + 1
         watch = self.follower.watch
-        torque_due = watch.torque_due(now)
-        # pipelined: the next leader reading is asked for now, to cross its wire while the
-        # goals are computed and written, unless this cycle carries a periodic read of the
-        # follower (a whole exchange on its wire): then after it, or the reading would wait
-        # behind it and be a cycle older when used
-        ask_now = r.pipelined and not torque_due and now < self._next_periodic
-        if ask_now:
-            r.ask_next()
         try:
-            if torque_due:
+            if ahead:  # whatever was due went at the start (``_periodic_ahead``)
+                stream.advance(now)
+                t_w = clock.now()
+            elif watch.torque_due(now):
                 # the torque check goes before the goal (a goal would switch a Feetech servo's
                 # torque back on, hiding the loss), and is then this cycle's one periodic read
                 watch.stream_torque(now)
@@ -451,8 +460,6 @@ class Teleop:
                     self._periodic(t_w)
         except BusError as exc:
             raise self._follower_fault(exc) from None
-        if r.pipelined and not ask_now:
-            r.ask_next()
         if fresh:
             self.latencies.append(t_w - t_read)
         self.cycles += 1
@@ -460,6 +467,20 @@ class Teleop:
         if self.on_status is not None:
             self._maybe_status(t_w, None)
         return True
+
+    def _periodic_ahead(self) -> None:
+        """The follower's periodic read due now, if any: the torque check (it must precede the
+        goal, and does: the goal is written later in this cycle), else the read-back or a
+        health read."""
+        now = self.follower.clock.now()
+        watch = self.follower.watch
+        try:
+            if watch.torque_due(now):
+                watch.stream_torque(now)
+            elif now >= self._next_periodic:
+                self._periodic(now)
+        except BusError as exc:
+            raise self._follower_fault(exc) from None
 
     def _watch_while_holding(self) -> None:
         """While the follower holds for a silent leader no goal is written, but it is still read

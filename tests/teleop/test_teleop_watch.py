@@ -72,11 +72,13 @@ def drive(tele: Teleop, clock: VirtualClock, seconds: float) -> None:
         clock.advance(CYCLE)
 
 
-def test_teleop_watches_the_follower_one_periodic_read_a_cycle() -> None:
+@pytest.mark.parametrize("pipelined", [False, True], ids=["read", "asked-ahead"])
+def test_teleop_watches_the_follower_one_periodic_read_a_cycle(pipelined: bool) -> None:
     la, fa, clock = pair()
     with la, fa:
         tele = Teleop(la, fa, leader_hook=Hand(la, smooth))
         tele.prepare()
+        tele.reader.pipelined = pipelined  # as on a port whose replies take time
         wire = fa.bus.sim
         wire.clear_trace()
         drive(tele, clock, 3.0)
@@ -99,11 +101,13 @@ def test_teleop_watches_the_follower_one_periodic_read_a_cycle() -> None:
         assert seq.count("position") >= 3.0 * 30 - 3  # and the 30 Hz read-back goes on
 
 
-def test_teleop_stops_when_a_follower_servo_goes_limp() -> None:
+@pytest.mark.parametrize("pipelined", [False, True], ids=["read", "asked-ahead"])
+def test_teleop_stops_when_a_follower_servo_goes_limp(pipelined: bool) -> None:
     la, fa, clock = pair()
     with la, fa:
         tele = Teleop(la, fa, leader_hook=Hand(la, smooth))
         tele.prepare()
+        tele.reader.pipelined = pipelined  # as on a port whose replies take time
         drive(tele, clock, 0.3)
         # the loss comes just before a torque check (the check reads before the cycle's goal:
         # a goal would switch an STS3215's torque back on, hiding it)
@@ -120,13 +124,15 @@ def test_teleop_stops_when_a_follower_servo_goes_limp() -> None:
         assert [i.address for i in reads] == [TORQUE]
 
 
-def test_teleop_acts_on_an_overheating_follower_servo() -> None:
+@pytest.mark.parametrize("pipelined", [False, True], ids=["read", "asked-ahead"])
+def test_teleop_acts_on_an_overheating_follower_servo(pipelined: bool) -> None:
     la, fa, clock = pair()
     with la, fa:
         said: list[str] = []
         fa.watch.notify = said.append
         tele = Teleop(la, fa, leader_hook=Hand(la, smooth))
         tele.prepare()
+        tele.reader.pipelined = pipelined  # as on a port whose replies take time
         act = fa.watch.servos[1][2].temperature_act
         fa.bus.sim.servo(2).set("present_temperature", int(act) + 2)
         with pytest.raises(WatchStop, match=r"servo 2 \(shoulder_lift\).*temperature"):
