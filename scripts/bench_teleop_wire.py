@@ -46,12 +46,13 @@ import signal
 import statistics
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from importlib import resources
 from multiprocessing.connection import Connection
 from typing import Any
 
 import numpy as np
+from bench_teleop import OwnTime  # the same clock as the in-process bench (scripts/ is on the path)
 
 IDS = [1, 2, 3, 4, 5, 6]
 BAUD = 1_000_000
@@ -136,35 +137,6 @@ def _exit_on(signum: int, _frame: object) -> None:
 
 
 # ---------------------------------------------------------------- the loops (the bench process)
-class OwnTime:
-    """Wall time that runs only while its loop has the turn (``running``), so that the periodic
-    reads scheduled on an arm's clock come at the rate they would with the loop running alone
-    (as in ``scripts/bench_teleop.py``)."""
-
-    def __init__(self) -> None:
-        self._base = 0.0
-        self._since: float | None = None
-
-    def now(self) -> float:
-        since = self._since
-        if since is None:
-            return self._base
-        return self._base + time.perf_counter() - since
-
-    def sleep(self, seconds: float) -> None:
-        if seconds > 0:
-            time.sleep(seconds)
-
-    @contextlib.contextmanager
-    def running(self) -> Iterator[None]:
-        self._since = time.perf_counter()
-        try:
-            yield
-        finally:
-            self._base = self.now()
-            self._since = None
-
-
 class Loop:
     """One loop under test: ``block(n)`` runs n cycles; each run's cycles and wall time over its
     own blocks, and every cycle's latency (s)."""
