@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import logging
+import select
 import time
 from collections.abc import Sequence
 from types import TracebackType
@@ -353,13 +354,37 @@ class SdkBus(Bus):
         port.expect(frames.wire_bytes, len(frames.ids), self._return_delay_s)
 
     def _collect(self, port: Any, frames: ReadFrames) -> bytes:
-        """Read until every reply byte expected is in or the reply timer runs out."""
+        """Read until every reply byte expected is in or the reply timer runs out.
+
+        On a real port (one with a file descriptor) the wait between bytes is a ``select`` on
+        it, bounded by the reply timer, instead of the SDKs' spin: the loop gives its core (and
+        the interpreter) back while the bytes cross the wire, and wakes as they arrive. A
+        stand-in without one (the in-process emulator) is polled as the SDKs poll."""
         ser = port.ser
         total = frames.total
         buf = ser.read(total)
+        if len(buf) >= total:
+            return bytes(buf)
+        fd = self._fd_of(ser)
         while len(buf) < total and not port.isPacketTimeout():
+            if fd is not None:
+                left_s = (port.packet_timeout - port.getTimeSinceStart()) / 1000.0
+                if left_s > 0:
+                    select.select([fd], [], [], left_s)
             buf += ser.read(total - len(buf))
         return bytes(buf)
+
+    @staticmethod
+    def _fd_of(ser: Any) -> int | None:
+        """The port's file descriptor, or None (a stand-in serial object has none)."""
+        fileno = getattr(ser, "fileno", None)
+        if fileno is None:
+            return None
+        try:
+            fd = fileno()
+        except (OSError, ValueError, AttributeError):
+            return None
+        return fd if isinstance(fd, int) and fd >= 0 else None
 
     def _raw_sync_ask(self, plan: SyncPlan) -> None:
         """A Sync Read's request now, its replies for ``_raw_sync_take`` (see

@@ -59,3 +59,43 @@ def test_vendor_sdk_opens_the_pty_path() -> None:
         finally:
             port.closePort()
     assert (model, result, error) == (1020, dxl.COMM_SUCCESS, 0)
+
+
+@pytest.mark.parametrize("family,protocol,model", [("feetech", None, "sts3215"),
+                                                   ("dynamixel", 2.0, "xl430-w250")])
+def test_armctl_on_a_real_tty_waits_for_replies_in_select_and_still_times_out_on_time(
+    family: str, protocol: float | None, model: str,
+) -> None:
+    # on a port with a file descriptor armctl waits for reply bytes in select (bounded by the
+    # reply timer) instead of spinning: values are still the servos' state, and a servo that
+    # does not answer still times out after the reply timer, neither sooner nor much later
+    import time
+
+    from armctl.bus.dynamixel import DynamixelBus
+    from armctl.bus.feetech import FeetechBus
+    from armctl.bus.sim.pty import PtyServer
+    from armctl.errors import BusTimeoutError
+
+    ids = (1, 2, 3)
+    wire = SimWire(family, protocol, dict.fromkeys(ids, model))
+    for sid in ids:
+        wire.servos[sid].set("return_delay", 0)
+        wire.servos[sid].set_raw_position(900 + 100 * sid)
+    with PtyServer(wire) as server:
+        servos = dict.fromkeys(ids, model)
+        bus = (FeetechBus(server.path, servos=servos, retries=0) if family == "feetech"
+               else DynamixelBus(server.path, servos=servos, retries=0))
+        with bus:
+            assert bus._fd_of(bus._port.ser) is not None  # the select path, not the poll
+            for _ in range(20):
+                got = bus.read_positions(list(ids))
+                assert got == {sid: wire.servos[sid].get("present_position") for sid in ids}
+            bus.ask_positions(list(ids))
+            assert bus.take_positions(list(ids)) == got
+            wire.faults.mute(2)
+            t0 = time.monotonic()
+            with pytest.raises(BusTimeoutError) as err:
+                bus.read_positions(list(ids))
+            waited = time.monotonic() - t0
+            assert err.value.servo_id == 2
+            assert 0.009 <= waited < 0.5, waited  # the timer's 10 ms of slack at least
