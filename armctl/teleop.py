@@ -23,9 +23,13 @@ The steps, and why each is there:
    (``armctl.watch``: health reads, the torque check before a goal, stalls on the read-backs),
    each cycle carrying at most one of these periodic reads.
 
-Both buses can work at the same time (``threaded``): a thread reads the leader while the main
-loop writes the follower, so on hardware the two wires overlap instead of taking turns.
-``scripts/bench_teleop.py`` measures both ways against a plain raw-SDK loop.
+Both buses work at the same time from one thread: the follower's goals are a sync write with no
+reply (its bytes cross their wire while the loop goes on), and on a port whose replies take time
+the next leader reading is asked for as soon as this one is in (``_LeaderReader.pipelined``), with
+the cycle's periodic follower read at its start, so the leader's wire is busy while the follower's
+is used. ``threaded`` puts the leader on its own thread instead. ``scripts/bench_teleop.py``
+(in-process emulator: the software's cost) and ``scripts/bench_teleop_wire.py`` (wire-paced
+buses on ptys) measure both against a plain raw-SDK loop.
 
 No terminal code here: the CLI (``armctl.cli.commands_teleop``) shows ``Status``. The files:
 this one is the running loop; ``armctl.teleop_map`` the ``[teleop]`` table and the joint map,
@@ -206,11 +210,10 @@ class Teleop:
     """One teleoperation session between two open arms.
 
     ``hz``: the follower's goal rate (None: as fast as both buses allow). ``threaded``: read the
-    leader on its own thread, pipelined with the follower's writes (off by default: with the
-    SDKs' polling reads, one interpreter runs both wires faster in turn, as
-    ``scripts/bench_teleop.py`` measures). ``on_status`` is called about ``status_hz`` times a
-    second; ``on_sample(t, leader_q, follower_present_q)`` at every follower read-back (for
-    recording).
+    leader on its own thread, pipelined with the follower's writes (off by default: one thread
+    asking ahead measured faster, ``scripts/bench_teleop_wire.py``). ``on_status`` is called
+    about ``status_hz`` times a second; ``on_sample(t, leader_q, follower_present_q)`` at every
+    follower read-back (for recording).
     ``leader_hook(t)`` runs before each leader read (the dry run's scripted hand, the tests).
     """
 
