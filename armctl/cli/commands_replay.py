@@ -93,11 +93,9 @@ def export_lerobot(
     """Write a recording as a LeRobot dataset (format v2.1: meta/info.json, one Parquet file a
     episode), for training a LeRobot policy. Needs pyarrow: pip install 'armctl[lerobot]'."""
     st = state(ctx)
-    from armctl import record as recmod
-    from armctl.lerobot_export import check_frames, export
+    from armctl.lerobot_export import export
 
-    rec = recmod.load(file)
-    check_frames(float(rec.times[-1]), fps, str(file))  # before pyarrow is even imported
+    # export() loads the recording and bounds its frames before it imports pyarrow
     info = export(file, outdir, fps=fps, task=task, robot_type=robot_type)
     emit(st, {"dataset": str(outdir), "frames": info["total_frames"], "fps": info["fps"],
               "codebase_version": info["codebase_version"]},
