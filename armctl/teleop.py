@@ -447,20 +447,17 @@ class Teleop:
             self.saturated["workspace"] = self.saturated.get("workspace", 0) + 1
         watch = self.follower.watch
         try:
-            if ahead:  # whatever was due went at the start (``_periodic_ahead``)
-                stream.advance(now)
-                t_w = clock.now()
-            elif watch.torque_due(now):
-                # the torque check goes before the goal (a goal would switch a Feetech servo's
-                # torque back on, hiding the loss), and is then this cycle's one periodic read
+            # asked ahead, whatever was due went at the start (``_periodic_ahead``); else the
+            # torque check goes before the goal (a goal would switch a Feetech servo's torque
+            # back on, hiding the loss) and is then this cycle's one periodic read, or another
+            # due read goes after the goal
+            torque = not ahead and watch.torque_due(now)
+            if torque:
                 watch.stream_torque(now)
-                stream.advance(now)
-                t_w = clock.now()
-            else:
-                stream.advance(now)
-                t_w = clock.now()
-                if t_w >= self._next_periodic:
-                    self._periodic(t_w)
+            stream.advance(now)
+            t_w = clock.now()
+            if not ahead and not torque and t_w >= self._next_periodic:
+                self._periodic(t_w)
         except BusError as exc:
             raise self._follower_fault(exc) from None
         if fresh:

@@ -14,7 +14,7 @@ import functools
 import logging
 import select
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from types import TracebackType
 from typing import Any, ClassVar
 
@@ -325,19 +325,35 @@ class SdkBus(Bus):
                 if data is not None:
                     self._end_of_exchange(port, servo_id, what)
                     return data, 0
-                ser = port.ser
-                port.ser = Replay(ser, buf)
-                try:
+                with self._replayed(port, buf):
                     data, error = self._receive(port, servo_id, length, what)
                     self._end_of_exchange(port, servo_id, what)
-                finally:
-                    port.ser = ser
                 return data, error
             except BusError:  # ours (an OSError too): not a vanished port
                 port.is_using = False
                 raise
             except PORT_ERRORS as exc:
                 raise self._vanished(port, exc) from None
+
+    @staticmethod
+    @contextlib.contextmanager
+    def _replayed(port: Any, buf: bytes) -> Iterator[None]:
+        """The port with ``buf`` (bytes already read) put back in front, for the SDK path to
+        read again and judge; the port itself again afterwards."""
+        ser = port.ser
+        port.ser = Replay(ser, buf)
+        try:
+            yield
+        finally:
+            port.ser = ser
+
+    def _read_frames(self, plan: SyncPlan) -> ReadFrames:
+        """``plan``'s Sync Read packet work (``armctl.bus.hotpath``), built on first use."""
+        frames = plan.frames
+        if frames is None:
+            frames = plan.frames = ReadFrames(self._wire, plan.address, plan.size, plan.ids,
+                                              plan.orders)
+        return frames  # type: ignore[no-any-return]
 
     def _request(self, port: Any, frames: ReadFrames, servo_id: int | None, what: str) -> bytes:
         """``_send`` then ``_collect``: the reply bytes, not yet judged."""
@@ -394,12 +410,8 @@ class SdkBus(Bus):
             return
         with self._transaction():  # (settles an earlier ask that was not taken)
             port = self._require_port()
-            frames = plan.frames
-            if frames is None:
-                frames = plan.frames = ReadFrames(self._wire, plan.address, plan.size,
-                                                  plan.ids, plan.orders)
             try:
-                self._send(port, frames, None, f"sync read of {plan.name}")
+                self._send(port, self._read_frames(plan), None, f"sync read of {plan.name}")
             except BusError:
                 port.is_using = False
                 raise
@@ -418,7 +430,8 @@ class SdkBus(Bus):
                 port = self._require_port()
                 try:
                     frames = plan.frames
-                    return self._take_replies(port, plan, frames, self._collect(port, frames))
+                    return self._take_replies(port, plan, frames, self._collect(port, frames),
+                                              f"sync read of {plan.name}")
                 except BusError:
                     port.is_using = False
                     raise
@@ -557,27 +570,19 @@ class SdkBus(Bus):
         Replies that do not pass are read again, from the bytes already taken, by the SDK path
         (``_receive_all``), which says what is wrong with them; so is a reply the one-pass
         check cannot place (a stuffed protocol 2.0 reply, which is still good)."""
-        frames = plan.frames
-        if frames is None:
-            frames = plan.frames = ReadFrames(self._wire, plan.address, plan.size, plan.ids,
-                                              plan.orders)
+        frames = self._read_frames(plan)
         what = f"sync read of {plan.name}"
         self._send(port, frames, None, what)
-        return self._take_replies(port, plan, frames, self._collect(port, frames))
+        return self._take_replies(port, plan, frames, self._collect(port, frames), what)
 
-    def _take_replies(self, port: Any, plan: SyncPlan, frames: ReadFrames, buf: bytes
-                      ) -> list[int]:
+    def _take_replies(self, port: Any, plan: SyncPlan, frames: ReadFrames, buf: bytes,
+                      what: str) -> list[int]:
         """The values in ``buf`` if the one-pass check takes them, else what the SDK path
         makes of the same bytes (a value or the error that names what is wrong)."""
-        what = f"sync read of {plan.name}"
         values = frames.parse(buf)
         if values is None:
-            ser = port.ser
-            port.ser = Replay(ser, buf)
-            try:
+            with self._replayed(port, buf):
                 return self._receive_all(port, plan)
-            finally:
-                port.ser = ser
         self._end_of_exchange(port, None, what)
         return values
 

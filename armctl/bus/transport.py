@@ -378,14 +378,7 @@ class RegisterBus(abc.ABC):
 
     def sync_read(self, name: str, ids: Sequence[int]) -> dict[int, int]:
         """Read ``name`` from many servos at once (or the protocol's fastest correct fallback)."""
-        if not ids:
-            return {}
-        plan = self._read_plan(name, ids)
-        try:
-            raws = self._raw_sync_read(plan)
-        except (BusTimeoutError, CorruptReplyError) as exc:
-            raws = self._sync_read_again(plan, exc)
-        return self._values_read(name, plan, raws)
+        return self._sync_read_by(self._raw_sync_read, name, ids)
 
     def sync_read_ask(self, name: str, ids: Sequence[int]) -> None:
         """Send the request of ``sync_read(name, ids)`` now and return at once; the replies
@@ -405,11 +398,17 @@ class RegisterBus(abc.ABC):
         """The values ``sync_read_ask(name, ids)`` asked for, checked as ``sync_read``'s are
         and retried the same way (a retry is a whole new read); with nothing asked, a
         ``sync_read`` now."""
+        return self._sync_read_by(self._raw_sync_take, name, ids)
+
+    def _sync_read_by(self, first: Callable[[SyncPlan], list[int]], name: str,
+                      ids: Sequence[int]) -> dict[int, int]:
+        """``first(plan)`` (a read, or the take of one asked for), then, if it failed, the
+        retries (``_sync_read_again``: whole new reads), decoded by register."""
         if not ids:
             return {}
         plan = self._read_plan(name, ids)
         try:
-            raws = self._raw_sync_take(plan)
+            raws = first(plan)
         except (BusTimeoutError, CorruptReplyError) as exc:
             raws = self._sync_read_again(plan, exc)
         return self._values_read(name, plan, raws)
