@@ -13,11 +13,11 @@ __version__ = "0.1.0"
 __all__ = ["Arm", "PlanarChain", "YawArm", "__version__"]
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.kinematics import PlanarChain, YawArm
 
 _LAZY = {
-    "Arm": "armctl.arm",
+    "Arm": "armctl.arm.core",
     "PlanarChain": "armctl.kinematics",
     "YawArm": "armctl.kinematics",
 }

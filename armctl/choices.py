@@ -24,7 +24,7 @@ ROLES: tuple[Role, ...] = get_args(Role)
 PathShape = Literal["line", "joint"]
 PATHS: tuple[PathShape, ...] = get_args(PathShape)
 
-#: what a plan is: a tip or joint move, or a recording played back (``armctl.record``)
+#: what a plan is: a tip or joint move, or a recording played back (``armctl.record.take``)
 PlanKind = Literal["line", "joint", "replay"]
 
 #: what the arm does when a command ends: hold its pose, go limp, or fold to rest then go limp

@@ -19,8 +19,8 @@ import argparse
 import time
 from pathlib import Path
 
-from armctl import config
-from armctl.connect import make_bus, read_start
+from armctl.arm.connect import make_bus, read_start
+from armctl.config import loader as config
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ["planar-2link.toml", "so101.toml", "koch.toml"]
@@ -67,7 +67,7 @@ def main() -> None:
         print(f"{name:<14} {t_ro * 1e3:9.2f}ms {t_plain * 1e3:10.2f}ms {len(tx):8d} {nbytes:6d} "
               f"{on_wire * 1e3:8.2f}ms")
     # on_step: the control loop's side of the progress bar
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.cli.common import MoveProgress
 
     cfg = config.load(ROOT / "config" / "so101.toml")

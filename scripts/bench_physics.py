@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from armctl.config import ArmConfig
+    from armctl.config.loader import ArmConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -22,8 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 def main() -> None:
     import mujoco
 
-    from armctl.arm import Arm
-    from armctl.config import load
+    from armctl.arm.core import Arm
+    from armctl.config.loader import load
     from armctl.physics.mjcf import SceneOptions, build_mjcf
     from armctl.physics.world import attach
 
@@ -59,7 +59,7 @@ def moves(cfg: ArmConfig, repeat: int) -> None:
     import math
     import statistics
 
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.physics.predict import predict_loads
     from armctl.physics.world import attach
 

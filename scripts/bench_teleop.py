@@ -33,10 +33,10 @@ from typing import Any
 
 import numpy as np
 
-from armctl import config
-from armctl.arm import Arm
+from armctl.arm.core import Arm
 from armctl.clock import RealClock
-from armctl.teleop import Teleop
+from armctl.config import loader as config
+from armctl.teleop.loop import Teleop
 
 IDS = [1, 2, 3, 4, 5, 6]
 BAUD = 1_000_000

@@ -177,8 +177,8 @@ class Loop:
 
 def arm_on(port: str, clock: Any) -> Any:
     """The calibrated demo SO-101 (armctl/data/demo-so101.toml) as a Feetech arm on ``port``."""
-    from armctl import config
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
+    from armctl.config import loader as config
 
     text = resources.files("armctl").joinpath("data/demo-so101.toml").read_text(encoding="utf-8")
     old = 'backend = "sim"'
@@ -246,7 +246,7 @@ def raw_loop(leader_tty: str, follower_tty: str, loop: Loop) -> Callable[[], Non
 
 
 def armctl_loop(la: Any, fa: Any, threaded: bool, loop: Loop) -> Any:
-    from armctl.teleop import Teleop
+    from armctl.teleop.loop import Teleop
 
     tele = Teleop(la, fa, threaded=threaded)
     tele.prepare()
@@ -299,8 +299,8 @@ def wire_limits() -> tuple[int, int, float, float]:
     """From the packets armctl sends, counted on an in-process emulated pair (as
     ``scripts/bench_teleop.py``'s ``wire_limits``): (leader bytes, follower bytes, cycles/s with
     the two exchanges in turn, and overlapped), return delays in."""
-    from armctl import config
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
+    from armctl.config import loader as config
 
     text = resources.files("armctl").joinpath("data/demo-so101.toml").read_text(encoding="utf-8")
     out = []

@@ -1,4 +1,4 @@
-"""What watching the servos costs the control loop (armctl.watch).
+"""What watching the servos costs the control loop (armctl.arm.watch).
 
 The same long joint move of the SO-101 (six STS3215, 1 Mbps, 50 Hz control) on the simulated
 bus, with the watch on (the default: one servo's load/voltage/temperature read per due cycle, at
@@ -26,8 +26,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def run(watch_on: bool, seconds: float, rate: float, physics: bool) -> dict[str, float]:
-    from armctl.arm import Arm
-    from armctl.config import load
+    from armctl.arm.core import Arm
+    from armctl.config.loader import load
     from armctl.physics.settings import WatchSettings
 
     cfg = load(ROOT / "config" / "so101.toml")
@@ -62,9 +62,9 @@ def run(watch_on: bool, seconds: float, rate: float, physics: bool) -> dict[str,
 def read_cost(reads: int = 300) -> tuple[float, float]:
     """(us per health read, us per cycle's sync write + sync read), measured back to back on
     the same simulated bus: the deterministic part of the watch's cost."""
-    from armctl.arm import Arm
-    from armctl.config import load
-    from armctl.watch import read_health
+    from armctl.arm.core import Arm
+    from armctl.arm.watch import read_health
+    from armctl.config.loader import load
 
     arm = Arm.from_config(load(ROOT / "config" / "so101.toml"), dry_run=True)
     with arm:

@@ -18,10 +18,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
 
-from armctl import config
-from armctl.arm import Arm
-from armctl.connect import make_bus
-from armctl.model import workspace_points
+from armctl.arm.connect import make_bus
+from armctl.arm.core import Arm
+from armctl.config import loader as config
+from armctl.plan.model import workspace_points
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -35,7 +35,7 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 @pytest.fixture(autouse=True)
 def _demo_arm_state(tmp_path_factory: pytest.TempPathFactory,
                     monkeypatch: pytest.MonkeyPatch) -> Path:
-    """The demo arm remembers its pose in a state file (armctl.demo_state): every test gets its
+    """The demo arm remembers its pose in a state file (armctl.arm.demo_state): every test gets its
     own, empty state directory, so no test sees another's pose (or the user's)."""
     path = tmp_path_factory.mktemp("armctl-state")
     monkeypatch.setenv("ARMCTL_STATE_DIR", str(path))
@@ -45,7 +45,7 @@ def _demo_arm_state(tmp_path_factory: pytest.TempPathFactory,
 @pytest.fixture
 def captured_buses(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[Any]]:
     """Every bus the CLI builds, so a test can read the simulated wire's packet trace."""
-    import armctl.connect as connect
+    import armctl.arm.connect as connect
 
     real = connect.make_bus
     made: list[Any] = []

@@ -1,7 +1,8 @@
 """The one small interface every servo bus offers.
 
 A bus speaks ids, register names and raw integer values (ticks). It knows nothing of arms, joints,
-angles or geometry: ``armctl.joints`` turns radians into ticks, ``armctl.arm`` decides what to send.
+angles or geometry: ``armctl.plan.joints`` turns radians into ticks, ``armctl.arm.core`` decides
+what to send.
 
 ``Bus`` is two layers, by responsibility: ``armctl.bus.transport.RegisterBus`` moves register
 values (backend hooks, lookups, checking, the tables' codec, sync reads and writes, retries,

@@ -129,7 +129,7 @@ class ModelTable:
     # Hardware error status register (Dynamixel X: Hardware Error Status; Feetech: Status), by mask.
     hardware_error_bits: Mapping[int, str] = field(default_factory=dict)
     # Physical constants (``[physics]``: stall torque, current, thermal constants) and watch
-    # thresholds (``[watch]``), used by armctl.physics and armctl.watch; empty when not tabled.
+    # thresholds (``[watch]``), used by armctl.physics and armctl.arm.watch; empty when not tabled.
     physics: Mapping[str, Any] = field(default_factory=dict)
     watch: Mapping[str, float] = field(default_factory=dict)
     sources: tuple[str, ...] = ()

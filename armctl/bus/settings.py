@@ -1,6 +1,6 @@
 """A bus's settings, every default with them, and the one way from them to ``create_bus``.
 
-A config's ``[bus]`` section (``armctl.config``) and the bus tools' options without a config
+A config's ``[bus]`` section (``armctl.config.loader``) and the bus tools' options without a config
 (``--backend``, ``--port``, ``--baudrate``, ``--protocol``) both come down to a ``BusSettings``;
 ``build_bus`` turns one into an unopened bus. The defaults (speed, protocol, retries, the adapter's
 latency timer) are decided here and nowhere else: the backends' keyword defaults are these

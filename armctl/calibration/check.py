@@ -17,7 +17,7 @@ from armctl.errors import BusError, UnknownModelError
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
-    from armctl.config import ArmConfig
+    from armctl.config.loader import ArmConfig
 
 SLACK_TICKS = 2
 
@@ -51,8 +51,8 @@ class JointCheck:
 
 def check(cfg: ArmConfig, bus: Bus) -> list[JointCheck]:
     from armctl.bus.models import model_by_name
-    from armctl.joints import span_degrees
-    from armctl.model import joint_map
+    from armctl.plan.joints import span_degrees
+    from armctl.plan.model import joint_map
 
     out = []
     for j, spec in zip(cfg.joints, joint_map(cfg.joints).joints, strict=True):

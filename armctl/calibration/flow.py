@@ -37,13 +37,13 @@ from armctl.calibration.result import JointResult, apply_to_text, describe, diff
 from armctl.calibration.unwrap import HomingPlan, RangeTracker, plan_homing
 from armctl.errors import BusError, CalibrationError
 from armctl.interrupts import shielded
-from armctl.joints import degrees_at, span_degrees
+from armctl.plan.joints import degrees_at, span_degrees
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
     from armctl.bus.models import ModelTable
-    from armctl.config import ArmConfig, JointConfig
-    from armctl.joints import Joint
+    from armctl.config.loader import ArmConfig, JointConfig
+    from armctl.plan.joints import Joint
 
 log = logging.getLogger(__name__)
 
@@ -125,7 +125,7 @@ class Calibration:
         names = list(joints) if joints else [j.name for j in cfg.joints]
         self.all_joints = not joints
         from armctl.bus.models import model_by_name
-        from armctl.model import joint_of
+        from armctl.plan.model import joint_of
 
         self.joints: dict[str, _Joint] = {}
         for n in names:

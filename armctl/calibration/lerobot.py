@@ -36,7 +36,7 @@ from armctl.calibration.result import JointResult, result_from_config
 from armctl.errors import CalibrationError
 
 if TYPE_CHECKING:
-    from armctl.config import ArmConfig, JointConfig
+    from armctl.config.loader import ArmConfig, JointConfig
 
 FIELDS = ("id", "drive_mode", "homing_offset", "range_min", "range_max")
 
@@ -91,7 +91,7 @@ def to_results(cfg: ArmConfig, data: dict[str, dict[str, int]]
                ) -> tuple[dict[str, JointResult], list[str]]:
     """The calibration per config joint, and notes for the user (unmatched motors, Drive Mode)."""
     from armctl.bus.models import model_by_name
-    from armctl.model import joint_of
+    from armctl.plan.model import joint_of
 
     notes: list[str] = []
     by_id = {v["id"]: k for k, v in data.items()}
@@ -180,7 +180,7 @@ def _gripper_from_range(j: JointConfig, r: JointResult, notes: list[str]) -> Joi
 
 def export(cfg: ArmConfig) -> dict[str, dict[str, int]]:
     from armctl.bus.models import model_by_name
-    from armctl.model import joint_of
+    from armctl.plan.model import joint_of
 
     out: dict[str, dict[str, int]] = {}
     for j in cfg.joints:

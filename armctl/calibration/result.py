@@ -22,8 +22,8 @@ from typing import TYPE_CHECKING, Any
 from armctl.errors import CalibrationError, ConfigError
 
 if TYPE_CHECKING:
-    from armctl.config import ArmConfig, JointConfig
-    from armctl.joints import Joint
+    from armctl.config.loader import ArmConfig, JointConfig
+    from armctl.plan.joints import Joint
 
 _DEG_DECIMALS = 2
 
@@ -44,13 +44,13 @@ class JointResult:
     closed_deg: float | None = None
 
     def angle_deg(self, ticks: float) -> float:
-        from armctl.joints import degrees_at
+        from armctl.plan.joints import degrees_at
 
         return degrees_at(ticks, self.zero_ticks, self.direction, self.ticks_per_turn)
 
     def ticks_at_deg(self, deg: float) -> float:
         """Ticks (unrounded) at ``deg`` degrees, with this result's zero and direction."""
-        from armctl.joints import ticks_at, ticks_per_rad
+        from armctl.plan.joints import ticks_at, ticks_per_rad
 
         return ticks_at(math.radians(deg), float(self.zero_ticks), float(self.direction),
                         ticks_per_rad(self.ticks_per_turn))
@@ -177,7 +177,7 @@ def validate(text: str, path: Path | None, changed: Iterable[str] | None = None)
     The refusal speaks of what this calibration changed (``changed``: the joints calibrated)
     and of the one value that no longer fits, by the joint's name, with the fix for that value:
     not a list of everything that might in general go wrong."""
-    from armctl import config
+    from armctl.config import loader as config
 
     try:
         return config.loads(text, path=path)

@@ -27,7 +27,7 @@ from armctl.cli.app import (
 from armctl.cli.checks import bounded, plot_file
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm, MoveResult, Plan
+    from armctl.arm.core import Arm, MoveResult, Plan
 
 
 def _run(st: State, arm: Arm, plan: Plan, plot: Path | None) -> None:
@@ -45,7 +45,7 @@ def _run(st: State, arm: Arm, plan: Plan, plot: Path | None) -> None:
         data["peak_load"] = extra
         text += "\n" + lines
     if plot is not None:
-        from armctl.plot import plot_plan
+        from armctl.cli.plot import plot_plan
 
         plot_plan(arm, plan, plot)
         data["plot"] = str(plot)
@@ -209,7 +209,7 @@ def gripper(
         raise UsageError("--force applies to `gripper close` only",
                          hint="opening always releases the force limit")
     if force is not None:
-        from armctl.grasp import check_force
+        from armctl.arm.grasp import check_force
 
         try:
             check_force(force)
@@ -227,7 +227,7 @@ def gripper(
             emit(st, data, text)
             return
         plan = arm.plan_gripper(frac)
-        from armctl.grasp import release
+        from armctl.arm.grasp import release
 
         release(arm)  # a grasp's force limit (still set from an earlier run) is lifted first
         _run(st, arm, plan, None)
@@ -239,7 +239,7 @@ def pose(ctx: typer.Context) -> None:
     """Where the arm is: each joint's angle (deg) read from the servos, and the tip (mm)."""
     st = state(ctx)
     from armctl.cli.common import make_arm
-    from armctl.model import workspace_problem
+    from armctl.plan.model import workspace_problem
 
     with make_arm(st) as arm:
         q = arm.read_vector()

@@ -190,7 +190,7 @@ def status(
         raise UsageError("--interval and --count apply to --watch only", hint="add --watch")
     bus, names = open_tool_bus(st, backend, protocol, port, baudrate)
     if st.physics:  # before the port opens: refused unless the bus is simulated
-        from armctl.connect import resolve_config
+        from armctl.arm.connect import resolve_config
         from armctl.physics.world import attach_configured
 
         world = attach_configured(resolve_config(st.config), bus)
@@ -328,8 +328,8 @@ def _hold_goals(st: State, bus: Bus, targets: list[int], configured: bool) -> di
     present = bus.read_positions(targets)
     if not configured:
         return present
-    from armctl.connect import resolve_config
-    from armctl.model import joint_map
+    from armctl.arm.connect import resolve_config
+    from armctl.plan.model import joint_map
 
     cfg = resolve_config(st.config)
     known = [j for j in cfg.joints if j.servo_id in present]
@@ -356,9 +356,9 @@ def sim_bus(ctx: typer.Context) -> None:
 
         raise UnsupportedError("sim-bus needs pseudo-terminals, which Windows does not have",
                                hint="use --dry-run, or run sim-bus on Linux or macOS")
+    from armctl.arm.connect import make_bus, resolve_config
     from armctl.bus.sim.pty import PtyServer
     from armctl.clock import RealClock
-    from armctl.connect import make_bus, resolve_config
 
     st = state(ctx)
     cfg = resolve_config(st.config)

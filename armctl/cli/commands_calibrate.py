@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from armctl.bus.base import Bus
     from armctl.calibration.console import Operator
     from armctl.cli.app import State
-    from armctl.config import ArmConfig
+    from armctl.config.loader import ArmConfig
 
 
 def make_operator(assume_yes: bool, to_stderr: bool = False) -> Operator:
@@ -34,7 +34,7 @@ def make_operator(assume_yes: bool, to_stderr: bool = False) -> Operator:
 
 
 def open_bus(cfg: ArmConfig, st: State) -> Bus:
-    from armctl.connect import make_bus, trace_printer
+    from armctl.arm.connect import make_bus, trace_printer
 
     return make_bus(cfg, port=st.port, simulate=st.dry_run,
                     trace=trace_printer(cfg) if st.trace else None)

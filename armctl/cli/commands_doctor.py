@@ -28,7 +28,7 @@ def doctor(
 
     st = state(ctx)
     cfg = load_config(st)
-    from armctl.connect import trace_printer
+    from armctl.arm.connect import trace_printer
 
     def confirm(prompt: str) -> bool:
         return yes or typer.confirm(prompt, default=False, err=True)

@@ -26,8 +26,13 @@ def ik_cmd(
 
     from armctl.choices import ELBOWS
     from armctl.cli.common import load_config, target_mm
-    from armctl.model import build_kinematics, joint_map, kinematic_joint_names, workspace_problem
-    from armctl.planner import name_the_joint
+    from armctl.plan.model import (
+        build_kinematics,
+        joint_map,
+        kinematic_joint_names,
+        workspace_problem,
+    )
+    from armctl.plan.planner import name_the_joint
 
     st = state(ctx)
     elbow_choice = choice(elbow, ELBOWS, "--elbow")
@@ -79,7 +84,12 @@ def fk_cmd(
     import numpy as np
 
     from armctl.cli.common import load_config
-    from armctl.model import build_kinematics, joint_map, kinematic_joint_names, workspace_problem
+    from armctl.plan.model import (
+        build_kinematics,
+        joint_map,
+        kinematic_joint_names,
+        workspace_problem,
+    )
 
     st = state(ctx)
     cfg = load_config(st)

@@ -1,6 +1,6 @@
 """``replay`` and ``export-lerobot``: a recording (``armctl record``) played back within the
-arm's limits, or written as a LeRobot dataset. The logic is in ``armctl.record`` and
-``armctl.lerobot_export``; this module checks the command line and the file before any arm is
+arm's limits, or written as a LeRobot dataset. The logic is in ``armctl.record.take`` and
+``armctl.record.lerobot``; this module checks the command line and the file before any arm is
 opened, and reports."""
 
 from __future__ import annotations
@@ -36,8 +36,8 @@ def replay(
     """Play a recording back: a planned approach to its first pose, then the recording,
     re-timed within every joint's limits and checked whole before the first byte."""
     st = state(ctx)
-    from armctl import record as recmod
     from armctl.cli.common import MoveProgress, load_config, make_arm
+    from armctl.record import take as recmod
 
     rec = recmod.load(file)  # a bad file is refused before any port is opened
     # so is a recording of another arm's joints, and an arm that may not move
@@ -57,7 +57,7 @@ def replay(
                 f"({rp.replay.path.steps - 1} steps; recorded pace {rp.recorded_seconds:.2f} s"
                 + (", slowed where it was faster than the limits)" if rp.slowed else ")"))
         if plot is not None:
-            from armctl.plot import plot_plan
+            from armctl.cli.plot import plot_plan
 
             plot_plan(arm, rp.replay, plot)
             data["plot"] = str(plot)
@@ -93,7 +93,7 @@ def export_lerobot(
     """Write a recording as a LeRobot dataset (format v2.1: meta/info.json, one Parquet file a
     episode), for training a LeRobot policy. Needs pyarrow: pip install 'armctl[lerobot]'."""
     st = state(ctx)
-    from armctl.lerobot_export import export
+    from armctl.record.lerobot import export
 
     # export() loads the recording and bounds its frames before it imports pyarrow
     info = export(file, outdir, fps=fps, task=task, robot_type=robot_type)

@@ -42,8 +42,8 @@ def set_id_cmd(
     yes: bool = _YES,
 ) -> None:
     """Give the servo at id OLD the id NEW (EEPROM; torque is switched off first)."""
+    from armctl.doctor.servo_setup import set_id
     from armctl.errors import UsageError
-    from armctl.servo_setup import set_id
 
     for what, sid in (("present", old), ("new", new)):
         if not 0 <= sid <= 252:
@@ -72,7 +72,7 @@ def set_baud_cmd(
     yes: bool = _YES,
 ) -> None:
     """Set the servo's bus speed to BPS (EEPROM; verified at the new speed)."""
-    from armctl.servo_setup import set_baudrate
+    from armctl.doctor.servo_setup import set_baudrate
 
     st = state(ctx)
     bus, _ = open_tool_bus(st, backend, protocol, port, baudrate)
@@ -92,9 +92,9 @@ def setup_ids_cmd(
     yes: bool = _YES,
 ) -> None:
     """Guided: connect each joint's servo alone, and it gets the config's id and baud rate."""
+    from armctl.arm.connect import make_bus, trace_printer
     from armctl.cli.common import announce, load_config
-    from armctl.connect import make_bus, trace_printer
-    from armctl.servo_setup import ConnectPrompt, assign_ids, factory_servo_plugger
+    from armctl.doctor.servo_setup import ConnectPrompt, assign_ids, factory_servo_plugger
 
     st = state(ctx)
     cfg = load_config(st)

@@ -1,7 +1,7 @@
 """``teleop`` and ``record``: a leader arm drives a follower, and sessions (teleop or
-hand-guided) are recorded to CSV. The logic is in ``armctl.teleop`` and ``armctl.record``; this
-module opens the arms, shows the status line and writes the files. Playing recordings back and
-exporting them: ``armctl.cli.commands_replay``."""
+hand-guided) are recorded to CSV. The logic is in ``armctl.teleop.loop`` and
+``armctl.record.take``; this module opens the arms, shows the status line and writes the
+files. Playing recordings back and exporting them: ``armctl.cli.commands_replay``."""
 
 from __future__ import annotations
 
@@ -19,11 +19,11 @@ from armctl.cli.checks import bounded, output_file
 from armctl.errors import ArmError
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm
-    from armctl.config import ArmConfig
+    from armctl.arm.core import Arm
+    from armctl.config.loader import ArmConfig
     from armctl.errors import BusError
-    from armctl.record import Recorder
-    from armctl.teleop import Status, Summary
+    from armctl.record.take import Recorder
+    from armctl.teleop.loop import Status, Summary
 
 #: how long a session may be asked to last (--seconds): a week is beyond any session
 SESSION_S = Bound("s", 0.0, 7 * 24 * 3600.0, positive=True)
@@ -63,7 +63,7 @@ _TIMEOUT = typer.Option(None, "--leader-timeout-ms", help="Hold the follower aft
 def _demo() -> ArmConfig:
     from importlib import resources
 
-    from armctl import config
+    from armctl.config import loader as config
 
     text = resources.files("armctl").joinpath("data/demo-so101.toml").read_text(encoding="utf-8")
     return config.loads(text)
@@ -71,7 +71,7 @@ def _demo() -> ArmConfig:
 
 def _configs(st: State, leader: Path | None, follower: Path | None,
              dry: bool) -> tuple[ArmConfig, ArmConfig]:
-    from armctl.connect import resolve_config
+    from armctl.arm.connect import resolve_config
     from armctl.errors import ConfigError
 
     if st.port:
@@ -98,7 +98,7 @@ def _open_pair(st: State, leader: Path | None, follower: Path | None, leader_por
                follower_port: str | None, dry: bool) -> tuple[Arm, Arm]:
     from armctl.cli.common import announce
     from armctl.clock import RealClock
-    from armctl.teleop import check_calibrated
+    from armctl.teleop.loop import check_calibrated
 
     lcfg, fcfg = _configs(st, leader, follower, dry)
     check_calibrated(lcfg, "leader")  # before any port is opened
@@ -123,15 +123,15 @@ def _open_pair(st: State, leader: Path | None, follower: Path | None, leader_por
 
 def _open_one(st: State, role: str, cfg: ArmConfig, port: str | None, dry: bool,
               clock: Any) -> Arm:
-    from armctl.arm import Arm
-    from armctl.connect import trace_printer
+    from armctl.arm.connect import trace_printer
+    from armctl.arm.core import Arm
     from armctl.errors import BusError
 
     trace = trace_printer(cfg) if st.trace else None
     start = None
     if dry and cfg.bus.backend != "sim":
         # with a port, the real arm's pose is read (read-only) and the simulation starts there
-        from armctl.connect import dry_run_start
+        from armctl.arm.connect import dry_run_start
 
         try:
             start = dry_run_start(cfg, port, trace=trace)
@@ -224,8 +224,8 @@ def _session(
     follower_port: str | None, hz: float | None, seconds: float | None, dry: bool,
     timeout_ms: float | None, out: Path | None, threads: bool = False,
 ) -> None:
-    from armctl.record import LEADER_PREFIX, Recorder, columns
-    from armctl.teleop import ScriptedHand, Teleop
+    from armctl.record.take import LEADER_PREFIX, Recorder, columns
+    from armctl.teleop.loop import ScriptedHand, Teleop
 
     dry = dry or st.dry_run
     la, fa = _open_pair(st, leader, follower, leader_port, follower_port, dry)
@@ -362,13 +362,13 @@ def record(
 
 def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | None,
                     dry: bool) -> None:
-    from armctl.arm import Arm
+    from armctl.arm.connect import trace_printer
+    from armctl.arm.core import Arm
     from armctl.cli.common import announce, load_config
     from armctl.clock import RealClock
-    from armctl.connect import trace_printer
     from armctl.errors import ConfigError
-    from armctl.record import Recorder, columns
-    from armctl.teleop import ScriptedHand
+    from armctl.record.take import Recorder, columns
+    from armctl.teleop.loop import ScriptedHand
 
     if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
         raise ConfigError(f"--seconds must be a positive number, not {seconds}")

@@ -17,7 +17,7 @@ import typer
 from armctl.cli.app import app, state, user_errors
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.errors import PortBusyError
     from armctl.view.follow import FollowSession
 
@@ -45,9 +45,9 @@ def view(
     from armctl.view import require_viser
 
     require_viser()  # before the port is opened: a missing extra changes nothing on the bus
+    from armctl.arm.connect import is_simulated
     from armctl.cli.common import load_config, make_arm
     from armctl.clock import RealClock
-    from armctl.connect import is_simulated
 
     if share and not is_simulated(load_config(st), st.dry_run):
         from armctl.errors import UnsupportedError

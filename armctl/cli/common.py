@@ -19,10 +19,10 @@ from armctl.cli.checks import bounded, protocol
 if TYPE_CHECKING:
     import numpy as np
 
-    from armctl.arm import Arm, Plan
+    from armctl.arm.core import Arm, Plan
     from armctl.bus.base import Bus
     from armctl.clock import Clock
-    from armctl.config import ArmConfig
+    from armctl.config.loader import ArmConfig
 
 
 # Options of the bus tools (scan, status, torque, set-id, set-baud) for a bus no config describes.
@@ -44,7 +44,7 @@ def open_tool_bus(st: State, backend: str | None, protocol: float | None, port: 
     Explicit ``--backend`` means "no config": the options describe the bus. Otherwise the config
     (or the demo arm) does, with ``--port`` / ``--baudrate`` overriding it.
     """
-    from armctl.connect import make_bus, trace_printer
+    from armctl.arm.connect import make_bus, trace_printer
 
     port = port or st.port
     if backend is not None:
@@ -65,9 +65,9 @@ def _bus_without_config(st: State, backend: str, protocol: float | None, port: s
     """``--backend``: the bus the options describe, every default from ``BusSettings``. A dry
     run has nothing to simulate without a config, so it gets the real port, read-only (scan
     works; set-id and the like are refused before a byte is sent)."""
+    from armctl.arm.connect import trace_printer_for
     from armctl.bus import FAMILIES
     from armctl.bus.settings import DEFAULT_BAUDRATE, BusSettings, build_bus
-    from armctl.connect import trace_printer_for
     from armctl.errors import PortUnavailableError, UsageError
 
     if backend == "sim":
@@ -94,7 +94,7 @@ def _bus_without_config(st: State, backend: str, protocol: float | None, port: s
 
 
 def load_config(st: State) -> ArmConfig:
-    from armctl.connect import resolve_config
+    from armctl.arm.connect import resolve_config
 
     return resolve_config(st.config)
 
@@ -125,8 +125,8 @@ def make_arm(st: State, *, clock: Clock | None = None) -> Arm:
     """The arm of the global options. A dry run first reads the real arm's pose (read-only)
     when there is a port, and says where its simulation starts (``StartPose.describe``).
     ``clock``: the view runs a simulated arm in real time."""
-    from armctl.arm import Arm
-    from armctl.connect import dry_run_start, trace_printer
+    from armctl.arm.connect import dry_run_start, trace_printer
+    from armctl.arm.core import Arm
 
     cfg = load_config(st)
     if st.physics and not (st.dry_run or cfg.bus.backend == "sim"):

@@ -7,8 +7,8 @@ import math
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm, Plan
-    from armctl.grasp import GraspResult
+    from armctl.arm.core import Arm, Plan
+    from armctl.arm.grasp import GraspResult
 
 
 def load_report(arm: Arm, plan: Plan) -> tuple[dict[str, Any], str]:

@@ -17,7 +17,7 @@ import typer
 from armctl.errors import ArmError
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
 
 HELP = ("keys: 1-9 pick joint, +/- (or d/a) step, ]/[ bigger/smaller step, h home (asks y), "
         "q quit")

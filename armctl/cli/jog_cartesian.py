@@ -19,7 +19,7 @@ import typer
 from armctl.errors import ArmError
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
 
 HELP = ("keys: x/X y/Y z/Z move the tip -/+ one step (mm), p/P tool pitch -/+ (deg), "
         "]/[ bigger/smaller step, q quit")

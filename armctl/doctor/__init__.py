@@ -36,7 +36,7 @@ from armctl.errors import ArmError, BusError, PortBusyError
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
-    from armctl.config import ArmConfig
+    from armctl.config.loader import ArmConfig
 
 
 def run(
@@ -54,7 +54,7 @@ def run(
     ``fix_return_delay``: ask (prompt -> yes?) to set slow return delays to 0 after the checks.
     ``trace`` sees every packet (``--trace``).
     """
-    from armctl.connect import is_simulated, make_bus
+    from armctl.arm.connect import is_simulated, make_bus
 
     host = host or Host()
     simulated = is_simulated(cfg, simulate) if bus is None else bus.simulated

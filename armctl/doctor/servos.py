@@ -19,7 +19,7 @@ from armctl.errors import (
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
     from armctl.bus.models import ModelTable
-    from armctl.config import ArmConfig, JointConfig
+    from armctl.config.loader import ArmConfig, JointConfig
 
 log = logging.getLogger(__name__)
 

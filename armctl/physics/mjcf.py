@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from armctl.config import ArmConfig, JointConfig
+from armctl.config.loader import ArmConfig, JointConfig
 from armctl.physics.constants import constants_for
 
 LINK_KG_PER_M = 0.15  # a 3-D printed link, ~15 g per 100 mm

@@ -24,8 +24,8 @@ from armctl.physics.constants import constants_for
 from armctl.physics.mjcf import SceneOptions, build_mjcf
 
 if TYPE_CHECKING:
-    from armctl.config import ArmConfig
-    from armctl.planner import Plan
+    from armctl.config.loader import ArmConfig
+    from armctl.plan.planner import Plan
 
 
 @dataclass(frozen=True)

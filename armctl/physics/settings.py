@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from armctl.config import _Reader
+    from armctl.config.loader import _Reader
 
 WATCH_ACTIONS = ("stop", "lower", "limp")
 THRESHOLDS = ("temperature_warn_c", "temperature_act_c", "load_warn_pct", "load_act_pct",

@@ -19,16 +19,16 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from armctl.joints import angle_at, ticks_at
 from armctl.physics import firmware, require_mujoco
 from armctl.physics.constants import ServoConstants, constants_for
 from armctl.physics.mjcf import SceneOptions, build_mjcf
+from armctl.plan.joints import angle_at, ticks_at
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
     from armctl.bus.sim.servo import SimServo
     from armctl.bus.sim.wire import SimWire
-    from armctl.config import ArmConfig
+    from armctl.config.loader import ArmConfig
 
 AMBIENT_C = 25.0
 # ohm: the supply's output resistance plus its wires and connectors, shared by every servo on
@@ -90,7 +90,7 @@ class PhysicalWorld:
         supply_resistance: float = SUPPLY_RESISTANCE,
     ) -> None:
         from armctl.bus.models import model_by_name
-        from armctl.model import joint_map
+        from armctl.plan.model import joint_map
 
         self.mujoco: Any = require_mujoco()
         self.cfg = cfg

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 from armctl.errors import ArmError
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.view.channel import Follower
     from armctl.view.follow import FollowSession
     from armctl.view.server import ViewServer

@@ -26,7 +26,7 @@ from armctl.view.channel import Follower, Reading, owner_alive
 from armctl.view.session import ServoReport, Snapshot, ViewSession
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm, Plan
+    from armctl.arm.core import Arm, Plan
 
 log = logging.getLogger(__name__)
 

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
 
 ARC_POINTS = 24
 NEAR_LIMIT = math.radians(5.0)  # a joint this close to an end of its range is drawn as warning
@@ -131,7 +131,7 @@ def workspace_shapes(arm: Arm) -> list[Box | Cylinder]:
 
     The floor bounds the last coordinate (z for a yaw arm, y for a planar one) and is drawn as a
     thin slab; keep-outs are boxes (``lo``/``hi`` corners) or upright cylinders (``center``,
-    ``radius``, and for a yaw arm ``lo``/``hi`` = (z_min,)/(z_max,)), as ``armctl.workspace``
+    ``radius``, and for a yaw arm ``lo``/``hi`` = (z_min,)/(z_max,)), as ``armctl.plan.workspace``
     describes them. Read by attribute, so a limit this drawing does not know is skipped, not
     drawn wrong."""
     ws = getattr(arm.config, "workspace", None)

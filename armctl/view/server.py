@@ -39,7 +39,7 @@ from armctl.view import geometry
 from armctl.view.session import Snapshot, ViewSession
 
 if TYPE_CHECKING:
-    from armctl.arm import Plan
+    from armctl.arm.core import Plan
     from armctl.view.share import SharedBus
 
 log = logging.getLogger(__name__)

@@ -31,7 +31,7 @@ import numpy as np
 from armctl.errors import ArmError, MoveInterrupted
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm, Plan
+    from armctl.arm.core import Arm, Plan
 
 log = logging.getLogger(__name__)
 

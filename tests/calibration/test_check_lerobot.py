@@ -10,9 +10,9 @@ from typing import Any
 import pytest
 from typer.testing import CliRunner
 
-from armctl import config
 from armctl.calibration import lerobot
 from armctl.cli.app import app
+from armctl.config import loader as config
 from tests.support.cli import capture_bus
 
 runner = CliRunner()

@@ -11,12 +11,12 @@ import pytest
 from test_flow import PLAN, assert_matches_hand, hand_script, place
 from typer.testing import CliRunner
 
-from armctl import config
+from armctl.arm.connect import make_bus
 from armctl.calibration.console import ConsoleOperator
 from armctl.calibration.flow import SUPPORT
 from armctl.cli import commands_calibrate
 from armctl.cli.app import app
-from armctl.connect import make_bus
+from armctl.config import loader as config
 from tests.support.calibration import ROOT
 
 runner = CliRunner()

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from armctl import config
 from armctl.calibration.flow import calibrate
 from armctl.calibration.unwrap import WrapError
+from armctl.config import loader as config
 from tests.support.calibration import ScriptedOperator, open_sim, sweep
 
 TPT = 4096

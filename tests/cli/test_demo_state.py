@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 from typer.testing import CliRunner
 
-from armctl import demo_state
+from armctl.arm import demo_state as demo_state
 from armctl.cli.main import app
 
 ROOT = Path(__file__).resolve().parents[2]

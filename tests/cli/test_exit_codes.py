@@ -32,7 +32,7 @@ def readme_table() -> dict[int, str]:
 @pytest.fixture
 def on_wire(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[Callable[[Any], None]]]:
     """Functions applied to the emulated wire of every bus the CLI builds."""
-    import armctl.connect as connect
+    import armctl.arm.connect as connect
 
     real = connect.make_bus
     hooks: list[Callable[[Any], None]] = []

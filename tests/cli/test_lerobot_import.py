@@ -18,9 +18,9 @@ from typing import Any
 import pytest
 from typer.testing import CliRunner
 
-from armctl import config
+from armctl.arm.connect import make_bus
 from armctl.cli.main import app
-from armctl.connect import make_bus
+from armctl.config import loader as config
 from tests.support.cli import capture_bus
 
 ROOT = Path(__file__).resolve().parents[2]

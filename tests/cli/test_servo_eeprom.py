@@ -18,7 +18,7 @@ from typer.testing import CliRunner
 from armctl.bus import create_bus
 from armctl.bus.models import model_by_name
 from armctl.cli.main import app
-from armctl.servo_setup import set_baudrate
+from armctl.doctor.servo_setup import set_baudrate
 
 runner = CliRunner()
 

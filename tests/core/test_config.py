@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from armctl import config
+from armctl.config import loader as config
 from armctl.errors import ArmError, ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from armctl.errors import JointLimitError
-from armctl.joints import Joint, JointMap
+from armctl.plan.joints import Joint, JointMap
 
 
 def _map(direction: int = 1, zero: int = 2048, lo: float = -90, hi: float = 90) -> JointMap:

@@ -11,13 +11,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from armctl import config
-from armctl.arm import Arm
-from armctl.connect import make_bus
-from armctl.joints import angle_at, degrees_at, ticks_at, ticks_per_rad
+from armctl.arm.connect import make_bus
+from armctl.arm.core import Arm
+from armctl.config import loader as config
 from armctl.kinematics import KinematicModel, PlanarChain, YawArm
-from armctl.model import ArmModel, build_kinematics, kinematic_joint_names
-from armctl.planner import Planner
+from armctl.plan.joints import angle_at, degrees_at, ticks_at, ticks_per_rad
+from armctl.plan.model import ArmModel, build_kinematics, kinematic_joint_names
+from armctl.plan.planner import Planner
 from tests.support.arm import ROOT
 
 SO101 = ROOT / "config" / "so101.toml"

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from armctl import motion
 from armctl.errors import MotionError
+from armctl.plan import motion as motion
 
 DT = 0.02
 

@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 
-from armctl.config import ArmConfig
+from armctl.config.loader import ArmConfig
 
 
 @pytest.fixture
@@ -20,9 +20,9 @@ def pty_arm(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     """``start(cfg)`` -> (tty path, the emulated arm's SimWire), servers stopped afterwards."""
     if sys.platform == "win32":  # pragma: no cover
         pytest.skip("pseudo-terminals are POSIX")
+    from armctl.arm.connect import make_bus
     from armctl.bus.sim.pty import PtyServer
     from armctl.clock import RealClock
-    from armctl.connect import make_bus
 
     monkeypatch.setenv("ARMCTL_LOCK_DIR", str(tmp_path))
     servers: list[PtyServer] = []

@@ -16,12 +16,12 @@ from typing import Any
 
 import pytest
 
-from armctl import config
 from armctl.bus.protocol import Framer, decode, parse_instruction
 from armctl.bus.readonly import READ_INSTRUCTIONS
 from armctl.cli.app import State
 from armctl.cli.commands_arm import _run
 from armctl.cli.common import make_arm
+from armctl.config import loader as config
 from tests.support.dryrun import ROOT, calibrated_copy
 
 PLANAR2 = ROOT / "config" / "planar-2link.toml"

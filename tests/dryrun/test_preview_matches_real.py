@@ -17,10 +17,10 @@ from typing import Any
 
 import pytest
 
-from armctl import config
-from armctl.arm import Arm
+from armctl.arm.connect import make_bus, read_start
+from armctl.arm.core import Arm
 from armctl.bus.readonly import READ_INSTRUCTIONS
-from armctl.connect import make_bus, read_start
+from armctl.config import loader as config
 from tests.support.dryrun import ROOT, calibrated_copy
 
 # (config, joint moved away from zero and by how much in degrees, the move to preview)

@@ -14,11 +14,11 @@ from typing import Any
 import pytest
 from typer.testing import CliRunner
 
-from armctl import config
-from armctl.arm import Arm
+from armctl.arm.connect import assumed_start, dry_run_port, dry_run_start, make_bus, read_start
+from armctl.arm.core import Arm
 from armctl.bus.readonly import READ_INSTRUCTIONS
 from armctl.cli.main import app
-from armctl.connect import assumed_start, dry_run_port, dry_run_start, make_bus, read_start
+from armctl.config import loader as config
 from armctl.errors import BusError, PortUnavailableError, UnknownModelError
 from tests.support.dryrun import ROOT
 

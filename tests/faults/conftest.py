@@ -12,7 +12,7 @@ from tests.support.faults import FaultHook
 
 @pytest.fixture
 def fault_hook(monkeypatch: pytest.MonkeyPatch) -> Iterator[FaultHook]:
-    import armctl.connect as connect
+    import armctl.arm.connect as connect
 
     real = connect.make_bus
     hook = FaultHook()

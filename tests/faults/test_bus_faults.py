@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from armctl.arm import Arm
+from armctl.arm.core import Arm
 from armctl.errors import (
     BusError,
     BusTimeoutError,

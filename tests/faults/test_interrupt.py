@@ -16,8 +16,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from armctl import config
-from armctl.arm import Arm
+from armctl.arm.core import Arm
+from armctl.config import loader as config
 from armctl.errors import MoveInterrupted
 from tests.support.wirecheck import Rx, Tx, goal_writes_since, torque_writes_since, walk
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from armctl.arm import Arm
+from armctl.arm.core import Arm
 from armctl.bus.portlock import PortLock, read_holder
 from armctl.cli.main import app
 from armctl.errors import BusError, PortBusyError, PortUnavailableError

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from armctl.arm import TORQUE_CHECK_EVERY, Arm
+from armctl.arm.core import TORQUE_CHECK_EVERY, Arm
 from armctl.errors import HardwareError, MotionError
 
 ROOT = Path(__file__).resolve().parents[2]

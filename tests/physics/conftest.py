@@ -44,7 +44,7 @@ def so101_text(rest: str = "{}") -> str:
 
 def so101_config() -> Any:
     """``so101_text()`` loaded."""
-    from armctl.config import loads
+    from armctl.config.loader import loads
 
     return loads(so101_text(), path=Path(SO101))
 
@@ -59,7 +59,7 @@ def so101_file(tmp_path: Path, extra: str = "", rest: str = "{}") -> str:
 def so101() -> Iterator[tuple[Any, Any]]:
     """The SO-101 on the physical simulation, a 30 mm object between its jaws, holding its
     zero pose (torque on, so it does not fall)."""
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.physics.mjcf import SceneOptions
     from armctl.physics.world import attach
 

@@ -105,7 +105,7 @@ def test_the_firmware_overload_protection_drops_a_full_force_hold(so101) -> None
 
 
 def test_a_grasp_of_nothing_closes_fully_at_low_force() -> None:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.physics.world import attach
 
     cfg = so101_config()
@@ -187,7 +187,7 @@ def test_cli_gripper_open_lifts_a_limit_left_by_an_earlier_grasp(monkeypatch) ->
     must lift it, and does so before the first goal."""
     from typer.testing import CliRunner
 
-    import armctl.connect as connect
+    import armctl.arm.connect as connect
     from armctl.cli.main import app
 
     made = []
@@ -219,8 +219,8 @@ def test_a_dynamixel_gripper_grasps_with_goal_pwm_or_goal_current(mode: int, reg
                                                                   ) -> None:
     """The Koch's XL330 gripper: position mode bounds the force with the goal PWM,
     current-based position mode (5) with the goal current; both stop at the same contact."""
-    from armctl.arm import Arm
-    from armctl.config import load
+    from armctl.arm.core import Arm
+    from armctl.config.loader import load
     from armctl.physics.mjcf import SceneOptions, jaw_angle_at_contact
     from armctl.physics.world import attach
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from armctl.config import loads
+from armctl.config.loader import loads
 from armctl.errors import ConfigError
 from tests.physics.conftest import SO101
 

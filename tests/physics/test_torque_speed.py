@@ -68,7 +68,7 @@ def test_the_supply_picks_the_sts3215_winding() -> None:
 
 
 def _world(payload_g: float = 0.0, supply_v: float | None = None):
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.physics.mjcf import SceneOptions
     from armctl.physics.world import attach
 
@@ -179,7 +179,7 @@ def test_the_dry_run_counts_speed_in_the_load_it_predicts() -> None:
     """The same move planned fast and slow: the same torque to carry the arm, but the fast
     plan's peak need is higher by what the line takes at its speed (as the simulated servo then
     shows); the static load at rest is the same."""
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.physics.predict import predict_loads
 
     cfg = so101_config()

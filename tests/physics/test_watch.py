@@ -8,15 +8,15 @@ import math
 
 import pytest
 
+from armctl.arm.watch import WatchStop
 from armctl.bus.models import model_by_name
-from armctl.watch import WatchStop
 from tests.physics.conftest import SO101, deg, overload_protection_off, so101_config
 
 STS = model_by_name("sts3215").watch
 
 
 def _arm(*, watch: dict | None = None, ambient_c: float = 25.0, obstacle=None, object_mm=0.0):
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.physics.mjcf import SceneOptions
     from armctl.physics.settings import WatchSettings
     from armctl.physics.world import attach
@@ -63,7 +63,7 @@ def test_a_move_into_an_obstacle_is_stopped_within_a_few_cycles_naming_the_joint
 
 @pytest.mark.kinematic
 def test_the_kinematic_simulator_never_stalls_or_warns() -> None:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
 
     with Arm.from_config(SO101, dry_run=True) as arm:
         said: list[str] = []
@@ -147,7 +147,7 @@ def test_config_thresholds_override_the_model() -> None:
 
 
 def test_a_low_supply_is_warned_about() -> None:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.physics.world import attach
 
     cfg = so101_config()
@@ -163,8 +163,8 @@ def test_a_low_supply_is_warned_about() -> None:
 
 @pytest.mark.kinematic
 def test_thresholds_come_from_the_model_table_then_the_config() -> None:
+    from armctl.arm.watch import thresholds_for
     from armctl.physics.settings import WatchSettings
-    from armctl.watch import thresholds_for
 
     sts = thresholds_for("sts3215", WatchSettings())
     assert (sts.temperature_warn, sts.temperature_act) == (STS["temperature_warn_c"],
@@ -183,7 +183,7 @@ def test_thresholds_come_from_the_model_table_then_the_config() -> None:
 def test_lower_halves_down_to_ten_percent_at_most_every_30_s_then_stops() -> None:
     import dataclasses as dc
 
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.physics.settings import WatchSettings
 
     cfg = dc.replace(so101_config(), watch=WatchSettings(action="lower"))
@@ -209,8 +209,8 @@ def test_a_dynamixel_arm_into_an_obstacle_is_stopped_and_named_before_its_firmwa
     """The demo arm's XL430 shoulder pushed into a box (the same one that, unwatched, runs it
     into its firmware's overload after 1.5 s: tests/physics/test_world.py): watched, the stall is
     caught within a few cycles, naming the joint, and the servo never reports overload."""
-    from armctl.arm import Arm
-    from armctl.config import builtin_demo
+    from armctl.arm.core import Arm
+    from armctl.config.loader import builtin_demo
     from armctl.physics.mjcf import SceneOptions
     from armctl.physics.world import attach
 

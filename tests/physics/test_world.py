@@ -18,7 +18,7 @@ CONFIGS = [str(ROOT / "config" / n) for n in
 def test_every_shipped_arm_has_a_model(path: str) -> None:
     import mujoco
 
-    from armctl.config import load
+    from armctl.config.loader import load
     from armctl.physics.mjcf import build_mjcf
 
     cfg = load(path)
@@ -34,7 +34,7 @@ def test_every_shipped_arm_has_a_model(path: str) -> None:
 
 @pytest.mark.kinematic
 def test_kinematic_simulator_stays_the_default() -> None:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
 
     with Arm.from_config(SO101, dry_run=True) as arm:
         assert all(s.dynamics is None for s in arm.bus.sim.servos.values())
@@ -114,7 +114,7 @@ def test_the_wire_reports_the_supply_less_its_resistance_times_the_current(ohm: 
     stretched-out arm draws amps, so a 0.5 ohm supply sags visibly and an ideal one not at all."""
     import dataclasses
 
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.physics.settings import PhysicsSettings
     from armctl.physics.world import attach_configured
 
@@ -201,8 +201,8 @@ def test_dynamixel_alarms_set_the_alert_bit_and_follow_shutdown() -> None:
     torque but report it too."""
     from pathlib import Path
 
-    from armctl.arm import Arm
-    from armctl.config import load
+    from armctl.arm.core import Arm
+    from armctl.config.loader import load
     from armctl.physics.world import attach
 
     cfg = load(str(Path(SO101).with_name("koch.toml")))
@@ -226,7 +226,7 @@ def test_dynamixel_alarms_set_the_alert_bit_and_follow_shutdown() -> None:
 
 def test_a_move_into_too_much_load_lags_and_back_drives() -> None:
     """A torque limit below the load: the joint is back-driven, away from its goal."""
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.physics.world import attach
 
     cfg = so101_config()
@@ -244,8 +244,8 @@ def test_a_move_into_too_much_load_lags_and_back_drives() -> None:
 def test_a_dynamixel_at_full_output_without_moving_reports_overload() -> None:
     """The demo arm's XL430 shoulder pushed into an obstacle (watch off, to see the firmware):
     after 1.5 s at full output its firmware reports overload and cuts torque."""
-    from armctl.arm import Arm
-    from armctl.config import builtin_demo
+    from armctl.arm.core import Arm
+    from armctl.config.loader import builtin_demo
     from armctl.errors import HardwareError
     from armctl.physics.mjcf import SceneOptions
     from armctl.physics.world import attach
@@ -280,7 +280,7 @@ def test_the_thermal_model_reproduces_the_published_sts3215_measurement() -> Non
     """SO-ARM100 issue 134: an STS3215 at 12 V holding ~15 kg cm (about half its stall
     torque) read 48 C after ten minutes and stayed there for over an hour (a 25 C room is
     assumed). The gripper, held against an object at that torque, does the same here."""
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.physics.mjcf import SceneOptions
     from armctl.physics.world import attach
 

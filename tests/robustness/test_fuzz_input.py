@@ -18,8 +18,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from armctl import config
 from armctl.calibration import lerobot
+from armctl.config import loader as config
 from armctl.errors import CalibrationError, ConfigError
 from tests.support.robust import DEMO, EXIT_CODES, invoke
 

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from armctl import bounds, config
+from armctl import bounds
+from armctl.config import loader as config
 from armctl.errors import ConfigError
 from tests.support.robust import assert_clean, demo_variant, invoke
 

@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from armctl import config, motion
-from armctl.arm import Arm
+from armctl.arm.core import Arm
+from armctl.config import loader as config
 from armctl.errors import MotionError
+from armctl.plan import motion as motion
 from tests.support.robust import assert_clean, demo_variant, invoke
 
 

@@ -18,8 +18,9 @@ from typing import Any
 
 import pytest
 
-from armctl import config, interrupts
-from armctl.arm import Arm
+from armctl import interrupts
+from armctl.arm.core import Arm
+from armctl.config import loader as config
 from armctl.errors import BusTimeoutError, MoveInterrupted
 from tests.support.calibration import ScriptedOperator
 from tests.support.robust import DEMO, ROOT
@@ -123,8 +124,8 @@ def test_limp_policy_goes_fully_limp_despite_a_second_signal(installed: Any,
 
 # ------------------------------------------------------------------------------ calibration
 def _calibration(cfg_path: Path) -> tuple[Any, Any, Any]:
+    from armctl.arm.connect import make_bus
     from armctl.calibration.flow import Calibration
-    from armctl.connect import make_bus
 
     cfg = config.load(cfg_path)
     bus = make_bus(cfg, simulate=True)

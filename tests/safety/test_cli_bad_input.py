@@ -22,7 +22,7 @@ runner = CliRunner()
 @pytest.fixture
 def buses(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[Any]]:
     """Every bus the CLI builds (the real factory, recorded)."""
-    import armctl.connect as connect
+    import armctl.arm.connect as connect
 
     real = connect.make_bus
     made: list[Any] = []
@@ -188,7 +188,7 @@ def test_nonexistent_port_is_port_unavailable(tmp_path: Path) -> None:
 @pytest.mark.parametrize("which", ARMS)
 def test_servo_that_does_not_answer(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                     which: str) -> None:
-    import armctl.connect as connect
+    import armctl.arm.connect as connect
 
     real = connect.make_bus
     made: list[Any] = []

@@ -22,7 +22,7 @@ import pytest
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
-from armctl.arm import Arm
+from armctl.arm.core import Arm
 from armctl.errors import ArmError
 from tests.support.wirecheck import audit_goals, torque_writes_since, writes_since
 

@@ -13,9 +13,10 @@ from typing import Any
 import pytest
 from typer.testing import CliRunner
 
-from armctl import config, doctor
+from armctl import doctor
+from armctl.arm.connect import make_bus
 from armctl.cli.main import app
-from armctl.connect import make_bus
+from armctl.config import loader as config
 from tests.support.wirecheck import writes_since
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -350,7 +351,7 @@ def test_cli_doctor_on_the_demo_arm() -> None:
 
 
 def test_cli_doctor_json_and_failure_exit_code(monkeypatch: pytest.MonkeyPatch) -> None:
-    import armctl.connect as connect
+    import armctl.arm.connect as connect
 
     real = connect.make_bus
 

@@ -19,7 +19,7 @@ import pytest
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
-from armctl.arm import Arm
+from armctl.arm.core import Arm
 from armctl.errors import ArmError
 from tests.support.wirecheck import WRITES, Rx, Tx, joint_limits, models_of, walk
 

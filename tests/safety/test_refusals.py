@@ -17,7 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from armctl.arm import Arm
+from armctl.arm.core import Arm
 from armctl.errors import ArmError, JointLimitError, MotionError
 from tests.support.wirecheck import audit_goals, goal_writes_since, joint_limits, writes_since
 

@@ -10,9 +10,9 @@ from typing import Any
 import pytest
 from typer.testing import CliRunner
 
-import armctl.connect as connect
-from armctl import config
+import armctl.arm.connect as connect
 from armctl.cli.main import app
+from armctl.config import loader as config
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = [ROOT / "config" / "planar-2link.toml", ROOT / "config" / "planar-3link.toml"]

@@ -9,12 +9,12 @@ from typing import Any
 import pytest
 from typer.testing import CliRunner
 
-from armctl import config
 from armctl.bus import create_bus
 from armctl.bus.models import model_by_name
 from armctl.cli.main import app
+from armctl.config import loader as config
+from armctl.doctor.servo_setup import assign_ids, find_single_servo, set_baudrate, set_id
 from armctl.errors import BusError, UnknownModelError
-from armctl.servo_setup import assign_ids, find_single_servo, set_baudrate, set_id
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -139,7 +139,7 @@ def test_a_servo_at_an_unexpected_id_and_speed_is_found_by_the_scan() -> None:
 @pytest.mark.parametrize("name", ["planar-3link.toml", "koch.toml"])
 def test_setup_ids_dry_run_through_the_cli(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """Through make_bus(cfg) (whose model map lists the finished arm) and the CLI's stdin."""
-    import armctl.connect as connect
+    import armctl.arm.connect as connect
 
     made: list[Any] = []
     real = connect.make_bus
@@ -161,8 +161,8 @@ def test_setup_ids_dry_run_through_the_cli(name: str, monkeypatch: pytest.Monkey
 
 
 def test_assign_ids_through_make_bus_with_the_configs_models() -> None:
-    import armctl.connect as connect
-    from armctl.servo_setup import factory_servo_plugger
+    import armctl.arm.connect as connect
+    from armctl.doctor.servo_setup import factory_servo_plugger
 
     cfg = config.load(ROOT / "config" / "so101.toml")
     bus = connect.make_bus(cfg, simulate=True)

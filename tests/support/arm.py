@@ -7,9 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from armctl import config
-from armctl.arm import Arm
-from armctl.model import build_kinematics, joint_map, kinematic_joint_names
+from armctl.arm.core import Arm
+from armctl.config import loader as config
+from armctl.plan.model import build_kinematics, joint_map, kinematic_joint_names
 
 ROOT = Path(__file__).resolve().parents[2]
 PLANAR_CONFIGS = [ROOT / "config" / "planar-2link.toml", ROOT / "config" / "planar-3link.toml"]

@@ -7,9 +7,9 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-from armctl import config
+from armctl.arm.connect import make_bus
 from armctl.calibration.flow import SUPPORT
-from armctl.connect import make_bus
+from armctl.config import loader as config
 
 Moves = list[dict[int, int]]  # each dict: servo id -> ticks to turn by hand, then one sample
 

@@ -7,9 +7,9 @@ from typing import Any
 
 import pytest
 
-from armctl import config
+from armctl.arm.connect import make_bus
 from armctl.cli import commands_calibrate
-from armctl.connect import make_bus
+from armctl.config import loader as config
 
 
 def capture_bus(monkeypatch: pytest.MonkeyPatch, prepare: Any = None) -> list[Any]:

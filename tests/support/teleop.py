@@ -9,11 +9,11 @@ from typing import Any
 
 import numpy as np
 
-from armctl import config
-from armctl.arm import Arm
+from armctl.arm.core import Arm
 from armctl.clock import VirtualClock
-from armctl.config import ArmConfig
-from armctl.model import joint_map
+from armctl.config import loader as config
+from armctl.config.loader import ArmConfig
+from armctl.plan.model import joint_map
 
 
 def demo_text() -> str:

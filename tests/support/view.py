@@ -72,7 +72,7 @@ class Served:
 
 
 def serve(host: str = "127.0.0.1", config: str = SO101) -> Served:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.clock import RealClock
     from armctl.view import start
 

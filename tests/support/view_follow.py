@@ -62,7 +62,7 @@ def short_dir(tmp_path: Path) -> Path:
 
 @pytest.fixture
 def rig(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Rig]:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.clock import RealClock
     from armctl.view.share import SharedBus
 

@@ -16,7 +16,7 @@ from typing import Any
 from armctl.bus.models import ModelTable, model_by_name
 from armctl.bus.protocol import decode
 from armctl.bus.sim.trace import DecodedInstruction, decode_trace
-from armctl.config import ArmConfig
+from armctl.config.loader import ArmConfig
 from armctl.errors import CorruptReplyError
 
 WRITES = frozenset({"write", "sync_write", "reg_write", "bulk_write", "action"})

@@ -196,8 +196,8 @@ def test_status_line_shows_rate_latency_and_held_joints(
     from armctl.cli.commands_teleop import _StatusLine
 
     monkeypatch.setenv("COLUMNS", "160")
-    from armctl.follow import Held
-    from armctl.teleop import Status
+    from armctl.arm.follow import Held
+    from armctl.teleop.loop import Status
 
     line = _StatusLine()
     line.tty = True
@@ -219,7 +219,7 @@ def scripted_hand_that(after: int, then: Any, captured: list[Any]) -> type:
     """The dry run's scripted hand, which ``then(follower_wire)`` after that many leader reads
     (inside the teleop loop, where a Ctrl-C or a fault lands). The follower's wire keeps its
     trace (a dry run switches it off), so the test reads its goals."""
-    from armctl.teleop_hand import ScriptedHand
+    from armctl.teleop.hand import ScriptedHand
 
     class Hand(ScriptedHand):
         calls = 0
@@ -239,7 +239,7 @@ def scripted_hand_that(after: int, then: Any, captured: list[Any]) -> type:
 def test_ctrl_c_in_a_recorded_teleop_leaves_the_follower_holding_and_saves(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, captured_buses: list[Any]
 ) -> None:
-    import armctl.teleop
+    import armctl.teleop.loop
 
     seen: dict[str, int] = {}
 
@@ -247,7 +247,7 @@ def test_ctrl_c_in_a_recorded_teleop_leaves_the_follower_holding_and_saves(
         seen["goals"] = len(wire.goal_writes())
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(armctl.teleop, "ScriptedHand",
+    monkeypatch.setattr(armctl.teleop.loop, "ScriptedHand",
                         scripted_hand_that(400, ctrl_c, captured_buses))
     lead = calibrated(tmp_path, "leader.toml")
     foll = calibrated(tmp_path, "follower.toml")
@@ -273,9 +273,9 @@ def test_ctrl_c_in_a_recorded_teleop_leaves_the_follower_holding_and_saves(
 def test_a_follower_fault_stops_teleop_naming_the_servo(
     monkeypatch: pytest.MonkeyPatch, captured_buses: list[Any]
 ) -> None:
-    import armctl.teleop
+    import armctl.teleop.loop
 
-    monkeypatch.setattr(armctl.teleop, "ScriptedHand", scripted_hand_that(
+    monkeypatch.setattr(armctl.teleop.loop, "ScriptedHand", scripted_hand_that(
         200, lambda wire: wire.faults.mute(3), captured_buses))
     res = run("teleop", "--dry-run", "--seconds", "5")
     assert res.exit_code == 6, res.output
@@ -402,9 +402,9 @@ def test_a_port_problem_names_the_arm_and_its_option(
 def test_a_follower_fault_keeps_the_recording_made_until_then(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, captured_buses: list[Any]
 ) -> None:
-    import armctl.teleop
+    import armctl.teleop.loop
 
-    monkeypatch.setattr(armctl.teleop, "ScriptedHand", scripted_hand_that(
+    monkeypatch.setattr(armctl.teleop.loop, "ScriptedHand", scripted_hand_that(
         400, lambda wire: wire.faults.mute(3), captured_buses))
     lead = calibrated(tmp_path, "leader.toml")
     foll = calibrated(tmp_path, "follower.toml")
@@ -425,7 +425,7 @@ def test_replay_shows_its_plan_before_the_first_goal(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # as every move: an interrupted replay has already said what it planned
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
 
     cfg = calibrated(tmp_path)
     take = tmp_path / "take.csv"
@@ -467,7 +467,7 @@ def test_the_summary_tells_a_workspace_hold_from_a_range_edge(
 ) -> None:
     from armctl.cli.app import State
     from armctl.cli.commands_teleop import _summary
-    from armctl.teleop import Summary
+    from armctl.teleop.loop import Summary
 
     _summary(State(), Summary(100, 1.0, 100.0, 0.4, 0.9, 0, {"elbow_flex": 30, "workspace": 5}))
     out = capsys.readouterr().out
@@ -487,12 +487,12 @@ def test_a_missing_follower_config_names_its_option(tmp_path: Path) -> None:
 def test_ctrl_c_before_the_first_sample_leaves_no_file(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, captured_buses: list[Any]
 ) -> None:
-    import armctl.teleop
+    import armctl.teleop.loop
 
     def ctrl_c(wire: Any) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(armctl.teleop, "ScriptedHand", scripted_hand_that(1, ctrl_c,
+    monkeypatch.setattr(armctl.teleop.loop, "ScriptedHand", scripted_hand_that(1, ctrl_c,
                                                                          captured_buses))
     lead = calibrated(tmp_path, "leader.toml")
     foll = calibrated(tmp_path, "follower.toml")

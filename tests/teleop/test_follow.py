@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from armctl.arm import Arm
+from armctl.arm.core import Arm
+from armctl.arm.follow import _posture
 from armctl.clock import RealClock, VirtualClock
 from armctl.errors import JointLimitError, KinematicsError
-from armctl.follow import _posture
 from tests.support.teleop import follower_goals, so101
 
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from armctl import config
 from armctl.cli.main import app
-from armctl.model import build_kinematics, joint_map, kinematic_joint_names
+from armctl.config import loader as config
+from armctl.plan.model import build_kinematics, joint_map, kinematic_joint_names
 
 runner = CliRunner()
 

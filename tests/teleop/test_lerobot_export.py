@@ -21,7 +21,7 @@ pa = pytest.importorskip("pyarrow", reason="needs the lerobot extra: pip install
 pq = pytest.importorskip("pyarrow.parquet",
                          reason="needs the lerobot extra: pip install -e '.[lerobot]'")
 
-from armctl.lerobot_export import export  # noqa: E402
+from armctl.record.lerobot import export  # noqa: E402
 
 JOINTS = ["shoulder_pan", "elbow_flex", "gripper"]
 runner = CliRunner()

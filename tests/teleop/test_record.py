@@ -12,10 +12,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from armctl import record
-from armctl.arm import Arm
+from armctl.arm.core import Arm
 from armctl.clock import VirtualClock
 from armctl.errors import ConfigError, JointLimitError
+from armctl.record import take as record
 from tests.support.teleop import follower_goals, so101
 
 NAMES = ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll", "gripper")

@@ -13,7 +13,7 @@ import pytest
 
 from armctl.bus.models import model_by_name
 from armctl.errors import BusError, ConfigError
-from armctl.teleop import Teleop
+from armctl.teleop.loop import Teleop
 from tests.support.teleop import Hand, pair, so101
 
 CYCLE = 0.004

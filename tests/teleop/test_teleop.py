@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from armctl.errors import BusError, CalibrationError, ConfigError
-from armctl.teleop import Teleop, TeleopMap, settings_for
+from armctl.teleop.loop import Teleop, TeleopMap, settings_for
 from tests.support.teleop import Hand, follower_goals, pair, so101, wide_leader
 
 CYCLE = 0.004  # s of virtual time per teleop cycle (a 250 Hz loop)
@@ -347,7 +347,7 @@ def test_a_follower_fault_while_holding_for_a_silent_leader_stops_teleop() -> No
 @pytest.mark.parametrize("cycle,fresh", [(0.004, False), (0.006, True)],
                          ids=["recent", "too-old"])
 def test_a_reading_asked_ahead_is_used_only_while_recent(cycle: float, fresh: bool) -> None:
-    from armctl.teleop import PIPELINE_MAX_AGE
+    from armctl.teleop.loop import PIPELINE_MAX_AGE
 
     la, fa, clock = pair()
     with la, fa:

@@ -12,12 +12,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from armctl.arm import TORQUE_CHECK_EVERY, Arm
+from armctl.arm.core import TORQUE_CHECK_EVERY, Arm
+from armctl.arm.watch import WatchStop
 from armctl.bus.models import model_by_name
 from armctl.clock import VirtualClock
 from armctl.errors import MotionError
-from armctl.teleop import Teleop
-from armctl.watch import WatchStop
+from armctl.teleop.loop import Teleop
 from tests.support.teleop import Hand, pair, so101
 
 CYCLE = 0.004

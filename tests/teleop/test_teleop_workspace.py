@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from armctl.errors import UnreachableError
-from armctl.teleop import Teleop
+from armctl.teleop.loop import Teleop
 from tests.support.teleop import Hand, follower_goals, pair, so101
 
 CYCLE = 0.004
@@ -64,8 +64,8 @@ def test_follower_stays_inside_a_workspace_floor() -> None:
         assert math.degrees(abs(goals[-1][1][1] - dip(4.0)[1])) < 0.5
 
 
-@pytest.mark.skipif(importlib.util.find_spec("armctl.workspace") is None,
-                    reason="needs armctl.workspace ([workspace] in configs, issue 11)")
+@pytest.mark.skipif(importlib.util.find_spec("armctl.plan.workspace") is None,
+                    reason="needs armctl.plan.workspace ([workspace] in configs, issue 11)")
 def test_follower_stays_out_of_a_configured_keep_out() -> None:
     block = ('[workspace]\n[[workspace.keep_out]]\nname = "block"\nkind = "box"\n'
              "min_mm = [150, -300, -100]\nmax_mm = [500, 300, 90]\n")

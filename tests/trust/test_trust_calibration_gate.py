@@ -11,8 +11,8 @@ from typing import Any
 
 import pytest
 
-from armctl import config
-from armctl.arm import Arm
+from armctl.arm.core import Arm
+from armctl.config import loader as config
 from armctl.errors import CalibrationError
 from tests.support.trust import SO101, error_lines, run, sim_copy, writes
 
@@ -116,8 +116,8 @@ def test_calibrate_check_says_not_calibrated(uncal: Path) -> None:
 def test_calibration_asks_before_torque_goes_off(uncal: Path) -> None:
     """At the "support the arm" prompt torque is still on where it was on, and no torque write
     has reached the wire; after Enter it goes off."""
+    from armctl.arm.connect import make_bus
     from armctl.calibration.flow import SUPPORT, Calibration
-    from armctl.connect import make_bus
 
     cfg = config.load(uncal)
     bus = make_bus(cfg, simulate=True)

@@ -15,10 +15,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from armctl import config
-from armctl.arm import Arm
+from armctl.arm.core import Arm
+from armctl.config import loader as config
 from armctl.errors import JointLimitError
-from armctl.joints import Joint, JointMap
+from armctl.plan.joints import Joint, JointMap
 from tests.support.trust import PLANAR2, error_lines, run, sim_copy, writes
 
 TICKS_PER_DEG = 4096 / 360
@@ -93,7 +93,7 @@ def test_far_outside_is_refused_before_planning(tmp_path: Path, cmd: tuple[str, 
                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     """The shoulder turned by hand to 105 deg on a -90..90 range: every move is refused naming
     it (not an IK failure from a posture that cannot exist), nothing written."""
-    import armctl.connect as connect
+    import armctl.arm.connect as connect
 
     real = connect.make_bus
     made: list[Any] = []

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from armctl import config
+from armctl.config import loader as config
 from armctl.errors import JointLimitError
-from armctl.joints import Joint, JointMap
+from armctl.plan.joints import Joint, JointMap
 from tests.support.trust import PLANAR2, ROOT, SO101, error_lines, run
 
 README = (ROOT / "README.md").read_text(encoding="utf-8")

@@ -12,10 +12,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from armctl import config
-from armctl.arm import Arm
-from armctl.model import build_kinematics, joint_map, kinematic_joint_names, workspace_points
-from armctl.workspace import check
+from armctl.arm.core import Arm
+from armctl.config import loader as config
+from armctl.plan.model import build_kinematics, joint_map, kinematic_joint_names, workspace_points
+from armctl.plan.workspace import check
 from tests.support.trust import KOCH, PLANAR2, ROOT, SO101, error_lines, run, sim_copy, writes
 
 SHIPPED = sorted((ROOT / "config").glob("*.toml"))

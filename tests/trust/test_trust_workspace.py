@@ -14,11 +14,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from armctl import config, motion
-from armctl.arm import Arm
+from armctl.arm.core import Arm
+from armctl.config import loader as config
 from armctl.errors import ConfigError, KinematicsError, WorkspaceError
-from armctl.model import build_kinematics, frame_labels, kinematic_joint_names
-from armctl.workspace import check, violations
+from armctl.plan import motion as motion
+from armctl.plan.model import build_kinematics, frame_labels, kinematic_joint_names
+from armctl.plan.workspace import check, violations
 from tests.support.trust import PLANAR2, SO101, error_lines, run, sim_copy, variant, writes
 
 SO = config.load(SO101)
@@ -88,7 +89,7 @@ def oracle_violates(cfg: config.ArmConfig, point: tuple[float, ...]) -> bool:
 
 
 def refused(cfg: config.ArmConfig, kin: Any, q: np.ndarray) -> bool:
-    from armctl.model import workspace_points
+    from armctl.plan.model import workspace_points
 
     assert cfg.workspace is not None
     try:
@@ -125,7 +126,7 @@ def test_planar_posture_refused_iff_some_point_violates(tmp_path_factory: Any,
 @settings(max_examples=200)
 @given(q=st.lists(in_limits(SO_KIN), min_size=1, max_size=6))
 def test_frames_batch_matches_scalar_fk_and_mask(q: list[np.ndarray]) -> None:
-    from armctl.model import workspace_points
+    from armctl.plan.model import workspace_points
 
     qa = np.array(q)
     frames = SO_KIN.fk_frames_batch(qa)
@@ -183,7 +184,7 @@ def test_move_joints_refused_iff_some_sample_violates(tmp_path_factory: Any,
 
 
 def _sim_bus(cfg: config.ArmConfig) -> Any:
-    from armctl.connect import make_bus
+    from armctl.arm.connect import make_bus
 
     return make_bus(cfg, simulate=True)
 
@@ -275,7 +276,7 @@ def test_interactive_jog_refuses_into_the_table(tmp_path: Path,
     assert res.exit_code == 0, res.output
     assert "refused:" in res.stderr and "keep the arm inside its workspace" in res.stderr
     (bus,) = captured_buses
-    from armctl.model import joint_map
+    from armctl.plan.model import joint_map
 
     jm = joint_map(list(SO.joints))
     idx = [jm.names.index(n) for n in kinematic_joint_names(SO)]
@@ -368,7 +369,7 @@ def test_pose_says_when_the_arm_rests_outside_the_workspace(
 ) -> None:
     # the simulated arm starts hanging down (tip at (75, -207) mm, under the floor y = -60):
     # put there by hand, or before the floor was configured
-    from armctl import connect
+    from armctl.arm import connect as connect
 
     rest = ("rest_pose_deg = { shoulder = 0, elbow = 0 }",
             "rest_pose_deg = { shoulder = -70, elbow = 0 }")

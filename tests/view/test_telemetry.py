@@ -190,7 +190,7 @@ def test_what_is_not_telemetry_is_refused(runtime: Path) -> None:
 @needs_viser
 def test_a_reading_older_than_half_a_second_is_stale(stops: tuple[Publisher, list[str]]
                                                      ) -> None:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.view.follow import FollowSession
 
     pub, _ = stops

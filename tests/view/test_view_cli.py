@@ -23,7 +23,7 @@ runner = CliRunner()
 
 
 def test_without_the_extra_it_says_how_to_install_it(monkeypatch: pytest.MonkeyPatch) -> None:
-    import armctl.connect as connect
+    import armctl.arm.connect as connect
 
     monkeypatch.setitem(sys.modules, "viser", None)  # import viser -> ImportError
     opened: list[Any] = []

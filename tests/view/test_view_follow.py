@@ -27,7 +27,7 @@ PAN_GOAL = 80.0
 
 def _follow(r: Rig | SimBusProcess) -> tuple[Any, Any, Any]:
     """The view as ``armctl view`` starts it on a held port: opening fails, then it follows."""
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.errors import PortBusyError
     from armctl.view import start_following
     from armctl.view.channel import Follower
@@ -201,7 +201,7 @@ def test_in_the_browser_move_is_off_and_stop_stops_the_owner(sim_bus: SimBusProc
 
 def test_a_view_that_owns_the_port_publishes_too(rig: Rig) -> None:
     """The view itself holds the port when it runs first: a second view follows it."""
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.view.channel import Follower
 
     arm = Arm.from_config(rig.config, port=rig.pty).open()

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from armctl.arm import Arm
+from armctl.arm.core import Arm
 from armctl.view import geometry
 from armctl.view.session import ViewSession
 from tests.support.view import SO101, needs_viser, place
@@ -84,7 +84,7 @@ def test_workspace_limits_drawn_when_configured_and_skipped_when_not() -> None:
             assert geometry.workspace_shapes(arm) == []  # no [workspace]: nothing drawn
     finally:
         arm.close()
-    # the shapes armctl.workspace describes (metres): a floor, a box, an upright cylinder
+    # the shapes armctl.plan.workspace describes (metres): a floor, a box, an upright cylinder
     ws = SimpleNamespace(dims=3, floor=-0.01, keep_out=(
         SimpleNamespace(name="monitor", kind="box", lo=(0.2, -0.1, 0.0), hi=(0.3, 0.1, 0.4)),
         SimpleNamespace(name="base column", kind="cylinder", lo=(0.0,), hi=(0.075,),

@@ -22,7 +22,7 @@ pytestmark = [needs_viser,
 
 
 def test_another_command_moves_the_arm_and_the_view_follows(tmp_path: Path) -> None:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.clock import RealClock
     from armctl.view import start
     from armctl.view.geometry import joint_points

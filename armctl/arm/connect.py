@@ -28,11 +28,11 @@ from armctl.errors import ArmError, BusError, PortUnavailableError
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
     from armctl.clock import Clock
-    from armctl.config import ArmConfig, JointConfig
+    from armctl.config.loader import ArmConfig, JointConfig
 
 
 def resolve_config(path: Path | str | None) -> ArmConfig:
-    from armctl import config
+    from armctl.config import loader as config
 
     if path is None:
         return config.builtin_demo()
@@ -88,12 +88,12 @@ def dry_run_port(cfg: ArmConfig, port: str | None = None) -> str | None:
 
 def assumed_start(cfg: ArmConfig) -> StartPose:
     """The config's rest pose (clamped into each joint's range), else zero, in ticks. The
-    built-in demo arm starts where the last run left it (``armctl.demo_state``), if it can."""
-    from armctl.model import joint_map
+    built-in demo arm starts where the last run left it (``armctl.arm.demo_state``), if it can."""
+    from armctl.plan.model import joint_map
 
     jm = joint_map(cfg.joints)
     if cfg.builtin:
-        from armctl import demo_state
+        from armctl.arm import demo_state as demo_state
 
         last = demo_state.remembered(cfg, jm)
         if last is not None:
@@ -127,7 +127,7 @@ def read_start(
     on a ``SimWire`` in tests. Nothing is written, whatever happens."""
     from armctl.bus.models import model_by_name
     from armctl.bus.readonly import ReadOnlyBus
-    from armctl.model import joint_map
+    from armctl.plan.model import joint_map
 
     if bus is None:
         device = dry_run_port(cfg, port)

@@ -2,7 +2,7 @@
 faster than its limits, and (for tip targets) never changing posture mid-stream.
 
 A planned move (``Arm.execute``) knows its whole path before the first byte. A stream does not: a
-gamepad, a policy or a leader arm (``armctl.teleop``) produces the next target only when it
+gamepad, a policy or a leader arm (``armctl.teleop.loop``) produces the next target only when it
 comes. So every control step is bounded on its own instead: each joint moves from its last
 commanded angle toward the newest target at most as fast as its speed limit allows, speeding up
 and slowing down within its acceleration limit, and never by more than the per-step cap
@@ -36,7 +36,7 @@ from armctl.clock import VirtualClock
 from armctl.errors import ArmError, JointLimitError, UnreachableError
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.choices import Elbow
 
 #: how far inside the usable range (the recorded stops less ``motion.range_margin_deg``) a
@@ -347,7 +347,7 @@ class Follow:
         """One control step toward the target: the goals are written, and returned (rad).
 
         Then, as in a planned move (``Arm.execute``), the servos are read back (a servo that
-        stopped answering stops the stream here) and watched (``armctl.watch``: a stall, the
+        stopped answering stops the stream here) and watched (``armctl.arm.watch``: a stall, the
         torque check every few steps, or a health read, at most one periodic read a step)."""
         goals = self.advance(self.arm.clock.now() if now is None else now)
         self.arm.watch.cycle(goals, self.arm.bus.read_positions(self.ids))

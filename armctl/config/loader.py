@@ -33,7 +33,7 @@ from armctl.physics.settings import (
 )
 
 if TYPE_CHECKING:
-    from armctl.workspace import KeepOut, Workspace
+    from armctl.plan.workspace import KeepOut, Workspace
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -114,7 +114,7 @@ class ArmConfig:
     physics: PhysicsSettings = field(default_factory=PhysicsSettings)
     grasp: GraspSettings = field(default_factory=GraspSettings)
     watch: WatchSettings = field(default_factory=WatchSettings)
-    # the [teleop] table as written (joint renames, scales, offsets); parsed by armctl.teleop
+    # the [teleop] table as written (joint renames, scales, offsets); parsed by armctl.teleop.loop
     teleop: Mapping[str, Any] = field(default_factory=dict)
 
     def joint(self, name: str) -> JointConfig:
@@ -396,7 +396,7 @@ def _mm_list(t: _Reader, key: str, count: int) -> tuple[float, ...]:
 def _parse_workspace(t: _Reader, kind: ArmKind) -> Workspace:
     """``[workspace]``: the floor (``z_min_mm`` for a yaw arm, ``y_min_mm`` for a planar one) and
     ``[[workspace.keep_out]]`` boxes and cylinders, in mm in the arm's base frame."""
-    from armctl.workspace import DEFAULT_LINK_STEP, Workspace
+    from armctl.plan.workspace import DEFAULT_LINK_STEP, Workspace
 
     dims = 3 if kind == "yaw" else 2
     floor_key, other = ("z_min_mm", "y_min_mm") if dims == 3 else ("y_min_mm", "z_min_mm")
@@ -426,7 +426,7 @@ def _parse_workspace(t: _Reader, kind: ArmKind) -> Workspace:
 
 
 def _parse_keep_out(t: _Reader, i: int, dims: int) -> KeepOut:
-    from armctl.workspace import KeepOut
+    from armctl.plan.workspace import KeepOut
 
     name = t.get("name", str, f"keep-out {i + 1}")
     kind = t.get("kind", str)
@@ -461,7 +461,7 @@ def _check_workspace(cfg: ArmConfig, root: _Reader) -> None:
     import numpy as np
 
     from armctl.errors import WorkspaceError
-    from armctl.workspace import Points, check
+    from armctl.plan.workspace import Points, check
 
     ws = cfg.workspace
     assert ws is not None
@@ -574,8 +574,8 @@ def _parse_joint(t: _Reader | None, i: int, root: _Reader, bus: BusConfig,
     role = one_of(role_text, ROLES)
     if role is None:
         raise t.err("role", f"unknown role {role_text!r}", hint=f"use one of {ROLES}")
-    from armctl.joints import ticks_at, ticks_per_rad
-    from armctl.model import resolution
+    from armctl.plan.joints import ticks_at, ticks_per_rad
+    from armctl.plan.model import resolution
 
     encoder = resolution(model.name)  # the encoder's range (the resolution may be overridden)
     zero = t.get("zero_ticks", int)

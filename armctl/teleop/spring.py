@@ -31,8 +31,8 @@ from typing import TYPE_CHECKING, Any
 from armctl.errors import ArmError, ConfigError, UnsupportedError
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm
-    from armctl.config import ArmConfig
+    from armctl.arm.core import Arm
+    from armctl.config.loader import ArmConfig
 
 KEY = "gripper_spring_pct"
 MAX_PCT = 50.0  # a spring, not a grip: above this the trigger would fight the hand
@@ -94,7 +94,7 @@ class Spring:
 def engage_spring(leader: Arm, fraction: float) -> Spring:
     """The leader's gripper servo: its force limit down to ``fraction`` (verified by reading it
     back), then torque on with the open position as its goal."""
-    from armctl.grasp import limit_register, set_force
+    from armctl.arm.grasp import limit_register, set_force
 
     g = leader.config.gripper
     assert g is not None and g.open_rad is not None  # spring_fraction checked

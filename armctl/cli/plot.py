@@ -12,7 +12,7 @@ import numpy as np
 from armctl.errors import ArmError
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm, Plan
+    from armctl.arm.core import Arm, Plan
 
 
 def plot_plan(arm: Arm, plan: Plan, out: Path) -> None:

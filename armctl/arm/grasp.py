@@ -25,7 +25,7 @@ import numpy as np
 from armctl.errors import ConfigError, MoveInterrupted, UnsupportedError
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.bus.base import Bus
     from armctl.bus.models import ModelTable
 

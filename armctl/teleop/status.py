@@ -1,13 +1,13 @@
 """What teleop reports: the status line's numbers (``Status``, shown by the CLI about 5 times a
 second) and the session's summary (``Summary``). Plain data, apart from the loop that fills it
-(``armctl.teleop``) and the terminal code that shows it (``armctl.cli.commands_teleop``).
+(``armctl.teleop.loop``) and the terminal code that shows it (``armctl.cli.commands_teleop``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from armctl.follow import Held
+from armctl.arm.follow import Held
 
 
 @dataclass

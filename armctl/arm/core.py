@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from armctl import motion
+from armctl.arm.watch import TORQUE_CHECK_EVERY, Watch, WatchStop  # noqa: F401 (re-exported)
 from armctl.errors import (
     ArmError,
     BusError,
@@ -35,20 +35,20 @@ from armctl.errors import (
     rephrased,
 )
 from armctl.interrupts import Interrupted, shielded
-from armctl.model import ArmModel
-from armctl.planner import MoveResult, Plan, Planner
-from armctl.watch import TORQUE_CHECK_EVERY, Watch, WatchStop  # noqa: F401 (re-exported)
+from armctl.plan import motion as motion
+from armctl.plan.model import ArmModel
+from armctl.plan.planner import MoveResult, Plan, Planner
 
 if TYPE_CHECKING:
+    from armctl.arm.connect import StartPose
+    from armctl.arm.follow import Follow
+    from armctl.arm.grasp import GraspResult
     from armctl.bus.base import Bus
     from armctl.choices import Elbow, PathShape
     from armctl.clock import Clock
-    from armctl.config import ArmConfig
-    from armctl.connect import StartPose
-    from armctl.follow import Follow
-    from armctl.grasp import GraspResult
-    from armctl.joints import JointMap
+    from armctl.config.loader import ArmConfig
     from armctl.kinematics.protocol import KinematicModel
+    from armctl.plan.joints import JointMap
 
 log = logging.getLogger(__name__)
 
@@ -89,10 +89,11 @@ class Arm:
         self._profiled = False
         self._interrupted = False
         self._open = False
-        # the gripper's goal while it holds a grasp (armctl.grasp): moves keep it, not the plan's
+        # the gripper's goal while it holds a grasp (armctl.arm.grasp): moves keep it, not the
+        # plan's
         self.grasp_hold: dict[int, int] | None = None
         self.physics: Any = None  # the PhysicalWorld behind a simulated bus (--physics), if any
-        self.watch = Watch(self)  # servo health, read in every move and hold (armctl.watch)
+        self.watch = Watch(self)  # servo health, read in every move and hold (armctl.arm.watch)
         #: a dry run's starting pose and where it came from (the real arm, or assumed)
         self.start_pose: StartPose | None = None
         # the calibration gate: a config marked needs_calibration moves only with this set
@@ -119,8 +120,8 @@ class Arm:
         through a read-only bus and the simulation starts there; nothing is written to the real
         port (``armctl.connect.dry_run_start``; ``start`` gives that pose instead).
         """
-        from armctl.config import ArmConfig as _Cfg
-        from armctl.connect import dry_run_start, is_simulated, make_bus, resolve_config
+        from armctl.arm.connect import dry_run_start, is_simulated, make_bus, resolve_config
+        from armctl.config.loader import ArmConfig as _Cfg
 
         cfg = config if isinstance(config, _Cfg) else resolve_config(config)
         if dry_run and start is None:
@@ -130,7 +131,7 @@ class Arm:
         arm.start_pose = start
         arm.preview = dry_run
         if cfg.builtin and not dry_run:  # the demo arm stays where it was put, between runs
-            from armctl import demo_state
+            from armctl.arm import demo_state as demo_state
 
             arm._remember = lambda: demo_state.save(bus, cfg)
         return arm
@@ -149,7 +150,7 @@ class Arm:
 
     def check_servos(self) -> None:
         """Every configured servo answers, with the model the config names."""
-        from armctl.connect import check_joint_servo
+        from armctl.arm.connect import check_joint_servo
 
         for j in self.config.joints:
             check_joint_servo(self.bus, j)
@@ -333,7 +334,7 @@ class Arm:
                 # read back every step: a servo that stopped answering stops the move here;
                 # then the one periodic read (the torque check every TORQUE_CHECK_EVERY steps,
                 # before the next goal, which on a Feetech servo would switch torque back on
-                # and hide the loss; or a health read): armctl.watch
+                # and hide the loss; or a health read): armctl.arm.watch
                 self.watch.cycle(goals, self.bus.read_positions(ids))
         except WatchStop:
             self._interrupted = True  # a stall or an overheating servo: the arm holds
@@ -456,14 +457,14 @@ class Arm:
     def gripper(self, fraction: float) -> MoveResult:
         """Move the gripper to an opening (0..1) at full force: a grasp's limit is released."""
         plan = self.plan_gripper(fraction)
-        from armctl.grasp import release
+        from armctl.arm.grasp import release
 
         release(self)
         return self.execute(plan)
 
     def hold(self, seconds: float) -> None:
         """Hold the present goals for ``seconds`` while the watch reads the servos' health (and
-        acts on it: see armctl.watch)."""
+        acts on it: see armctl.arm.watch)."""
         end = self.clock.now() + seconds
         self.watch.reset()
         while (left := end - self.clock.now()) > 0:
@@ -473,14 +474,14 @@ class Arm:
     def grasp(self, force: float | None = None) -> GraspResult:
         """Close the gripper until it touches something, then hold at ``force`` percent of the
         servo's stall torque (default: the config's [gripper] force_pct). See armctl.grasp."""
-        from armctl.grasp import grasp
+        from armctl.arm.grasp import grasp
 
         return grasp(self, force)
 
     def follow(self, **kwargs: Any) -> Follow:
         """Follow a stream of targets at any rate, within the limits, without posture flips:
-        ``with arm.follow() as f: f.set_tip(xyz, pitch=...)`` (see ``armctl.follow``)."""
-        from armctl.follow import Follow
+        ``with arm.follow() as f: f.set_tip(xyz, pitch=...)`` (see ``armctl.arm.follow``)."""
+        from armctl.arm.follow import Follow
 
         self.require_calibrated()  # a stream moves the arm like any other command
         return Follow(self, **kwargs)

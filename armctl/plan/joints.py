@@ -2,7 +2,7 @@
 
 This is the only place where the arm's angles meet the servos' numbers: each joint has the ticks
 at 0 rad, a direction (+1 / -1: which way the horn turns for a positive angle), a resolution
-(ticks per turn, resolved once by ``armctl.model`` from the servo model unless the config
+(ticks per turn, resolved once by ``armctl.plan.model`` from the servo model unless the config
 overrides it) and a range. A value outside the range raises ``JointLimitError`` naming the joint.
 Nothing is clamped: a clamped command is a command the user did not give.
 

@@ -8,7 +8,7 @@ the workspace. It is built once (``ArmModel.from_config``) and never changes.
 
 This is the one place that reads a servo model's table to resolve a joint's position numbers
 (``resolution``: the config's ``ticks_per_turn`` or the model's, and the encoder's range); the
-radians <-> ticks formula itself lives in ``armctl.joints``, which this module feeds.
+radians <-> ticks formula itself lives in ``armctl.plan.joints``, which this module feeds.
 """
 
 from __future__ import annotations
@@ -20,13 +20,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from armctl.errors import ConfigError
-from armctl.joints import Joint, JointMap
+from armctl.plan.joints import Joint, JointMap
 
 if TYPE_CHECKING:
     from armctl.choices import ArmKind
-    from armctl.config import ArmConfig, JointConfig, MotionConfig
+    from armctl.config.loader import ArmConfig, JointConfig, MotionConfig
     from armctl.kinematics.protocol import KinematicModel
-    from armctl.workspace import Points, Workspace
+    from armctl.plan.workspace import Points, Workspace
 
 
 # ------------------------------------------------------------------------------- one joint
@@ -52,7 +52,7 @@ def resolution(model_name: str, ticks_per_turn: float | None = None) -> Resoluti
 
 
 def joint_of(jc: JointConfig) -> Joint:
-    """One config joint, resolved: the numbers ``armctl.joints`` converts with."""
+    """One config joint, resolved: the numbers ``armctl.plan.joints`` converts with."""
     r = resolution(jc.model, jc.ticks_per_turn)
     return Joint(
         name=jc.name,
@@ -96,14 +96,14 @@ def frame_labels(cfg: ArmConfig) -> tuple[tuple[str, ...], int]:
 
 def _points(kin: KinematicModel, chain_q: np.ndarray, labels: tuple[str, ...], first: int,
             step: float) -> Points:
-    from armctl.workspace import chain_points
+    from armctl.plan.workspace import chain_points
 
     frames = kin.fk_frames_batch(np.atleast_2d(np.asarray(chain_q, dtype=float)))
     return chain_points(frames, labels, first, step)
 
 
 def _link_step(cfg: ArmConfig) -> float:
-    from armctl.workspace import DEFAULT_LINK_STEP
+    from armctl.plan.workspace import DEFAULT_LINK_STEP
 
     return cfg.workspace.link_step if cfg.workspace is not None else DEFAULT_LINK_STEP
 
@@ -117,7 +117,7 @@ def workspace_points(cfg: ArmConfig, kin: KinematicModel, chain_q: np.ndarray) -
 def workspace_problem(cfg: ArmConfig, kin: KinematicModel, chain_q: np.ndarray) -> str | None:
     """What a move to chain posture ``chain_q`` would be refused for by the workspace, or None
     (for ``ik``, ``fk`` and ``pose``, which report it instead of refusing)."""
-    from armctl.workspace import first_problem
+    from armctl.plan.workspace import first_problem
 
     if cfg.workspace is None:
         return None
@@ -143,7 +143,7 @@ def build_kinematics(cfg: ArmConfig) -> KinematicModel:
         kin = PlanarChain(list(cfg.segments), limits)
     if cfg.workspace is not None and cfg.motion.rest_pose:
         from armctl.errors import WorkspaceError
-        from armctl.workspace import check
+        from armctl.plan.workspace import check
 
         q = np.array([[cfg.motion.rest_pose.get(n, 0.0) for n in names]])
         try:

@@ -32,11 +32,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from armctl import motion
 from armctl.errors import ConfigError, JointLimitError, MotionError, WorkspaceError
+from armctl.plan import motion as motion
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm, Plan
+    from armctl.arm.core import Arm, Plan
 
 TIME_COLUMN = "t_s"
 LEADER_PREFIX = "leader_"
@@ -218,7 +218,7 @@ def _check_workspace(arm: Arm, rec: Recording, angles: np.ndarray) -> None:
     ws = model.workspace
     if ws is None or ws.empty:
         return
-    from armctl.workspace import Points, check, violations
+    from armctl.plan.workspace import Points, check, violations
 
     pts = model.workspace_points(model.chain_angles_batch(angles))
     bad = violations(ws, pts.xyz).any(axis=1)

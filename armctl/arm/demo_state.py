@@ -30,8 +30,8 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
-    from armctl.config import ArmConfig
-    from armctl.joints import JointMap
+    from armctl.config.loader import ArmConfig
+    from armctl.plan.joints import JointMap
 
 log = logging.getLogger(__name__)
 

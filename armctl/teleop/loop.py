@@ -20,7 +20,7 @@ The steps, and why each is there:
    until the leader reads again; it then catches up along the same ramp. A follower fault stops
    everything and names the servo.
 6. The follower is read back at 30 Hz (a fault shows only on a read) and watched as in a move
-   (``armctl.watch``: health reads, the torque check before a goal, stalls on the read-backs),
+   (``armctl.arm.watch``: health reads, the torque check before a goal, stalls on the read-backs),
    each cycle carrying at most one of these periodic reads.
 
 Both buses work at the same time from one thread: the follower's goals are a sync write with no
@@ -32,8 +32,8 @@ is used. ``threaded`` puts the leader on its own thread instead. ``scripts/bench
 buses on ptys) measure both against a plain raw-SDK loop.
 
 No terminal code here: the CLI (``armctl.cli.commands_teleop``) shows ``Status``. The files:
-this one is the running loop; ``armctl.teleop_map`` the ``[teleop]`` table and the joint map,
-``armctl.teleop_status`` what the status line and the summary report, ``armctl.teleop_hand``
+this one is the running loop; ``armctl.teleop.mapping`` the ``[teleop]`` table and the joint map,
+``armctl.teleop.status`` what the status line and the summary report, ``armctl.teleop.hand``
 the dry run's scripted hand (all re-exported here).
 """
 
@@ -49,10 +49,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from armctl.arm.follow import Follow
 from armctl.errors import ArmError, BusError, ConfigError
-from armctl.follow import Follow
-from armctl.teleop_hand import ScriptedHand
-from armctl.teleop_map import (
+from armctl.teleop.hand import ScriptedHand
+from armctl.teleop.mapping import (
     DEFAULT_LEADER_TIMEOUT,
     JointLink,
     TeleopMap,
@@ -60,11 +60,11 @@ from armctl.teleop_map import (
     check_calibrated,
     settings_for,
 )
-from armctl.teleop_status import Status, Summary
+from armctl.teleop.status import Status, Summary
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm
-    from armctl.spring import Spring
+    from armctl.arm.core import Arm
+    from armctl.teleop.spring import Spring
 
 log = logging.getLogger(__name__)
 
@@ -241,7 +241,7 @@ class Teleop:
                 raise ConfigError("the leader timeout must be from 1 ms to 10 s")
             self.settings = TeleopSettings(self.settings.links, leader_timeout,
                                            self.settings.margin)
-        from armctl.spring import spring_fraction
+        from armctl.teleop.spring import spring_fraction
 
         self.spring_fraction = spring_fraction(leader.config)  # None: the leader stays limp
         self.spring: Spring | None = None
@@ -293,7 +293,7 @@ class Teleop:
         leader = self.leader
         leader.bus.set_torque(list(leader.joints.ids), False)
         if self.spring_fraction is not None:
-            from armctl.spring import engage_spring
+            from armctl.teleop.spring import engage_spring
 
             self.spring = engage_spring(leader, self.spring_fraction)
         if not self.reader.read_once():
@@ -501,7 +501,7 @@ class Teleop:
         * the follower's positions at ``readback_hz`` (a fault shows only on a read: goals are
           sync writes without replies), which also feed the watch's stall check and the
           recording;
-        * the watch's health read (``armctl.watch``: load, voltage, temperature), one servo at a
+        * the watch's health read (``armctl.arm.watch``: load, voltage, temperature), one servo at a
           time at its low rate.
 
         (The watch's torque check, every few control periods, is the third; it goes before the

@@ -1,7 +1,7 @@
 """Planning an arm's moves: IK for the tip, time-parameterised paths, and the checks that make a
 plan safe to send (every sample in range, every step under the cap), all before any byte is
 written. ``Planner`` works on numbers only (an ``ArmModel``) and on the start pose it is given;
-``Arm`` (``armctl.arm``) reads that pose from the servos and executes what is planned here.
+``Arm`` (``armctl.arm.core``) reads that pose from the servos and executes what is planned here.
 """
 
 from __future__ import annotations
@@ -13,12 +13,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from armctl import motion
 from armctl.choices import ELBOWS, PATHS, Elbow, PathShape, PlanKind
 from armctl.errors import ConfigError, JointLimitError, MotionError, UnreachableError, rephrased
+from armctl.plan import motion as motion
 
 if TYPE_CHECKING:
-    from armctl.model import ArmModel
+    from armctl.plan.model import ArmModel
 
 
 @dataclass(frozen=True)
@@ -382,7 +382,7 @@ class Planner:
         ws = self.model.workspace
         if ws is None or ws.empty:
             return
-        from armctl.workspace import check
+        from armctl.plan.workspace import check
 
         check(ws, self.model.workspace_points(self.model.chain_angles_batch(mp.angles)),
               mp.times)
@@ -394,7 +394,7 @@ class Planner:
         if ws is None or ws.empty:
             return
         from armctl.errors import WorkspaceError
-        from armctl.workspace import check
+        from armctl.plan.workspace import check
 
         pts = self.model.workspace_points(self.model.chain_angles_batch(q))
         try:

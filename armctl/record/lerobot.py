@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from armctl.errors import ArmError, ConfigError
-from armctl.record import LEADER_PREFIX, load
+from armctl.record.take import LEADER_PREFIX, load
 
 CODEBASE_VERSION = "v2.1"
 CHUNKS_SIZE = 1000

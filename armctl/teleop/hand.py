@@ -10,7 +10,7 @@ import numpy as np
 from armctl.errors import ConfigError
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
 
 
 class ScriptedHand:

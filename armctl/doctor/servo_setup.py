@@ -19,7 +19,7 @@ from armctl.errors import BusError, BusTimeoutError, ConfigError, UsageError
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
     from armctl.bus.models import ModelTable
-    from armctl.config import ArmConfig
+    from armctl.config.loader import ArmConfig
 
 log = logging.getLogger(__name__)
 

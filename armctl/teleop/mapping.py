@@ -1,8 +1,8 @@
 """Teleop's joint mapping: the follower config's ``[teleop]`` table, checked
 (``settings_for``), and the leader -> follower map it describes (``TeleopMap``).
 
-Separate from the running loop (``armctl.teleop``) because it is configuration: it is parsed and
-refused (``ConfigError`` naming the key) before any bus is touched, and its one hot-path piece,
+Separate from the running loop (``armctl.teleop.loop``) because it is configuration: it is parsed
+and refused (``ConfigError`` naming the key) before any bus is touched, and its one hot-path piece,
 ``TeleopMap.from_ticks``, is precomputed here so that the loop only calls it.
 """
 
@@ -15,12 +15,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from armctl.arm.follow import DEFAULT_MARGIN
 from armctl.errors import CalibrationError, ConfigError
-from armctl.follow import DEFAULT_MARGIN
 
 if TYPE_CHECKING:
-    from armctl.config import ArmConfig
-    from armctl.joints import JointMap
+    from armctl.config.loader import ArmConfig
+    from armctl.plan.joints import JointMap
 
 DEFAULT_LEADER_TIMEOUT = 0.100  # s
 
@@ -135,7 +135,7 @@ def settings_for(leader: ArmConfig, follower: ArmConfig) -> TeleopSettings:
     """
     where = str(follower.path) if follower.path else None
     table: Mapping[str, Any] = follower.teleop
-    # gripper_spring_pct: read when the arm leads (armctl.spring)
+    # gripper_spring_pct: read when the arm leads (armctl.teleop.spring)
     known = {"leader_timeout_ms", "margin_deg", "joints", "gripper_spring_pct"}
     for key in table:
         if key not in known:

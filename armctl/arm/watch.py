@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING
 from armctl.errors import MotionError
 
 if TYPE_CHECKING:
-    from armctl.arm import Arm
+    from armctl.arm.core import Arm
     from armctl.bus.base import Bus
     from armctl.physics.settings import WatchSettings
 
@@ -312,8 +312,8 @@ class Watch:
         raise WatchStop(msg, hint="let the servo cool or take load off it before going on")
 
     def _lower(self, sid: int) -> float | None:
+        from armctl.arm.grasp import _full_scale, limit_register, set_force
         from armctl.errors import UnsupportedError
-        from armctl.grasp import _full_scale, limit_register, set_force
 
         bus = self.arm.bus
         model = bus.model_of(sid)

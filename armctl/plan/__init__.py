@@ -1,0 +1,9 @@
+"""The plan room: the arm model and everything decided before a servo is touched.
+
+``model`` (the arm: chain, joints, workspace), ``joints`` (ranges and tick mapping),
+``planner`` (checked joint and Cartesian plans), ``motion`` (trajectories and their speed
+bounds), ``workspace`` (floor, keep-outs and the link points they are checked on).
+
+It may import ``kinematics``, ``bus.models`` (servo facts) and the root leaves; never the arm
+room or anything above it. Nothing here touches a bus.
+"""
