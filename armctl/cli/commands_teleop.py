@@ -53,7 +53,7 @@ _DRY = typer.Option(False, "--dry-run", "-n", help="Both arms on the simulated b
                     "leader moved by a scripted hand: see it work without hardware.")
 _THREADS = typer.Option(False, "--threads", help="Read the leader on its own thread, pipelined "
                         "with the follower's writes (default: one thread drives both buses in "
-                        "turn, which measured faster; see the README's benchmarks).")
+                        "turn, which measured faster; see docs/benchmarks.md).")
 _TIMEOUT = typer.Option(None, "--leader-timeout-ms", help="Hold the follower after the leader "
                         "has been unreadable this long (default: the follower config's "
                         "teleop.leader_timeout_ms, else 100).",

@@ -5,7 +5,7 @@ objects speak metres and radians. Loading is strict: an unknown key, a wrong typ
 value is refused with the file, the key and what is wrong, because a typo in a joint range on a real
 arm is a crash waiting to happen, not something to guess around.
 
-See README.md ("Arm description files") for the format.
+See docs/config-reference.md for the format.
 """
 
 from __future__ import annotations

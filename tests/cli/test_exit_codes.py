@@ -24,7 +24,7 @@ runner = CliRunner()
 
 def readme_table() -> dict[int, str]:
     text = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = text.split("### Exit codes", 1)[1].split("\n\n", 2)[1]
+    section = text.split("## Exit codes", 1)[1].split("\n\n", 2)[1]
     rows = re.findall(r"^\| (\d+) \| (.+) \|$", section, flags=re.M)
     return {int(code): meaning for code, meaning in rows}
 

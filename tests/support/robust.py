@@ -18,7 +18,7 @@ DEMO = ROOT / "armctl" / "data" / "demo-arm.toml"
 def readme_exit_codes() -> set[int]:
     """The codes of the README's exit-code table (the promise the tests hold armctl to)."""
     text = (ROOT / "README.md").read_text(encoding="utf-8")
-    table = text.split("### Exit codes", 1)[1].split("\n\n", 2)[1]
+    table = text.split("## Exit codes", 1)[1].split("\n\n", 2)[1]
     return {int(m) for m in re.findall(r"^\| (\d+) \|", table, flags=re.M)}
 
 

@@ -1,4 +1,5 @@
-"""The README's Safety promises of the trust work, as written there."""
+"""The manual's Safety promises of the trust work, as written there (docs/safety.md, and the
+config reference for the keys)."""
 
 from __future__ import annotations
 
@@ -13,11 +14,12 @@ from armctl.errors import JointLimitError
 from armctl.plan.joints import Joint, JointMap
 from tests.support.trust import PLANAR2, ROOT, SO101, error_lines, run
 
-README = (ROOT / "README.md").read_text(encoding="utf-8")
+SAFETY = (ROOT / "docs" / "safety.md").read_text(encoding="utf-8")
+CONFIG_REF = (ROOT / "docs" / "config-reference.md").read_text(encoding="utf-8")
 
 
 def test_the_workspace_refusal_in_the_readme_is_what_armctl_prints() -> None:
-    block = README[README.index("### Workspace"):README.index("### Calibration gate")]
+    block = SAFETY[SAFETY.index("## Workspace"):SAFETY.index("## Calibration gate")]
     shown = re.search(r"```text\n(.*?)\n```", block, re.S)
     assert shown is not None
     res = run("--config", str(SO101), "--dry-run", "move-to-xy", "200", "0", "--z", "-80")
@@ -31,13 +33,13 @@ def test_the_precision_example_in_the_readme() -> None:
         JointMap([j]).check(np.array([math.radians(-105.52)]))
     except JointLimitError as exc:
         assert "-105.52 deg, outside its range -105.50..105.50 deg" in exc.message
-        assert "-105.52 deg, outside its range -105.50..105.50 deg" in README
+        assert "-105.52 deg, outside its range -105.50..105.50 deg" in SAFETY
     else:
         raise AssertionError("not refused")
 
 
 def test_the_readme_toml_workspace_and_motion_keys_load(tmp_path: Path) -> None:
-    block = README[README.index("## Arm description files"):]
+    block = CONFIG_REF
     toml = block[block.index("```toml\n") + 8:block.index("```", block.index("```toml\n") + 8)]
     motion = toml[toml.index("[motion]"):toml.index("[workspace]")]
     workspace = toml[toml.index("[workspace]"):toml.index("[[joints]]")]
