@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def run(watch_on: bool, seconds: float, rate: float, physics: bool) -> dict[str, float]:
     from armctl.arm.core import Arm
     from armctl.config.loader import load
-    from armctl.physics.settings import WatchSettings
+    from armctl.config.physics import WatchSettings
 
     cfg = load(ROOT / "config" / "so101.toml")
     cfg = dataclasses.replace(cfg, watch=WatchSettings(rate_hz=rate))

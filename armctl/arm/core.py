@@ -342,7 +342,7 @@ class Arm:
         except KeyboardInterrupt as stop:
             self._interrupted = True
             with shielded():  # a second Ctrl-C (or a SIGTERM) must not skip the hold
-                held = self._hold_here()
+                held = self.hold_here()
             why = f" by {stop.args[0]}" if isinstance(stop, Interrupted) and \
                 stop.signum != signal.SIGINT else ""
             raise MoveInterrupted(
@@ -371,7 +371,7 @@ class Arm:
             ticks[1:, plan.ids.index(sid)] = goal
         return dataclasses.replace(plan, ticks=ticks)
 
-    def _check_torque(self, ids: list[int], sent: int, total: int) -> None:
+    def check_torque(self, ids: list[int], sent: int, total: int) -> None:
         """A servo whose torque went off behind our back (brown-out, reboot, the firmware's own
         protection) would keep receiving goals it ignores, and lunge towards the latest one
         if torque came back: stop the move, naming the joint."""
@@ -401,7 +401,10 @@ class Arm:
                                                              strict=True)})
         self._profiled = True
 
-    def _hold_here(self) -> str:
+    def hold_here(self) -> str:
+        """Stop where the arm is: read every joint and write that as the goal, so a stopped
+        stream or move never leaves an old goal for the servos to lunge towards. Returns the
+        pose held, in words, for the caller's message (or why it could not be read back)."""
         try:
             q = self.read_vector()
             self.bus.write_goals(self.joints.hold_ticks(q))

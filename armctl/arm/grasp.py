@@ -63,7 +63,7 @@ def limit_register(model: ModelTable, bus: Bus, servo_id: int) -> str:
     )
 
 
-def _full_scale(model: ModelTable, bus: Bus, servo_id: int, name: str) -> int:
+def full_scale(model: ModelTable, bus: Bus, servo_id: int, name: str) -> int:
     """The register value meaning "no extra limit" (the power-on value)."""
     if name == "torque_limit":
         if "max_torque_limit" in model.registers:
@@ -77,7 +77,7 @@ def _full_scale(model: ModelTable, bus: Bus, servo_id: int, name: str) -> int:
 
 def set_force(bus: Bus, model: ModelTable, servo_id: int, name: str, fraction: float) -> int:
     """Write the limit for ``fraction`` of full output and verify it by reading it back."""
-    top = _full_scale(model, bus, servo_id, name)
+    top = full_scale(model, bus, servo_id, name)
     value = max(1, round(fraction * top))
     if name == "goal_current" and model.physics:
         # current is torque: the stall current (plus the idle draw) is 100 % of stall torque
@@ -106,7 +106,7 @@ def release(arm: Arm) -> None:
         name = limit_register(model, arm.bus, g.servo_id)
     except UnsupportedError:
         return
-    top = _full_scale(model, arm.bus, g.servo_id, name)
+    top = full_scale(model, arm.bus, g.servo_id, name)
     if arm.bus.read(g.servo_id, name) != top:
         arm.bus.write(g.servo_id, name, top)
     arm.grasp_hold = None

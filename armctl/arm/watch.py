@@ -46,7 +46,7 @@ from armctl.errors import MotionError
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
     from armctl.bus.base import Bus
-    from armctl.physics.settings import WatchSettings
+    from armctl.config.physics import WatchSettings
 
 STALL_LAG = math.radians(3.0)
 #: the torque check's period, in control periods (issue 9: a limp servo stops a move within a
@@ -203,10 +203,10 @@ class Watch:
 
     def check_torque(self) -> None:
         """Every servo's torque still on (one sync read), else stop: in a move with
-        ``Arm._check_torque``'s message; in a stream with the same words, for the stream."""
+        ``Arm.check_torque``'s message; in a stream with the same words, for the stream."""
         self.torque_reads += 1
         if self.total is not None:
-            self.arm._check_torque(self.ids, self.sent, self.total)
+            self.arm.check_torque(self.ids, self.sent, self.total)
             return
         limp = [sid for sid, on in self.arm.bus.torque_states(self.ids).items() if not on]
         if limp:
@@ -246,7 +246,7 @@ class Watch:
                 continue
             self._stall[sid] = self._stall.get(sid, 0) + 1
             if self._stall[sid] >= self.settings.stall_cycles:
-                where = self.arm._hold_here()
+                where = self.arm.hold_here()
                 msg = (f"joint {name!r} (servo {sid}) stalled: load {load:.0f} % of stall "
                        f"torque with the position {math.degrees(lag):.1f} deg behind its goal "
                        f"for {self._stall[sid]} cycles; the move was stopped, the arm is "
@@ -305,14 +305,14 @@ class Watch:
             self.arm.bus.set_torque([sid], False)
             msg = f"{who}: {reason}; its torque is off (limp)"
         else:
-            where = self.arm._hold_here() if moving else "where it was"
+            where = self.arm.hold_here() if moving else "where it was"
             msg = (f"{who}: {reason}; the {'move' if moving else 'hold'} was stopped, the arm "
                    f"is holding at {where}")
         self.events.append(msg)
         raise WatchStop(msg, hint="let the servo cool or take load off it before going on")
 
     def _lower(self, sid: int) -> float | None:
-        from armctl.arm.grasp import _full_scale, limit_register, set_force
+        from armctl.arm.grasp import full_scale, limit_register, set_force
         from armctl.errors import UnsupportedError
 
         bus = self.arm.bus
@@ -321,7 +321,7 @@ class Watch:
             reg = limit_register(model, bus, sid)
         except UnsupportedError:
             return None
-        top = _full_scale(model, bus, sid, reg)
+        top = full_scale(model, bus, sid, reg)
         now = bus.read(sid, reg) / top if top else 1.0
         to = max(MIN_FORCE, now / 2)
         if to >= now:

@@ -16,15 +16,15 @@ from typing import Any, ClassVar
 import dynamixel_sdk as dxl
 
 from armctl.bus import sdk_errors
-from armctl.bus.port import PORT_ERRORS, PortExtras
-from armctl.bus.sdkbus import SdkBus
-from armctl.bus.settings import (
+from armctl.bus.defaults import (
     DEFAULT_BAUDRATE,
     DEFAULT_LATENCY_MS,
     DEFAULT_RETRIES,
     DYNAMIXEL_PROTOCOL,
     DYNAMIXEL_PROTOCOLS,
 )
+from armctl.bus.port import PORT_ERRORS, PortExtras
+from armctl.bus.sdkbus import SdkBus
 from armctl.bus.transport import SyncPlan
 from armctl.clock import Clock
 from armctl.errors import BusError, ConfigError, CorruptReplyError

@@ -29,10 +29,10 @@ from typing import Any, ClassVar
 
 import scservo_sdk as scs
 
+from armctl.bus.defaults import DEFAULT_BAUDRATE, DEFAULT_LATENCY_MS, DEFAULT_RETRIES
 from armctl.bus.models import ModelTable, all_models
 from armctl.bus.port import PortExtras
 from armctl.bus.sdkbus import SdkBus
-from armctl.bus.settings import DEFAULT_BAUDRATE, DEFAULT_LATENCY_MS, DEFAULT_RETRIES
 from armctl.bus.transport import SyncPlan
 from armctl.clock import Clock
 from armctl.errors import (

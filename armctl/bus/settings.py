@@ -3,8 +3,8 @@
 A config's ``[bus]`` section (``armctl.config.loader``) and the bus tools' options without a config
 (``--backend``, ``--port``, ``--baudrate``, ``--protocol``) both come down to a ``BusSettings``;
 ``build_bus`` turns one into an unopened bus. The defaults (speed, protocol, retries, the adapter's
-latency timer) are decided here and nowhere else: the backends' keyword defaults are these
-constants, so a bus built by hand gets the same values.
+latency timer) are decided in ``armctl.bus.defaults`` and nowhere else: the backends' keyword
+defaults are those constants, so a bus built by hand gets the same values.
 """
 
 from __future__ import annotations
@@ -13,29 +13,16 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from armctl.bus.defaults import (
+    DEFAULT_BAUDRATE,
+    DEFAULT_LATENCY_MS,
+    DEFAULT_RETRIES,
+    protocol_for,
+)
+
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
     from armctl.clock import Clock
-
-#: the factory speed of Feetech and AX servos, and what armctl's shipped configs use
-DEFAULT_BAUDRATE = 1_000_000
-#: retries of a timed-out or corrupt transaction (``bounds.RETRIES`` is the allowed range)
-DEFAULT_RETRIES = 2
-#: the USB adapter's latency timer (ms): reply timeouts are sized from it; 16 is the FTDI default,
-#: 1 what servo control wants (see ``armctl doctor``)
-DEFAULT_LATENCY_MS = 16.0
-#: the Dynamixel protocols there are, and the one a bus speaks unless told otherwise (X series)
-DYNAMIXEL_PROTOCOLS = (1.0, 2.0)
-DYNAMIXEL_PROTOCOL = 2.0
-
-
-def protocol_for(family: str, protocol: float | None) -> float | None:
-    """The protocol a bus of ``family`` speaks: Dynamixel's given one, else 2.0; Feetech has a
-    single protocol, None. Whether a given protocol exists is the caller's check."""
-    if family == "dynamixel":
-        return DYNAMIXEL_PROTOCOL if protocol is None else float(protocol)
-    return None
-
 
 @dataclass(frozen=True)
 class BusSettings:
@@ -93,13 +80,4 @@ def build_bus(
     return create_bus(settings.family, **kwargs)
 
 
-__all__ = [
-    "DEFAULT_BAUDRATE",
-    "DEFAULT_LATENCY_MS",
-    "DEFAULT_RETRIES",
-    "DYNAMIXEL_PROTOCOL",
-    "DYNAMIXEL_PROTOCOLS",
-    "BusSettings",
-    "build_bus",
-    "protocol_for",
-]
+__all__ = ["BusSettings", "build_bus"]

@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
-from armctl.bus.settings import DEFAULT_BAUDRATE, DEFAULT_RETRIES, protocol_for
+from armctl.bus.defaults import DEFAULT_BAUDRATE, DEFAULT_RETRIES, protocol_for
 from armctl.errors import ConfigError
 
 if TYPE_CHECKING:

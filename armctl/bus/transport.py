@@ -23,8 +23,8 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal, TypeVar
 
 from armctl.bounds import RETRIES
 from armctl.bus import sdk_errors
+from armctl.bus.defaults import DEFAULT_BAUDRATE, DEFAULT_RETRIES
 from armctl.bus.models import ModelTable, Register, model_by_name, model_by_number
-from armctl.bus.settings import DEFAULT_BAUDRATE, DEFAULT_RETRIES
 from armctl.bus.values import as_int
 from armctl.clock import Clock, RealClock
 from armctl.errors import (

@@ -53,7 +53,7 @@ def bounded(option: str, bound: Bound, hint: str = "") -> Callable[[N | None], N
 
 def protocol(value: float | None) -> float | None:
     """``--protocol``: Dynamixel speaks 1.0 or 2.0, nothing else."""
-    from armctl.bus.settings import DYNAMIXEL_PROTOCOLS
+    from armctl.bus.defaults import DYNAMIXEL_PROTOCOLS
 
     if value is None or value in DYNAMIXEL_PROTOCOLS:
         return value

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from armctl import bounds
-from armctl.bus.settings import DEFAULT_BAUDRATE, DYNAMIXEL_PROTOCOL
+from armctl.bus.defaults import DEFAULT_BAUDRATE, DYNAMIXEL_PROTOCOL
 from armctl.cli.app import State
 from armctl.cli.checks import bounded, protocol
 
@@ -67,7 +67,8 @@ def _bus_without_config(st: State, backend: str, protocol: float | None, port: s
     works; set-id and the like are refused before a byte is sent)."""
     from armctl.arm.connect import trace_printer_for
     from armctl.bus import FAMILIES
-    from armctl.bus.settings import DEFAULT_BAUDRATE, BusSettings, build_bus
+    from armctl.bus.defaults import DEFAULT_BAUDRATE
+    from armctl.bus.settings import BusSettings, build_bus
     from armctl.errors import PortUnavailableError, UsageError
 
     if backend == "sim":

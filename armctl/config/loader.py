@@ -20,10 +20,10 @@ from typing import TYPE_CHECKING, Any
 
 from armctl import bounds
 from armctl.bus import BACKENDS, FAMILIES
-from armctl.bus.settings import BusSettings, protocol_for
+from armctl.bus.defaults import protocol_for
+from armctl.bus.settings import BusSettings
 from armctl.choices import KINDS, ON_EXIT, ROLES, ArmKind, OnExit, Role, one_of
-from armctl.errors import ArmError, ConfigError
-from armctl.physics.settings import (
+from armctl.config.physics import (
     GraspSettings,
     PhysicsSettings,
     WatchSettings,
@@ -31,6 +31,8 @@ from armctl.physics.settings import (
     parse_physics,
     parse_watch,
 )
+from armctl.config.reader import Reader, short
+from armctl.errors import ArmError, ConfigError
 
 if TYPE_CHECKING:
     from armctl.plan.workspace import KeepOut, Workspace
@@ -138,84 +140,6 @@ class ArmConfig:
 # ------------------------------------------------------------------------------------- loading
 
 
-class _Reader:
-    """Typed access to one TOML table, remembering which keys were used."""
-
-    def __init__(self, data: Mapping[str, Any], where: str, path: str | None) -> None:
-        self.data = data
-        self.where = where
-        self.path = path
-        self.used: set[str] = set()
-
-    def _key(self, key: str) -> str:
-        return f"{self.where}.{key}" if self.where else key
-
-    def err(self, key: str, message: str, hint: str | None = None) -> ConfigError:
-        return ConfigError(message, path=self.path, key=self._key(key), hint=hint)
-
-    def get(self, key: str, types: type | tuple[type, ...], default: Any = ...) -> Any:
-        self.used.add(key)
-        if key not in self.data:
-            if default is ...:
-                raise self.err(key, "missing required key")
-            return default
-        value = self.data[key]
-        allowed = types if isinstance(types, tuple) else (types,)
-        if isinstance(value, bool) and bool not in allowed:
-            raise self.err(key, f"expected {_tname(types)}, got a boolean")
-        if not isinstance(value, types):
-            raise self.err(key, f"expected {_tname(types)}, got {type(value).__name__} "
-                           f"{_short(value)}")
-        if isinstance(value, float) and not math.isfinite(value):
-            raise self.err(key, "must be a finite number")
-        return value
-
-    def number(self, key: str, default: Any = ...) -> Any:
-        v = self.get(key, (int, float), default)
-        return float(v) if isinstance(v, (int, float)) else v
-
-    def bounded(self, key: str, bound: bounds.Bound, default: Any = ...) -> Any:
-        """A number of one kind (``bounds``): present, finite and inside its sane range."""
-        v = self.get(key, int if bound.integer else (int, float), default)
-        if key not in self.data:
-            return v
-        problem = bound.problem(v)
-        if problem:
-            raise self.err(key, problem)
-        return v if bound.integer else float(v)
-
-    def table(self, key: str, default: Any = ...) -> _Reader:
-        value = self.get(key, dict, {} if default is not ... else ...)
-        return _Reader(value, self._key(key), self.path)
-
-    def finish(self) -> None:
-        unknown = sorted(set(self.data) - self.used)
-        if unknown:
-            raise self.err(
-                unknown[0],
-                "unknown key",
-                hint=f"known keys here: {', '.join(sorted(self.used))}",
-            )
-
-
-def _short(value: object) -> str:
-    """A value for a one-line message: long strings and deep or long structures abbreviated."""
-    import reprlib
-
-    r = reprlib.Repr()
-    r.maxstring = r.maxother = 60
-    r.maxlevel = 2
-    r.maxlist = r.maxdict = 4
-    return r.repr(value)
-
-
-def _tname(types: type | tuple[type, ...]) -> str:
-    ts = types if isinstance(types, tuple) else (types,)
-    names = {int: "integer", float: "number", str: "string", bool: "boolean", list: "array",
-             dict: "table"}
-    return " or ".join(names.get(t, t.__name__) for t in ts)
-
-
 def load(path: str | Path) -> ArmConfig:
     """Read and validate an arm description."""
     from armctl.fileio import UnreadableFile, read_text
@@ -255,7 +179,7 @@ def loads(text: str, path: Path | None = None) -> ArmConfig:
         # tomllib parses nested arrays and inline tables recursively
         raise ConfigError("nested too deeply to be an arm description", path=spath,
                           hint="arrays and tables here are one or two levels deep") from None
-    root = _Reader(data, "", spath)
+    root = Reader(data, "", spath)
     try:
         cfg = _parse(root, path)
     except ArmError:
@@ -263,7 +187,7 @@ def loads(text: str, path: Path | None = None) -> ArmConfig:
     return cfg
 
 
-def _parse(root: _Reader, path: Path | None) -> ArmConfig:
+def _parse(root: Reader, path: Path | None) -> ArmConfig:
     name = root.get("name", str, path.stem if path else "arm")
     kind_text = root.get("kind", str, "planar")
     kind = one_of(kind_text, KINDS)
@@ -299,7 +223,7 @@ def _parse(root: _Reader, path: Path | None) -> ArmConfig:
     if not jlist:
         raise root.err("joints", "at least one [[joints]] entry is needed")
     joints = tuple(
-        _parse_joint(_Reader(j, f"joints[{i}]", root.path) if isinstance(j, dict) else None,
+        _parse_joint(Reader(j, f"joints[{i}]", root.path) if isinstance(j, dict) else None,
                      i, root, bus, motion.range_margin)
         for i, j in enumerate(jlist)
     )
@@ -357,7 +281,7 @@ def _parse(root: _Reader, path: Path | None) -> ArmConfig:
 
 
 def _resolve_rest(motion: MotionConfig, ends: Mapping[str, str],
-                  joints: tuple[JointConfig, ...], root: _Reader) -> MotionConfig:
+                  joints: tuple[JointConfig, ...], root: Reader) -> MotionConfig:
     """Rest angles given as "min" / "max" become that end of the joint's usable range (its
     recorded stop less the margin: "folded on its own stops" survives a recalibration that
     moves the stops); every rest angle must be inside the usable range."""
@@ -385,15 +309,15 @@ def _resolve_rest(motion: MotionConfig, ends: Mapping[str, str],
     return dataclasses.replace(motion, rest_pose=rest)
 
 
-def _mm_list(t: _Reader, key: str, count: int) -> tuple[float, ...]:
+def _mm_list(t: Reader, key: str, count: int) -> tuple[float, ...]:
     v = t.get(key, list)
     if len(v) != count or any(bounds.OFFSET_MM.problem(x) for x in v):
         raise t.err(key, f"expected {count} numbers of mm ({bounds.OFFSET_MM.describe()}), "
-                    f"got {_short(v)}")
+                    f"got {short(v)}")
     return tuple(float(x) / 1000.0 for x in v)
 
 
-def _parse_workspace(t: _Reader, kind: ArmKind) -> Workspace:
+def _parse_workspace(t: Reader, kind: ArmKind) -> Workspace:
     """``[workspace]``: the floor (``z_min_mm`` for a yaw arm, ``y_min_mm`` for a planar one) and
     ``[[workspace.keep_out]]`` boxes and cylinders, in mm in the arm's base frame."""
     from armctl.plan.workspace import DEFAULT_LINK_STEP, Workspace
@@ -411,7 +335,7 @@ def _parse_workspace(t: _Reader, kind: ArmKind) -> Workspace:
     for i, item in enumerate(boxes):
         if not isinstance(item, dict):
             raise t.err(f"keep_out[{i}]", "each [[workspace.keep_out]] entry must be a table")
-        keep.append(_parse_keep_out(_Reader(item, f"{t.where}.keep_out[{i}]", t.path), i, dims))
+        keep.append(_parse_keep_out(Reader(item, f"{t.where}.keep_out[{i}]", t.path), i, dims))
     names = [k.name for k in keep]
     for n in names:
         if names.count(n) > 1:
@@ -425,7 +349,7 @@ def _parse_workspace(t: _Reader, kind: ArmKind) -> Workspace:
     )
 
 
-def _parse_keep_out(t: _Reader, i: int, dims: int) -> KeepOut:
+def _parse_keep_out(t: Reader, i: int, dims: int) -> KeepOut:
     from armctl.plan.workspace import KeepOut
 
     name = t.get("name", str, f"keep-out {i + 1}")
@@ -455,7 +379,7 @@ def _parse_keep_out(t: _Reader, i: int, dims: int) -> KeepOut:
     return out
 
 
-def _check_workspace(cfg: ArmConfig, root: _Reader) -> None:
+def _check_workspace(cfg: ArmConfig, root: Reader) -> None:
     """The shoulder never moves: a workspace that puts it past a limit would refuse every move.
     (The rest pose is checked where the kinematics are built: ``model.build_kinematics``.)"""
     import numpy as np
@@ -473,8 +397,8 @@ def _check_workspace(cfg: ArmConfig, root: _Reader) -> None:
                        "leave it") from None
 
 
-def _parse_bus(t: _Reader) -> BusConfig:
-    from armctl.bus.settings import (
+def _parse_bus(t: Reader) -> BusConfig:
+    from armctl.bus.defaults import (
         DEFAULT_BAUDRATE,
         DEFAULT_LATENCY_MS,
         DEFAULT_RETRIES,
@@ -505,7 +429,7 @@ def _parse_bus(t: _Reader) -> BusConfig:
     return BusSettings(backend, family, port, baud, protocol, retries, latency)
 
 
-def _parse_motion(t: _Reader) -> tuple[MotionConfig, dict[str, str]]:
+def _parse_motion(t: Reader) -> tuple[MotionConfig, dict[str, str]]:
     d = MotionConfig()
     deg = math.pi / 180.0
 
@@ -549,7 +473,7 @@ def _parse_motion(t: _Reader) -> tuple[MotionConfig, dict[str, str]]:
     return m, {k: v for k, v in rest.items() if isinstance(v, str)}
 
 
-def _parse_joint(t: _Reader | None, i: int, root: _Reader, bus: BusConfig,
+def _parse_joint(t: Reader | None, i: int, root: Reader, bus: BusConfig,
                  default_margin: float = 0.0) -> JointConfig:
     if t is None:
         raise root.err(f"joints[{i}]", "each [[joints]] entry must be a table")

@@ -26,7 +26,7 @@ LATENCY_UDEV_RULE = (
 TEMPERATURE_MARGIN = 10.0
 
 # what to do about each hardware error flag, in one line
-_FLAG_FIX = {
+FLAG_FIX = {
     "input_voltage": "use a supply within the servo's rated voltage",
     "overheating": "let the servo cool down and reduce its load",
     "overload": "remove the obstruction or the load",

@@ -7,7 +7,7 @@ import logging
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
-from armctl.doctor.checks import _FLAG_FIX, TEMPERATURE_MARGIN, Check
+from armctl.doctor.checks import FLAG_FIX, TEMPERATURE_MARGIN, Check
 from armctl.errors import (
     BusError,
     BusTimeoutError,
@@ -188,7 +188,7 @@ def _temperature_check(name: str, label: str, model: ModelTable, temp: float | N
 def _flags_check(name: str, label: str, model: ModelTable, flags: Sequence[str]) -> Check:
     if not flags:
         return Check(f"{name} errors", "ok", f"{label}: no hardware error flags")
-    fixes = [_FLAG_FIX[f] for f in flags if f in _FLAG_FIX]
+    fixes = [FLAG_FIX[f] for f in flags if f in FLAG_FIX]
     fix = "; ".join(dict.fromkeys(fixes)) or "remove the cause"
     return Check(f"{name} errors", "fail",
                  f"{label} reports hardware error: {', '.join(flags)}",

@@ -237,20 +237,20 @@ def sub_arc(
 T_PAD = 1e-9
 
 
-def _sample_ts(count: int = SAMPLES) -> list[tuple[float, float]]:
+def sample_ts(count: int = SAMPLES) -> list[tuple[float, float]]:
     return [(sg, (k + 0.5) / count) for sg in (1.0, -1.0) for k in range(count)]
 
 
-_TS = _sample_ts()
-_TS_DENSE = _sample_ts(DENSE_SAMPLES)
+TS = sample_ts()
+TS_DENSE = sample_ts(DENSE_SAMPLES)
 
 
 def _grid(samples: int) -> list[tuple[float, float]]:
     if samples == SAMPLES:
-        return _TS
+        return TS
     if samples == DENSE_SAMPLES:
-        return _TS_DENSE
-    return _sample_ts(samples)
+        return TS_DENSE
+    return sample_ts(samples)
 
 
 def solve_free_scalar(

@@ -10,7 +10,6 @@ import numpy as np
 
 from armctl.kinematics._common import COS_TOL, TWO_PI, FloatArray, wrap_vec
 from armctl.kinematics.free3 import (
-    _TS,
     DENSE_SAMPLES,
     GN_HALVINGS,
     GN_STEPS,
@@ -19,9 +18,10 @@ from armctl.kinematics.free3 import (
     S_MIN,
     SAMPLES,
     T_PAD,
+    TS,
     BoolArray,
-    _sample_ts,
     elbow_window,
+    sample_ts,
 )
 from armctl.kinematics.two_link import inner_snap2
 
@@ -109,7 +109,7 @@ def solve_free_vec(
     sgc = np.where(dc < 0.0, -1.0, 1.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         tc = np.where(span <= 0.0, 0.0, np.clip((np.abs(dc) - al) / span, 0.0, 1.0))
-    grid = _TS if samples == SAMPLES else _sample_ts(samples)
+    grid = TS if samples == SAMPLES else sample_ts(samples)
     ts = np.array([t for _, t in grid])
     sgs = np.array([sg for sg, _ in grid])
     sg_all = np.concatenate((sgc[:, None], np.broadcast_to(sgs, (nb, sgs.size))), axis=1)

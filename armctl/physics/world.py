@@ -303,7 +303,7 @@ class PhysicalWorld:
         out: list[float] = []
         for j in self.joints:
             tau = j.consts.stall_at(j.voltage)
-            on = j.servo.torque_on and j.servo._position_mode()
+            on = j.servo.torque_on and j.servo.in_position_mode()
             limit = tau * self._torque_fraction(j) if on else 0.0
             kp = self._gain(j, tau) if on else 0.0
             # the motor's back-EMF (torque off: the bridge is open, nothing brakes)

@@ -14,7 +14,7 @@ from tests.physics.conftest import deg, so101_config, so101_text
 
 def _arm(payload_g: float, start: dict[str, float]):
     from armctl.arm.core import Arm
-    from armctl.physics.settings import PhysicsSettings
+    from armctl.config.physics import PhysicsSettings
     from armctl.physics.world import attach_configured
 
     cfg = so101_config()

@@ -17,8 +17,8 @@ STS = model_by_name("sts3215").watch
 
 def _arm(*, watch: dict | None = None, ambient_c: float = 25.0, obstacle=None, object_mm=0.0):
     from armctl.arm.core import Arm
+    from armctl.config.physics import WatchSettings
     from armctl.physics.mjcf import SceneOptions
-    from armctl.physics.settings import WatchSettings
     from armctl.physics.world import attach
 
     cfg = so101_config()
@@ -164,7 +164,7 @@ def test_a_low_supply_is_warned_about() -> None:
 @pytest.mark.kinematic
 def test_thresholds_come_from_the_model_table_then_the_config() -> None:
     from armctl.arm.watch import thresholds_for
-    from armctl.physics.settings import WatchSettings
+    from armctl.config.physics import WatchSettings
 
     sts = thresholds_for("sts3215", WatchSettings())
     assert (sts.temperature_warn, sts.temperature_act) == (STS["temperature_warn_c"],
@@ -184,7 +184,7 @@ def test_lower_halves_down_to_ten_percent_at_most_every_30_s_then_stops() -> Non
     import dataclasses as dc
 
     from armctl.arm.core import Arm
-    from armctl.physics.settings import WatchSettings
+    from armctl.config.physics import WatchSettings
 
     cfg = dc.replace(so101_config(), watch=WatchSettings(action="lower"))
     with Arm.from_config(cfg, dry_run=True) as arm:

@@ -115,7 +115,7 @@ def test_the_wire_reports_the_supply_less_its_resistance_times_the_current(ohm: 
     import dataclasses
 
     from armctl.arm.core import Arm
-    from armctl.physics.settings import PhysicsSettings
+    from armctl.config.physics import PhysicsSettings
     from armctl.physics.world import attach_configured
 
     cfg = dataclasses.replace(so101_config(),

@@ -72,7 +72,7 @@ def wire_for(family: str, protocol: float | None = None) -> Wire:
     if fam == "feetech":
         return "feetech"
     if fam == "dynamixel":
-        from armctl.bus.settings import protocol_for
+        from armctl.bus.defaults import protocol_for
 
         resolved = protocol_for(fam, protocol)
         if resolved == 2.0:

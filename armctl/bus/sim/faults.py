@@ -3,11 +3,23 @@
 from __future__ import annotations
 
 import random
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import Literal, Protocol
 
-if TYPE_CHECKING:
-    from armctl.bus.sim.wire import SimWire
+
+class _Alarmable(Protocol):
+    def set_hardware_error(self, name: str) -> None: ...
+    def clear_hardware_error(self) -> None: ...
+
+
+class FaultyWire(Protocol):
+    """What faults need of the wire they are injected into (a ``SimWire``): its servos. A
+    Protocol, so the wire can own its ``Faults`` without the two modules importing each other."""
+
+    @property
+    def servos(self) -> Mapping[int, _Alarmable]: ...
+    def servo(self, servo_id: int) -> _Alarmable: ...
 
 
 #: ways a well-framed reply (valid checksum or CRC) can still be the wrong answer
@@ -34,7 +46,7 @@ class _Rule:
 
 
 class Faults:
-    def __init__(self, wire: SimWire) -> None:
+    def __init__(self, wire: FaultyWire) -> None:
         self._wire = wire
         self.muted: set[int] = set()
         self._corrupt_left: int | None = 0  # None = every reply

@@ -262,7 +262,7 @@ class SimServo:
                 bytes(data[goal.address - address : goal.address - address + goal.size]),
                 self.big_endian,
             )
-            if self._position_mode() and not self._within_limits(value):
+            if self.in_position_mode() and not self._within_limits(value):
                 raise WriteRejected("data_limit" if self.wire == "dxl2" else "angle_limit")
         was_on = self.torque_on
         self.memory[address:end] = data
@@ -319,7 +319,7 @@ class SimServo:
 
     def _target(self) -> float:
         goal = float(self._reg_value("goal_position"))
-        if self.wire == "feetech" and self._position_mode():
+        if self.wire == "feetech" and self.in_position_mode():
             lo, hi = self._limits()
             if lo < hi:  # the STS firmware stops at a limit rather than refusing the goal
                 goal = min(max(goal, lo), hi)
@@ -334,7 +334,7 @@ class SimServo:
             return True
         return lo <= value <= hi
 
-    def _position_mode(self) -> bool:
+    def in_position_mode(self) -> bool:
         if self.wire == "dxl2":  # position, or current-based position (X series with current)
             return self._reg_value("operating_mode") in (3, 5)
         if self.wire == "feetech":

@@ -23,6 +23,7 @@ import time
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
+from armctl.bus.defaults import DEFAULT_BAUDRATE
 from armctl.bus.models import ModelTable, model_by_name
 from armctl.bus.protocol import (
     BROADCAST_ID,
@@ -35,7 +36,6 @@ from armctl.bus.protocol import (
     parse_instruction,
     wire_for,
 )
-from armctl.bus.settings import DEFAULT_BAUDRATE
 from armctl.bus.sim.faults import Faults
 from armctl.bus.sim.servo import SimServo, WriteRejected
 from armctl.bus.sim.trace import DecodedInstruction, TraceEntry, decode_trace

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from armctl.config.loader import _Reader
+    from armctl.config.reader import Reader
 
 WATCH_ACTIONS = ("stop", "lower", "limp")
 THRESHOLDS = ("temperature_warn_c", "temperature_act_c", "load_warn_pct", "load_act_pct",
@@ -51,7 +51,7 @@ class WatchSettings:
     stall_cycles: int = 5  # load at its limit and the position not following, this many cycles
 
 
-def _positive(t: _Reader, key: str, default: float | None, *, zero_ok: bool = False,
+def _positive(t: Reader, key: str, default: float | None, *, zero_ok: bool = False,
               top: float | None = None) -> float | None:
     v = t.number(key, None)
     if v is None:
@@ -63,7 +63,7 @@ def _positive(t: _Reader, key: str, default: float | None, *, zero_ok: bool = Fa
     return float(v)
 
 
-def parse_physics(t: _Reader) -> PhysicsSettings:
+def parse_physics(t: Reader) -> PhysicsSettings:
     d = PhysicsSettings()
     out = PhysicsSettings(
         payload_g=_positive(t, "payload_g", d.payload_g, zero_ok=True, top=5000) or 0.0,
@@ -79,7 +79,7 @@ def parse_physics(t: _Reader) -> PhysicsSettings:
     return out
 
 
-def parse_grasp(t: _Reader) -> GraspSettings:
+def parse_grasp(t: Reader) -> GraspSettings:
     d = GraspSettings()
     out = GraspSettings(
         force_pct=_positive(t, "force_pct", d.force_pct, top=100) or d.force_pct,
@@ -93,7 +93,7 @@ def parse_grasp(t: _Reader) -> GraspSettings:
     return out
 
 
-def parse_watch(t: _Reader) -> WatchSettings:
+def parse_watch(t: Reader) -> WatchSettings:
     d = WatchSettings()
     action = t.get("action", str, d.action)
     if action not in WATCH_ACTIONS:
