@@ -110,3 +110,14 @@ def test_no_import_circles() -> None:
     assert not new, "import circles:\n" + "\n".join(" <-> ".join(c) for c in new)
     gone = KNOWN_CIRCLES - {frozenset(c) for c in cycles}
     assert not gone, f"fixed, drop from KNOWN_CIRCLES: {gone}"
+
+
+def test_the_architecture_page_shows_these_rules() -> None:
+    import subprocess
+    import sys
+
+    from tests.architecture.imports import ROOT
+
+    res = subprocess.run([sys.executable, "scripts/architecture_page.py", "--check"], cwd=ROOT,
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stdout + res.stderr
