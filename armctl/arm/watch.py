@@ -39,14 +39,32 @@ import math
 import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 from armctl.errors import MotionError
 
 if TYPE_CHECKING:
-    from armctl.arm.core import Arm
     from armctl.bus.base import Bus
+    from armctl.clock import Clock
+    from armctl.config.loader import ArmConfig
     from armctl.config.physics import WatchSettings
+    from armctl.plan.joints import JointMap
+
+
+class Watched(Protocol):
+    """What a watch needs of the arm it watches (an ``Arm``): its config, clock, bus and joint
+    map, the gripper's held grasp goals, and the two public ways to stop: ``check_torque``
+    (raise if a servo went limp) and ``hold_here``. A Protocol, so this module does not import
+    the Arm that owns it."""
+
+    config: ArmConfig
+    clock: Clock
+    bus: Bus
+    joints: JointMap
+    grasp_hold: dict[int, int] | None
+
+    def check_torque(self, ids: list[int], sent: int, total: int) -> None: ...
+    def hold_here(self) -> str: ...
 
 STALL_LAG = math.radians(3.0)
 #: the torque check's period, in control periods (issue 9: a limp servo stops a move within a
@@ -113,7 +131,7 @@ def read_health(bus: Bus, servo_id: int) -> Health:
 class Watch:
     """One arm's watch; ``Arm.execute`` and ``Arm.hold`` call ``cycle`` every control period."""
 
-    def __init__(self, arm: Arm, notify: Callable[[str], None] | None = None) -> None:
+    def __init__(self, arm: Watched, notify: Callable[[str], None] | None = None) -> None:
         self.arm = arm
         self.settings = arm.config.watch
         self.notify = notify or _stderr
