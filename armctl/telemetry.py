@@ -1,6 +1,6 @@
 """Telemetry: what the process holding a servo port reads and writes, for others to follow.
 
-A serial port has one owner (``armctl.bus.portlock``). While ``armctl teleop`` or ``move-to-xy``
+A serial port has one owner (``armctl.bus.sdk.lock``). While ``armctl teleop`` or ``move-to-xy``
 owns it, ``armctl view`` cannot read the servos itself; instead the owner passes on what it
 already reads and writes, and the view draws that, read-only. Nothing extra goes on the wire.
 

@@ -18,8 +18,8 @@ if TYPE_CHECKING:
 #: The backends, by name: "module:callable"; the callable takes the keyword arguments of
 #: ``create_bus``. The one list of backend names (the config checks ``bus.backend`` against it).
 BACKENDS: dict[str, str] = {
-    "dynamixel": "armctl.bus.dynamixel:DynamixelBus",
-    "feetech": "armctl.bus.feetech:FeetechBus",
+    "dynamixel": "armctl.bus.sdk.dynamixel:DynamixelBus",
+    "feetech": "armctl.bus.sdk.feetech:FeetechBus",
     "sim": "armctl.bus.simbus:create_sim_bus",
 }
 #: the servo families: the backends that drive real servos (``sim`` emulates one of them)

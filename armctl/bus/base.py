@@ -8,7 +8,7 @@ what to send.
 values (backend hooks, lookups, checking, the tables' codec, sync reads and writes, retries,
 error translation), and ``Bus`` adds what a controller asks of servos: the one model check,
 torque, supply voltage, status, values in their units, speed caps and verified EEPROM writes.
-Backends (``dynamixel``, ``feetech``) subclass it through ``armctl.bus.sdkbus``. The ``sim``
+Backends (``dynamixel``, ``feetech``) subclass it through ``armctl.bus.sdk.base``. The ``sim``
 backend is not a separate class: it is a real backend whose serial port is a stand-in that
 emulates servos byte for byte (see ``armctl.bus.sim`` and ``armctl.bus.simbus``).
 """

@@ -43,7 +43,7 @@ def create_sim_bus(
 
     fam = family.strip().lower()
     if fam == "dynamixel":
-        from armctl.bus.dynamixel import DynamixelBus
+        from armctl.bus.sdk.dynamixel import DynamixelBus
 
         proto = protocol_for(fam, protocol)
         assert proto is not None
@@ -52,7 +52,7 @@ def create_sim_bus(
         bus: Bus = DynamixelBus(port, baudrate, protocol=proto, servos=servos, retries=retries,
                                 serial=wire, latency_ms=SIM_LATENCY_MS, clock=wire.clock)
     elif fam == "feetech":
-        from armctl.bus.feetech import FeetechBus
+        from armctl.bus.sdk.feetech import FeetechBus
 
         if protocol not in (None, 0, 1, 1.0):
             raise ConfigError(f"Feetech buses have no protocol {protocol!r}; leave it unset",

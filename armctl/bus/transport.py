@@ -1,10 +1,10 @@
 """Register values to and from servos: the layer of ``Bus`` that moves them.
 
 ``RegisterBus`` speaks ids, register names and raw integer values. It holds the backend hooks
-(``_raw_*``, implemented by ``armctl.bus.sdkbus`` on the vendor SDKs), register lookup in the
+(``_raw_*``, implemented by ``armctl.bus.sdk.base`` on the vendor SDKs), register lookup in the
 control tables, value checking and the tables' codec (``Register.to_raw``/``from_raw``), byte
 order, single and sync reads and writes (on cached ``SyncPlan``s: the register lookups, bounds
-and prebuilt packets (``armctl.bus.hotpath``) for one (register, ids) pair are built once, so a
+and prebuilt packets (``armctl.bus.sdk.hotpath``) for one (register, ids) pair are built once, so a
 control cycle costs less than the SDK's own packet work; ``scripts/bench_bus.py`` measures it),
 bounded retries and the translation of a status packet's error field. What a controller asks
 of servos built on these (model checks, torque, status, units, speed caps, EEPROM) is
@@ -68,7 +68,7 @@ class SyncPlan:
     #: count, each reply's id, byte order and the ids answering after it, the error wording),
     #: computed on the plan's first use so that a control cycle re-derives none of them
     rx: Any = None
-    #: the backend's prebuilt packet work for this plan (``SdkBus``: ``armctl.bus.hotpath``'s
+    #: the backend's prebuilt packet work for this plan (``SdkBus``: ``armctl.bus.sdk.hotpath``'s
     #: ``ReadFrames`` or ``WriteFrames``), built on first use
     frames: Any = None
     #: every servo's bounds and byte order are the same (one model on the bus): ``sync_write``

@@ -76,7 +76,7 @@ def check_port_access(device: str, host: Host) -> Check:
 
 
 def check_port_lock(device: str) -> Check:
-    from armctl.bus import portlock
+    from armctl.bus.sdk import lock as portlock
 
     holder = portlock.read_holder(device)
     if holder is None:

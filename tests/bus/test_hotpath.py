@@ -1,4 +1,4 @@
-"""The control loop's sync read and sync write, framed by armctl (``armctl.bus.hotpath``).
+"""The control loop's sync read and sync write, framed by armctl (``armctl.bus.sdk.hotpath``).
 
 What must hold for that to be safe: every packet armctl sends is byte for byte the one the
 vendor's SDK sends for the same request; the one-pass reply check takes nothing that is not
@@ -18,8 +18,8 @@ import scservo_sdk as scs
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from armctl.bus.hotpath import ReadFrames, Replay, WriteFrames
 from armctl.bus.protocol.frames import encode_status
+from armctl.bus.sdk.hotpath import ReadFrames, Replay, WriteFrames
 from armctl.bus.simbus import create_sim_bus
 from armctl.clock import VirtualClock
 from armctl.errors import BusError, BusTimeoutError, CorruptReplyError

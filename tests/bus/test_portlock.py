@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from armctl.bus.dynamixel import DynamixelBus
-from armctl.bus.feetech import FeetechBus
-from armctl.bus.portlock import ENV_DIR, PortLock, lock_path, read_holder
+from armctl.bus.sdk.dynamixel import DynamixelBus
+from armctl.bus.sdk.feetech import FeetechBus
+from armctl.bus.sdk.lock import ENV_DIR, PortLock, lock_path, read_holder
 from armctl.errors import PortBusyError, PortUnavailableError
 
 
@@ -63,7 +63,7 @@ def test_another_process_is_refused_with_its_pid_and_command(tmp_path: Path) -> 
     child = subprocess.Popen(
         [sys.executable, "-c", textwrap.dedent(f"""
             import sys, time
-            from armctl.bus.portlock import PortLock
+            from armctl.bus.sdk.lock import PortLock
             lock = PortLock({dev!r}); lock.acquire()
             print("locked", flush=True)
             sys.stdin.readline()

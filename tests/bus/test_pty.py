@@ -71,8 +71,8 @@ def test_armctl_on_a_real_tty_waits_for_replies_in_select_and_still_times_out_on
     # does not answer still times out after the reply timer, neither sooner nor much later
     import time
 
-    from armctl.bus.dynamixel import DynamixelBus
-    from armctl.bus.feetech import FeetechBus
+    from armctl.bus.sdk.dynamixel import DynamixelBus
+    from armctl.bus.sdk.feetech import FeetechBus
     from armctl.bus.sim.pty import PtyServer
     from armctl.errors import BusTimeoutError
 

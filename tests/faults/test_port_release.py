@@ -13,7 +13,7 @@ import pytest
 from typer.testing import CliRunner
 
 from armctl.arm.core import Arm
-from armctl.bus.portlock import PortLock, read_holder
+from armctl.bus.sdk.lock import PortLock, read_holder
 from armctl.cli.main import app
 from armctl.errors import BusError, PortBusyError, PortUnavailableError
 

@@ -149,7 +149,7 @@ def test_brltty_running_next_to_an_ftdi_is_a_warning(tmp_path: Path) -> None:
 
 
 def test_armctl_lock_held_names_the_holder(tmp_path: Path) -> None:
-    from armctl.bus.portlock import PortLock
+    from armctl.bus.sdk.lock import PortLock
 
     dev, _ = fake_host(tmp_path)
     with PortLock(dev):
@@ -275,7 +275,7 @@ def test_servo_missing_at_every_baud_rate() -> None:
 
 
 def test_wrong_model_at_an_id() -> None:
-    from armctl.bus.dynamixel import DynamixelBus
+    from armctl.bus.sdk.dynamixel import DynamixelBus
     from armctl.bus.sim import SimWire
     from armctl.clock import VirtualClock
 
@@ -323,13 +323,13 @@ def test_doctor_on_a_pty_through_the_real_port_code(pty_arm: tuple[str, Any]) ->
     assert checks["servo shoulder"].status == "ok"
     assert "answers at 57600 bps" in checks["servo elbow"].message
     assert report.exit_code == 2
-    from armctl.bus.portlock import read_holder
+    from armctl.bus.sdk.lock import read_holder
 
     assert read_holder(path) is None  # doctor released the port
 
 
 def test_doctor_reports_another_armctl_holding_the_pty(pty_arm: tuple[str, Any]) -> None:
-    from armctl.bus.portlock import PortLock
+    from armctl.bus.sdk.lock import PortLock
 
     path, _ = pty_arm
     cfg = config.load(ROOT / "config" / "planar-2link.toml")

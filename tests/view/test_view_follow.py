@@ -224,7 +224,7 @@ def test_a_view_that_owns_the_port_publishes_too(rig: Rig) -> None:
 def test_a_port_held_by_something_that_publishes_nothing_is_busy_as_before(rig: Rig) -> None:
     from typer.testing import CliRunner
 
-    from armctl.bus.portlock import PortLock
+    from armctl.bus.sdk.lock import PortLock
     from armctl.cli.main import app
 
     with PortLock(rig.pty):  # another program (a vendor tool, LeRobot) holds it

@@ -1,6 +1,6 @@
 """The serial port under both SDK backends: opening it (exclusive where the OS allows), the reply
 timer from the physics of the wire, the adapter's latency timer, and what a port that would not
-open means in words a user can act on. ``armctl.bus.sdkbus`` runs transactions on it.
+open means in words a user can act on. ``armctl.bus.sdk.base`` runs transactions on it.
 """
 
 from __future__ import annotations

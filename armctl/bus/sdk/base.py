@@ -1,7 +1,7 @@
 """What the two SDK backends share: the port's life cycle (opening it or attaching a stand-in, the
 device lock, closing, changing speed, recognising a port that vanished) and every transaction on
 it: the one place a reply becomes a value (``_receive``), the control loop's hot path
-(``armctl.bus.hotpath``), draining after a failure. The port itself is ``armctl.bus.port``.
+(``armctl.bus.sdk.hotpath``), draining after a failure. The port itself is ``armctl.bus.sdk.port``.
 
 The vendors' SDKs have near-identical port handlers (the Feetech one is a fork of ROBOTIS's), so
 one life cycle serves both; each backend supplies its SDK's port class and packet handler.
@@ -20,10 +20,10 @@ from typing import Any, ClassVar
 
 from armctl.bus import sdk_errors
 from armctl.bus.base import Bus, SyncPlan
-from armctl.bus.hotpath import ReadFrames, Replay, WriteFrames
-from armctl.bus.port import PORT_ERRORS, adapter_latency_ms, open_error
-from armctl.bus.portlock import PortLock
 from armctl.bus.protocol import Wire, wire_for
+from armctl.bus.sdk.hotpath import ReadFrames, Replay, WriteFrames
+from armctl.bus.sdk.lock import PortLock
+from armctl.bus.sdk.port import PORT_ERRORS, adapter_latency_ms, open_error
 from armctl.errors import (
     BusError,
     ConfigError,
@@ -39,9 +39,6 @@ _V2_LAYOUT = (4, 5, 8, 9, 11)
 _V1_LAYOUT = (2, 3, 4, 5, 6)
 _V2_STATUS = 0x55
 _BROADCAST = 0xFE
-_TIMEOUT = {"dynamixel": -3001, "feetech": -6}  # the SDKs' COMM_RX_TIMEOUT
-_TX_FAIL = {"dynamixel": -1001, "feetech": -2}  # COMM_TX_FAIL: fewer bytes written than sent
-_TX_ERROR = {"dynamixel": -2000, "feetech": -4}  # COMM_TX_ERROR: a packet too long to send
 
 
 class _Transaction:
@@ -96,6 +93,11 @@ class SdkBus(Bus):
 
     SDK_NAME: ClassVar[str]
     SDK_BAUDS: ClassVar[tuple[int, ...]]
+    #: the SDK's own result codes (each SDK numbers them differently): COMM_RX_TIMEOUT (no status
+    #: packet), COMM_TX_FAIL (fewer bytes written than sent), COMM_TX_ERROR (a packet too long)
+    RX_TIMEOUT: ClassVar[int]
+    TX_FAIL: ClassVar[int]
+    TX_ERROR: ClassVar[int]
 
     #: the protocol 2.0 status layout (Dynamixel 2.0) or 1.0's (Dynamixel 1.0, Feetech)
     _V2: bool = False
@@ -253,7 +255,7 @@ class SdkBus(Bus):
         rid = rx[id_at]
         if rid != servo_id and rid not in accept:
             if rid in after:
-                raise sdk_errors.comm_error(self.backend, _TIMEOUT[self.backend], servo_id, what)
+                raise sdk_errors.comm_error(self.backend, self.RX_TIMEOUT, servo_id, what)
             raise CorruptReplyError(
                 f"servo {servo_id}: the reply came from servo {rid} during {what}",
                 servo_id=servo_id,
@@ -306,7 +308,7 @@ class SdkBus(Bus):
 
     def _raw_read_bytes(self, servo_id: int, address: int, length: int, what: str
                         ) -> tuple[bytes, int]:
-        """One Read, on the hot path as a sync read is (``armctl.bus.hotpath``): the request
+        """One Read, on the hot path as a sync read is (``armctl.bus.sdk.hotpath``): the request
         built once per (id, address, length), the reply taken if it is exactly as it must be,
         else handed with its bytes to ``_receive``, which says what is wrong (or takes a good
         reply it could not place: a stuffed 2.0 reply, an error field for the caller)."""
@@ -348,7 +350,7 @@ class SdkBus(Bus):
             port.ser = ser
 
     def _read_frames(self, plan: SyncPlan) -> ReadFrames:
-        """``plan``'s Sync Read packet work (``armctl.bus.hotpath``), built on first use."""
+        """``plan``'s Sync Read packet work (``armctl.bus.sdk.hotpath``), built on first use."""
         frames = plan.frames
         if frames is None:
             frames = plan.frames = ReadFrames(self._wire, plan.address, plan.size, plan.ids,
@@ -366,7 +368,7 @@ class SdkBus(Bus):
         port.clearPort()  # the SDKs' own step before a request (Feetech's fixed: _Port)
         request = frames.request
         if port.ser.write(request) != len(request):
-            raise sdk_errors.comm_error(self.backend, _TX_FAIL[self.backend], servo_id, what)
+            raise sdk_errors.comm_error(self.backend, self.TX_FAIL, servo_id, what)
         port.expect(frames.wire_bytes, len(frames.ids), self._return_delay_s)
 
     def _collect(self, port: Any, frames: ReadFrames) -> bytes:
@@ -565,7 +567,7 @@ class SdkBus(Bus):
                 raise self._vanished(port, exc) from None
 
     def _fast_sync_read(self, plan: SyncPlan, port: Any) -> list[int]:
-        """A Sync Read (``armctl.bus.hotpath``): the plan's prebuilt request, then every reply
+        """A Sync Read (``armctl.bus.sdk.hotpath``): the plan's prebuilt request, then every reply
         read at once (until all are in or the reply timer runs out) and checked in one pass.
         Replies that do not pass are read again, from the bytes already taken, by the SDK path
         (``_receive_all``), which says what is wrong with them; so is a reply the one-pass
@@ -640,7 +642,7 @@ class SdkBus(Bus):
         return out
 
     def _raw_sync_write(self, plan: SyncPlan, data: Sequence[bytes]) -> None:
-        """One packet for all servos, no replies, framed by ``armctl.bus.hotpath`` (only the
+        """One packet for all servos, no replies, framed by ``armctl.bus.sdk.hotpath`` (only the
         goals change from one control period to the next) and sent as the SDKs send it: input
         cleared, then every byte written or ``COMM_TX_FAIL``; a packet longer than the SDK's
         limit is refused as the SDK refuses it (``COMM_TX_ERROR``)."""
@@ -652,12 +654,12 @@ class SdkBus(Bus):
         with self._transaction():
             port = self._require_port()
             if packet is None:
-                result = _TX_ERROR[self.backend]
+                result = self.TX_ERROR
             else:
                 try:
                     port.clearPort()
                     if port.ser.write(packet) != len(packet):
-                        result = _TX_FAIL[self.backend]
+                        result = self.TX_FAIL
                 except PORT_ERRORS as exc:
                     raise self._vanished(port, exc) from None
         if result != 0:

@@ -8,7 +8,7 @@ around in exactly one place below, with a comment naming the quirk:
   answer after it is off by one. -> ``_Port.clearPort``.
 - ``GroupSyncRead``: when one servo is missing, the servos after it keep the previous cycle's data
   and ``isAvailable`` still says yes. -> armctl does not use the group: a sync read is framed
-  and checked by ``armctl.bus.hotpath`` (every reply, or ``SdkBus._receive_all`` says what is
+  and checked by ``armctl.bus.sdk.hotpath`` (every reply, or ``SdkBus._receive_all`` says what is
   wrong), and a failed cycle is discarded whole.
 - Endianness is a module-wide global set by ``PacketHandler(end)``, consulted by ``SCS_MAKEWORD``
   and friends: an STS bus and an SCS bus in one process would corrupt each other's values. ->
@@ -31,8 +31,8 @@ import scservo_sdk as scs
 
 from armctl.bus.defaults import DEFAULT_BAUDRATE, DEFAULT_LATENCY_MS, DEFAULT_RETRIES
 from armctl.bus.models import ModelTable, all_models
-from armctl.bus.port import PortExtras
-from armctl.bus.sdkbus import SdkBus
+from armctl.bus.sdk.base import SdkBus
+from armctl.bus.sdk.port import PortExtras
 from armctl.bus.transport import SyncPlan
 from armctl.clock import Clock
 from armctl.errors import (
@@ -76,6 +76,9 @@ class FeetechBus(SdkBus):
 
     backend: ClassVar[str] = "feetech"
     SDK_NAME: ClassVar[str] = "feetech-servo-sdk"
+    RX_TIMEOUT: ClassVar[int] = scs.COMM_RX_TIMEOUT  # -6
+    TX_FAIL: ClassVar[int] = scs.COMM_TX_FAIL  # -2
+    TX_ERROR: ClassVar[int] = scs.COMM_TX_ERROR  # -4
     SDK_BAUDS: ClassVar[tuple[int, ...]] = _SDK_BAUDS
     _MODEL_ADDRESS: ClassVar[int] = 3  # the model number, on every Feetech series
     BAUDRATES: ClassVar[tuple[int, ...]] = (

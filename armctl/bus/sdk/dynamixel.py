@@ -23,8 +23,8 @@ from armctl.bus.defaults import (
     DYNAMIXEL_PROTOCOL,
     DYNAMIXEL_PROTOCOLS,
 )
-from armctl.bus.port import PORT_ERRORS, PortExtras
-from armctl.bus.sdkbus import SdkBus
+from armctl.bus.sdk.base import SdkBus
+from armctl.bus.sdk.port import PORT_ERRORS, PortExtras
 from armctl.bus.transport import SyncPlan
 from armctl.clock import Clock
 from armctl.errors import BusError, ConfigError, CorruptReplyError
@@ -57,6 +57,9 @@ class DynamixelBus(SdkBus):
 
     backend: ClassVar[str] = "dynamixel"
     SDK_NAME: ClassVar[str] = "dynamixel_sdk"
+    RX_TIMEOUT: ClassVar[int] = dxl.COMM_RX_TIMEOUT  # -3001
+    TX_FAIL: ClassVar[int] = dxl.COMM_TX_FAIL  # -1001
+    TX_ERROR: ClassVar[int] = dxl.COMM_TX_ERROR  # -2000
     SDK_BAUDS: ClassVar[tuple[int, ...]] = _SDK_BAUDS
     BAUDRATES: ClassVar[tuple[int, ...]] = (
         1_000_000, 57_600, 115_200, 2_000_000, 3_000_000, 4_000_000, 9_600,
