@@ -316,9 +316,7 @@ class Arm:
             self.bus.check_voltages(ids)  # a servo outside its rated supply range: no motion
             # Hold exactly where the servos are, then make sure torque is on: the first real
             # step is then at most one control period away from the present position.
-            self.bus.engage(hold)  # torque on holding it, in the vendor's safe order
-            self._moved = True
-            self._apply_profile()
+            self.take_control(hold)
             self.watch.reset(plan.path.steps - 1)
             if self.bus.telemetry is not None:  # the path, for a view following this process
                 self.bus.telemetry.note_plan(ids, plan.ticks)
@@ -385,6 +383,22 @@ class Arm:
                 "no further goals were sent",
                 hint="check the power supply and the load, then `armctl status`",
             )
+
+    def take_control(self, hold: Mapping[int, int], *, speed_caps: bool = True) -> None:
+        """The one way anything starts moving this arm (a move, a stream, a grasp): torque on
+        holding ``hold`` (servo id -> ticks, normally where the servos are: nothing moves), in
+        the vendor's safe order; the arm marked as moved, so closing it applies the exit policy
+        (``motion.on_exit``); and, unless ``speed_caps`` is false, the firmware's speed caps set
+        once as a second guard under the planner."""
+        self.bus.engage(dict(hold))
+        self._moved = True
+        if speed_caps:
+            self._apply_profile()
+
+    def mark_interrupted(self) -> None:
+        """Ctrl-C (or a fault) ended what the arm was doing: from now on it holds its last
+        goal, and closing it makes no exit move (no lunge towards a rest pose)."""
+        self._interrupted = True
 
     def _apply_profile(self) -> None:
         """Firmware speed caps as a second guard under the planner (once per session).
