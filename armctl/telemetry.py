@@ -83,6 +83,16 @@ class TelemetryError(ArmError):
     """The telemetry channel is missing, unsafe (someone else's), or unreadable."""
 
 
+def plain_text(value: object, limit: int) -> str:
+    """``value`` as one line safe to print on a terminal or a page: every control character
+    (ESC of a terminal escape, CR, BEL...), format character (bidi overrides) and line break
+    becomes a space (``str.isprintable``), runs of spaces one, cut to ``limit`` characters.
+    What another process sends is shown only through this."""
+    text = "".join(c if c.isprintable() else " " for c in str(value))
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[:max(0, limit - 3)] + "..."
+
+
 # ---------------------------------------------------------------------- where
 def dir_path() -> Path:
     base = os.environ.get("XDG_RUNTIME_DIR")
@@ -328,7 +338,9 @@ class Publisher:
         if now - self._last_stop < STOP_DEBOUNCE_S:
             return
         self._last_stop = now
-        by = str(req.get("by", "another program"))[:60]
+        # printed on the owner's terminal: plain text only (a datagram of this user's can
+        # still carry terminal escapes)
+        by = plain_text(req.get("by", "another program"), 60) or "another program"
         who = f"{by} (pid {sender})" if sender is not None else by
         self.on_stop(who)
 

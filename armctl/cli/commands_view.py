@@ -20,15 +20,17 @@ if TYPE_CHECKING:
     from armctl.arm.core import Arm
     from armctl.errors import PortBusyError
     from armctl.view.follow import FollowSession
+    from armctl.view.server import ViewServer
 
 
 @app.command("view")
 @user_errors
 def view(
     ctx: typer.Context,
-    host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on. Anything "
-                             "but loopback needs a token to move the arm: it is in the URL "
-                             "printed (or type it into the page's Token field)."),
+    host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on (\"\" or "
+                             "0.0.0.0: every interface). Moving the arm always needs the "
+                             "session's token: it is in the URL printed (or type it into the "
+                             "page's Token field); only the view's own page may connect."),
     http_port: int = typer.Option(8080, "--http-port", help="TCP port of the page (the next "
                                   "free one is taken if it is busy; 0: any free port)."),
     no_browser: bool = typer.Option(False, "--no-browser", help="Only print the URL."),
@@ -77,7 +79,7 @@ def view(
         session, server = start(arm, host=host, port=http_port, share=share)
         try:
             typer.echo(f"armctl: view of {arm.config.name} at {server.url}")
-            _say_token(server.token)
+            _say_token(server)
             if server.shared is not None:
                 path = server.shared.path
                 if arm.config.bus.backend == "sim":
@@ -105,20 +107,39 @@ def _opened(arm: Arm) -> Iterator[Arm]:
     arm.__exit__(None, None, None)
 
 
-def _say_token(token: str | None) -> None:
-    if token is not None:
-        typer.echo(f"armctl: token {token}: the URL above carries it; a page opened without it "
-                   "is read only until the token is typed into its Token field")
+def _say_token(server: ViewServer) -> None:
+    where = "on loopback" if server.loopback else "ON THE NETWORK"
+    typer.echo(f"armctl: serving {where}; token {server.token}: the URL above carries it; a page "
+               "opened without it is read only until the token is typed into its Token field")
 
 
 def _serve(url: str, no_browser: bool) -> None:
-    if not no_browser:
-        import webbrowser
+    """Open the page (unless ``no_browser``) and serve until Ctrl-C.
 
-        webbrowser.open(url)
+    The browser gets a 0600 ``file://`` page that sends it on to ``url``, never ``url`` itself:
+    a command line is readable by every local user (``armctl.view.opener``)."""
     import threading
 
-    threading.Event().wait()
+    opener = None
+    try:
+        if not no_browser:
+            import webbrowser
+
+            from armctl.telemetry import TelemetryError
+            from armctl.view.opener import write_opener
+
+            try:
+                opener = write_opener(url)
+            except (OSError, TelemetryError) as exc:
+                typer.echo(f"armctl: not opening a browser (no private file to hand it the token "
+                           f"in: {exc}); open the URL above yourself", err=True)
+            else:
+                webbrowser.open(opener.as_uri())
+        threading.Event().wait()
+    finally:
+        from armctl.view.opener import remove_opener
+
+        remove_opener(opener)
 
 
 def _follow(arm: Arm, busy: PortBusyError, *, host: str, http_port: int,
@@ -138,8 +159,8 @@ def _follow(arm: Arm, busy: PortBusyError, *, host: str, http_port: int,
     session, server = start_following(arm, follower, host=host, port=http_port)
     try:
         typer.echo(f"armctl: view of {arm.config.name} at {server.url}")
-        _say_token(server.token)
         typer.echo(f"armctl: {arm.bus.port} is held by {session.owner}: {_following(session)}")
+        _say_token(server)
         typer.echo("armctl: Ctrl-C to stop serving (the other process keeps the arm)")
         _serve(server.url, no_browser)
     finally:

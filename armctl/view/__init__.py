@@ -8,7 +8,6 @@ imported by the rest of armctl: only the ``view`` command loads it, so viser sta
 
 from __future__ import annotations
 
-import secrets
 from typing import TYPE_CHECKING
 
 from armctl.errors import ArmError
@@ -33,15 +32,14 @@ def require_viser() -> None:
 def start(arm: Arm, *, host: str = "127.0.0.1", port: int = 8080,
           token: str | None = None, poll_hz: float = 10.0,
           share: bool = False) -> tuple[ViewSession, ViewServer]:
-    """Start polling ``arm`` (already open) and serving the page. A host other than loopback
-    always gets a token (a fresh one unless given). ``share``: also serve the (simulated) bus on
-    a pty for other commands (``server.shared.path``; see ``armctl.view.share``)."""
-    from armctl.view.server import ViewServer, is_loopback
+    """Start polling ``arm`` (already open) and serving the page. Every session has a token,
+    on loopback too (a fresh one unless given: ``server.token``; see ``armctl.view.access``).
+    ``share``: also serve the (simulated) bus on a pty for other commands
+    (``server.shared.path``; see ``armctl.view.share``)."""
+    from armctl.view.server import ViewServer
     from armctl.view.session import ViewSession
 
     require_viser()
-    if token is None and not is_loopback(host):
-        token = secrets.token_urlsafe(16)
     shared = None
     if share:
         from armctl.view.share import SharedBus
@@ -66,13 +64,12 @@ def start_following(arm: Arm, follower: Follower, *, host: str = "127.0.0.1", po
                     token: str | None = None, poll_hz: float = 10.0
                     ) -> tuple[FollowSession, ViewServer]:
     """Serve the page of ``arm`` (not opened: its port is another process's) from the
-    telemetry ``follower`` reads, read-only (``armctl.view.follow``)."""
+    telemetry ``follower`` reads, read-only (``armctl.view.follow``); its Stop, which asks the
+    owner to stop, needs the token as a Move does."""
     from armctl.view.follow import FollowSession
-    from armctl.view.server import ViewServer, is_loopback
+    from armctl.view.server import ViewServer
 
     require_viser()
-    if token is None and not is_loopback(host):
-        token = secrets.token_urlsafe(16)
     session = FollowSession(arm, follower, poll_hz=poll_hz)
     session.start()
     try:

@@ -4,6 +4,13 @@
 own 0700 directory), binds a socket of its own in that directory, subscribes (renewing the
 lease every ``RENEW_S``) and keeps the newest datagram of the owner's session; a new owner on
 the port (a new session) starts it afresh. ``request_stop`` asks the owner to stop as on Ctrl-C.
+
+A datagram is kept only if it is the owner's: this user's, from the head file's pid (Linux's
+``SCM_CREDENTIALS``: the kernel says who sent it, a sender cannot forge it), of the session
+shown, and stamped with a time that is a time (finite, not ahead of this clock). Another process
+of this user can still write the head file; what it sends is then still checked value by value
+(``armctl.view.follow``: register bounds and the arm's ranges), and the page says where the pose
+comes from. Text from the channel (the owner's command line) is shown only as plain text.
 """
 
 from __future__ import annotations
@@ -18,7 +25,7 @@ import stat
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 from armctl.telemetry import (
     CRED,
@@ -29,7 +36,10 @@ from armctl.telemetry import (
     channel_dir,
     channel_name,
     dir_path,
+    plain_text,
 )
+
+AHEAD_S = 0.1  # a datagram stamped further ahead of this clock than this is not a reading
 
 
 @dataclass(frozen=True)
@@ -49,12 +59,11 @@ class Reading:
             entry = entry.get(name) if isinstance(entry, dict) else None
         if not isinstance(entry, dict):
             return None
-        try:
-            t = float(entry["t"])
-        except (KeyError, TypeError, ValueError):
-            raise TelemetryError(f"telemetry {key} {name or ''} has no time").with_traceback(
-                None) from None
-        return time.monotonic() - t, _int_map(entry.get("values"))
+        t = entry.get("t")
+        if not is_stamp(t):
+            raise TelemetryError(f"telemetry {key} {name or ''}: {_shown(t)} is not a time of "
+                                 "this clock")
+        return time.monotonic() - float(t), _int_map(entry.get("values"))
 
 
 class Follower:
@@ -71,6 +80,8 @@ class Follower:
         self._renewed = -1e9
         self._session: str | None = None
         self._latest: dict[str, Any] | None = None
+        #: datagrams dropped: not the owner's (another pid), another session, or malformed
+        self.dropped = 0
 
     def exists(self) -> bool:
         return self.path.exists()
@@ -105,8 +116,10 @@ class Follower:
             doc = json.loads(raw)
             if not isinstance(doc, dict) or doc.get("v") != VERSION:
                 raise ValueError("not a version-1 telemetry document")
-            int(doc["pid"])
-            str(doc["session"])
+            if type(doc["pid"]) is not int or doc["pid"] <= 0:
+                raise ValueError(f"pid {doc['pid']!r}")
+            if not isinstance(doc["session"], str):
+                raise ValueError("no session")
         except (ValueError, KeyError, TypeError) as exc:
             raise TelemetryError(f"{self.path} is not armctl telemetry: {exc}") from None
         return doc
@@ -122,7 +135,7 @@ class Follower:
         if now - self._renewed >= RENEW_S:
             self._subscribe(session)
             self._renewed = now
-        self._drain(session)
+        self._drain(session, int(head["pid"]))
         doc = dict(self._latest or {})
         doc.update(head)
         try:
@@ -132,7 +145,8 @@ class Follower:
             age = now - float(doc["t"]) if "t" in doc else math.inf
         except (ValueError, TypeError) as exc:
             raise TelemetryError(f"telemetry from pid {head['pid']} is garbled: {exc}") from None
-        label = str(head.get("label") or head.get("command", "?"))[:200]
+        # shown on the terminal and the page: plain text only
+        label = plain_text(head.get("label") or head.get("command", "?"), 80) or "?"
         return Reading(int(head["pid"]), label, session, doc, age)
 
     def _socket(self) -> socket.socket:
@@ -162,8 +176,9 @@ class Follower:
             raise TelemetryError(f"the port's holder does not answer: {exc.strerror or exc}",
                                  hint="it has stopped (or crashed)") from None
 
-    def _drain(self, session: str) -> None:
-        """Keep the newest valid datagram of this session (older ones are dropped)."""
+    def _drain(self, session: str, owner: int) -> None:
+        """Keep the newest valid datagram of this session from the owner's pid (older ones, and
+        anyone else's, are dropped)."""
         s = self._socket()
         space = socket.CMSG_SPACE(CRED.size)
         while True:
@@ -173,16 +188,23 @@ class Follower:
                 return
             except OSError as exc:
                 raise TelemetryError(f"telemetry socket: {exc}") from None
-            if any(level == socket.SOL_SOCKET and kind == getattr(socket, "SCM_CREDENTIALS", -1)
-                   and CRED.unpack(payload[:CRED.size])[1] != os.getuid()
-                   for level, kind, payload in anc):
-                continue  # another user's: never read
+            creds = [CRED.unpack(payload[:CRED.size]) for level, kind, payload in anc
+                     if level == socket.SOL_SOCKET
+                     and kind == getattr(socket, "SCM_CREDENTIALS", -1)
+                     and len(payload) >= CRED.size]
+            if any(uid != os.getuid() or pid != owner for pid, uid, _gid in creds):
+                self.dropped += 1
+                continue  # another user's, or not the owner's process: never read
             try:
                 doc = json.loads(data)
-            except ValueError:
+            except (ValueError, RecursionError):
+                self.dropped += 1
                 continue
-            if isinstance(doc, dict) and doc.get("session") == session and "t" in doc:
+            if (isinstance(doc, dict) and doc.get("session") == session
+                    and is_stamp(doc.get("t"))):
                 self._latest = doc
+            else:
+                self.dropped += 1
 
     def request_stop(self, reading: Reading, *, by: str) -> None:
         """Ask the owner of ``reading`` to stop (as on Ctrl-C). Raises if it cannot be told."""
@@ -212,6 +234,12 @@ def _sweep(d: Path) -> None:
                     p.unlink()
 
 
+def is_stamp(t: Any) -> TypeGuard[float]:
+    """A ``time.monotonic()`` stamp of this machine: a finite number, not in the future."""
+    return (type(t) in (int, float) and math.isfinite(t)
+            and t <= time.monotonic() + AHEAD_S)
+
+
 def owner_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -228,7 +256,16 @@ def _int_map(values: Any) -> dict[int, int]:
         raise TelemetryError("telemetry values are not a table")
     out: dict[int, int] = {}
     for k, v in values.items():
+        try:
+            sid = int(k)
+        except ValueError:
+            raise TelemetryError(f"telemetry id {_shown(k)} is not a servo id") from None
         if type(v) is not int:
-            raise TelemetryError(f"telemetry value for id {k} is not an integer: {v!r}")
-        out[int(k)] = v
+            raise TelemetryError(f"telemetry value for id {sid} is not an integer: {_shown(v)}")
+        out[sid] = v
     return out
+
+
+def _shown(value: Any) -> str:
+    """A value from the channel, in an error message: its repr, plain and short."""
+    return plain_text(repr(value)[:200], 40)

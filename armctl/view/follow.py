@@ -7,6 +7,12 @@ owner read and wrote, with their times) and draws that, converted to angles with
 config. Move is refused (that process decides what the arm does); Stop asks the owner to stop
 as on Ctrl-C, which holds the arm where it is. A reading older than ``STALE_S``, or from an
 owner that is gone, is shown as stale, never as the arm's pose now.
+
+What comes over the channel is checked before it is drawn as live: each position must be a value
+the register can hold and, as an angle, inside its joint's recorded range (give or take
+``RANGE_SLACK_DEG``: a horn rests a little past a stop, never far); a reading that is not is shown
+stale with the reason, and a path with such a sample is not drawn. The page says the pose is the
+channel's ("from its telemetry channel"), not read by the view.
 """
 
 from __future__ import annotations
@@ -21,8 +27,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from armctl.errors import ArmError
-from armctl.telemetry import STALE_S, TelemetryError
-from armctl.view.channel import Follower, Reading, owner_alive
+from armctl.telemetry import PLAN_POINTS, STALE_S, TelemetryError
+from armctl.view.channel import Follower, Reading, is_stamp, owner_alive
 from armctl.view.session import ServoReport, Snapshot, ViewSession
 
 if TYPE_CHECKING:
@@ -30,6 +36,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
+RANGE_SLACK_DEG = 5.0  # how far past a recorded end stop a reported position may be
 _HEALTH_BOUNDS = {"present_load": (-1000, 1000), "present_temperature": (0, 150)}
 
 
@@ -107,7 +114,7 @@ class FollowSession(ViewSession):
         except TelemetryError as exc:
             with self._lock:
                 self._read_error = exc.message
-                self._stale = "stale: the owner's telemetry did not make sense"
+                self._stale = f"stale: the owner's telemetry did not make sense ({exc.message})"
             self._notify()
             return
         self._notify()
@@ -121,7 +128,7 @@ class FollowSession(ViewSession):
         missing = [sid for sid in ids if sid not in pos]
         if not missing:
             ticks = {sid: v for sid, (_, v) in pos.items()}
-            q = arm.joints.angles_from_dict(self._checked_positions(ticks, ids))
+            q = self._angles(self._checked_positions(ticks, ids))
             age = max(pos[sid][0] for sid in ids)  # the oldest of the joints' readings
         alive = owner_alive(r.pid)
         who = f"{r.command} (pid {r.pid})"
@@ -170,6 +177,19 @@ class FollowSession(ViewSession):
             out[sid] = v
         return out
 
+    def _angles(self, ticks: Mapping[int, int]) -> np.ndarray:
+        """Checked ticks as angles, each inside its joint's range (give or take the slack)."""
+        q = self.arm.joints.angles_from_dict(ticks)
+        slack = math.radians(RANGE_SLACK_DEG)
+        for jc in self.arm.config.joints:
+            v = float(q[self.arm.names.index(jc.name)])
+            if not jc.min_rad - slack <= v <= jc.max_rad + slack:
+                raise TelemetryError(
+                    f"{jc.name}: the telemetry says {math.degrees(v):.1f} deg, outside its range "
+                    f"{math.degrees(jc.min_rad):.0f} .. {math.degrees(jc.max_rad):.0f} deg",
+                    hint="give the view the owner's --config")
+        return q
+
     def _plan_angles(self, r: Reading, ids: Sequence[int]) -> np.ndarray | None:
         """The owner's path in angles; the same array while it is the same plan (the page
         redraws a path only when it changes)."""
@@ -189,9 +209,12 @@ class FollowSession(ViewSession):
                     for row in plan["ticks"]]  # type: ignore[attr-defined]
         except (KeyError, TypeError, ValueError, TelemetryError):
             return None
-        if len(rows) < 2:
+        if len(rows) < 2 or len(rows) > 10 * PLAN_POINTS:
             return None
-        return np.array([self.arm.joints.angles_from_dict(row) for row in rows])
+        try:
+            return np.array([self._angles(row) for row in rows])
+        except TelemetryError:
+            return None  # a path with a sample off the arm's ranges is not drawn
 
     def _servo_reports(self, r: Reading) -> list[ServoReport]:
         blocks = r.doc.get("blocks") or {}
@@ -282,7 +305,7 @@ def _positions(r: Reading) -> dict[int, tuple[float, int]]:
         values, t = entry.get("values"), entry.get("t")
         if isinstance(t, dict):  # each register's own read time
             t = t.get("present_position")
-        if not isinstance(values, dict) or not isinstance(t, (int, float)):
+        if not isinstance(values, dict) or not is_stamp(t):
             continue
         v = values.get("present_position")
         try:

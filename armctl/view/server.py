@@ -4,16 +4,22 @@ viser serves its own prebuilt client (one HTML file in its wheel: no CDN, works 
 every scene node and GUI element in sync over one websocket. This module only says what to draw
 and which control calls which session method; it never talks to the bus itself.
 
-Who may move the arm: on 127.0.0.1 (the default) every page may. Bound to any other address the
-server needs a token, printed in the URL ``armctl view`` gives: the page's websocket address carries
-it (``?websocket=ws://HOST:PORT/?token=T``), so the browser connects with it. viser has no
-authentication of its own, and its public API does not show a connection's request, so reading
-that token back is the one place this module looks inside viser (``_connection_query``: its
-websocket server's live connections); any change there fails closed (no path, no token, no
-control). The second way in is on public API only: a page without the token gets the arm to look
-at (read only) and a Token field; the server compares what is typed there (``hmac.compare_digest``,
-one try a second) and only then builds that page's controls, and the browser keeps the token in its
-localStorage for this address (viser's ``ClientHandle.local_storage``), so a reload is let in.
+Who may move the arm (``armctl.view.access`` has the rules; ``docs/security.md`` the manual): a
+websocket must come from the view's own origin, or it is closed (1008) before viser reads a
+message from it; and a page of that origin gets its controls only with the session's token, on
+loopback as on the network. viser has no authentication of its own and its public API does not
+show a connection's request, so this module looks inside viser in one place: its websocket
+server (``_websock_server``, a ``viser.infra.WebsockServer``, whose public ``on_client_connect``
+runs each connection's callbacks in the event loop before its first message is read) and that
+server's live connections by id (``_live_connections``: websockets' ``ServerConnection``, whose
+public ``request`` has the Origin header and the URL's query, and ``remote_address`` the peer).
+Any change there fails closed: a viser without that hook is refused at start; a connection that
+cannot be looked up is closed, and gets no controls.
+
+The token comes in three ways: in the websocket address of the URL armctl printed or opened
+(``?websocket=ws://HOST:PORT/?token=T``); typed into the page's Token field; or from the
+browser's localStorage for this origin (viser's ``ClientHandle.local_storage``), where the page
+keeps it, so a reload is let in. Wrong tokens are rate-limited per client address and in all.
 Every control handler checks that the connection the event came from was let in, so a hand-made
 message from any other connection is refused too.
 """
@@ -21,12 +27,10 @@ message from any other connection is refused too.
 from __future__ import annotations
 
 import contextlib
-import hmac
 import io
-import ipaddress
 import logging
 import math
-import socket
+import secrets
 import threading
 import time
 import urllib.parse
@@ -35,7 +39,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from armctl.errors import UnsupportedError
+from armctl.telemetry import plain_text
 from armctl.view import geometry
+from armctl.view.access import Access, page_host
+from armctl.view.quiet import QuietConnections, RateLimited
 from armctl.view.session import Snapshot, ViewSession
 
 if TYPE_CHECKING:
@@ -43,6 +51,7 @@ if TYPE_CHECKING:
     from armctl.view.share import SharedBus
 
 log = logging.getLogger(__name__)
+_limited = RateLimited(log)
 
 LINK = (40, 90, 200)
 JOINT = (20, 40, 90)
@@ -55,15 +64,6 @@ FLOOR = (150, 150, 150)
 STALE = (160, 160, 160)  # the arm drawn from a reading that is not live
 PLOT_PERIOD = 0.5  # s between joint-angle plot refreshes
 TOKEN_KEY = "armctl-view-token"  # in the browser's localStorage (viser prefixes it)
-
-
-def is_loopback(host: str) -> bool:
-    if host in ("localhost", ""):
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
 
 
 @dataclass
@@ -92,19 +92,29 @@ class ViewServer:
         self.session = session
         self.arm = session.arm
         self.host = host
-        self.token = token
+        #: every session has one, on loopback too (a browser's page on any site can reach
+        #: loopback; so can every local user)
+        self.token = token or secrets.token_urlsafe(16)
         self.three_d = self.arm.config.kind == "yaw"
+        self._quiet = QuietConnections()
+        self._quiet.install()
         # viser prints its own banner with the bare URL (without the token): ours is printed by
         # the command instead
-        with contextlib.redirect_stdout(io.StringIO()):
-            self.server = viser.ViserServer(host=host, port=port,
-                                            label=f"armctl: {self.arm.config.name}",
-                                            verbose=False)
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):
+                self.server = viser.ViserServer(host=host, port=port,
+                                                label=f"armctl: {self.arm.config.name}",
+                                                verbose=False)
+        except BaseException:
+            self._quiet.remove()
+            raise
         self.port = int(self.server.get_port())
+        self.access = Access(self.token, host=host, port=self.port)
         self.shared: SharedBus | None = None  # set by armctl.view.start with share=True
         self._controls: dict[int, _Controls] = {}
         self._controls_lock = threading.Lock()
-        self._unlocked: set[int] = set()  # connections whose page gave the token
+        self._admitted: set[int] = set()  # connections from the view's own origin
+        self._unlocked: set[int] = set()  # ... whose page gave the token
         self._last_plot = 0.0
         self._last_md: dict[str, str] = {}
         self._drawn_plan: Plan | None = None
@@ -113,6 +123,11 @@ class ViewServer:
         self._was_moving = False
         self._drawn_stale: bool | None = None
         self._drawn_path: np.ndarray | None = None
+        try:
+            self._hook_connections()
+        except BaseException:
+            self.close()
+            raise
         self._build_scene()
         self._build_shared_gui()
         self.server.on_client_connect(self._client_connected)
@@ -122,50 +137,102 @@ class ViewServer:
 
     # ------------------------------------------------------------------ address
     @property
+    def loopback(self) -> bool:
+        """Bound to loopback addresses only (decided from what is bound, not from --host)."""
+        return self.access.loopback
+
+    @property
+    def page_url(self) -> str:
+        """The page without the token (read only until the token is typed into it)."""
+        return f"http://{page_host(self.host, self.access.addresses)}:{self.port}/"
+
+    @property
     def url(self) -> str:
-        """What to open: with the token in the websocket address when one is needed."""
-        host = self.host
-        if host in ("0.0.0.0", "::"):
-            host = socket.gethostname()
-        if ":" in host:
-            host = f"[{host}]"
-        base = f"http://{host}:{self.port}/"
-        if self.token is None:
-            return base
-        return f"{base}?websocket=ws://{host}:{self.port}/?token={self.token}"
+        """What to open: the page, its websocket address carrying the token."""
+        host = page_host(self.host, self.access.addresses)
+        return f"{self.page_url}?websocket=ws://{host}:{self.port}/?token={self.token}"
 
     def authorised(self, client_id: int | None) -> bool:
-        """May this connection move the arm? (always on loopback; else only once its page
-        gave the token)"""
-        if self.token is None:
-            return True
+        """May this connection move the arm? (only once its page gave the token, and only a
+        connection from the view's own origin gets that far)"""
         with self._controls_lock:
             return client_id is not None and client_id in self._unlocked
 
-    def _unlock(self, client: Any, given: str) -> bool:
-        assert self.token is not None
-        if not hmac.compare_digest(given.encode(), self.token.encode()):
-            return False
+    # ------------------------------------------------------------------ the door
+    def _hook_connections(self) -> None:
+        ws = getattr(self.server, "_websock_server", None)
+        hook = getattr(ws, "on_client_connect", None)
+        gone = getattr(ws, "on_client_disconnect", None)
+        if not callable(hook) or not callable(gone) or not isinstance(
+                getattr(ws, "_live_connections", None), dict):
+            raise UnsupportedError(
+                "this viser release hides its websocket server: armctl view cannot check "
+                "where connections come from, so it will not serve the arm",
+                hint="pip install 'viser>=1.0,<2'")
+        hook(self._screen)
+        gone(self._forget)
+
+    def _connection(self, client_id: int) -> Any:
+        """websockets' ServerConnection of a client (None if it is gone, or hidden)."""
+        ws = getattr(self.server, "_websock_server", None)
+        conns = getattr(ws, "_live_connections", None)
+        return conns.get(client_id) if isinstance(conns, dict) else None
+
+    async def _screen(self, conn: Any) -> None:
+        """Every websocket, before viser reads a message from it: the view's own origin only."""
+        client_id = conn.client_id
+        connection = self._connection(client_id)
+        request = getattr(connection, "request", None)
+        headers = getattr(request, "headers", None)
+        origin = headers.get("Origin") if headers is not None else None
+        why = (self.access.origin_refusal(origin) if headers is not None
+               else "its request cannot be read")
+        if why is None:
+            with self._controls_lock:
+                self._admitted.add(client_id)
+            return
+        _limited.warning("origin", f"view: refused a websocket from {self._peer(connection)}: "
+                         f"{why}")
+        if connection is not None:
+            with contextlib.suppress(Exception):
+                await connection.close(1008, "not this view's page")
+
+    async def _forget(self, conn: Any) -> None:
         with self._controls_lock:
-            self._unlocked.add(client.client_id)
-        return True
+            self._admitted.discard(conn.client_id)
+            self._unlocked.discard(conn.client_id)
+
+    def admitted(self, client_id: int) -> bool:
+        """Did this connection come from the view's own origin?"""
+        with self._controls_lock:
+            return client_id in self._admitted
+
+    @staticmethod
+    def _peer(connection: Any) -> str:
+        address = getattr(connection, "remote_address", None)
+        if isinstance(address, tuple) and address:
+            return str(address[0])
+        return "?"
+
+    def _unlock(self, client: Any, given: str) -> bool | None:
+        """Let this client in if ``given`` is the token. None: not compared (too many wrong
+        tokens just now, from its address or in all)."""
+        ok = self.access.check(given, self._peer(self._connection(client.client_id)))
+        if ok:
+            with self._controls_lock:
+                if client.client_id not in self._admitted:
+                    return False
+                self._unlocked.add(client.client_id)
+        elif ok is False:
+            _limited.warning("token", "view: a wrong token was given")
+        return ok
 
     def _linked(self, client: Any) -> bool:
         """Did this connection come from the printed URL (the token in its websocket address)?"""
-        query = urllib.parse.urlsplit(self._connection_query(client.client_id)).query
-        given = urllib.parse.parse_qs(query).get("token", [""])[0]
-        return bool(given) and self._unlock(client, given)
-
-    def _connection_query(self, client_id: int) -> str:
-        # viser does not publish a connection's request; its websocket server keeps the live
-        # connections by client id (websockets' ServerConnection, whose .request.path is the
-        # path and query the browser connected with). Any change there fails closed: no path,
-        # no token from the URL (the page's Token field still works: public API).
-        ws = getattr(self.server, "_websock_server", None)
-        conns = getattr(ws, "_live_connections", None)
-        conn = conns.get(client_id) if isinstance(conns, dict) else None
-        request = getattr(conn, "request", None)
-        return str(getattr(request, "path", "") or "")
+        connection = self._connection(client.client_id)
+        path = str(getattr(getattr(connection, "request", None), "path", "") or "")
+        given = urllib.parse.parse_qs(urllib.parse.urlsplit(path).query).get("token", [""])[0]
+        return bool(given) and bool(self._unlock(client, given))
 
     def _remembered(self, client: Any) -> bool:
         """The token this browser kept from an earlier visit, if it is (still) the right one."""
@@ -173,28 +240,26 @@ class ViewServer:
             given = client.local_storage.get_item(TOKEN_KEY, timeout=5.0)
         except (RuntimeError, TimeoutError):  # storage blocked, or the page went away
             return False
-        return given is not None and self._unlock(client, str(given))
+        return given is not None and bool(self._unlock(client, str(given)))
 
     def _token_gate(self, client: Any) -> None:
         """A page without the token: the arm to look at, and a field to give the token in."""
         gui = client.gui
+        where = "" if self.loopback else " served on the network and"
         note = gui.add_markdown(
-            "**Read only.** This view is served on the network and needs its token to "
-            "control the arm: type the token `armctl view` printed, then Unlock.", order=2)
+            f"**Read only.** This view is{where} locked by its token: open the URL `armctl "
+            "view` printed, or type the token it printed, then Unlock.", order=2)
         field = gui.add_text("Token", "", order=2.1, hint="printed by armctl view at start")
         button = gui.add_button("Unlock", order=2.2)
-        last = [-math.inf]
 
         def attempt(ev: Any) -> None:
-            now = time.monotonic()
-            if now - last[0] < 1.0:  # one try a second: no guessing at speed
-                client.add_notification("Wait", "one try a second", color="yellow",
-                                        auto_close_seconds=3)
-                return
-            last[0] = now
             given = str(field.value).strip()
-            if not self._unlock(client, given):
-                log.warning("view: a wrong token was given")
+            ok = self._unlock(client, given)
+            if ok is None:  # one try a second (per address, and a few a second in all)
+                client.add_notification("Wait", "too many tries: wait a second, then Unlock",
+                                        color="yellow", auto_close_seconds=3)
+                return
+            if not ok:
                 client.add_notification("Refused", "wrong token: this page stays read only",
                                         color="red", auto_close_seconds=8)
                 return
@@ -210,6 +275,7 @@ class ViewServer:
             self.session.listeners.remove(self.redraw)
         with contextlib.redirect_stdout(io.StringIO()):
             self.server.stop()
+        self._quiet.remove()
         if self.shared is not None:
             self.shared.close()
 
@@ -285,7 +351,9 @@ class ViewServer:
         self.servos_md = gui.add_markdown("", order=40)
 
     def _client_connected(self, client: Any) -> None:
-        if self.token is not None and not (self._linked(client) or self._remembered(client)):
+        if not self.admitted(client.client_id):
+            return  # another origin's: closed already, nothing for it (not even a Token field)
+        if not (self._linked(client) or self._remembered(client)):
             self._token_gate(client)
             return
         self._build_controls(client)
@@ -557,14 +625,25 @@ class ViewServer:
 def _status_text(snap: Snapshot) -> str:
     parts = []
     if snap.following:
-        parts.append(f"**{snap.following}**")
-        parts.append("**STALE**: " + snap.stale if snap.stale else "live")
-    parts.append(f"**{'Moving' if snap.moving else 'Idle'}**: {snap.message}")
+        # what the channel says is the channel's: said so, and shown as plain text only
+        parts.append(f"**{_md(snap.following)}** (positions from its telemetry channel)")
+        parts.append("**STALE**: " + _md(snap.stale) if snap.stale else "live")
+    parts.append(f"**{'Moving' if snap.moving else 'Idle'}**: {_md(snap.message)}")
     if snap.other_host:
-        parts.append(f"**Following**: {snap.other_host}")
+        parts.append(f"**Following**: {_md(snap.other_host)}")
     if snap.read_error:
-        parts.append(f"**read error**: {snap.read_error}")
+        parts.append(f"**read error**: {_md(snap.read_error)}")
     return "\n\n".join(parts)
+
+
+_MD_SPECIAL = frozenset("\\`*_{}[]()<>#+-.!|~&:")
+
+
+def _md(text: str, limit: int = 400) -> str:
+    """Text as markdown that shows exactly that text: plain (no control characters), short,
+    and every markdown or HTML character escaped, so nothing in it becomes a link, an image
+    (a request to another site) or markup."""
+    return "".join("\\" + c if c in _MD_SPECIAL else c for c in plain_text(text, limit))
 
 
 def _servos_table(snap: Snapshot) -> str:
@@ -576,7 +655,7 @@ def _servos_table(snap: Snapshot) -> str:
 
     for r in snap.servos:
         if r.error:
-            rows.append(f"| {r.joint} ({r.servo_id}) | | | | | no answer: {r.error} |")
+            rows.append(f"| {r.joint} ({r.servo_id}) | | | | | no answer: {_md(r.error, 120)} |")
             continue
         torque = "n/a" if r.torque is None else ("on" if r.torque else "off")
         rows.append(f"| {r.joint} ({r.servo_id}) | {num(r.temperature, '.0f')} | "

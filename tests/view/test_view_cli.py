@@ -55,7 +55,8 @@ def test_serves_the_page_prints_the_url_and_stops_on_ctrl_c(tmp_path: Path) -> N
         line = proc.stdout.readline()
         assert line.startswith("armctl: view of so101 at http://127.0.0.1:"), line
         url = line.split(" at ", 1)[1].strip()
-        assert "token" not in url  # loopback: no token needed
+        assert "?token=" in url  # loopback too: any page on any site can reach loopback
+        assert "serving on loopback" in proc.stdout.readline()
         with urllib.request.urlopen(url, timeout=10) as r:
             html = r.read().decode()
         assert r.status == 200 and "<html" in html.lower()

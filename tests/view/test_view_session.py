@@ -217,36 +217,32 @@ def test_servo_health_where_the_bus_reports_it() -> None:
 
 
 @needs_viser
-def test_token_only_off_loopback() -> None:
+def test_a_token_on_loopback_as_on_the_network() -> None:
     from armctl.view import start
 
     arm = open_arm(None)
     try:
-        session, server = start(arm, port=0)
-        try:
-            assert server.token is None and "token" not in server.url
-            assert server.authorised(None) and server.authorised(12345)
-        finally:
-            server.close()
-            session.close()
-        session, server = start(arm, host="0.0.0.0", port=0)
-        try:
-            assert server.token and len(server.token) >= 16
-            assert f"?token={server.token}" in server.url  # the printed URL carries it
-            assert not server.authorised(None)
-            assert not server.authorised(12345)  # no such connection: no token, no control
-            # viser's public API everywhere but the one documented lookup of a connection's
-            # URL (which fails closed): no other private attribute in the page's code
-            import re
+        for host in ("127.0.0.1", "0.0.0.0", ""):
+            session, server = start(arm, host=host, port=0)
+            try:
+                assert server.token and len(server.token) >= 16
+                assert f"?token={server.token}" in server.url  # the printed URL carries it
+                assert server.token not in server.page_url
+                assert server.loopback == (host == "127.0.0.1")
+                assert not server.authorised(None)
+                assert not server.authorised(12345)  # no such connection: no token, no control
+                # viser's public API everywhere but the one documented lookup of a
+                # connection's request and its hook (which fail closed)
+                import re
 
-            import armctl.view.server as srv
+                import armctl.view.server as srv
 
-            src = Path(srv.__file__).read_text()
-            found = set(re.findall(r"(?<!self)\._[a-z]\w*", src))
-            assert found <= {"._websock_server", "._live_connections"}, found
-        finally:
-            server.close()
-            session.close()
+                src = Path(srv.__file__).read_text()
+                found = set(re.findall(r"(?<!self)\._[a-z]\w*", src))
+                assert found <= {"._websock_server", "._live_connections"}, found
+            finally:
+                server.close()
+                session.close()
     finally:
         arm.close()
 
