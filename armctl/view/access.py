@@ -167,6 +167,11 @@ class Access:
         return False
 
     # ------------------------------------------------------------------ token
+    def remembered(self) -> int:
+        """How many addresses are remembered for their wrong tokens (bounded)."""
+        with self._lock:
+            return len(self._cooling)
+
     def check(self, given: str, address: str) -> bool | None:
         """Is ``given`` the token? None: not compared (``address``, or everyone, guessed wrong
         too recently; try again in a second)."""
