@@ -62,6 +62,32 @@ def bound_addresses(host: str, port: int) -> list[IPAddress]:
     return out
 
 
+def one_port(addresses: Sequence[IPAddress]) -> int:
+    """A port free on every one of ``addresses``, for a server asked for "any free port" on
+    several of them: asyncio would give each socket its own ephemeral port, and the URL can
+    name one only. 0 if none is found (then the OS picks, per socket)."""
+    for _ in range(20):
+        with socket.socket(socket.AF_INET if addresses[0].version == 4 else socket.AF_INET6,
+                           socket.SOCK_STREAM) as probe:
+            probe.bind((str(addresses[0]), 0))
+            port = int(probe.getsockname()[1])
+        if all(_free(ip, port) for ip in addresses[1:]):
+            return port
+    return 0
+
+
+def _free(ip: IPAddress, port: int) -> bool:
+    family = socket.AF_INET6 if ip.version == 6 else socket.AF_INET
+    try:
+        with socket.socket(family, socket.SOCK_STREAM) as s:
+            if family == socket.AF_INET6:
+                s.setsockopt(socket.IPPROTO_IPV6, socket.IPV6_V6ONLY, 1)
+            s.bind((str(ip), port))
+    except OSError:
+        return False
+    return True
+
+
 def is_loopback(addresses: Sequence[IPAddress]) -> bool:
     """Only loopback addresses bound (``0.0.0.0`` and ``::`` are every interface: not)."""
     return bool(addresses) and all(ip.is_loopback for ip in addresses)

@@ -42,7 +42,7 @@ import numpy as np
 from armctl.errors import UnsupportedError
 from armctl.telemetry import plain_text
 from armctl.view import geometry
-from armctl.view.access import Access, page_host
+from armctl.view.access import Access, bound_addresses, one_port, page_host
 from armctl.view.quiet import QuietConnections, RateLimited
 from armctl.view.session import Snapshot, ViewSession
 
@@ -96,6 +96,8 @@ class ViewServer:
         #: loopback; so can every local user)
         self.token = token or secrets.token_urlsafe(16)
         self.three_d = self.arm.config.kind == "yaw"
+        if port == 0 and len(addresses := bound_addresses(host, 0)) > 1:
+            port = one_port(addresses)  # one port for all of them: the URL names one
         self._quiet = QuietConnections()
         self._quiet.install()
         # viser prints its own banner with the bare URL (without the token): ours is printed by

@@ -3,11 +3,16 @@ nothing; with ``--no-browser`` it prints the URL, serves the page, and stops on 
 
 from __future__ import annotations
 
+import contextlib
+import html
 import os
 import signal
+import socket
 import subprocess
 import sys
+import tempfile
 import time
+import urllib.parse
 import urllib.request
 from pathlib import Path
 from typing import Any
@@ -69,3 +74,96 @@ def test_serves_the_page_prints_the_url_and_stops_on_ctrl_c(tmp_path: Path) -> N
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def _start_view(tmp_path: Path, *args: str, env: dict[str, str] | None = None
+                ) -> tuple[subprocess.Popen[str], str, str]:
+    """``armctl --dry-run view ARGS`` in a subprocess; (process, URL line, banner line)."""
+    runtime = Path(tempfile.mkdtemp(prefix="armctl-t", dir="/tmp"))  # short: socket addresses
+    env = {**os.environ, "ARMCTL_LOCK_DIR": str(tmp_path), "XDG_RUNTIME_DIR": str(runtime),
+           **(env or {})}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "armctl", "--config", str(ROOT / "config" / "so101.toml"),
+         "--dry-run", "view", "--http-port", "0", *args],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    assert proc.stdout is not None
+    return proc, proc.stdout.readline(), proc.stdout.readline()
+
+
+def _stop_view(proc: subprocess.Popen[str]) -> str:
+    proc.send_signal(signal.SIGINT)
+    _out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    return err
+
+
+@needs_viser
+@pytest.mark.skipif(sys.platform == "win32", reason="SIGINT to a child is POSIX")
+def test_the_empty_host_is_every_interface_and_gets_a_token(tmp_path: Path) -> None:
+    proc, line, banner = _start_view(tmp_path, "--host", "", "--no-browser")
+    try:
+        host = socket.gethostname()
+        assert line.startswith(f"armctl: view of so101 at http://{host}:"), line  # not http://:
+        url = line.split(" at ", 1)[1].strip()
+        port = int(url.split(":")[2].split("/")[0])
+        assert url == (f"http://{host}:{port}/?websocket=ws://{host}:{port}/?token="
+                       + url.rsplit("?token=", 1)[1])
+        assert len(url.rsplit("?token=", 1)[1]) >= 16
+        assert "ON THE NETWORK" in banner, banner
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as r:
+            assert r.status == 200  # served on loopback too: "" is every interface
+    finally:
+        if proc.poll() is None:
+            _stop_view(proc)
+
+
+@needs_viser
+@pytest.mark.skipif(sys.platform == "win32", reason="SIGINT to a child is POSIX")
+def test_the_browser_gets_a_private_file_not_the_token(tmp_path: Path) -> None:
+    """The browser's command line (readable by every local user) has no token: it opens a
+    0600 page in the user's 0700 directory, which sends it on to the URL. Junk websocket
+    frames meanwhile cost one short line on stderr, not a traceback each."""
+    import viser
+    from websockets.sync.client import connect
+
+    seen = tmp_path / "argv.txt"
+    recorder = tmp_path / "browser"
+    recorder.write_text(
+        f"#!{sys.executable}\n"
+        "import os, stat, sys, urllib.parse\n"
+        "path = urllib.parse.unquote(urllib.parse.urlsplit(sys.argv[1]).path)\n"
+        "st, dst = os.stat(path), os.stat(os.path.dirname(path))\n"
+        f"open({str(seen)!r}, 'w').write('\\n'.join([*sys.argv[1:], oct(st.st_mode & 0o777), "
+        "oct(dst.st_mode & 0o777), str(st.st_uid == os.getuid()), open(path).read()]))\n")
+    recorder.chmod(0o700)
+    proc, line, _banner = _start_view(tmp_path, env={"BROWSER": str(recorder)})
+    try:
+        url = line.split(" at ", 1)[1].strip()
+        token = url.rsplit("?token=", 1)[1]
+        port = int(url.split(":")[2].split("/")[0])
+        deadline = time.monotonic() + 30
+        while not seen.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        argv, mode, dir_mode, mine, page = seen.read_text().split("\n", 4)
+        assert argv.startswith("file:///") and argv.endswith(".html"), argv
+        assert token not in argv
+        assert (mode, dir_mode, mine) == ("0o600", "0o700", "True")
+        assert html.escape(url, quote=True) in page  # it sends the browser on to the URL
+        opener = Path(urllib.parse.unquote(urllib.parse.urlsplit(argv).path))
+        assert opener.exists()
+        for k in range(20):  # a stranger's junk, from the view's own origin
+            ws = connect(f"ws://127.0.0.1:{port}/", origin=f"http://127.0.0.1:{port}",
+                         subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
+                         open_timeout=30)
+            with contextlib.suppress(Exception):
+                ws.send(b"\xc1junk" * k if k % 2 else "a text frame")
+                ws.recv(timeout=10)
+            ws.close()
+        time.sleep(0.5)
+    finally:
+        err = _stop_view(proc) if proc.poll() is None else ""
+    dropped = [ln for ln in err.splitlines() if "dropped a websocket connection" in ln]
+    assert 1 <= len(dropped) <= 2, err  # rate-limited
+    assert all(len(ln) <= 200 for ln in dropped)
+    assert not opener.exists()  # removed when the view stops
