@@ -225,3 +225,77 @@ def test_exposed_without_the_token_nothing_can_move_the_arm(browser: Any) -> Non
             linked.page.close()
     finally:
         shutdown(s)
+
+
+def test_a_page_on_another_site_cannot_use_the_view(browser: Any, served: Served) -> None:
+    """The attack: a page on another site (here another port, which is another origin) that
+    the user happens to visit opens a websocket to the loopback view. It is closed (1008)."""
+    import http.server
+    import threading
+
+    import viser
+
+    script = f"""<!doctype html><script>
+      window.result = null;
+      const ws = new WebSocket("ws://127.0.0.1:{served.server.port}/?token=guess",
+                               ["viser-v{viser.__version__}"]);
+      ws.onclose = (e) => {{ window.result = "closed " + e.code; }};
+    </script>"""
+
+    class Evil(http.server.BaseHTTPRequestHandler):
+        def do_GET(self) -> None:
+            body = script.encode()
+            self.send_response(200)
+            self.send_header("Content-Type", "text/html")
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *args: Any) -> None:
+            pass
+
+    evil = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Evil)
+    threading.Thread(target=evil.serve_forever, daemon=True).start()
+    served.wire.clear_trace()
+    page = browser.new_page()
+    try:
+        page.goto(f"http://127.0.0.1:{evil.server_address[1]}/")
+        page.wait_for_function("window.result !== null", timeout=60_000)
+        assert page.evaluate("window.result") == "closed 1008"
+        assert served.server.server.get_clients() == {}
+        assert served.wire.goal_writes() == []
+    finally:
+        page.close()
+        evil.shutdown()
+        evil.server_close()
+
+
+def test_on_loopback_the_opened_file_gives_the_controls_and_a_bare_page_looks(
+        browser: Any, served: Served) -> None:
+    """``armctl view`` hands the browser a 0600 file that sends it on to the URL with the
+    token: the page opens with its controls. The same page without the token only looks."""
+    from armctl.view.opener import remove_opener, write_opener
+
+    port = served.server.port
+    bare = open_page(browser, f"http://127.0.0.1:{port}/")
+    try:
+        bare.page.get_by_text("Read only").wait_for(timeout=LOAD_TIMEOUT_MS)
+        assert bare.page.get_by_role("button", name="Move").count() == 0
+        assert bare.page.get_by_role("slider").count() == 0
+    finally:
+        bare.page.close()
+    opener = write_opener(served.server.url)
+    page = browser.new_page(viewport={"width": 1024, "height": 700})
+    try:
+        assert opener.stat().st_mode & 0o777 == 0o600
+        page.goto(opener.as_uri())
+        loaded(page)
+        assert page.url.startswith(f"http://127.0.0.1:{port}/")
+        assert sum(served.server.authorised(c) for c in served.server.server.get_clients()) == 1
+        # the status, escaped as markdown, reads as the plain text it is
+        page.get_by_text("nothing planned: move a slider or drag the tip target").first.wait_for(
+            timeout=20_000)
+    finally:
+        page.close()
+        remove_opener(opener)
+    assert not opener.exists()
