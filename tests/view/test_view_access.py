@@ -23,6 +23,7 @@ from armctl.view.access import (
     page_host,
 )
 from tests.support.view import Served, needs_viser
+from tests.view.ws_client import closed_code, connect_as, send_camera, wait_until
 
 PORT = 8111
 LOOP = [ipaddress.ip_address("127.0.0.1")]
@@ -133,49 +134,6 @@ def test_the_addresses_remembered_are_bounded() -> None:
 
 
 # ---------------------------------------------------------------------- the server
-def _ws(port: int, origin: str | None, path: str = "/") -> Any:
-    import viser
-    from websockets.sync.client import connect
-
-    return connect(f"ws://127.0.0.1:{port}{path}", origin=origin,  # type: ignore[arg-type]
-                   subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
-                   open_timeout=30, close_timeout=5)
-
-
-def _camera(ws: Any) -> None:
-    """What viser's page sends first (a client is "connected" from its first camera message)."""
-    import msgspec
-    from viser import _messages
-
-    msg = _messages.ViewerCameraMessage(
-        wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.5, 0.5, 0.5), fov=1.0, near=0.01, far=100.0,
-        image_height=480, image_width=640, look_at=(0.0, 0.0, 0.0), up_direction=(0.0, 0.0, 1.0))
-    ws.send(msgspec.msgpack.encode(msg.as_serializable_dict()))
-
-
-def _closed_code(ws: Any, timeout: float = 30.0) -> int | None:
-    from websockets.exceptions import ConnectionClosed
-
-    deadline = time.monotonic() + timeout
-    try:
-        while time.monotonic() < deadline:
-            ws.recv(timeout=max(0.1, deadline - time.monotonic()))
-    except ConnectionClosed as exc:
-        return exc.rcvd.code if exc.rcvd is not None else -1
-    except TimeoutError:
-        return None
-    return None
-
-
-def _wait(pred: Any, timeout: float = 30.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(0.05)
-    return False
-
-
 @needs_viser
 def test_a_foreign_origin_is_closed_before_it_can_do_anything(served: Served) -> None:
     from websockets.exceptions import ConnectionClosed
@@ -185,11 +143,11 @@ def test_a_foreign_origin_is_closed_before_it_can_do_anything(served: Served) ->
     before = set(served.server.server.get_clients())
     for origin in ("http://evil.example", f"http://evil.example:{port}", "null", None,
                    f"http://127.0.0.1:{port + 1}"):
-        ws = _ws(port, origin, f"/?token={served.server.token}")  # even with the token
+        ws = connect_as(port, origin, f"/?token={served.server.token}")  # even with the token
         try:
             with contextlib.suppress(ConnectionClosed):  # closed already, as it should be
-                _camera(ws)  # and then, as a page would, its camera: never read as one
-            assert _closed_code(ws) == 1008, origin
+                send_camera(ws)  # and then, as a page would, its camera: never read as one
+            assert closed_code(ws) == 1008, origin
         finally:
             ws.close()
     time.sleep(0.5)
@@ -203,17 +161,18 @@ def test_the_own_origin_needs_the_token_for_controls(served: Served) -> None:
     server = served.server
     port = server.port
     own = f"http://127.0.0.1:{port}"
-    bare = _ws(port, own)  # the page without the token: read only
-    linked = _ws(port, own, f"/?token={server.token}")  # the printed URL
-    wrong = _ws(port, f"http://localhost:{port}", "/?token=not-the-token")
+    bare = connect_as(port, own)  # the page without the token: read only
+    linked = connect_as(port, own, f"/?token={server.token}")  # the printed URL
+    wrong = connect_as(port, f"http://localhost:{port}", "/?token=not-the-token")
     try:
         for ws in (bare, linked, wrong):
-            _camera(ws)
-        assert _wait(lambda: len(server.server.get_clients()) == 3), server.server.get_clients()
-        assert _wait(lambda: sum(server.authorised(c) for c in server.server.get_clients()) == 1)
+            send_camera(ws)
+        clients = server.server.get_clients
+        assert wait_until(lambda: len(clients()) == 3), clients()
+        assert wait_until(lambda: sum(server.authorised(c) for c in clients()) == 1)
         time.sleep(0.5)
         assert sum(server.authorised(c) for c in server.server.get_clients()) == 1
-        assert _closed_code(bare, timeout=0.5) is None  # open: it may look, not move
+        assert closed_code(bare, timeout=0.5) is None  # open: it may look, not move
     finally:
         for ws in (bare, linked, wrong):
             ws.close()
@@ -226,10 +185,10 @@ def test_junk_frames_are_one_short_line_not_a_traceback(served: Served,
     caplog.set_level("WARNING")
     for junk in (b"junk", b"\xc1" * 1000, b"\x81\xa4type\xa3Bad", "text frame"):
         for _ in range(5):
-            ws = _ws(port, f"http://127.0.0.1:{port}")
+            ws = connect_as(port, f"http://127.0.0.1:{port}")
             try:
                 ws.send(junk)
-                _closed_code(ws, timeout=10)
+                closed_code(ws, timeout=10)
             finally:
                 ws.close()
     time.sleep(0.5)

@@ -191,3 +191,43 @@ def test_the_owners_command_line_is_plain_text_on_the_terminal_and_the_page(
     finally:
         server.close()
         session.close()
+
+
+@needs_viser
+def test_a_follower_views_stop_needs_the_token(stops: tuple[Publisher, list[str]]) -> None:
+    """A loopback view following another process relays Stop to it (which then exits as on
+    Ctrl-C): only from a page of its own origin that gave the token."""
+    from armctl.view.server import ViewServer
+    from tests.view.ws_client import closed_code, connect_as, send_camera
+
+    pub, asked = stops
+    _arm, session = _session(pub)
+    server = ViewServer(session, port=0)
+    assert server.loopback
+    own = f"http://127.0.0.1:{server.port}"
+    foreign = connect_as(server.port, "http://evil.example", f"/?token={server.token}")
+    bare = connect_as(server.port, own)
+    try:
+        assert closed_code(foreign) == 1008
+        send_camera(bare)
+        assert _wait(lambda: len(server.server.get_clients()) == 1)
+        (bare_id,) = server.server.get_clients()
+        server._stop(bare_id, None)  # a Stop from that page (the handler every Stop reaches)
+        time.sleep(0.5)
+        assert asked == []  # not relayed
+        assert "stop" not in session.snapshot().message
+        linked = connect_as(server.port, own, f"/?token={server.token}")
+        try:
+            send_camera(linked)
+            assert _wait(lambda: any(server.authorised(c) for c in server.server.get_clients()))
+            (linked_id,) = [c for c in server.server.get_clients() if server.authorised(c)]
+            server._stop(linked_id, None)
+            assert _wait(lambda: asked)  # relayed: the owner is asked to stop
+            assert asked == [f"armctl view (pid {os.getpid()})"]
+        finally:
+            linked.close()
+    finally:
+        foreign.close()
+        bare.close()
+        server.close()
+        session.close()

@@ -1,0 +1,50 @@
+"""A websocket client that talks to the view as viser's page would, or as an attacker would:
+any Origin, any path, the page's first message (its camera), and how the server closed it."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+
+def connect_as(port: int, origin: str | None, path: str = "/") -> Any:
+    import viser
+    from websockets.sync.client import connect
+
+    return connect(f"ws://127.0.0.1:{port}{path}", origin=origin,  # type: ignore[arg-type]
+                   subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
+                   open_timeout=30, close_timeout=5)
+
+
+def send_camera(ws: Any) -> None:
+    """What viser's page sends first (a client is "connected" from its first camera message)."""
+    import msgspec
+    from viser import _messages
+
+    msg = _messages.ViewerCameraMessage(
+        wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.5, 0.5, 0.5), fov=1.0, near=0.01, far=100.0,
+        image_height=480, image_width=640, look_at=(0.0, 0.0, 0.0), up_direction=(0.0, 0.0, 1.0))
+    ws.send(msgspec.msgpack.encode(msg.as_serializable_dict()))
+
+
+def closed_code(ws: Any, timeout: float = 30.0) -> int | None:
+    from websockets.exceptions import ConnectionClosed
+
+    deadline = time.monotonic() + timeout
+    try:
+        while time.monotonic() < deadline:
+            ws.recv(timeout=max(0.1, deadline - time.monotonic()))
+    except ConnectionClosed as exc:
+        return exc.rcvd.code if exc.rcvd is not None else -1
+    except TimeoutError:
+        return None
+    return None
+
+
+def wait_until(pred: Any, timeout: float = 30.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(0.05)
+    return False
