@@ -4,24 +4,12 @@ viser serves its own prebuilt client (one HTML file in its wheel: no CDN, works 
 every scene node and GUI element in sync over one websocket. This module only says what to draw
 and which control calls which session method; it never talks to the bus itself.
 
-Who may move the arm (``armctl.view.access`` has the rules; ``docs/security.md`` the manual): a
-websocket must come from the view's own origin, or it is closed (1008) before viser reads a
-message from it; and a page of that origin gets its controls only with the session's token, on
-loopback as on the network. viser has no authentication of its own and its public API does not
-show a connection's request, so this module looks inside viser in one place: its websocket
-server (``_websock_server``, a ``viser.infra.WebsockServer``, whose public ``on_client_connect``
-runs each connection's callbacks in the event loop before its first message is read) and that
-server's live connections by id (``_live_connections``: websockets' ``ServerConnection``, whose
-public ``request`` has the Origin header and the URL's query, and ``remote_address`` the peer).
-Any change there fails closed: a viser without that hook is refused at start; a connection that
-cannot be looked up is closed, and gets no controls.
-
-The token comes in three ways: in the websocket address of the URL armctl printed or opened
-(``?websocket=ws://HOST:PORT/?token=T``); typed into the page's Token field; or from the
-browser's localStorage for this origin (viser's ``ClientHandle.local_storage``), where the page
-keeps it, so a reload is let in. Wrong tokens are rate-limited per client address and in all.
-Every control handler checks that the connection the event came from was let in, so a hand-made
-message from any other connection is refused too.
+Who may move the arm (``docs/security.md`` is the manual): a websocket must come from the view's
+own origin, or it is closed before viser reads a message from it; a page of that origin gets its
+controls only with the session's token, on loopback as on the network (``armctl.view.access``
+has the rules, ``armctl.view.door`` applies them to viser's connections). Every control handler
+checks that the connection the event came from was let in, so a hand-made message from any other
+connection is refused too.
 """
 
 from __future__ import annotations
@@ -33,17 +21,16 @@ import math
 import secrets
 import threading
 import time
-import urllib.parse
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from armctl.errors import UnsupportedError
 from armctl.telemetry import plain_text
 from armctl.view import geometry
 from armctl.view.access import Access, bound_addresses, one_port, page_host
-from armctl.view.quiet import QuietConnections, RateLimited
+from armctl.view.door import Door
+from armctl.view.quiet import QuietConnections
 from armctl.view.session import Snapshot, ViewSession
 
 if TYPE_CHECKING:
@@ -51,7 +38,6 @@ if TYPE_CHECKING:
     from armctl.view.share import SharedBus
 
 log = logging.getLogger(__name__)
-_limited = RateLimited(log)
 
 LINK = (40, 90, 200)
 JOINT = (20, 40, 90)
@@ -63,7 +49,6 @@ KEEP_OUT = (220, 60, 60)
 FLOOR = (150, 150, 150)
 STALE = (160, 160, 160)  # the arm drawn from a reading that is not live
 PLOT_PERIOD = 0.5  # s between joint-angle plot refreshes
-TOKEN_KEY = "armctl-view-token"  # in the browser's localStorage (viser prefixes it)
 
 
 @dataclass
@@ -115,8 +100,6 @@ class ViewServer:
         self.shared: SharedBus | None = None  # set by armctl.view.start with share=True
         self._controls: dict[int, _Controls] = {}
         self._controls_lock = threading.Lock()
-        self._admitted: set[int] = set()  # connections from the view's own origin
-        self._unlocked: set[int] = set()  # ... whose page gave the token
         self._last_plot = 0.0
         self._last_md: dict[str, str] = {}
         self._drawn_plan: Plan | None = None
@@ -125,8 +108,10 @@ class ViewServer:
         self._was_moving = False
         self._drawn_stale: bool | None = None
         self._drawn_path: np.ndarray | None = None
+        self.door = Door(self.server, self.access, loopback=self.loopback,
+                         on_unlocked=self._build_controls)
         try:
-            self._hook_connections()
+            self.door.hook()
         except BaseException:
             self.close()
             raise
@@ -156,121 +141,8 @@ class ViewServer:
 
     def authorised(self, client_id: int | None) -> bool:
         """May this connection move the arm? (only once its page gave the token, and only a
-        connection from the view's own origin gets that far)"""
-        with self._controls_lock:
-            return client_id is not None and client_id in self._unlocked
-
-    # ------------------------------------------------------------------ the door
-    def _hook_connections(self) -> None:
-        ws = getattr(self.server, "_websock_server", None)
-        hook = getattr(ws, "on_client_connect", None)
-        gone = getattr(ws, "on_client_disconnect", None)
-        if not callable(hook) or not callable(gone) or not isinstance(
-                getattr(ws, "_live_connections", None), dict):
-            raise UnsupportedError(
-                "this viser release hides its websocket server: armctl view cannot check "
-                "where connections come from, so it will not serve the arm",
-                hint="pip install 'viser>=1.0,<2'")
-        hook(self._screen)
-        gone(self._forget)
-
-    def _connection(self, client_id: int) -> Any:
-        """websockets' ServerConnection of a client (None if it is gone, or hidden)."""
-        ws = getattr(self.server, "_websock_server", None)
-        conns = getattr(ws, "_live_connections", None)
-        return conns.get(client_id) if isinstance(conns, dict) else None
-
-    async def _screen(self, conn: Any) -> None:
-        """Every websocket, before viser reads a message from it: the view's own origin only."""
-        client_id = conn.client_id
-        connection = self._connection(client_id)
-        request = getattr(connection, "request", None)
-        headers = getattr(request, "headers", None)
-        origin = headers.get("Origin") if headers is not None else None
-        why = (self.access.origin_refusal(origin) if headers is not None
-               else "its request cannot be read")
-        if why is None:
-            with self._controls_lock:
-                self._admitted.add(client_id)
-            return
-        _limited.warning("origin", f"view: refused a websocket from {self._peer(connection)}: "
-                         f"{why}")
-        if connection is not None:
-            with contextlib.suppress(Exception):
-                await connection.close(1008, "not this view's page")
-
-    async def _forget(self, conn: Any) -> None:
-        with self._controls_lock:
-            self._admitted.discard(conn.client_id)
-            self._unlocked.discard(conn.client_id)
-
-    def admitted(self, client_id: int) -> bool:
-        """Did this connection come from the view's own origin?"""
-        with self._controls_lock:
-            return client_id in self._admitted
-
-    @staticmethod
-    def _peer(connection: Any) -> str:
-        address = getattr(connection, "remote_address", None)
-        if isinstance(address, tuple) and address:
-            return str(address[0])
-        return "?"
-
-    def _unlock(self, client: Any, given: str) -> bool | None:
-        """Let this client in if ``given`` is the token. None: not compared (too many wrong
-        tokens just now, from its address or in all)."""
-        ok = self.access.check(given, self._peer(self._connection(client.client_id)))
-        if ok:
-            with self._controls_lock:
-                if client.client_id not in self._admitted:
-                    return False
-                self._unlocked.add(client.client_id)
-        elif ok is False:
-            _limited.warning("token", "view: a wrong token was given")
-        return ok
-
-    def _linked(self, client: Any) -> bool:
-        """Did this connection come from the printed URL (the token in its websocket address)?"""
-        connection = self._connection(client.client_id)
-        path = str(getattr(getattr(connection, "request", None), "path", "") or "")
-        given = urllib.parse.parse_qs(urllib.parse.urlsplit(path).query).get("token", [""])[0]
-        return bool(given) and bool(self._unlock(client, given))
-
-    def _remembered(self, client: Any) -> bool:
-        """The token this browser kept from an earlier visit, if it is (still) the right one."""
-        try:
-            given = client.local_storage.get_item(TOKEN_KEY, timeout=5.0)
-        except (RuntimeError, TimeoutError):  # storage blocked, or the page went away
-            return False
-        return given is not None and bool(self._unlock(client, str(given)))
-
-    def _token_gate(self, client: Any) -> None:
-        """A page without the token: the arm to look at, and a field to give the token in."""
-        gui = client.gui
-        where = "" if self.loopback else " served on the network and"
-        note = gui.add_markdown(
-            f"**Read only.** This view is{where} locked by its token: open the URL `armctl "
-            "view` printed, or type the token it printed, then Unlock.", order=2)
-        field = gui.add_text("Token", "", order=2.1, hint="printed by armctl view at start")
-        button = gui.add_button("Unlock", order=2.2)
-
-        def attempt(ev: Any) -> None:
-            given = str(field.value).strip()
-            ok = self._unlock(client, given)
-            if ok is None:  # one try a second (per address, and a few a second in all)
-                client.add_notification("Wait", "too many tries: wait a second, then Unlock",
-                                        color="yellow", auto_close_seconds=3)
-                return
-            if not ok:
-                client.add_notification("Refused", "wrong token: this page stays read only",
-                                        color="red", auto_close_seconds=8)
-                return
-            client.local_storage.set_item(TOKEN_KEY, given)
-            for handle in (note, field, button):
-                handle.remove()
-            self._build_controls(client)
-
-        button.on_click(attempt)
+        connection from the view's own origin gets that far: ``armctl.view.door``)"""
+        return self.door.authorised(client_id)
 
     def close(self) -> None:
         if self.redraw in self.session.listeners:
@@ -353,12 +225,8 @@ class ViewServer:
         self.servos_md = gui.add_markdown("", order=40)
 
     def _client_connected(self, client: Any) -> None:
-        if not self.admitted(client.client_id):
-            return  # another origin's: closed already, nothing for it (not even a Token field)
-        if not (self._linked(client) or self._remembered(client)):
-            self._token_gate(client)
-            return
-        self._build_controls(client)
+        if self.door.let_in(client):  # else: read only, and a Token field (or, from another
+            self._build_controls(client)  # origin, closed already and nothing at all)
 
     def _build_controls(self, client: Any) -> None:
         if self.session.read_only:
@@ -430,7 +298,7 @@ class ViewServer:
     def _client_gone(self, client: Any) -> None:
         with self._controls_lock:
             self._controls.pop(client.client_id, None)
-            self._unlocked.discard(client.client_id)
+        self.door.forget(client.client_id)
 
     # ------------------------------------------------------------------ handlers
     def _refuse_unauthorised(self, client_id: int | None, client: Any) -> bool:

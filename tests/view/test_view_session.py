@@ -235,11 +235,13 @@ def test_a_token_on_loopback_as_on_the_network() -> None:
                 # connection's request and its hook (which fail closed)
                 import re
 
+                import armctl.view.door as door
                 import armctl.view.server as srv
 
-                src = Path(srv.__file__).read_text()
-                found = set(re.findall(r"(?<!self)\._[a-z]\w*", src))
-                assert found <= {"._websock_server", "._live_connections"}, found
+                for mod in (srv, door):
+                    src = Path(mod.__file__).read_text()
+                    found = set(re.findall(r"(?<!self)\._[a-z]\w*", src))
+                    assert found <= {"._websock_server", "._live_connections"}, (mod, found)
             finally:
                 server.close()
                 session.close()
