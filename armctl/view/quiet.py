@@ -8,8 +8,12 @@ running the arm, and unbounded. ``QuietConnections`` is a ``logging.Filter`` on 
 ``websockets`` loggers (the library's own extension point: it logs through
 ``logging.getLogger("websockets.server")``) that turns each such record into one line of at most
 ``MAX_LINE`` characters, without the traceback, and lets at most one through every
-``PERIOD_S``, saying how many were held back. ``RateLimited`` does the same for the view's own
-warnings (refused origins, wrong tokens).
+``PERIOD_S``, saying how many were held back. A well-formed message with junk in it (a GUI
+update naming a property that does not exist) fails in a task of viser's event loop instead,
+which asyncio reports as ``Task exception was never retrieved`` with a traceback: the same filter
+on the ``asyncio`` logger (in the view's process the only event loop is viser's) makes that one
+line too. ``RateLimited`` does the same for the view's own warnings (refused origins, wrong
+tokens).
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from armctl.telemetry import plain_text
 
 PERIOD_S = 10.0
 MAX_LINE = 200
-LOGGERS = ("websockets.server", "websockets.asyncio.server")
+LOGGERS = ("websockets.server", "websockets.asyncio.server", "asyncio")
 
 
 def one_line(text: str, limit: int = MAX_LINE) -> str:
@@ -69,15 +73,17 @@ class QuietConnections(logging.Filter):
     def filter(self, record: logging.LogRecord) -> bool:
         if record.levelno < logging.WARNING:
             return True
-        held = self.limit.allow("connection")
+        loop = record.name == "asyncio"
+        held = self.limit.allow(record.name)
         if held is None:
             return False
-        why = record.getMessage()
+        why = record.getMessage().split("\n", 1)[0]
         if record.exc_info and record.exc_info[1] is not None:
             exc = record.exc_info[1]
             why = f"{why}: {type(exc).__name__}: {exc}"
         more = f" ({held} more in the last {self.limit.period:.0f} s)" if held else ""
-        record.msg = "armctl view: dropped a websocket connection (%s)%s"
+        record.msg = ("armctl view: ignored a message it could not handle (%s)%s" if loop else
+                      "armctl view: dropped a websocket connection (%s)%s")
         record.args = (one_line(why, MAX_LINE - 60), more)
         record.exc_info = None
         record.exc_text = None

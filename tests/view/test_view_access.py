@@ -5,6 +5,7 @@ The websocket tests connect as an attacker would, with the ``websockets`` client
 from __future__ import annotations
 
 import contextlib
+import gc
 import ipaddress
 import socket
 import time
@@ -23,7 +24,14 @@ from armctl.view.access import (
     page_host,
 )
 from tests.support.view import Served, needs_viser
-from tests.view.ws_client import closed_code, connect_as, send_camera, wait_until
+from tests.view.ws_client import (
+    closed_code,
+    connect_as,
+    gui_labels,
+    send_camera,
+    send_gui_update,
+    wait_until,
+)
 
 PORT = 8111
 LOOP = [ipaddress.ip_address("127.0.0.1")]
@@ -191,11 +199,24 @@ def test_junk_frames_are_one_short_line_not_a_traceback(served: Served,
                 closed_code(ws, timeout=10)
             finally:
                 ws.close()
+    # well-formed, with junk inside: a property the page's Token field does not have
+    ws = connect_as(port, f"http://127.0.0.1:{port}")
+    try:
+        send_camera(ws)
+        token_field = gui_labels(ws, "Token")["Token"]
+        for k in range(10):
+            send_gui_update(ws, token_field, {f"no_such_property{k}": 1})
+        time.sleep(1.0)
+        gc.collect()  # asyncio reports a task's exception when the task is collected
+    finally:
+        ws.close()
     time.sleep(0.5)
-    lines = [r for r in caplog.records if r.name.startswith(("websockets", "armctl.view"))]
-    assert lines, "the first dropped connection is said"
-    assert len(lines) <= 2  # rate-limited: 20 connections, one line (two at a period's edge)
+    lines = [r for r in caplog.records if r.name.startswith(("websockets", "asyncio"))]
+    dropped = [r for r in lines if "dropped a websocket connection" in r.getMessage()]
+    ignored = [r for r in lines if "ignored a message it could not handle" in r.getMessage()]
+    assert dropped and ignored, [r.getMessage() for r in lines]
+    # rate-limited: one line each for 20 connections and 10 messages (two at a period's edge)
+    assert len(dropped) <= 2 and len(ignored) <= 2 and len(lines) == len(dropped) + len(ignored)
     for r in lines:
         assert r.exc_info is None and r.exc_text is None
         assert len(r.getMessage()) <= 200 and "\n" not in r.getMessage()
-        assert "dropped a websocket connection" in r.getMessage()

@@ -48,3 +48,35 @@ def wait_until(pred: Any, timeout: float = 30.0) -> bool:
             return True
         time.sleep(0.05)
     return False
+
+
+def gui_labels(ws: Any, wanted: str, timeout: float = 30.0) -> dict[str, str]:
+    """{label: uuid} of the GUI elements the server sent this connection, read until one
+    labelled ``wanted`` came (viser's frames: two little-endian lengths, zstd'd msgpack)."""
+    import msgspec
+    import zstandard
+
+    out: dict[str, str] = {}
+    unzip = zstandard.ZstdDecompressor()
+    deadline = time.monotonic() + timeout
+    while wanted not in out and time.monotonic() < deadline:
+        try:
+            raw = ws.recv(timeout=max(0.1, deadline - time.monotonic()))
+        except TimeoutError:
+            break
+        size, packed = int.from_bytes(raw[:8], "little"), int.from_bytes(raw[8:16], "little")
+        inner = msgspec.msgpack.decode(unzip.decompress(raw[16:16 + packed],
+                                                        max_output_size=size))
+        for m in inner["messages"]:
+            props = m.get("props")
+            if isinstance(props, dict) and isinstance(props.get("label"), str):
+                out[props["label"]] = str(m.get("uuid"))
+    return out
+
+
+def send_gui_update(ws: Any, uuid: str, updates: dict[str, Any]) -> None:
+    import msgspec
+    from viser import _messages
+
+    ws.send(msgspec.msgpack.encode(
+        _messages.GuiUpdateMessage(uuid=uuid, updates=updates).as_serializable_dict()))
