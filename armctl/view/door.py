@@ -32,6 +32,7 @@ log = logging.getLogger(__name__)
 _limited = RateLimited(log)
 
 TOKEN_KEY = "armctl-view-token"  # in the browser's localStorage (viser prefixes it)
+STORAGE_WAIT_S = 20.0  # for the browser to say which token it kept
 
 
 class Door:
@@ -140,7 +141,9 @@ class Door:
     def _remembered(self, client: Any) -> bool:
         """The token this browser kept from an earlier visit, if it is (still) the right one."""
         try:
-            given = client.local_storage.get_item(TOKEN_KEY, timeout=5.0)
+            # patient: a page still loading in software rendering on a busy machine answers
+            # in seconds (this waits in viser's callback thread, not in the event loop)
+            given = client.local_storage.get_item(TOKEN_KEY, timeout=STORAGE_WAIT_S)
         except (RuntimeError, TimeoutError):  # storage blocked, or the page went away
             return False
         return given is not None and bool(self._unlock(client, str(given)))
