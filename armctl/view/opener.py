@@ -19,13 +19,16 @@ import os
 import secrets
 from pathlib import Path
 
-from armctl.telemetry import channel_dir
+from armctl.telemetry import TelemetryError, channel_dir
 
 PREFIX = "view-"
 
 
 def write_opener(url: str) -> Path:
-    """A 0600 page in this user's 0700 directory that opens ``url``; its path."""
+    """A 0600 page in this user's 0700 directory that opens ``url``; its path. Raises
+    ``TelemetryError`` where there is no such directory (not a Unix, or one that is unsafe)."""
+    if not hasattr(os, "getuid"):
+        raise TelemetryError("no per-user private directory on this system")
     d = channel_dir(create=True)
     _sweep(d)
     path = d / f"{PREFIX}{os.getpid()}-{secrets.token_hex(4)}.html"
