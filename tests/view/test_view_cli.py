@@ -124,8 +124,7 @@ def test_the_browser_gets_a_private_file_not_the_token(tmp_path: Path) -> None:
     """The browser's command line (readable by every local user) has no token: it opens a
     0600 page in the user's 0700 directory, which sends it on to the URL. Junk websocket
     frames meanwhile cost one short line on stderr, not a traceback each."""
-    import viser
-    from websockets.sync.client import connect
+    from tests.view.ws_client import connect_as
 
     seen = tmp_path / "argv.txt"
     recorder = tmp_path / "browser"
@@ -153,9 +152,7 @@ def test_the_browser_gets_a_private_file_not_the_token(tmp_path: Path) -> None:
         opener = Path(urllib.parse.unquote(urllib.parse.urlsplit(argv).path))
         assert opener.exists()
         for k in range(20):  # a stranger's junk, from the view's own origin
-            ws = connect(f"ws://127.0.0.1:{port}/", origin=f"http://127.0.0.1:{port}",
-                         subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
-                         open_timeout=30)
+            ws = connect_as(port, f"http://127.0.0.1:{port}")
             with contextlib.suppress(Exception):
                 ws.send(b"\xc1junk" * k if k % 2 else "a text frame")
                 ws.recv(timeout=10)
