@@ -136,8 +136,9 @@ def test_stop_holds_the_arm_where_it_is(live: tuple[Served, Page], how: str) -> 
     pan = served.arm.joints.ids[i]
     now = math.degrees(served.arm.read_vector()[i])
     # a long move: to the far end of the pan's range, with the arm's pan speed limit lowered to
-    # 15 deg/s (the planner's own limit), so it takes seconds even on a slow machine
-    served.arm.vmax[i] = math.radians(15)
+    # 5 deg/s (the planner's own limit), so it takes tens of seconds: a click on a page that
+    # software-renders a moving arm on two cores loaded 6-fold took more than 15 deg/s's 8 s
+    served.arm.vmax[i] = math.radians(5)
     far = "End" if now < 0 else "Home"
     served.session.clear_plan()
     p.page.get_by_role("slider").nth(0).focus()
