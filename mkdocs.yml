@@ -31,6 +31,7 @@ nav:
   - Config reference: config-reference.md
   - Physics: physics.md
   - Live view: live-view.md
+  - Security: security.md
   - Architecture: architecture.md
   - Benchmarks: benchmarks.md
   - Development: development.md

@@ -4,38 +4,33 @@ viser serves its own prebuilt client (one HTML file in its wheel: no CDN, works 
 every scene node and GUI element in sync over one websocket. This module only says what to draw
 and which control calls which session method; it never talks to the bus itself.
 
-Who may move the arm: on 127.0.0.1 (the default) every page may. Bound to any other address the
-server needs a token, printed in the URL ``armctl view`` gives: the page's websocket address carries
-it (``?websocket=ws://HOST:PORT/?token=T``), so the browser connects with it. viser has no
-authentication of its own, and its public API does not show a connection's request, so reading
-that token back is the one place this module looks inside viser (``_connection_query``: its
-websocket server's live connections); any change there fails closed (no path, no token, no
-control). The second way in is on public API only: a page without the token gets the arm to look
-at (read only) and a Token field; the server compares what is typed there (``hmac.compare_digest``,
-one try a second) and only then builds that page's controls, and the browser keeps the token in its
-localStorage for this address (viser's ``ClientHandle.local_storage``), so a reload is let in.
-Every control handler checks that the connection the event came from was let in, so a hand-made
-message from any other connection is refused too.
+Who may move the arm (``docs/security.md`` is the manual): a websocket must come from the view's
+own origin, or it is closed before viser reads a message from it; a page of that origin gets its
+controls only with the session's token, on loopback as on the network (``armctl.view.access``
+has the rules, ``armctl.view.door`` applies them to viser's connections). Every control handler
+checks that the connection the event came from was let in, so a hand-made message from any other
+connection is refused too.
 """
 
 from __future__ import annotations
 
 import contextlib
-import hmac
 import io
-import ipaddress
 import logging
 import math
-import socket
+import secrets
 import threading
 import time
-import urllib.parse
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from armctl.telemetry import plain_text
 from armctl.view import geometry
+from armctl.view.access import Access, bound_addresses, one_port, page_host
+from armctl.view.door import Door
+from armctl.view.quiet import QuietConnections
 from armctl.view.session import Snapshot, ViewSession
 
 if TYPE_CHECKING:
@@ -54,16 +49,6 @@ KEEP_OUT = (220, 60, 60)
 FLOOR = (150, 150, 150)
 STALE = (160, 160, 160)  # the arm drawn from a reading that is not live
 PLOT_PERIOD = 0.5  # s between joint-angle plot refreshes
-TOKEN_KEY = "armctl-view-token"  # in the browser's localStorage (viser prefixes it)
-
-
-def is_loopback(host: str) -> bool:
-    if host in ("localhost", ""):
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
 
 
 @dataclass
@@ -92,19 +77,29 @@ class ViewServer:
         self.session = session
         self.arm = session.arm
         self.host = host
-        self.token = token
+        #: every session has one, on loopback too (a browser's page on any site can reach
+        #: loopback; so can every local user)
+        self.token = token or secrets.token_urlsafe(16)
         self.three_d = self.arm.config.kind == "yaw"
+        if port == 0 and len(addresses := bound_addresses(host, 0)) > 1:
+            port = one_port(addresses)  # one port for all of them: the URL names one
+        self._quiet = QuietConnections()
+        self._quiet.install()
         # viser prints its own banner with the bare URL (without the token): ours is printed by
         # the command instead
-        with contextlib.redirect_stdout(io.StringIO()):
-            self.server = viser.ViserServer(host=host, port=port,
-                                            label=f"armctl: {self.arm.config.name}",
-                                            verbose=False)
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):
+                self.server = viser.ViserServer(host=host, port=port,
+                                                label=f"armctl: {self.arm.config.name}",
+                                                verbose=False)
+        except BaseException:
+            self._quiet.remove()
+            raise
         self.port = int(self.server.get_port())
+        self.access = Access(self.token, host=host, port=self.port)
         self.shared: SharedBus | None = None  # set by armctl.view.start with share=True
         self._controls: dict[int, _Controls] = {}
         self._controls_lock = threading.Lock()
-        self._unlocked: set[int] = set()  # connections whose page gave the token
         self._last_plot = 0.0
         self._last_md: dict[str, str] = {}
         self._drawn_plan: Plan | None = None
@@ -113,6 +108,13 @@ class ViewServer:
         self._was_moving = False
         self._drawn_stale: bool | None = None
         self._drawn_path: np.ndarray | None = None
+        self.door = Door(self.server, self.access, loopback=self.loopback,
+                         on_unlocked=self._build_controls)
+        try:
+            self.door.hook()
+        except BaseException:
+            self.close()
+            raise
         self._build_scene()
         self._build_shared_gui()
         self.server.on_client_connect(self._client_connected)
@@ -122,94 +124,32 @@ class ViewServer:
 
     # ------------------------------------------------------------------ address
     @property
+    def loopback(self) -> bool:
+        """Bound to loopback addresses only (decided from what is bound, not from --host)."""
+        return self.access.loopback
+
+    @property
+    def page_url(self) -> str:
+        """The page without the token (read only until the token is typed into it)."""
+        return f"http://{page_host(self.host, self.access.addresses)}:{self.port}/"
+
+    @property
     def url(self) -> str:
-        """What to open: with the token in the websocket address when one is needed."""
-        host = self.host
-        if host in ("0.0.0.0", "::"):
-            host = socket.gethostname()
-        if ":" in host:
-            host = f"[{host}]"
-        base = f"http://{host}:{self.port}/"
-        if self.token is None:
-            return base
-        return f"{base}?websocket=ws://{host}:{self.port}/?token={self.token}"
+        """What to open: the page, its websocket address carrying the token."""
+        host = page_host(self.host, self.access.addresses)
+        return f"{self.page_url}?websocket=ws://{host}:{self.port}/?token={self.token}"
 
     def authorised(self, client_id: int | None) -> bool:
-        """May this connection move the arm? (always on loopback; else only once its page
-        gave the token)"""
-        if self.token is None:
-            return True
-        with self._controls_lock:
-            return client_id is not None and client_id in self._unlocked
-
-    def _unlock(self, client: Any, given: str) -> bool:
-        assert self.token is not None
-        if not hmac.compare_digest(given.encode(), self.token.encode()):
-            return False
-        with self._controls_lock:
-            self._unlocked.add(client.client_id)
-        return True
-
-    def _linked(self, client: Any) -> bool:
-        """Did this connection come from the printed URL (the token in its websocket address)?"""
-        query = urllib.parse.urlsplit(self._connection_query(client.client_id)).query
-        given = urllib.parse.parse_qs(query).get("token", [""])[0]
-        return bool(given) and self._unlock(client, given)
-
-    def _connection_query(self, client_id: int) -> str:
-        # viser does not publish a connection's request; its websocket server keeps the live
-        # connections by client id (websockets' ServerConnection, whose .request.path is the
-        # path and query the browser connected with). Any change there fails closed: no path,
-        # no token from the URL (the page's Token field still works: public API).
-        ws = getattr(self.server, "_websock_server", None)
-        conns = getattr(ws, "_live_connections", None)
-        conn = conns.get(client_id) if isinstance(conns, dict) else None
-        request = getattr(conn, "request", None)
-        return str(getattr(request, "path", "") or "")
-
-    def _remembered(self, client: Any) -> bool:
-        """The token this browser kept from an earlier visit, if it is (still) the right one."""
-        try:
-            given = client.local_storage.get_item(TOKEN_KEY, timeout=5.0)
-        except (RuntimeError, TimeoutError):  # storage blocked, or the page went away
-            return False
-        return given is not None and self._unlock(client, str(given))
-
-    def _token_gate(self, client: Any) -> None:
-        """A page without the token: the arm to look at, and a field to give the token in."""
-        gui = client.gui
-        note = gui.add_markdown(
-            "**Read only.** This view is served on the network and needs its token to "
-            "control the arm: type the token `armctl view` printed, then Unlock.", order=2)
-        field = gui.add_text("Token", "", order=2.1, hint="printed by armctl view at start")
-        button = gui.add_button("Unlock", order=2.2)
-        last = [-math.inf]
-
-        def attempt(ev: Any) -> None:
-            now = time.monotonic()
-            if now - last[0] < 1.0:  # one try a second: no guessing at speed
-                client.add_notification("Wait", "one try a second", color="yellow",
-                                        auto_close_seconds=3)
-                return
-            last[0] = now
-            given = str(field.value).strip()
-            if not self._unlock(client, given):
-                log.warning("view: a wrong token was given")
-                client.add_notification("Refused", "wrong token: this page stays read only",
-                                        color="red", auto_close_seconds=8)
-                return
-            client.local_storage.set_item(TOKEN_KEY, given)
-            for handle in (note, field, button):
-                handle.remove()
-            self._build_controls(client)
-
-        button.on_click(attempt)
+        """May this connection move the arm? (only once its page gave the token, and only a
+        connection from the view's own origin gets that far: ``armctl.view.door``)"""
+        return self.door.authorised(client_id)
 
     def close(self) -> None:
         if self.redraw in self.session.listeners:
             self.session.listeners.remove(self.redraw)
         with contextlib.redirect_stdout(io.StringIO()):
             self.server.stop()
+        self._quiet.remove()
         if self.shared is not None:
             self.shared.close()
 
@@ -285,10 +225,8 @@ class ViewServer:
         self.servos_md = gui.add_markdown("", order=40)
 
     def _client_connected(self, client: Any) -> None:
-        if self.token is not None and not (self._linked(client) or self._remembered(client)):
-            self._token_gate(client)
-            return
-        self._build_controls(client)
+        if self.door.let_in(client):  # else: read only, and a Token field (or, from another
+            self._build_controls(client)  # origin, closed already and nothing at all)
 
     def _build_controls(self, client: Any) -> None:
         if self.session.read_only:
@@ -360,7 +298,7 @@ class ViewServer:
     def _client_gone(self, client: Any) -> None:
         with self._controls_lock:
             self._controls.pop(client.client_id, None)
-            self._unlocked.discard(client.client_id)
+        self.door.forget(client.client_id)
 
     # ------------------------------------------------------------------ handlers
     def _refuse_unauthorised(self, client_id: int | None, client: Any) -> bool:
@@ -557,14 +495,25 @@ class ViewServer:
 def _status_text(snap: Snapshot) -> str:
     parts = []
     if snap.following:
-        parts.append(f"**{snap.following}**")
-        parts.append("**STALE**: " + snap.stale if snap.stale else "live")
-    parts.append(f"**{'Moving' if snap.moving else 'Idle'}**: {snap.message}")
+        # what the channel says is the channel's: said so, and shown as plain text only
+        parts.append(f"**{_md(snap.following)}** (positions from its telemetry channel)")
+        parts.append("**STALE**: " + _md(snap.stale) if snap.stale else "live")
+    parts.append(f"**{'Moving' if snap.moving else 'Idle'}**: {_md(snap.message)}")
     if snap.other_host:
-        parts.append(f"**Following**: {snap.other_host}")
+        parts.append(f"**Following**: {_md(snap.other_host)}")
     if snap.read_error:
-        parts.append(f"**read error**: {snap.read_error}")
+        parts.append(f"**read error**: {_md(snap.read_error)}")
     return "\n\n".join(parts)
+
+
+_MD_SPECIAL = frozenset("\\`*_{}[]()<>#+-.!|~&:")
+
+
+def _md(text: str, limit: int = 400) -> str:
+    """Text as markdown that shows exactly that text: plain (no control characters), short,
+    and every markdown or HTML character escaped, so nothing in it becomes a link, an image
+    (a request to another site) or markup."""
+    return "".join("\\" + c if c in _MD_SPECIAL else c for c in plain_text(text, limit))
 
 
 def _servos_table(snap: Snapshot) -> str:
@@ -576,7 +525,7 @@ def _servos_table(snap: Snapshot) -> str:
 
     for r in snap.servos:
         if r.error:
-            rows.append(f"| {r.joint} ({r.servo_id}) | | | | | no answer: {r.error} |")
+            rows.append(f"| {r.joint} ({r.servo_id}) | | | | | no answer: {_md(r.error, 120)} |")
             continue
         torque = "n/a" if r.torque is None else ("on" if r.torque else "off")
         rows.append(f"| {r.joint} ({r.servo_id}) | {num(r.temperature, '.0f')} | "
