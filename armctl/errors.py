@@ -242,6 +242,28 @@ class ReadOnlyBusError(ArmError):
         super().__init__(message, hint=hint)
 
 
+# --- files -------------------------------------------------------------------------------------
+
+
+class StorageError(ArmError):
+    """A file armctl was writing could not be written or kept: the disk or the quota full, a file
+    size limit (``ulimit -f``), an I/O error. The message says what of it was kept.
+
+    Exit code 8, its own: nothing is wrong with the config (3) or the command line (2), and a
+    script should tell "free some space and run again" from "fix what you wrote". Deliberately
+    not an ``OSError`` (like ``ReadOnlyBusError``): the bus code reads an ``OSError`` raised
+    inside a control loop as a serial port that vanished."""
+
+    exit_code = 8
+    default_hint = "free some space (or raise the limit) and run again"
+
+    def __init__(self, message: str, *, path: str | None = None,
+                 hint: str | None = None) -> None:
+        self.path = path
+        self.detail = message  # without the path
+        super().__init__(f"{path}: {message}" if path else message, hint=hint)
+
+
 # --- calibration -------------------------------------------------------------------------------
 
 

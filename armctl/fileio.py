@@ -15,8 +15,8 @@ import codecs
 import contextlib
 import logging
 import os
+import secrets
 import stat
-import tempfile
 from pathlib import Path
 
 from armctl.errors import ArmError, ConfigError
@@ -38,7 +38,7 @@ def atomic_write(path: str | Path, data: str | bytes, *, backup: bool = True,
     The backup is a copy of the previous file (permissions kept), written atomically too. A save
     that fails or is interrupted while writing leaves both the file and its old backup as they
     were: a failed save never overwrites the ``.bak``. The new file keeps the old one's
-    permission bits.
+    permission bits; a file made anew gets 0666 minus the umask, as ``open()`` gives.
     """
     # a symlinked config (a dotfiles repo, a shared arm description) is updated where it lives:
     # replacing the link itself with a regular file would silently fork it
@@ -74,16 +74,44 @@ def atomic_write(path: str | Path, data: str | bytes, *, backup: bool = True,
                 with contextlib.suppress(OSError):
                     tmp.unlink()
         raise
-    _fsync_dir(target.parent)
+    fsync_dir(target.parent)
     log.info("wrote %s (%d bytes)%s", target, len(raw),
              f", previous version in {made_backup}" if made_backup else "")
     return made_backup
 
 
+#: the longest part of the final name a temporary file's name repeats: a file name may be 255
+#: bytes, and ``.NAME.XXXXXXXX.tmp`` around a 250-character name would not be
+_TMP_STEM = 64
+
+
+def create_temp(target: str | Path) -> tuple[int, Path]:
+    """A new, empty temporary file beside ``target`` (same directory, so that renaming it into
+    place is atomic), opened for writing; ``(fd, path)``.
+
+    Its name is ``.<up to 64 characters of the name>.<random>.tmp`` (a hidden file that says
+    whose it is, short enough beside any valid name). It is created with mode 0666 minus the
+    umask, as ``open()`` would make the final file: ``tempfile.mkstemp`` makes every file 0600
+    whatever the umask, which a recording or a config (no secrets) has no reason to be. Created
+    exclusively and without following a symlink, so nothing that appears under that name in the
+    meantime is written through."""
+    p = Path(target)
+    directory = p.parent if str(p.parent) else Path(".")
+    stem = p.name[:_TMP_STEM]
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0) \
+        | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_BINARY", 0)
+    for _ in range(100):
+        tmp = directory / f".{stem}.{secrets.token_hex(4)}.tmp"
+        try:
+            return os.open(tmp, flags, 0o666), tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name beside {p}")  # pragma: no cover
+
+
 def _write_tmp(target: Path, raw: bytes, mode: int | None) -> Path:
     """``raw`` in a new temporary file next to ``target``, flushed to disk; its path."""
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    tmp = Path(tmp_name)
+    fd, tmp = create_temp(target)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(raw)
@@ -98,7 +126,7 @@ def _write_tmp(target: Path, raw: bytes, mode: int | None) -> Path:
     return tmp
 
 
-def _fsync_dir(directory: Path) -> None:
+def fsync_dir(directory: Path) -> None:
     """Make the rename durable (POSIX); a no-op where directories cannot be opened."""
     try:
         fd = os.open(directory, os.O_RDONLY)
@@ -135,7 +163,10 @@ _DEVICE_KINDS = (
 )
 
 
-def _kind(mode: int) -> str:
+def file_kind(mode: int) -> str:
+    """What a file of this ``st_mode`` is, in words ("a FIFO (named pipe)", ...): for refusals."""
+    if stat.S_ISLNK(mode):
+        return "a symbolic link"
     for test, name in _DEVICE_KINDS:
         if test(mode):
             return name
@@ -158,7 +189,7 @@ def read_text(path: str | Path, *, limit: int = TEXT_LIMIT) -> str:
     except OSError as exc:
         raise UnreadableFile(f"cannot read it: {exc.strerror or exc}") from None
     if not stat.S_ISREG(mode):
-        raise UnreadableFile(f"{_kind(mode)}, not a regular file",
+        raise UnreadableFile(f"{file_kind(mode)}, not a regular file",
                              hint="give the path of a file") from None
     flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0) \
         | getattr(os, "O_BINARY", 0)
@@ -169,7 +200,7 @@ def read_text(path: str | Path, *, limit: int = TEXT_LIMIT) -> str:
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):  # replaced between the stat and the open
-            raise UnreadableFile(f"{_kind(st.st_mode)}, not a regular file")
+            raise UnreadableFile(f"{file_kind(st.st_mode)}, not a regular file")
         if st.st_size > limit:
             raise UnreadableFile(f"{st.st_size} bytes, larger than the {limit} bytes allowed",
                                  hint="is this the right file?")
@@ -218,4 +249,4 @@ def decode_text(raw: bytes) -> str:
 
 
 __all__ = ["BACKUP_SUFFIX", "TEXT_LIMIT", "UnreadableFile", "atomic_write", "backup_path",
-           "decode_text", "read_text"]
+           "create_temp", "decode_text", "file_kind", "fsync_dir", "read_text"]

@@ -223,14 +223,31 @@ def _session(
     st: State, leader: Path | None, follower: Path | None, leader_port: str | None,
     follower_port: str | None, hz: float | None, seconds: float | None, dry: bool,
     timeout_ms: float | None, out: Path | None, threads: bool = False,
+    overwrite: bool = False,
 ) -> None:
     from armctl.record.take import LEADER_PREFIX, Recorder, columns
-    from armctl.teleop.loop import ScriptedHand, Teleop
 
     dry = dry or st.dry_run
     la, fa = _open_pair(st, leader, follower, leader_port, follower_port, dry)
-    line = _StatusLine()
     rec: Recorder | None = None
+    if out is not None:
+        # the file's checks (name free, not locked, creatable, writable) before either port
+        # is opened and the leader's torque goes off
+        rec = Recorder(out, columns(fa.names) + columns(la.names, LEADER_PREFIX),
+                       overwrite=overwrite)
+    try:
+        _run_session(st, la, fa, seconds, dry, hz, threads, timeout_ms, rec)
+    finally:
+        if rec is not None and not rec.closed:
+            rec.abort()
+
+
+def _run_session(st: State, la: Arm, fa: Arm, seconds: float | None, dry: bool,
+                 hz: float | None, threads: bool, timeout_ms: float | None,
+                 rec: Recorder | None) -> None:
+    from armctl.teleop.loop import ScriptedHand, Teleop
+
+    line = _StatusLine()
     with contextlib.ExitStack() as stack:
         _enter(stack, "leader", la)
         _enter(stack, "follower", fa)
@@ -238,8 +255,7 @@ def _session(
         if dry and fa.bus.sim is not None:
             fa.bus.sim.record_trace = False  # an endless dry run must not grow a trace
         on_sample = None
-        if out is not None:
-            rec = Recorder(out, columns(fa.names) + columns(la.names, LEADER_PREFIX))
+        if rec is not None:
 
             def on_sample(t: float, ql: Any, qf: Any) -> None:
                 assert rec is not None
@@ -257,9 +273,9 @@ def _session(
             line.end()
             extra = None
             if rec is not None:
-                saved = _keep(rec)
-                extra = {"recording": f"{saved} ({rec.rows} samples)" if saved else
-                         "none (interrupted before the first sample; no file written)"}
+                saved, problem = _keep_quietly(rec)
+                extra = {"recording": problem or (f"{saved} ({rec.rows} samples)" if saved else
+                         "none (interrupted before the first sample; no file written)")}
             _summary(st, tele.summary(), extra)
             raise
         except ArmError:
@@ -288,13 +304,28 @@ def _keep(rec: Recorder) -> Path | None:
     return rec.commit()
 
 
+def _keep_quietly(rec: Recorder) -> tuple[Path | None, str | None]:
+    """``_keep`` where another error already ends the command (Ctrl-C, a fault): a file that
+    cannot be kept too (the disk full at the last write) is said, truthfully, and does not
+    replace that error or its exit code. (path kept or None, what went wrong or None)."""
+    try:
+        return _keep(rec), None
+    except ArmError as exc:  # StorageError, or kept under another name (ConfigError)
+        return None, exc.message
+
+
 def _keep_until_fault(rec: Recorder) -> None:
-    """A session ended by a fault (a servo gone, a port unplugged): what was recorded up to it
-    is kept (minutes of teaching are not thrown away for a loose cable), and said."""
-    path = _keep(rec)
-    if path is not None:
+    """A session ended by a fault (a servo gone, a port unplugged, the disk full): what was
+    recorded up to it, and is on disk, is kept (minutes of teaching are not thrown away for a
+    loose cable), and said; if nothing could be kept, that is said instead."""
+    path, problem = _keep_quietly(rec)
+    if problem is not None:
+        typer.echo(f"armctl: {problem}", err=True)
+    elif path is not None:
         typer.echo(f"armctl: the recording up to the fault is kept: {rec.rows} samples in "
                    f"{path}", err=True)
+    else:
+        typer.echo("armctl: nothing was recorded before the fault; no file written", err=True)
 
 
 @app.command("teleop")
@@ -340,14 +371,11 @@ def record(
     """Record a session to FILE: during teleop (--leader/--follower: the follower's present
     angles and the leader's), or hand-guided (--config: that arm's torque off, moved by hand)."""
     st = state(ctx)
-    if file.exists() and not overwrite:  # before any arm is opened or its torque switched off
-        from armctl.errors import ConfigError
-
-        raise ConfigError("the recording already exists; nothing was recorded", path=str(file),
-                          hint="give a new file name, or add --overwrite to replace it")
+    # every check that can refuse (the options, the configs, calibration, the file: free,
+    # creatable, writable) runs before any port is opened or any torque goes off
     if leader is not None or follower is not None:
         _session(st, leader, follower, leader_port, follower_port, None if hz is None else hz,
-                 seconds, dry_run, None, file, threads)
+                 seconds, dry_run, None, file, threads, overwrite)
         return
     given = [o for o, v in (("--leader-port", leader_port), ("--follower-port", follower_port),
                             ("--threads", threads)) if v]
@@ -357,18 +385,15 @@ def record(
         raise UsageError(f"{given[0]} applies to a teleop recording only",
                          hint="add --leader and --follower, or use --config (and --port) to "
                               "record one arm by hand")
-    _record_by_hand(st, file, hz, seconds, dry_run or st.dry_run)
+    _record_by_hand(st, file, hz, seconds, dry_run or st.dry_run, overwrite)
 
 
 def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | None,
-                    dry: bool) -> None:
-    from armctl.arm.connect import trace_printer
-    from armctl.arm.core import Arm
-    from armctl.cli.common import announce, load_config
-    from armctl.clock import RealClock
+                    dry: bool, overwrite: bool = False) -> None:
+    from armctl.cli.common import load_config
     from armctl.errors import ConfigError
+    from armctl.plan.model import joint_map
     from armctl.record.take import Recorder, columns
-    from armctl.teleop.loop import ScriptedHand
 
     if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
         raise ConfigError(f"--seconds must be a positive number, not {seconds}")
@@ -386,14 +411,35 @@ def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | No
     rate = cfg.motion.control_hz if hz is None else hz
     if not (math.isfinite(rate) and 0 < rate <= 1000):
         raise ConfigError(f"--hz must be a rate from 1 to 1000, not {rate}")
+    # the file, last of the checks and before the port is opened: the torque goes off only
+    # once it is known that the recording can be written (a name in /proc, a name taken, a
+    # full disk are refused with the arm untouched)
+    names = list(joint_map(cfg.joints).names)
+    rec = Recorder(file, columns(names), overwrite=overwrite)
+    try:
+        _record_arm(st, cfg, rec, names, rate, seconds, dry)
+    finally:
+        if not rec.closed:
+            rec.abort()
+
+
+def _record_arm(st: State, cfg: ArmConfig, rec: Recorder, names: list[str], rate: float,
+                seconds: float | None, dry: bool) -> None:
+    from armctl.arm.connect import trace_printer
+    from armctl.arm.core import Arm
+    from armctl.cli.common import announce
+    from armctl.clock import RealClock
+    from armctl.teleop.loop import ScriptedHand
+
     sub = State(config=st.config, dry_run=dry, json=st.json, trace=st.trace)
     announce(cfg, sub)
     clock = RealClock()
     with Arm.from_config(cfg, port=st.port, dry_run=dry, clock=clock,
                          trace=trace_printer(cfg) if st.trace else None) as arm:
+        if list(arm.names) != names:  # pragma: no cover - one joint order everywhere
+            raise AssertionError("the arm's joints are not the config's")
         hand = ScriptedHand(arm) if arm.simulated else None
         arm.bus.set_torque(list(arm.joints.ids), False)
-        rec = Recorder(file, columns(arm.names))
         typer.echo(f"record: {cfg.name} torque off; move it by hand"
                    + ("" if seconds else "; Ctrl-C stops and saves"), err=True)
         t0 = clock.now()
@@ -408,8 +454,9 @@ def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | No
                 next_t += 1.0 / rate
                 clock.sleep(next_t - clock.now())
         except KeyboardInterrupt:
-            saved = _keep(rec)
-            typer.echo(f"recorded {rec.rows} samples to {saved}" if saved else
+            saved, problem = _keep_quietly(rec)
+            typer.echo(f"armctl: {problem}" if problem else
+                       f"recorded {rec.rows} samples to {saved}" if saved else
                        "nothing recorded (interrupted before the first sample; no file written)",
                        err=True)
             raise

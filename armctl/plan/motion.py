@@ -254,7 +254,7 @@ def plan_line_move(
         idx = np.interp(s, s_geo, np.arange(n_nodes))
         angles = np.array([np.interp(idx, np.arange(n_nodes), q_geo[:, j])
                            for j in range(q_geo.shape[1])]).T
-        over = float(_overshoot(times, angles, vmax, amax).max())
+        over = float(overshoot(times, angles, vmax, amax).max())
         if over <= 1.0 + 1e-6:
             break
         if duration is not None:
@@ -337,7 +337,7 @@ def _time_optimal_nodes(
     return np.concatenate([[0.0], np.cumsum(dt_nodes)])
 
 
-def _overshoot(
+def overshoot(
     times: np.ndarray, angles: np.ndarray, vmax: np.ndarray, amax: np.ndarray
 ) -> np.ndarray:
     """Per control sample: how far over its limits the worst joint is (>1: over), from finite

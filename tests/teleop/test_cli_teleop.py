@@ -336,14 +336,15 @@ def test_sigterm_ends_a_recorded_teleop_with_130_and_the_file_saved(tmp_path: Pa
     ("text", "words"),
     [
         (None, "recording not found"),
-        ("garbage\x00,,\n1,2\n", "first column must be 't_s'"),
+        ("garbage\x00,,\n1,2\n", "a binary file, not UTF-8 text"),
+        ("garbage,,\n1,2\n", "first column must be 't_s'"),
         ("t_s,elbow_flex_deg\n0,abc\n", "sample 1 has a value that is not a number"),
         ("t_s,elbow_flex_deg\n0,1\n0,2\n", "is not later than the one before"),
         ("", "empty"),
         ("t_s,shoulder_pan_deg,shoulder_lift_deg,elbow_flex_deg,wrist_flex_deg,wrist_roll_deg,"
          "gripper_deg\n0,1,2,3,4,5,6\n", "one sample"),
     ],
-    ids=["missing", "garbage", "not-a-number", "time-backwards", "empty", "one-sample"],
+    ids=["missing", "binary", "garbage", "not-a-number", "time-backwards", "empty", "one-sample"],
 )
 def test_a_bad_recording_is_one_line_exit_3_before_any_bus(
     tmp_path: Path, captured_buses: list[Any], text: str | None, words: str
