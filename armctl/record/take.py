@@ -208,24 +208,31 @@ class Recorder:
         whole row (``ftruncate`` needs no space) and ``rows`` says what is on disk."""
         if not self._pending:
             return
-        data = "".join(self._pending).encode("utf-8")
-        rows = self.rows
+        lines = [line.encode("utf-8") for line in self._pending]
+        data = b"".join(lines)
+        first_row = self.rows - len(lines)  # the rows (header: -1) before this chunk
         self._pending.clear()
         self._pending_bytes = 0
         view = memoryview(data)
+        written = 0
         try:
-            while view:
-                n = os.write(self._fd, view)
-                view = view[n:]
+            while written < len(data):
+                written += os.write(self._fd, view[written:])
         except OSError as exc:
+            # the lines written whole stay (a size limit lets part of a chunk through)
+            whole = np.cumsum([len(line) for line in lines]) <= written
+            kept = int(np.count_nonzero(whole))
+            end = self._on_disk + (int(np.cumsum([len(x) for x in lines])[kept - 1])
+                                   if kept else 0)
             with contextlib.suppress(OSError):
-                os.ftruncate(self._fd, self._on_disk)
-                os.lseek(self._fd, self._on_disk, os.SEEK_SET)
-            self.rows = self._rows_on_disk
+                os.ftruncate(self._fd, end)
+                os.lseek(self._fd, end, os.SEEK_SET)
+            self._on_disk = end
+            self.rows = self._rows_on_disk = max(0, first_row + kept)
             raise _write_error("cannot write the recording", exc, self.path,
                                f" after {self.rows} samples") from None
         self._on_disk += len(data)
-        self._rows_on_disk = rows
+        self._rows_on_disk = self.rows
 
     def commit(self) -> Path:
         """Put the file in place; its path. Raises ``StorageError`` if not all of it could be
@@ -240,7 +247,7 @@ class Recorder:
         if failed is not None and self.rows == 0:
             self.abort()
             raise StorageError(f"{failed.detail}; no sample could be kept, no file was "
-                               "written", path=str(self.path))
+                               "written", path=str(self.path), hint=failed.hint)
         try:
             os.fsync(self._fd)
             os.close(self._fd)
@@ -259,7 +266,7 @@ class Recorder:
                               path=str(self.path), hint="rename it as you wish")
         if failed is not None:
             raise StorageError(f"{failed.detail}; the first {self.rows} samples are kept",
-                               path=str(self.path))
+                               path=str(self.path), hint=failed.hint)
         return self.path
 
     def _place(self) -> Path:

@@ -79,6 +79,15 @@ def _elbow_stops_short(wire: Any) -> None:
     wire.servos[2].set("max_position_limit", 2048 + 227)
 
 
+def _disk_fills_up(wire: Any) -> None:
+    """The disk full once the arm is open (the recording's header is written): a file size
+    limit, as ``ulimit -f``; the test restores it after the command."""
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_FSIZE,
+                       (3000, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+
+
 def _horn_slipped(wire: Any) -> None:
     wire.servos[2].turn_by_hand(2000)  # the elbow reads far outside its recorded range
 
@@ -139,6 +148,9 @@ CASES: list[tuple[int, list[str], list[str], list[Callable[[Any], None]], str | 
     (6, ["--config", "CFG", "home"], ["servo id 1"], [lambda w: w.faults.mute(1)], None),
     # 7: calibration
     (7, ["--config", "CFG", "calibrate", "--check"], ["do not match"], [_horn_slipped], None),
+    # 8: a file could not be written
+    (8, ["--config", "CFG", "record", "TAKE", "--seconds", "30", "--hz", "200"],
+     ["File too large", "TAKE"], [_disk_fills_up], None),
     # 130: Ctrl-C
     (130, ["--config", "CFG", "move-to-xy", "150", "50"], ["interrupted"],
      [_interrupt_on_read(150)], None),
@@ -151,7 +163,7 @@ def _ids(case: Any) -> str:
 
 def test_every_row_of_the_readme_table_has_a_case() -> None:
     table = readme_table()
-    assert set(table) == {0, 1, 2, 3, 4, 5, 6, 7, 130}, table
+    assert set(table) == {0, 1, 2, 3, 4, 5, 6, 7, 8, 130}, table
     assert {c[0] for c in CASES} == set(table)
 
 
@@ -165,11 +177,17 @@ def test_exit_code_matches_the_table(case: Any, tmp_path: Path,
                       encoding="utf-8")
     subst = {"CFG": str(sim_config(tmp_path)), "CFG3": str(sim_config(tmp_path, "planar-3link")),
              "REAL": str(ROOT / "config" / "planar-2link.toml"), "BROKEN": str(broken),
-             "MISSING": str(tmp_path / "missing.toml")}
+             "MISSING": str(tmp_path / "missing.toml"), "TAKE": str(tmp_path / "take.csv")}
     args = [subst.get(a, a) for a in args]
     words = [subst.get(w, w) for w in words]
     on_wire.extend(hooks)
-    res = run(args, stdin)
+    import resource
+
+    fsize = resource.getrlimit(resource.RLIMIT_FSIZE)  # a hook may fill the disk
+    try:
+        res = run(args, stdin)
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, fsize)
     assert res.exit_code == code, (res.stdout, res.stderr)
     lines = error_lines(res)
     if code == 0 or code == 1:
