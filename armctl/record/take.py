@@ -621,83 +621,86 @@ def retime(times: np.ndarray, angles: np.ndarray, vmax: np.ndarray, amax: np.nda
     acceleration, then resampled every ``dt``. Returns (times, angles, slowed, knots): knots are
     the recorded samples' own times on the new time line (to say which sample a step is at).
 
-    1. A recording denser than half the control period is first sampled every ``dt`` on its
-       own time line (more samples cannot be played; 50,000 samples a few microseconds apart,
-       each jiggle stretched to the speed limit, made a 2 s take last 40 min).
-    2. Each segment between two samples is stretched until its speed and the acceleration at
-       its ends are within the limits (segments within them keep their pace).
+    1. A recording with samples closer than a fifth of the control period is first sampled
+       every ``dt`` on its own time line (more samples cannot be played; 50,651 samples 10 us
+       apart, each jiggle stretched to the speed limit, made a half-second take last 40 min).
+    2. Each segment between two samples is stretched until its speed is within the limits.
     3. The path is the monotone cubic through the samples (``pchip_slopes``), sampled every
-       ``dt`` and checked as the planner checks it; only the segments where a sample is still
-       over a limit are stretched further. A 60 deg step in a 2 s take costs the step about
-       1.5 s, not the whole take 40 s (a uniform stretch, the last resort, if 60 rounds of the
-       local one do not converge).
+       ``dt`` and checked as the planner checks it (``motion.overshoot``); only the segments
+       where a sample is still over a limit are stretched further. The uniform stretch of the
+       whole take is tried too, and the shorter of the two is played: a take recorded faster
+       than the limits throughout is best slowed evenly, a 60 deg step in a still 2 s take
+       costs the step about 1.5 s (it made the whole take last 40 s, 23 s at ``--speed 10``).
     """
     times = np.asarray(times, float) - float(times[0])
     angles = np.asarray(angles, float)
     base, knots_q = times, angles
-    if len(times) > 2 and float(np.min(np.diff(times))) < 0.5 * dt:
+    if len(times) > 2 and float(np.min(np.diff(times))) < 0.2 * dt:
         _check_samples_bound(float(times[-1]), dt)
         n = max(1, math.ceil(float(times[-1]) / dt - 1e-9))
         base = np.linspace(0.0, float(times[-1]), n + 1)
         knots_q = np.array([np.interp(base, times, angles[:, j])
                             for j in range(angles.shape[1])]).T
     h = np.diff(base).astype(float)
-    slowed = False
-    if len(h):
-        d = np.diff(knots_q, axis=0)
-        for _ in range(200):
-            vel = d / h[:, None]
-            rv = np.max(np.abs(vel) / vmax, axis=1)
-            grow = np.maximum(rv, 1.0)
-            if len(h) > 1:
-                acc = np.diff(vel, axis=0) / (0.5 * (h[1:] + h[:-1]))[:, None]
-                ra = np.sqrt(np.max(np.abs(acc) / amax, axis=1))
-                ra = np.maximum(ra, 1.0)
-                grow[1:] = np.maximum(grow[1:], ra)
-                grow[:-1] = np.maximum(grow[:-1], ra)
-            if np.all(grow <= 1.0 + 1e-6):
-                break
-            slowed = True
-            h = h * np.minimum(np.where(grow > 1.0 + 1e-6, grow * 1.01, 1.0), 4.0)
     if not len(h):  # one sample: nothing to time
         return (np.zeros(1), knots_q[:1].copy(), False, np.zeros(len(times)))
+    # 2. speed, segment by segment
+    vel = np.diff(knots_q, axis=0) / h[:, None]
+    h_speed = h * np.maximum(np.max(np.abs(vel) / vmax, axis=1) * 1.001, 1.0)
+    slowed = bool(np.any(h_speed > h))
 
-    def sampled(t_knots: np.ndarray, k: float = 1.0) -> tuple[np.ndarray, np.ndarray,
-                                                               np.ndarray]:
-        total = float(t_knots[-1]) * k
+    def sampled(t_knots: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        total = float(t_knots[-1])
         _check_samples_bound(total, dt)
         n = max(1, math.ceil(total / dt - 1e-9))
         ts = np.linspace(0.0, total, n + 1)
-        tk = t_knots * k
-        out = hermite(tk, knots_q, pchip_slopes(tk, knots_q), ts)
+        out = hermite(t_knots, knots_q, pchip_slopes(t_knots, knots_q), ts)
         out[0], out[-1] = knots_q[0], knots_q[-1]
         return ts, out, motion.overshoot(ts, out, vmax, amax)
 
-    for _ in range(60):
-        t_new = np.concatenate([[0.0], np.cumsum(h)])
+    def knot_times(hh: np.ndarray) -> np.ndarray:
+        return np.concatenate([[0.0], np.cumsum(hh)])
+
+    # 3. local: only the segments where the sampled curve is over a limit (and their
+    #    neighbours: the slope at a knot, so the samples beside it, depends on both segments),
+    #    by the square root of the excess (gentle: a stretched segment changes its neighbours)
+    local: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    hh = h_speed.copy()
+    for _ in range(80):
+        t_new = knot_times(hh)
         ts, out, over = sampled(t_new)
         bad = over > 1.0 + 1e-6
         if not bad.any():
-            return ts, out, slowed, np.interp(times, base, t_new)
-        slowed = True
-        # the segment each offending sample lies in, and its neighbours (the slope at a knot,
-        # and so the samples beside it, depends on both of its segments)
-        seg = np.clip(np.searchsorted(t_new, ts[bad], side="right") - 1, 0, len(h) - 1)
-        grow = np.ones(len(h))
-        factor = np.minimum(over[bad] * 1.02, 2.0)
+            local = (ts, out, t_new)
+            break
+        seg = np.clip(np.searchsorted(t_new, ts[bad], side="right") - 1, 0, len(hh) - 1)
+        grow = np.ones(len(hh))
+        factor = np.minimum(np.sqrt(over[bad]) * 1.02, 2.0)
         for shift in (-1, 0, 1):
-            np.maximum.at(grow, np.clip(seg + shift, 0, len(h) - 1), factor)
-        h = h * grow
-    t_new = np.concatenate([[0.0], np.cumsum(h)])
-    k = 1.0
+            np.maximum.at(grow, np.clip(seg + shift, 0, len(hh) - 1), factor)
+        hh = hh * grow
+    # the uniform stretch of the whole take, which is the better one where all of it is too
+    # fast (a take recorded at twice the limits): the shorter of the two is played
+    uniform: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    k = float(np.max(h_speed / h))  # at least as slow as the fastest segment needs
     for _ in range(20):
-        ts, out, over = sampled(t_new, k)
+        if local is not None and float(h.sum()) * k >= float(local[0][-1]):
+            break  # cannot beat the local one (the take stretched by k is longer)
+        t_new = knot_times(h * k)
+        ts, out, over = sampled(t_new)
         worst = float(over.max())
         if worst <= 1.0 + 1e-6:
-            return ts, out, True, np.interp(times, base, t_new * k)
+            uniform = (ts, out, t_new)
+            break
         k *= worst * 1.02
-    raise MotionError("could not time the recording within the joints' limits",
-                      hint="the recording is too jerky to replay; try --speed 0.5")
+    best = min((c for c in (local, uniform) if c is not None),
+               key=lambda c: float(c[0][-1]), default=None)
+    if best is None:
+        raise MotionError("could not time the recording within the joints' limits",
+                          hint="the recording is too jerky to replay; try --speed 0.5")
+    ts, out, t_new = best
+    slowed = slowed or float(t_new[-1]) > float(base[-1]) * (1 + 1e-9)
+    return ts, out, slowed, np.interp(times, base, t_new)
 
 
 def plan_replay(arm: Arm, rec: Recording, speed: float = 1.0,
