@@ -15,7 +15,7 @@ from armctl.bounds import Bound
 from armctl.cli.app import app, emit, state, user_errors
 from armctl.cli.checks import bounded, plot_file
 
-#: replay's pace factor (--speed), as ``record.plan_replay`` checks it
+#: replay's pace factor (--speed), as ``record.replay.plan_replay`` checks it
 SPEED_FACTOR = Bound("", 0.05, 10.0)
 #: a LeRobot dataset's frame rate (--fps), as ``lerobot_export`` checks it
 FPS = Bound("fps", 1.0, 1000.0)
@@ -37,6 +37,7 @@ def replay(
     re-timed within every joint's limits and checked whole before the first byte."""
     st = state(ctx)
     from armctl.cli.common import MoveProgress, load_config, make_arm
+    from armctl.record import replay as replaymod
     from armctl.record import take as recmod
 
     rec = recmod.load(file)  # a bad file is refused before any port is opened
@@ -44,7 +45,7 @@ def replay(
     rec.check_replayable([j.name for j in load_config(st).joints])
     with make_arm(st) as arm:
         arm.require_calibrated()
-        rp = recmod.plan_replay(arm, rec, speed)
+        rp = replaymod.plan_replay(arm, rec, speed)
         data: dict[str, Any] = {
             "arm": arm.config.name, "simulated": arm.simulated, "samples": len(rec.times),
             "approach_s": round(rp.approach.path.duration, 3),

@@ -22,7 +22,7 @@ if TYPE_CHECKING:
     from armctl.arm.core import Arm
     from armctl.config.loader import ArmConfig
     from armctl.errors import BusError
-    from armctl.record.take import Recorder
+    from armctl.record.recorder import Recorder
     from armctl.teleop.loop import Status, Summary
 
 #: how long a session may be asked to last (--seconds): a week is beyond any session
@@ -225,7 +225,8 @@ def _session(
     timeout_ms: float | None, out: Path | None, threads: bool = False,
     overwrite: bool = False,
 ) -> None:
-    from armctl.record.take import LEADER_PREFIX, Recorder, columns
+    from armctl.record.recorder import Recorder
+    from armctl.record.take import LEADER_PREFIX, columns
 
     dry = dry or st.dry_run
     la, fa = _open_pair(st, leader, follower, leader_port, follower_port, dry)
@@ -393,7 +394,8 @@ def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | No
     from armctl.cli.common import load_config
     from armctl.errors import ConfigError
     from armctl.plan.model import joint_map
-    from armctl.record.take import Recorder, columns
+    from armctl.record.recorder import Recorder
+    from armctl.record.take import columns
 
     if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
         raise ConfigError(f"--seconds must be a positive number, not {seconds}")

@@ -25,6 +25,7 @@ from hypothesis import strategies as st
 from armctl.arm.core import Arm
 from armctl.clock import VirtualClock
 from armctl.errors import ConfigError
+from armctl.record import replay
 from armctl.record import take as record
 from tests.support.robust import assert_clean, invoke
 from tests.support.teleop import demo_text, follower_goals, so101
@@ -124,6 +125,8 @@ BAD_CSV = {
     "wide-header": "t_s," + ",".join(f"j{i}_deg" for i in range(1000)) + "\n0" + ",1" * 1000,
     "long-column-name": "t_s," + "x" * 5000 + "\n0,1\n",
     "wide-row": HEADER + "\n0" + ",1" * 20_000 + "\n",
+    "million-columns-with-a-row": "t_s," + ",".join(f"j{i}_deg" for i in range(1_000_000))
+    + "\n0" + ",1" * 1_000_000 + "\n",
 }
 
 
@@ -134,6 +137,14 @@ def test_bad_csv_is_one_short_line_exit_3(tmp_path: Path, path: str, case: str) 
     res = invoke(*_paths(tmp_path, f)[path], timeout=60)
     line = assert_clean(res, code=3)
     assert len(line) < SHORT and len(res.stderr) < 2 * SHORT, line[:1000]
+
+
+def test_a_recording_of_another_arm_names_a_few_of_its_joints(tmp_path: Path) -> None:
+    # the hint listed every column name: a megabyte for a wide enough header
+    f = take(tmp_path, "t_s," + ",".join(f"{'j' * 30}{i}_deg" for i in range(200))
+             + "\n0" + ",1" * 200 + "\n0.1" + ",2" * 200 + "\n")
+    line = assert_clean(invoke(*_paths(tmp_path, f)["replay"]), code=3)
+    assert "shoulder_pan" in line and "(200 in all)" in line and len(line) < SHORT, line
 
 
 def test_huge_numbers_are_not_echoed_in_full(tmp_path: Path) -> None:
@@ -233,7 +244,7 @@ def assert_within_limits(a: Arm) -> None:
 def test_one_step_is_slowed_not_the_whole_take(speed: float) -> None:
     t, deg = step_take()
     with arm() as a:
-        rp = record.plan_replay(a, record.Recording(t, NAMES, np.radians(deg)), speed=speed)
+        rp = replay.plan_replay(a, record.Recording(t, NAMES, np.radians(deg)), speed=speed)
         # the fastest 60 deg move within 60 deg/s and 240 deg/s^2 takes 1.25 s; the step may
         # cost twice that, the rest of the take keeps its pace (it was 40 s, 23 s at --speed 10)
         fastest = 1.25
@@ -257,7 +268,7 @@ def test_a_recording_denser_than_the_control_rate_replays_at_its_own_pace() -> N
     deg[:, 5] = 20
     deg[:, 0] = np.linspace(0, 30, n) + rng.normal(0, 0.05, n)
     with arm() as a:
-        rp = record.plan_replay(a, record.Recording(t, NAMES, np.radians(deg)))
+        rp = replay.plan_replay(a, record.Recording(t, NAMES, np.radians(deg)))
         # 30 deg at 60 deg/s is 0.5 s and the ramps: a few seconds at most
         assert rp.replay.path.duration < 5.0
         assert rp.replay.path.steps < 300
@@ -287,7 +298,7 @@ def test_a_smooth_take_within_the_limits_keeps_its_pace_exactly() -> None:
     deg = np.stack([15 * np.sin(2 * np.pi * t / 3 + k) for k in range(6)], axis=1)
     deg[:, 5] += 40
     with arm() as a:
-        rp = record.plan_replay(a, record.Recording(t, NAMES, np.radians(deg)))
+        rp = replay.plan_replay(a, record.Recording(t, NAMES, np.radians(deg)))
         assert not rp.slowed
         assert rp.replay.path.duration == pytest.approx(t[-1], abs=a.dt)
         # every recorded sample is on the path, at its own time (the cubic passes the knots)
@@ -309,10 +320,10 @@ def test_any_take_replays_within_the_limits_and_its_samples_bounds(
     deg[:, 5] = 20
     deg[:, 1] = poses
     with arm() as a:
-        rp = record.plan_replay(a, record.Recording(t, NAMES, np.radians(deg)))
+        rp = replay.plan_replay(a, record.Recording(t, NAMES, np.radians(deg)))
         path = np.degrees(rp.replay.path.angles[:, 1])
         assert path.min() >= min(poses) - 1e-6 and path.max() <= max(poses) + 1e-6
-        over = record.motion.overshoot(rp.replay.path.times, rp.replay.path.angles,
+        over = replay.motion.overshoot(rp.replay.path.times, rp.replay.path.angles,
                                        a.vmax, a.amax)
         assert float(over.max()) <= 1.0 + 1e-6
 
@@ -322,10 +333,10 @@ def test_pchip_passes_its_knots_and_never_overshoots() -> None:
     for _ in range(50):
         t = np.cumsum(rng.uniform(0.01, 1.0, 8))
         q = rng.normal(0, 1, (8, 2))
-        d = record.pchip_slopes(t, q)
+        d = replay.pchip_slopes(t, q)
         ts = np.linspace(t[0], t[-1], 400)
-        out = record.hermite(t, q, d, ts)
-        assert np.allclose(record.hermite(t, q, d, t), q)
+        out = replay.hermite(t, q, d, ts)
+        assert np.allclose(replay.hermite(t, q, d, t), q)
         for (a, b), j in itertools.product(itertools.pairwise(range(8)), range(2)):
             inside = (ts >= t[a]) & (ts <= t[b])
             lo, hi = sorted((q[a, j], q[b, j]))

@@ -22,6 +22,7 @@ from typing import Any
 import pytest
 
 from armctl.errors import ConfigError, StorageError
+from armctl.record import recorder
 from armctl.record import take as record
 from tests.support.robust import assert_clean, invoke
 from tests.support.teleop import demo_text
@@ -112,12 +113,12 @@ def _in_proc(tmp: Path) -> tuple[Path, list[str]]:
 
 def _locked(tmp: Path) -> tuple[Path, list[str]]:
     p = tmp / "busy.csv"
-    held = record.Recorder(p, ["a_deg"])  # another record to the same name, still running
+    held = recorder.Recorder(p, ["a_deg"])  # another record to the same name, still running
     _HELD.append(held)
     return p, []
 
 
-_HELD: list[record.Recorder] = []
+_HELD: list[recorder.Recorder] = []
 
 # (case, how to make FILE and extra options, the exit code, words of the error line)
 REFUSALS: list[tuple[str, Callable[[Path], tuple[Path, list[str]]], int, str]] = [
@@ -319,7 +320,7 @@ def test_two_records_to_one_new_name_the_second_is_refused(tmp_path: Path) -> No
 def test_a_name_taken_meanwhile_is_not_replaced_and_the_take_is_kept(tmp_path: Path) -> None:
     # another program (not armctl: no lock) makes the file while the take runs
     take = tmp_path / "take.csv"
-    rec = record.Recorder(take, ["a_deg"])
+    rec = recorder.Recorder(take, ["a_deg"])
     rec.add(0.0, [1.0])
     rec.add(0.1, [2.0])
     take.write_text("someone else's\n")
@@ -337,7 +338,7 @@ def test_a_name_taken_meanwhile_is_not_replaced_and_the_take_is_kept(tmp_path: P
 def test_overwrite_replaces_a_regular_file(tmp_path: Path) -> None:
     take = tmp_path / "take.csv"
     take.write_text("old\n")
-    rec = record.Recorder(take, ["a_deg"], overwrite=True)
+    rec = recorder.Recorder(take, ["a_deg"], overwrite=True)
     rec.add(0.0, [1.0])
     assert rec.commit() == take
     assert take.read_text().startswith("t_s,a_deg\n") and files(tmp_path) == ["take.csv"]
@@ -356,7 +357,7 @@ def test_overwrite_refuses_a_device_node(tmp_path: Path, captured_buses: list[An
 
 def test_a_special_file_appearing_meanwhile_is_not_replaced(tmp_path: Path) -> None:
     take = tmp_path / "take.csv"
-    rec = record.Recorder(take, ["a_deg"], overwrite=True)
+    rec = recorder.Recorder(take, ["a_deg"], overwrite=True)
     rec.add(0.0, [1.0])
     os.mkfifo(take)
     with pytest.raises(ConfigError, match=r"take-1\.csv"):
@@ -374,7 +375,7 @@ def test_recordings_and_saved_files_follow_the_umask(tmp_path: Path, umask: int)
 
     old = os.umask(umask)
     try:
-        rec = record.Recorder(tmp_path / "take.csv", ["a_deg"])
+        rec = recorder.Recorder(tmp_path / "take.csv", ["a_deg"])
         rec.add(0.0, [1.0])
         rec.commit()
         atomic_write(tmp_path / "arm.toml", "x = 1\n")

@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from armctl.arm.core import Arm
 from armctl.clock import VirtualClock
 from armctl.errors import ConfigError, JointLimitError
+from armctl.record import recorder, replay
 from armctl.record import take as record
 from tests.support.teleop import follower_goals, so101
 
@@ -22,7 +23,7 @@ NAMES = ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_rol
 
 
 def write(path: Path, times: np.ndarray, deg: np.ndarray) -> None:
-    rec = record.Recorder(path, record.columns(NAMES))
+    rec = recorder.Recorder(path, record.columns(NAMES))
     for t, row in zip(times, deg, strict=True):
         rec.add(float(t), row.tolist())
     rec.commit()
@@ -65,11 +66,11 @@ def test_a_spreadsheet_saved_file_still_loads(tmp_path: Path) -> None:
 def test_recording_where_it_cannot_write_is_one_error() -> None:
     # /proc takes no new file, for root too (the tests may run as root): refused at once
     with pytest.raises(ConfigError, match="cannot record there: No such file"):
-        record.Recorder(Path("/proc/self/take.csv"), ["a_deg"])
+        recorder.Recorder(Path("/proc/self/take.csv"), ["a_deg"])
 
 
 def test_an_aborted_recording_leaves_no_file(tmp_path: Path) -> None:
-    rec = record.Recorder(tmp_path / "take.csv", record.columns(NAMES))
+    rec = recorder.Recorder(tmp_path / "take.csv", record.columns(NAMES))
     rec.add(0.0, [0.0] * 6)
     rec.abort()
     assert list(tmp_path.iterdir()) == []
@@ -104,7 +105,7 @@ def test_replay_reproduces_the_path(tmp_path: Path) -> None:
     write(tmp_path / "take.csv", t, deg)
     rec = record.load(tmp_path / "take.csv")
     with arm() as a:
-        rp = record.plan_replay(a, rec)
+        rp = replay.plan_replay(a, rec)
         assert not rp.slowed  # within the limits: played at the recorded pace
         a.execute(rp.approach)
         a.bus.sim.clear_trace()
@@ -125,7 +126,7 @@ def test_a_too_fast_recording_is_slowed_not_sped(tmp_path: Path) -> None:
     t, deg = smooth_recording(seconds=3.0)
     rec = record.Recording(t / 4, NAMES, np.radians(deg))  # four times the pace
     with arm() as a:
-        rp = record.plan_replay(a, rec)
+        rp = replay.plan_replay(a, rec)
         assert rp.slowed and rp.replay.path.duration > t[-1] / 4
         a.execute(rp.approach)
         a.bus.sim.clear_trace()
@@ -153,7 +154,7 @@ def test_replay_refuses_naming_the_first_bad_sample(tmp_path: Path) -> None:
     with arm() as a:
         rec = record.Recording(t, NAMES, np.radians(deg))
         with pytest.raises(JointLimitError, match=r"sample 41 \(t = 0.800 s\).*elbow_flex"):
-            record.plan_replay(a, rec)
+            replay.plan_replay(a, rec)
         assert a.bus.sim.goal_writes() == []  # nothing sent
 
 
@@ -161,17 +162,17 @@ def test_replay_needs_every_joint(tmp_path: Path) -> None:
     p = tmp_path / "take.csv"
     p.write_text("t_s,shoulder_pan_deg\n0,1\n0.1,2\n")
     with arm() as a, pytest.raises(ConfigError, match=r"elbow|shoulder_lift"):
-        record.plan_replay(a, record.load(p))
+        replay.plan_replay(a, record.load(p))
 
 
 def test_speed_factor_changes_the_pace(tmp_path: Path) -> None:
     t, deg = smooth_recording()
     rec = record.Recording(t, NAMES, np.radians(deg))
     with arm() as a:
-        slow = record.plan_replay(a, rec, speed=0.5)
+        slow = replay.plan_replay(a, rec, speed=0.5)
         assert slow.replay.path.duration == pytest.approx(2 * t[-1], abs=0.05)
         with pytest.raises(Exception, match="speed"):
-            record.plan_replay(a, rec, speed=0.0)
+            replay.plan_replay(a, rec, speed=0.0)
     assert math.isfinite(slow.recorded_seconds)
 
 
@@ -189,7 +190,7 @@ def test_replay_refuses_a_sample_outside_the_workspace_naming_it() -> None:
         rec = record.Recording(t, NAMES, np.radians(deg))
         with pytest.raises(WorkspaceError,
                            match=rf"sample {first + 1} \(t = {t[first]:.3f} s\).*below the floor"):
-            record.plan_replay(a, rec)
+            replay.plan_replay(a, rec)
         assert a.bus.sim.goal_writes() == []  # nothing sent
 
 
@@ -201,7 +202,7 @@ def test_a_step_cap_below_the_speed_limit_slows_the_replay_within_it() -> None:
     deg[:, 0] = 40 * np.sin(2 * np.pi * t / 1.5)
     cfg = so101(**{"max_step_deg = 4": "max_step_deg = 0.5"})
     with Arm.from_config(cfg, clock=VirtualClock()) as a:
-        rp = record.plan_replay(a, record.Recording(t, NAMES, np.radians(deg)))
+        rp = replay.plan_replay(a, record.Recording(t, NAMES, np.radians(deg)))
         assert rp.slowed
         a.execute(rp.approach)
         a.bus.sim.clear_trace()
@@ -220,7 +221,7 @@ def test_a_step_above_the_cap_is_refused_naming_the_first_sample_there(
     # the net under the re-timing: a step above the cap (here made by hand) is refused,
     # naming the recorded sample it moves to
     t, deg = smooth_recording()
-    real = record.retime
+    real = replay.retime
 
     def jumpy(*args: object, **kwargs: object) -> object:
         ts, out, slowed, knots = real(*args, **kwargs)  # type: ignore[arg-type]
@@ -228,11 +229,11 @@ def test_a_step_above_the_cap_is_refused_naming_the_first_sample_there(
         out[60:, 2] += np.radians(6.0)  # one 6 deg jump of the elbow into sample 61
         return ts, out, slowed, knots
 
-    monkeypatch.setattr(record, "retime", jumpy)
+    monkeypatch.setattr(replay, "retime", jumpy)
     with arm() as a:
         rec = record.Recording(t, NAMES, np.radians(deg))
         with pytest.raises(Exception, match=r"sample 61 \(t = 1.200 s\).*elbow_flex.*cap"):
-            record.plan_replay(a, rec)
+            replay.plan_replay(a, rec)
         assert a.bus.sim.goal_writes() == []
 
 
@@ -242,5 +243,5 @@ def test_a_recording_too_long_to_plan_is_refused_not_allocated(t_end: float) -> 
 
     rec = record.Recording(np.array([0.0, t_end]), NAMES, np.zeros((2, 6)))
     with arm() as a, pytest.raises(MotionError, match=r"the replay would last .* control samples"):
-        record.plan_replay(a, rec)
+        replay.plan_replay(a, rec)
     assert a.bus.sim.goal_writes() == []
