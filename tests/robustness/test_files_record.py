@@ -48,7 +48,8 @@ def holding_buses(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
 
     def make_bus(*args: Any, **kwargs: Any) -> Any:
         bus = real(*args, **kwargs)
-        for servo in bus.sim.servos.values():
+        wire: Any = bus.sim
+        for servo in wire.servos.values():
             servo.set("torque_enable", 1)
         made.append(bus)
         return bus
@@ -58,14 +59,14 @@ def holding_buses(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
 
 
 def torque_is_on(buses: list[Any]) -> bool:
-    return all(s.torque_on for bus in buses for s in bus.sim.servos.values())
+    return all(s.torque_on for bus in buses for s in bus.sim.servos.values())  # type: ignore[union-attr]
 
 
 def torque_off_writes(buses: list[Any]) -> list[tuple[int, int]]:
     """(servo id, value) of every torque_enable = 0 written on any captured wire."""
     out = []
     for bus in buses:
-        wire = bus.sim
+        wire: Any = bus.sim
         for inst in wire.instructions():
             if inst.instruction not in ("write", "sync_write", "reg_write", "bulk_write"):
                 continue
@@ -239,10 +240,19 @@ def one_error_line(stderr: str) -> str:
     return errors[0]
 
 
-def test_a_disk_full_during_the_recording_keeps_what_it_says(tmp_path: Path) -> None:
-    # 16 KiB of file allowed: full after about 800 rows of the demo arm
-    res = run_limited(tmp_path, 16 * 1024, "--dry-run", "record", "take.csv", "--seconds",
-                      "20", "--hz", "500")
+@pytest.mark.parametrize("mode", ["hand", "teleop"])
+def test_a_disk_full_during_the_recording_keeps_what_it_says(tmp_path: Path, mode: str) -> None:
+    # 16 KiB of file allowed: full after about 800 rows of the demo arm, 180 of a teleop
+    if mode == "hand":
+        args = ["--dry-run", "record", "take.csv", "--seconds", "60", "--hz", "500"]
+        header = ["t_s", "shoulder_deg", "elbow_deg"]
+    else:
+        cfg = calibrated(tmp_path)
+        args = ["record", "take.csv", "--dry-run", "--leader", str(cfg), "--follower",
+                str(cfg), "--seconds", "120"]
+        names = header_of_so101()
+        header = ["t_s", *names, *(f"leader_{n}" for n in names)]
+    res = run_limited(tmp_path, 16 * 1024, *args)
     assert res.returncode == 8, (res.returncode, res.stderr)
     line = one_error_line(res.stderr)
     assert "File too large" in line and "free some space" in line
@@ -250,10 +260,60 @@ def test_a_disk_full_during_the_recording_keeps_what_it_says(tmp_path: Path) -> 
                      res.stderr)
     assert kept, res.stderr
     rows = whole_rows(tmp_path / "take.csv")
-    assert rows[0] == ["t_s", "shoulder_deg", "elbow_deg"]
+    assert rows[0] == header
     assert len(rows) - 1 == int(kept.group(1)) > 100  # what it says is what is there
-    assert files(tmp_path) == ["take.csv"]  # no temporary file, no lock left
+    assert os.path.getsize(tmp_path / "take.csv") <= 16 * 1024
+    assert [f for f in files(tmp_path) if f != "arm.toml"] == ["take.csv"]  # no temp, no lock
     assert record.load(tmp_path / "take.csv").times[-1] > 0  # and it loads
+
+
+def header_of_so101() -> list[str]:
+    return [f"{n}_deg" for n in ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex",
+                                 "wrist_roll", "gripper")]
+
+
+def test_ctrl_c_with_the_disk_full_says_what_is_kept_and_still_exits_130(
+    tmp_path: Path
+) -> None:
+    # the rows of the last second are still buffered at Ctrl-C; the final write fails
+    # half-way: said in one line, the samples before kept, and the exit code Ctrl-C's
+    import signal
+    import threading
+    import time
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONDONTWRITEBYTECODE": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "armctl", "--dry-run", "record", "take.csv",
+                             "--hz", "100"], cwd=tmp_path, env=env, stderr=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True, preexec_fn=_limited(1024))
+    lines: list[str] = []
+    started = threading.Event()
+
+    def read() -> None:
+        assert proc.stderr is not None
+        for ln in proc.stderr:
+            lines.append(ln)
+            if ln.startswith("record:"):
+                started.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        assert started.wait(60), "".join(lines)
+        time.sleep(1.0)  # 100 rows: more than the 1 KiB allowed, fewer than a 4 KiB chunk
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=60)
+        reader.join(5)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    err = "".join(lines)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    said = re.search(r"the first (\d+) samples are kept", err)
+    assert said, err
+    rows = whole_rows(tmp_path / "take.csv")
+    assert len(rows) - 1 == int(said.group(1)) > 0
+    assert files(tmp_path) == ["take.csv"]
 
 
 def test_a_disk_full_at_the_last_write_keeps_what_it_says(tmp_path: Path) -> None:
