@@ -217,7 +217,9 @@ def plan_replay(arm: Arm, rec: Recording, speed: float = 1.0,
     q0 = arm.read_vector() if start is None else np.asarray(start, float)
     approach = arm.plan_move_joints(dict(zip(arm.names, angles[0].tolist(), strict=True)),
                                     start=q0)
-    tips = np.array([arm.tip(q) for q in path])
+    # the tips of every sample in one batch (FK sample by sample took 25 s for an hour's take)
+    model = arm.model
+    tips = np.asarray(model.kinematics.fk_batch(model.chain_angles_batch(path)), dtype=float)
     mp = motion.Path(times=times, angles=path, tips=tips)
     replay = arm.planner.finish_plan(mp, "replay", None,
                                      ["slowed where the recording was faster than the "

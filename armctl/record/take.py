@@ -186,7 +186,11 @@ def load(path: str | Path, prefix: str = "") -> Recording:
         # plain ASCII numbers throughout (every file armctl writes): float() is exactly the
         # strict grammar there, and each value is not matched on its own
         strict = _PLAIN.search(text, lines.offset) is not None
-        values = np.empty((text.count("\n") + text.count("\r") + 1, len(keep)))
+        # rows at most: one a line, and each at least "0," per column (a file of blank
+        # lines must not allocate a row for each)
+        most = min(text.count("\n") + text.count("\r") + 1,
+                   (len(text) - lines.offset) // (2 * len(header)) + 1)
+        values = np.empty((most, len(keep)))
         r = 0
         for row in reader:
             if not row:  # blank lines are no samples
