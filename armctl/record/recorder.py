@@ -10,7 +10,9 @@ name without replacing anything (a hard link). The format: ``armctl.record.take`
 from __future__ import annotations
 
 import contextlib
+import csv
 import errno
+import io
 import os
 import stat
 from collections.abc import Sequence
@@ -76,7 +78,9 @@ class Recorder:
         self._pending_bytes = 0
         self._on_disk = 0  # bytes of whole rows written
         self._rows_on_disk = 0
-        self._pending_line(",".join([TIME_COLUMN, *header]))
+        head = io.StringIO()  # the header as CSV (a joint name may need quoting); rows are
+        csv.writer(head, lineterminator="").writerow([TIME_COLUMN, *header])  # numbers only
+        self._pending_line(head.getvalue())
         try:
             self._flush()  # a disk already full says so now, before the session starts
         except StorageError:
@@ -113,9 +117,12 @@ class Recorder:
         except ImportError:  # pragma: no cover - Windows: the exclusive link at the end holds
             return
         for _ in range(20):
+            flags = os.O_CREAT | os.O_CLOEXEC | getattr(os, "O_NOFOLLOW", 0)
             try:
-                fd = os.open(self._lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC
-                             | getattr(os, "O_NOFOLLOW", 0), 0o666)
+                try:
+                    fd = os.open(self._lock_path, os.O_RDWR | flags, 0o666)
+                except PermissionError:  # another user's lock file: flock needs no write
+                    fd = os.open(self._lock_path, os.O_RDONLY | flags, 0o666)
             except OSError as exc:
                 raise _write_error("cannot record there", exc, self.path, "") from None
             try:
@@ -127,6 +134,8 @@ class Recorder:
                                   hint="give another file name, or wait for it to end") from None
             except OSError:  # a filesystem without flock: the exclusive link at the end holds
                 os.close(fd)
+                with contextlib.suppress(OSError):
+                    self._lock_path.unlink()
                 return
             try:
                 same = os.path.samestat(os.fstat(fd), os.stat(self._lock_path))
