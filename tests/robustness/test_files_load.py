@@ -15,6 +15,7 @@ import re
 import resource
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +28,7 @@ from armctl.clock import VirtualClock
 from armctl.errors import ConfigError
 from armctl.record import replay
 from armctl.record import take as record
-from tests.support.robust import assert_clean, invoke
+from tests.support.robust import assert_clean, invoke, time_bound
 from tests.support.teleop import demo_text, follower_goals, so101
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -39,6 +40,14 @@ GOOD_LEROBOT = {"shoulder": {"id": 1, "drive_mode": 0, "homing_offset": 0, "rang
                           "range_max": 3700}}
 #: what an error line may weigh: a sentence, a path, a hint
 SHORT = 400
+
+
+@pytest.fixture(autouse=True)
+def _bounded() -> Iterator[None]:
+    """Every test here within a time bound: a replay timed into hours fails, never hangs (a
+    CLI call inside has its own, shorter bound)."""
+    with time_bound(180):
+        yield
 
 
 def calibrated(tmp_path: Path) -> Path:

@@ -284,7 +284,7 @@ def test_ctrl_c_with_the_disk_full_says_what_is_kept_and_still_exits_130(
     env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONDONTWRITEBYTECODE": "1"}
     proc = subprocess.Popen([sys.executable, "-m", "armctl", "--dry-run", "record", "take.csv",
                              "--hz", "100"], cwd=tmp_path, env=env, stderr=subprocess.PIPE,
-                            stdout=subprocess.PIPE, text=True, preexec_fn=_limited(1024))
+                            stdout=subprocess.PIPE, text=True, preexec_fn=_limited(512))
     lines: list[str] = []
     started = threading.Event()
 
@@ -299,7 +299,9 @@ def test_ctrl_c_with_the_disk_full_says_what_is_kept_and_still_exits_130(
     reader.start()
     try:
         assert started.wait(60), "".join(lines)
-        time.sleep(1.0)  # 100 rows: more than the 1 KiB allowed, fewer than a 4 KiB chunk
+        # up to 150 rows (3 kB): fewer than a 4 KiB chunk, and however slow the machine more
+        # than the 25 that fill the 512 bytes allowed
+        time.sleep(1.5)
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=60)
         reader.join(5)
@@ -317,9 +319,10 @@ def test_ctrl_c_with_the_disk_full_says_what_is_kept_and_still_exits_130(
 
 
 def test_a_disk_full_at_the_last_write_keeps_what_it_says(tmp_path: Path) -> None:
-    # 1 KiB: the rows of a short take are all still buffered when it ends, the final write
-    # fails half-way (it was a traceback and a leftover .take.csv.*.tmp)
-    res = run_limited(tmp_path, 1024, "--dry-run", "record", "take.csv", "--seconds", "1",
+    # 512 bytes: the rows of a short take (at most 150 of about 20 bytes, below the 4 KiB of
+    # a chunk) are all still buffered when it ends, the final write fails half-way (it was a
+    # traceback and a leftover .take.csv.*.tmp); 25 rows fill it, however slow the machine
+    res = run_limited(tmp_path, 512, "--dry-run", "record", "take.csv", "--seconds", "1.5",
                       "--hz", "100")
     assert res.returncode == 8, (res.returncode, res.stderr)
     line = one_error_line(res.stderr)
@@ -327,7 +330,7 @@ def test_a_disk_full_at_the_last_write_keeps_what_it_says(tmp_path: Path) -> Non
     assert kept, line
     rows = whole_rows(tmp_path / "take.csv")
     assert len(rows) - 1 == int(kept.group(1)) > 0
-    assert os.path.getsize(tmp_path / "take.csv") <= 1024
+    assert os.path.getsize(tmp_path / "take.csv") <= 512
     assert files(tmp_path) == ["take.csv"]
 
 
@@ -354,26 +357,31 @@ def test_a_storage_error_is_exit_8_in_the_readme_table() -> None:
 
 
 def test_two_records_to_one_new_name_the_second_is_refused(tmp_path: Path) -> None:
+    import signal
+    import time
+
     env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONDONTWRITEBYTECODE": "1"}
-    cmd = [sys.executable, "-m", "armctl", "--dry-run", "record", "take.csv", "--seconds", "3"]
+    cmd = [sys.executable, "-m", "armctl", "--dry-run", "record", "take.csv"]
     first = subprocess.Popen(cmd, cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)
     try:
-        # the second starts once the first is recording (its lock beside the file)
-        import time
-
+        # the second starts once the first is recording (its lock beside the file), which
+        # records until it is interrupted: however slow the machine, they overlap
         deadline = time.monotonic() + 60
         while not (tmp_path / ".take.csv.lock").exists():
             assert first.poll() is None and time.monotonic() < deadline
             time.sleep(0.02)
-        second = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True,
-                                timeout=60)
+        second = subprocess.run([*cmd, "--seconds", "1"], cwd=tmp_path, env=env,
+                                capture_output=True, text=True, timeout=60)
         assert second.returncode == 3, second.stderr
         assert "another armctl is recording" in one_error_line(second.stderr)
         assert "torque off" not in second.stderr
-    finally:
+        first.send_signal(signal.SIGINT)
         _, err = first.communicate(timeout=60)
-    assert first.returncode == 0, err
-    assert len(whole_rows(tmp_path / "take.csv")) > 10
+    finally:
+        if first.poll() is None:
+            first.kill()
+    assert first.returncode == 130, err
+    assert "recorded" in err and len(whole_rows(tmp_path / "take.csv")) > 10
     assert files(tmp_path) == ["take.csv"]
 
 
