@@ -237,5 +237,21 @@ def _check_number(value: str, sample: int, column: str, where: str) -> None:
                            "e.g. -12.5 or 1e-3")
 
 
+#: names this module had before writing and replaying moved to their own modules
+_MOVED = {"Recorder": "armctl.record.recorder", "FLUSH_BYTES": "armctl.record.recorder",
+          "ReplayPlan": "armctl.record.replay", "plan_replay": "armctl.record.replay",
+          "retime": "armctl.record.replay"}
+
+
+def __getattr__(name: str) -> object:
+    """``take.Recorder``, ``take.plan_replay``... still found (imported when first asked for:
+    those modules import this one)."""
+    if name in _MOVED:
+        import importlib
+
+        return getattr(importlib.import_module(_MOVED[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = ["FILE_LIMIT", "LEADER_PREFIX", "LINE_LIMIT", "MAX_COLUMNS", "TIME_COLUMN", "Recording",
            "columns", "load", "number", "shown"]
