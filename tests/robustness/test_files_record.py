@@ -452,3 +452,21 @@ def test_recordings_and_saved_files_follow_the_umask(tmp_path: Path, umask: int)
     want = 0o666 & ~umask
     assert stat.S_IMODE(os.stat(tmp_path / "take.csv").st_mode) == want
     assert stat.S_IMODE(os.stat(tmp_path / "arm.toml").st_mode) == want
+
+
+@pytest.mark.parametrize("mode", ["hand", "teleop"])
+def test_a_port_that_fails_after_the_file_was_checked_leaves_no_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, mode: str
+) -> None:
+    # the recording's temporary file and lock are made before the port is opened: a port
+    # that is not there removes them again
+    hw = tmp_path / "hw.toml"
+    hw.write_text(demo_text().replace('backend = "sim"', 'backend = "feetech"', 1))
+    missing = str(tmp_path / "ttyMISSING")
+    args = (["--config", str(hw), "--port", missing, "record", "take.csv"] if mode == "hand"
+            else ["record", "take.csv", "--leader", str(hw), "--follower", str(hw),
+                  "--leader-port", missing, "--follower-port", missing])
+    monkeypatch.chdir(tmp_path)
+    line = assert_clean(invoke(*args, "--seconds", "1"), code=6)
+    assert "ttyMISSING" in line
+    assert files(tmp_path) == ["hw.toml"]
