@@ -20,6 +20,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from armctl.errors import ConfigError, StorageError
 from armctl.record import recorder
@@ -470,3 +472,49 @@ def test_a_port_that_fails_after_the_file_was_checked_leaves_no_file(
     line = assert_clean(invoke(*args, "--seconds", "1"), code=6)
     assert "ttyMISSING" in line
     assert files(tmp_path) == ["hw.toml"]
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(40, 12_000), st.integers(0, 600))
+def test_whatever_the_limit_the_file_holds_exactly_the_samples_it_says(limit: int,
+                                                                       n: int) -> None:
+    # a file size limit (the full disk) at any byte: what commit keeps, or says it keeps, is
+    # exactly the first samples, whole, never a byte past the limit (the limit is lifted again
+    # before anything else of the test is written)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "take.csv"
+        old = resource.getrlimit(resource.RLIMIT_FSIZE)
+        said: str | None = None
+        kept_rows = -1
+        try:
+            resource.setrlimit(resource.RLIMIT_FSIZE, (limit, old[1]))
+            rec = recorder.Recorder(path, ["a_deg", "b_deg"])
+            try:
+                for i in range(n):
+                    rec.add(i * 0.02, [i * 0.5, -i * 0.25])
+            except StorageError as exc:  # mid-take: the session ends, what is on disk kept
+                said = exc.message
+                assert f"after {rec.rows} samples" in said
+            try:
+                rec.commit()
+            except StorageError as exc:
+                said = exc.message
+                assert f"the first {rec.rows} samples are kept" in said or \
+                    "no sample could be kept" in said
+            kept_rows = rec.rows
+        except StorageError as exc:  # the header did not fit
+            said = exc.message
+        finally:
+            resource.setrlimit(resource.RLIMIT_FSIZE, old)
+        if kept_rows == -1 or (said and "no sample could be kept" in said):
+            assert not path.exists()
+        else:
+            rows = whole_rows(path)
+            assert len(rows) - 1 == kept_rows <= n
+            assert os.path.getsize(path) <= limit
+            assert [float(r[1]) for r in rows[1:]] == [i * 0.5 for i in range(kept_rows)]
+            if said is None:
+                assert kept_rows == n
+        assert [p.name for p in Path(d).iterdir()] in ([], ["take.csv"])  # no temp, no lock
