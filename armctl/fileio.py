@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import codecs
 import contextlib
+import errno
 import logging
 import os
 import secrets
 import stat
 from pathlib import Path
 
-from armctl.errors import ArmError, ConfigError
+from armctl.errors import ArmError, ConfigError, StorageError
 
 log = logging.getLogger(__name__)
 
@@ -124,6 +125,24 @@ def _write_tmp(target: Path, raw: bytes, mode: int | None) -> Path:
             tmp.unlink()
         raise
     return tmp
+
+
+#: errno values that say the storage is full or failing (not that the place is wrong)
+STORAGE_ERRNOS = frozenset(getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EFBIG", "EIO")
+                           if hasattr(errno, n))
+
+
+def write_error(what: str, exc: OSError, path: str | Path, *, hint: str | None = None,
+                after: str = "") -> ArmError:
+    """An ``OSError`` of writing ``path``, as one line: a full disk, quota or size limit is a
+    ``StorageError`` (exit 8: free space and run again), a place that cannot hold the file (no
+    permission, read-only, ``/proc``, a name too long) a ``ConfigError`` (choose another)."""
+    why = exc.strerror or str(exc)
+    if exc.errno in STORAGE_ERRNOS:
+        return StorageError(f"{what}: {why}{after}", path=str(path), hint=hint or
+                            "free some space (or raise the limit) and run again")
+    return ConfigError(f"{what}: {why}{after}", path=str(path),
+                       hint=hint or "choose a directory you may write to")
 
 
 def fsync_dir(directory: Path) -> None:
@@ -248,5 +267,17 @@ def decode_text(raw: bytes) -> str:
         ) from None
 
 
-__all__ = ["BACKUP_SUFFIX", "TEXT_LIMIT", "UnreadableFile", "atomic_write", "backup_path",
-           "create_temp", "decode_text", "file_kind", "fsync_dir", "read_text"]
+__all__ = [
+    "BACKUP_SUFFIX",
+    "STORAGE_ERRNOS",
+    "TEXT_LIMIT",
+    "UnreadableFile",
+    "atomic_write",
+    "backup_path",
+    "create_temp",
+    "decode_text",
+    "file_kind",
+    "fsync_dir",
+    "read_text",
+    "write_error",
+]

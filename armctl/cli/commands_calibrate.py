@@ -158,7 +158,7 @@ def _import(cfg: ArmConfig, src: Path, source_text: str, target: Path, yes: bool
             st: State) -> None:
     from armctl.calibration import lerobot
     from armctl.calibration.result import apply_to_text, describe, diff, validate
-    from armctl.fileio import atomic_write
+    from armctl.fileio import atomic_write, write_error
 
     operator = make_operator(yes, st.json)
     say = operator.say
@@ -178,7 +178,11 @@ def _import(cfg: ArmConfig, src: Path, source_text: str, target: Path, yes: bool
     if not operator.confirm(f"Save to {target}?"):
         say("Not saved.")
         raise typer.Exit(1)
-    backup = atomic_write(target, text, backup=True)
+    try:
+        backup = atomic_write(target, text, backup=True)
+    except OSError as exc:  # a full disk (exit 8), a place that takes no file (exit 3)
+        raise write_error("could not save", exc, target,
+                          hint="nothing was saved; the config is as it was") from None
     say(f"Saved {target}" + (f" (previous version: {backup})" if backup else ""))
     pose = cfg.zero_pose or "every joint at 0 degrees"
     say(f"Next: `armctl --config {target} calibrate --zero-only` to record this config's zero "

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import errno
 import io
 import os
 import stat
@@ -21,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from armctl.errors import ArmError, ConfigError, StorageError
-from armctl.fileio import create_temp, file_kind, fsync_dir
+from armctl.fileio import STORAGE_ERRNOS, create_temp, file_kind, fsync_dir, write_error
 from armctl.record.take import TIME_COLUMN
 
 #: rows go to the file in chunks of about this size (a second or so of a session), each written
@@ -298,19 +297,9 @@ class Recorder:
 
 
 def _write_error(what: str, exc: OSError, path: Path, after: str) -> ArmError:
-    """An ``OSError`` of a recording's file, in one line: a full disk or a size limit is a
-    ``StorageError`` (exit 8: free space and run again), a place that cannot hold the file (no
-    permission, read-only, ``/proc``, a name too long) a ``ConfigError`` (choose another)."""
-    why = exc.strerror or str(exc)
-    if exc.errno in _STORAGE_ERRNOS:
-        return StorageError(f"{what}: {why}{after}", path=str(path),
-                            hint="free some space (or raise the limit) and record again")
-    return ConfigError(f"{what}: {why}{after}", path=str(path),
-                       hint="choose a directory you may write to")
-
-
-_STORAGE_ERRNOS = frozenset(getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EFBIG", "EIO")
-                            if hasattr(errno, n))
+    return write_error(what, exc, path, after=after, hint=None if exc.errno not in
+                       STORAGE_ERRNOS else "free some space (or raise the limit) and record "
+                       "again")
 
 
 __all__ = ["FLUSH_BYTES", "Recorder"]

@@ -518,3 +518,21 @@ def test_whatever_the_limit_the_file_holds_exactly_the_samples_it_says(limit: in
             if said is None:
                 assert kept_rows == n
         assert [p.name for p in Path(d).iterdir()] in ([], ["take.csv"])  # no temp, no lock
+
+
+def test_a_full_disk_when_saving_a_config_is_one_line_exit_8(tmp_path: Path) -> None:
+    # fileio's atomic writes on a full disk were a traceback (calibrate --import-lerobot)
+    import json
+
+    src = tmp_path / "follower.json"
+    src.write_text(json.dumps({
+        "shoulder": {"id": 1, "drive_mode": 0, "homing_offset": 0, "range_min": 1100,
+                     "range_max": 3000},
+        "elbow": {"id": 2, "drive_mode": 0, "homing_offset": 0, "range_min": 400,
+                  "range_max": 3700}}))
+    res = run_limited(tmp_path, 64, "calibrate", "--import-lerobot", str(src), "--yes",
+                      "--output", "out.toml")
+    assert res.returncode == 8, (res.returncode, res.stderr)
+    line = one_error_line(res.stderr)
+    assert "could not save: File too large" in line and "nothing was saved" in line
+    assert files(tmp_path) == ["follower.json"]  # no config, no temporary file
