@@ -28,7 +28,7 @@ KNOWN: set[tuple[str, str]] = {
     ("armctl.kinematics.yaw", "_tol"), ("armctl.kinematics.yaw", "_l"),
     ("armctl.kinematics.yaw", "_lo"), ("armctl.kinematics.yaw", "_hi"),
     ("armctl.kinematics.yaw", "_method"),
-    ("armctl.record.take", "_overshoot"), ("armctl.teleop.loop", "_held"),
+    ("armctl.teleop.loop", "_held"),
     ("armctl.view.share", "_lock"),
 }
 
