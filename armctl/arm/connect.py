@@ -196,11 +196,10 @@ def make_bus(
 
     simulated = simulate or cfg.bus.backend == "sim"
     if not simulated and not (port or cfg.bus.port):
-        raise PortUnavailableError(
-            f"no serial port configured for arm {cfg.name!r}",
-            hint="pass --port DEVICE (e.g. /dev/ttyUSB0), set bus.port in the config, "
-            "or add --dry-run to simulate",
-        )
+        from armctl.bus.discovery import no_port_error
+
+        raise no_port_error(f"no serial port configured for arm {cfg.name!r}",
+                            extra="set bus.port in the config, or add --dry-run to simulate")
     if simulated and clock is None:
         from armctl.clock import VirtualClock
 

@@ -75,10 +75,9 @@ def build_bus(
                           retries=settings.retries)
     device = port or settings.port
     if not device:
-        from armctl.errors import PortUnavailableError
+        from armctl.bus.discovery import no_port_error
 
-        raise PortUnavailableError("no serial port given",
-                                   hint="pass --port DEVICE (e.g. /dev/ttyUSB0)")
+        raise no_port_error("no serial port given")
     kwargs: dict[str, object] = {
         "port": device,
         "baudrate": settings.baudrate,

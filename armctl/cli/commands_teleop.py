@@ -109,12 +109,12 @@ def _open_pair(st: State, leader: Path | None, follower: Path | None, leader_por
     roles = (("leader", lcfg, leader_port), ("follower", fcfg, follower_port))
     for role, cfg, port in roles:  # both, before either port is opened
         if not (dry or cfg.bus.backend == "sim" or port or cfg.bus.port):
-            from armctl.errors import PortUnavailableError
+            from armctl.bus.discovery import no_port_error
 
-            raise PortUnavailableError(
+            raise no_port_error(
                 f"no serial port configured for the {role} arm {cfg.name!r}",
-                hint=f"pass --{role}-port DEVICE (e.g. /dev/ttyACM0), set bus.port in its "
-                "config, or add --dry-run to simulate")
+                option=f"--{role}-port",
+                extra="set bus.port in its config, or add --dry-run to simulate")
     clock = RealClock()  # one time base for both arms, the real one (also in a dry run)
     # the ports are opened by ``_enter`` (the leader's closed again if the follower's fails)
     la, fa = (_open_one(st, role, cfg, port, dry, clock) for role, cfg, port in roles)

@@ -68,7 +68,7 @@ def _bus_without_config(st: State, backend: str, protocol: float | None, port: s
     from armctl.arm.connect import trace_printer_for
     from armctl.bus import FAMILIES
     from armctl.bus.settings import DEFAULT_BAUDRATE, BusSettings, build_bus
-    from armctl.errors import PortUnavailableError, UsageError
+    from armctl.errors import UsageError
 
     if backend == "sim":
         raise UsageError(
@@ -79,9 +79,9 @@ def _bus_without_config(st: State, backend: str, protocol: float | None, port: s
         raise UsageError(f"--backend: {backend!r} is not one of {', '.join(FAMILIES)}",
                          hint=f"give --backend {' or --backend '.join(FAMILIES)}")
     if not port:
-        raise PortUnavailableError(
-            "no serial port given", hint="pass --port DEVICE (e.g. /dev/ttyUSB0)"
-        )
+        from armctl.bus.discovery import no_port_error
+
+        raise no_port_error("no serial port given")
     settings = BusSettings(backend, backend, port, baudrate or DEFAULT_BAUDRATE, protocol)
     bus = build_bus(settings)
     if st.trace:

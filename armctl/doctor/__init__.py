@@ -65,9 +65,10 @@ def run(
         checks.append(Check("port", "skip", f"simulated bus ({why}): no serial port to check; "
                             "the servo checks run against the emulated servos"))
     elif not device:
+        from armctl.bus.discovery import no_port_hint
+
         checks.append(Check("port", "fail", f"no serial port configured for arm {cfg.name!r}",
-                            "pass --port DEVICE (e.g. /dev/ttyUSB0) or set bus.port in the "
-                            "config"))
+                            no_port_hint(extra="or set bus.port in the config")))
         return Report(checks, cfg.name, None, simulated)
     else:
         checks.extend(port_checks(device, host, cfg.bus.latency_ms))
