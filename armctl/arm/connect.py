@@ -32,11 +32,28 @@ if TYPE_CHECKING:
 
 
 def resolve_config(path: Path | str | None) -> ArmConfig:
+    """The config ``--config`` names: the built-in demo arm without one; a path; or a bare
+    name found in the user's config directory or the packaged templates
+    (``armctl.config.locate.find``), which is said on stderr so the file used is never a
+    guess."""
     from armctl.config import loader as config
+    from armctl.config import locate
+    from armctl.errors import ConfigError
 
     if path is None:
         return config.builtin_demo()
-    return config.load(path)
+    found, where = locate.find(path)
+    try:
+        cfg = config.load(found)
+    except ConfigError as exc:
+        if exc.message.endswith(": config file not found"):
+            exc.hint = locate.not_found_hint(path)
+        raise
+    if where is not None:
+        import sys
+
+        print(f"armctl: --config {path}: {found} (from {where})", file=sys.stderr)
+    return cfg
 
 
 def is_simulated(cfg: ArmConfig, dry_run: bool = False) -> bool:

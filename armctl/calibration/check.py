@@ -95,6 +95,17 @@ def check(cfg: ArmConfig, bus: Bus) -> list[JointCheck]:
     return out
 
 
+def ranges_known(cfg: ArmConfig) -> bool:
+    """Whether ``cfg``'s joint ranges are this arm's: recorded by a calibration (the arm is not
+    marked as needing one) or imported (every joint carries the homing offset a calibration or
+    ``--import-lerobot`` writes; the packaged templates carry none). ``--zero-only`` keeps the
+    ranges, so only over known ones may it clear ``needs_calibration``: a nominal config's
+    placeholder ranges would otherwise pass the calibration gate."""
+    if not cfg.needs_calibration:
+        return True
+    return bool(cfg.joints) and all(j.homing_offset is not None for j in cfg.joints)
+
+
 def calibrate_command(cfg: ArmConfig) -> str:
     """The command that calibrates ``cfg`` from the state it is in, for warnings to name.
 
@@ -102,6 +113,13 @@ def calibrate_command(cfg: ArmConfig) -> str:
     range (LeRobot's convention), and the arm marked as needing calibration: what it lacks is the
     zero pose, which ``calibrate --zero-only`` records. Anything else needs ``calibrate``.
     """
+    if cfg.path is not None:
+        from armctl.config import locate
+
+        if locate.is_packaged(cfg.path):  # calibrate refuses to save into the templates
+            kind = next((k for k, t in locate.TEMPLATES.items() if t.file == cfg.path.name),
+                        "so101-follower")
+            return f"armctl init {kind} NAME, then armctl --config NAME calibrate"
     where = f"armctl --config {cfg.path}" if cfg.path is not None else "armctl"
     imported = bool(cfg.joints) and all(
         j.homing_offset is not None and abs(math.degrees(j.min_rad + j.max_rad)) <= 0.2
@@ -121,4 +139,4 @@ def report(checks: list[JointCheck]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["JointCheck", "calibrate_command", "check", "report"]
+__all__ = ["JointCheck", "calibrate_command", "check", "ranges_known", "report"]

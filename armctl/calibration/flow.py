@@ -143,6 +143,7 @@ class Calibration:
 
     # ------------------------------------------------------------------ the run
     def run(self) -> Outcome:
+        self._refuse_zero_only_over_nominal()
         self._check_servos()
         try:
             self._torque_off()
@@ -178,6 +179,19 @@ class Calibration:
         self.op.say(
             f"{self.cfg.name}: {len(self.bus.models)} servo(s) answer with the configured models."
         )
+
+    def _refuse_zero_only_over_nominal(self) -> None:
+        """``--zero-only`` keeps the config's ranges: over placeholder (nominal) ranges it
+        would record a zero and clear the calibration gate with ranges no one measured.
+        Refused before anything is read or switched (``check.ranges_known``)."""
+        from armctl.calibration.check import ranges_known
+
+        if self.zero_only and not ranges_known(self.cfg):
+            raise CalibrationError(
+                f"--zero-only keeps {self.cfg.name}'s joint ranges, but they are the nominal "
+                "placeholders (needs_calibration = true, no range ever recorded or imported)",
+                hint=f"record them: {self._where()} calibrate (or import a LeRobot "
+                "calibration with --import-lerobot FILE first)")
 
     def _refuse_zero_only_over(self, j: _Joint) -> None:
         """``--zero-only`` keeps each range in ticks, which are the servo's readings with the
@@ -414,8 +428,11 @@ class Calibration:
         self._step = "save"
         results = self._results()
         path = self.output
-        new_text = apply_to_text(self.source_text, results, all_joints=self.all_joints,
-                                 path=path)
+        from armctl.calibration.check import ranges_known
+
+        # only a run that recorded every joint's range, or kept known ones, clears the gate
+        clears = self.all_joints and (not self.zero_only or ranges_known(self.cfg))
+        new_text = apply_to_text(self.source_text, results, all_joints=clears, path=path)
         validate(new_text, path, changed=results)
         changes = diff(self.cfg, results)
         self.op.say("Result:\n" + describe(results))

@@ -132,8 +132,10 @@ def _number(v: float) -> int | float:
 
 
 def apply_to_text(text: str, results: Mapping[str, JointResult], *, all_joints: bool,
-                  path: Path | None = None) -> str:
-    """``text`` (a config) with the calibrated keys of ``results`` changed and nothing else."""
+                  path: Path | None = None, every_offset: bool = False) -> str:
+    """``text`` (a config) with the calibrated keys of ``results`` changed and nothing else.
+    ``every_offset``: write each homing offset even where it is 0 (an import: the offsets are
+    how ``check.ranges_known`` tells imported ranges from a template's placeholders)."""
     import tomlkit
 
     try:
@@ -158,7 +160,8 @@ def apply_to_text(text: str, results: Mapping[str, JointResult], *, all_joints: 
             v = getattr(r, key)
             if v is not None and key in tbl:
                 tbl[key] = _number(round(v, _DEG_DECIMALS))
-        if r.homing_offset is not None and (r.homing_offset != 0 or "homing_offset" in tbl):
+        if r.homing_offset is not None and (r.homing_offset != 0 or "homing_offset" in tbl
+                                            or every_offset):
             tbl["homing_offset"] = r.homing_offset
         elif r.homing_offset is None and "homing_offset" in tbl:
             del tbl["homing_offset"]

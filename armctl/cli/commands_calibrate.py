@@ -81,6 +81,7 @@ def calibrate(
         )
     target = output if output is not None else cfg.path
     assert target is not None
+    _refuse_packaged(target)
     source_text = _source_text(cfg)
     if import_lerobot is not None:
         _import(cfg, import_lerobot, source_text, target, yes, st)
@@ -104,6 +105,21 @@ def calibrate(
                   "joints": {n: _result_dict(r) for n, r in outcome.results.items()}}, "")
     if not outcome.saved:
         raise typer.Exit(1)
+
+
+def _refuse_packaged(target: Path) -> None:
+    """Never save into armctl's packaged templates (also reached through the repository's
+    ``config/`` link): they are every user's starting point, and an upgrade replaces them."""
+    from armctl.config import locate
+
+    if not locate.is_packaged(target):
+        return
+    kinds = [k for k, t in locate.TEMPLATES.items() if t.file == Path(target).name]
+    kind = kinds[0] if kinds else "so101-follower"
+    raise CalibrationError(
+        f"{target} is one of armctl's packaged templates; a calibration is not saved there",
+        hint=f"make your own copy with `armctl init {kind} NAME` and run `armctl --config NAME "
+        "calibrate`, or pass --output FILE")
 
 
 def _source_text(cfg: ArmConfig) -> str:
@@ -166,7 +182,7 @@ def _import(cfg: ArmConfig, src: Path, source_text: str, target: Path, yes: bool
     # LeRobot's zero is the middle of each range, not this config's zero pose, which the
     # kinematics assume: the import keeps the arm marked as needing calibration until
     # `calibrate --zero-only` has recorded the real zero pose.
-    text = apply_to_text(source_text, results, all_joints=False, path=target)
+    text = apply_to_text(source_text, results, all_joints=False, path=target, every_offset=True)
     validate(text, target, changed=results)
     say(f"From {src} (LeRobot): ranges, directions and offsets imported; zero = the middle "
         "of each recorded range (LeRobot's convention)")

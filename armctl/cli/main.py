@@ -7,6 +7,7 @@ from armctl.cli import (  # noqa: F401  (each module registers its commands)
     commands_bus,
     commands_calibrate,
     commands_doctor,
+    commands_init,
     commands_kinematics,
     commands_replay,
     commands_servo,

@@ -24,7 +24,9 @@ def check_port_exists(device: str, host: Host) -> Check:
         real = os.path.realpath(device)
         shown = device if real == device else f"{device} -> {real}"
         return Check("port", "ok", f"{shown} exists")
-    fix = "plug the adapter in, find its name with `ls /dev/serial/by-id/`, pass --port DEVICE"
+    from armctl.bus.discovery import candidates_text
+
+    fix = f"plug the adapter in and pass --port DEVICE; {candidates_text()}"
     if _brltty_pids(host):
         fix = "brltty is running and may have claimed the adapter: " + BRLTTY_FIX
     return Check("port", "fail", f"{device} does not exist", fix)

@@ -12,7 +12,8 @@ from armctl.config import loader as config
 from armctl.errors import ArmError, ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
-SHIPPED = sorted((ROOT / "config").glob("*.toml"))
+# the arm templates (config/ links to armctl/data/, which also holds the built-in demo arms)
+SHIPPED = sorted(p for p in (ROOT / "config").glob("*.toml") if not p.name.startswith("demo-"))
 BASE = (ROOT / "config" / "planar-2link.toml").read_text()
 
 

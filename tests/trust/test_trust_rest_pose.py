@@ -18,7 +18,8 @@ from armctl.plan.model import build_kinematics, joint_map, kinematic_joint_names
 from armctl.plan.workspace import check
 from tests.support.trust import KOCH, PLANAR2, ROOT, SO101, error_lines, run, sim_copy, writes
 
-SHIPPED = sorted((ROOT / "config").glob("*.toml"))
+# the arm templates (config/ links to armctl/data/, which also holds the built-in demo arms)
+SHIPPED = sorted(p for p in (ROOT / "config").glob("*.toml") if not p.name.startswith("demo-"))
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
