@@ -106,7 +106,7 @@ def ranges_known(cfg: ArmConfig) -> bool:
     return bool(cfg.joints) and all(j.homing_offset is not None for j in cfg.joints)
 
 
-def calibrate_command(cfg: ArmConfig) -> str:
+def calibrate_command(cfg: ArmConfig, port: str | None = None) -> str:
     """The command that calibrates ``cfg`` from the state it is in, for warnings to name.
 
     A LeRobot import leaves every joint with a homing offset and its zero in the middle of its
@@ -121,6 +121,8 @@ def calibrate_command(cfg: ArmConfig) -> str:
                         "so101-follower")
             return f"armctl init {kind} NAME, then armctl --config NAME calibrate"
     where = f"armctl --config {cfg.path}" if cfg.path is not None else "armctl"
+    if cfg.bus.backend != "sim" and not cfg.bus.port:  # as printed, it must find the arm
+        where += f" --port {port or 'DEVICE'}"
     imported = bool(cfg.joints) and all(
         j.homing_offset is not None and abs(math.degrees(j.min_rad + j.max_rad)) <= 0.2
         for j in cfg.joints)

@@ -343,7 +343,13 @@ def _hold_goals(st: State, bus: Bus, targets: list[int], configured: bool) -> di
 
 @app.command("sim-bus")
 @user_errors
-def sim_bus(ctx: typer.Context) -> None:
+def sim_bus(
+    ctx: typer.Context,
+    hand: bool = typer.Option(
+        False, "--hand", help="A scripted hand moves the emulated joints (torque off only) as "
+        "a person moves a leader arm: serve it as teleop's --leader-port, or record it. "
+        "(Calibration's hand is calibrate --dry-run --hand: it must see the prompts.)"),
+) -> None:
     """Emulate the config's servos (the demo arm's without --config) on a pseudo-terminal.
 
     Prints the tty path and serves until Ctrl-C: point ``armctl --port PATH`` (with a config for
@@ -368,13 +374,25 @@ def sim_bus(ctx: typer.Context) -> None:
     server = PtyServer(wire)
     path = server.start()
     ids = ", ".join(f"{sid} ({wire.servos[sid].model.name})" for sid in sorted(wire.servos))
+    mover = None
+    if hand:
+        from armctl.bus.sim.hand import Hand, HandThread
+        from armctl.calibration.hand import spans
+
+        wire.record_trace = False  # served until Ctrl-C: the trace must not grow for hours
+        mover = HandThread(Hand(wire, spans(cfg)))
     typer.echo(path)
-    typer.echo(f"serving {cfg.bus.family} servos {ids} at {wire.baudrate} bps; Ctrl-C stops",
-               err=True)
+    typer.echo(f"serving {cfg.bus.family} servos {ids} at {wire.baudrate} bps"
+               + ("; a scripted hand moves every joint whose torque is off" if hand else "")
+               + "; Ctrl-C stops", err=True)
     try:
+        if mover is not None:
+            mover.start()
         while True:
             time.sleep(0.5)
     except KeyboardInterrupt:
         typer.echo("sim-bus: stopped", err=True)
     finally:
+        if mover is not None:
+            mover.stop()
         server.stop()

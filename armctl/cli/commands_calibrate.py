@@ -17,8 +17,11 @@ from armctl.cli.app import app, emit, known_joints, state, user_errors
 from armctl.errors import CalibrationError
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from armctl.bus.base import Bus
     from armctl.calibration.console import Operator
+    from armctl.calibration.result import JointResult
     from armctl.cli.app import State
     from armctl.config.loader import ArmConfig
 
@@ -63,6 +66,10 @@ def calibrate(
     output: Path | None = typer.Option(
         None, "--output", "-o", metavar="FILE", help="Where to save (default: the config file "
         "itself, keeping the previous version as FILE.bak)."),
+    hand: bool = typer.Option(
+        False, "--hand", help="With --dry-run (or a sim config): a scripted hand moves the "
+        "emulated joints and presses Enter, to try the whole flow without an arm (a real "
+        "arm's config is saved only with --output)."),
 ) -> None:
     """Find each joint's zero, direction and range by moving the arm by hand, and save them."""
     from armctl.cli.common import announce, load_config
@@ -81,20 +88,41 @@ def calibrate(
         )
     target = output if output is not None else cfg.path
     assert target is not None
-    _refuse_packaged(target)
+    simulated = st.dry_run or cfg.bus.backend == "sim"
+    if hand and (not simulated or import_lerobot is not None):
+        from armctl.errors import UsageError
+
+        raise UsageError("--hand moves emulated servos: it needs --dry-run (or a sim config), "
+                         "and has nothing to do with --import-lerobot",
+                         hint="add --dry-run, e.g. armctl --config NAME --dry-run calibrate "
+                         "--hand")
+    # a dry run of a real arm's config: made-up values never go into that config
+    saving = not (hand and st.dry_run and cfg.bus.backend != "sim" and output is None)
+    if saving:
+        _refuse_packaged(target)
     source_text = _source_text(cfg)
     if import_lerobot is not None:
         _import(cfg, import_lerobot, source_text, target, yes, st)
         return
-    if st.dry_run and cfg.bus.backend != "sim":
+    if st.dry_run and cfg.bus.backend != "sim" and not hand:
         raise CalibrationError(
-            "--dry-run would calibrate a simulated copy of a real arm and save made-up values",
-            hint="drop --dry-run to calibrate the arm, or use --check --dry-run",
+            "--dry-run would calibrate a simulated copy of a real arm, and nobody moves it",
+            hint="add --hand for a scripted hand (saved only with --output FILE), drop "
+            "--dry-run to calibrate the arm, or use --check --dry-run",
         )
     from armctl.calibration.flow import Calibration
 
-    operator = make_operator(yes, st.json)
     bus = open_bus(cfg, st)
+    if hand:
+        from armctl.calibration.hand import HandOperator
+
+        operator: Operator = HandOperator(
+            cfg, bus, lambda text: typer.echo(text, err=st.json), save=saving)
+        if not saving:
+            typer.echo(f"armctl: dry run with a scripted hand: the result is shown, not saved "
+                       f"into {cfg.path} (pass --output FILE to keep it)", err=True)
+    else:
+        operator = make_operator(yes, st.json)
     with bus:
         outcome = Calibration(cfg, bus, operator, source_text=source_text, output=target,
                               joints=joint or None,
@@ -103,7 +131,7 @@ def calibrate(
     if st.json:
         emit(st, {"saved": outcome.saved, "output": outcome.output, "backup": outcome.backup,
                   "joints": {n: _result_dict(r) for n, r in outcome.results.items()}}, "")
-    if not outcome.saved:
+    if not outcome.saved and saving:
         raise typer.Exit(1)
 
 
@@ -142,12 +170,17 @@ def _check(cfg: ArmConfig, st: State) -> None:
     with bus:
         checks = check(cfg, bus)
     bad = [c for c in checks if not c.ok]
+    from armctl.calibration.check import calibrate_command, ranges_known
+
     uncalibrated = cfg.needs_calibration
-    where = f" --config {cfg.path}" if cfg.path else ""
+    next_command = calibrate_command(cfg, st.port)
 
     def text() -> str:
         out = report(checks)
-        if uncalibrated:
+        if uncalibrated and ranges_known(cfg):  # imported: only the zero pose is missing
+            out += (f"\n{cfg.name} is NOT CALIBRATED yet: ranges, directions and homing "
+                    "offsets were imported, the zero pose is not recorded")
+        elif uncalibrated:
             out += (f"\n{cfg.name} is NOT CALIBRATED: its config says needs_calibration = true "
                     "(zero, directions and ranges are nominal, not this arm's)")
         return out
@@ -157,7 +190,7 @@ def _check(cfg: ArmConfig, st: State) -> None:
     if uncalibrated:
         raise CalibrationError(
             f"{cfg.name} is not calibrated (needs_calibration = true in its config)",
-            hint=f"calibrate it: armctl{where} calibrate",
+            hint=f"calibrate it: {next_command}",
         )
     if bad:
         # a servo whose offset changed, or a reading outside the range: the ranges in ticks no
@@ -191,17 +224,63 @@ def _import(cfg: ArmConfig, src: Path, source_text: str, target: Path, yes: bool
     say("Changes from the config:\n" + ("\n".join(changes) if changes else "  (none)"))
     for n in notes:
         say(f"  note: {n}")
+    _compare_offsets(cfg, results, st, say)
     if not operator.confirm(f"Save to {target}?"):
         say("Not saved.")
         raise typer.Exit(1)
     backup = atomic_write(target, text, backup=True)
     say(f"Saved {target}" + (f" (previous version: {backup})" if backup else ""))
     pose = cfg.zero_pose or "every joint at 0 degrees"
-    say(f"Next: `armctl --config {target} calibrate --zero-only` to record this config's zero "
-        f"pose ({pose}); until then the arm stays marked as needing calibration.")
+    from armctl.calibration.check import calibrate_command
+    from armctl.config import loader
+
+    saved_cfg = loader.load(target)
+    say(f"Next: `{calibrate_command(saved_cfg, st.port)}` to record this config's zero pose "
+        f"({pose}); until then the arm stays marked as needing calibration.")
     if st.json:
         emit(st, {"saved": True, "output": target, "backup": backup, "notes": notes,
                   "joints": {n: _result_dict(r) for n, r in results.items()}}, "")
+
+
+def _compare_offsets(cfg: ArmConfig, results: dict[str, JointResult], st: State,
+                     say: Callable[[str], None]) -> None:
+    """The file's homing offsets against the servos', before anything is saved. The imported
+    ranges are ticks as the servos reported them with the file's offsets: a servo holding
+    another offset (re-homed since, or another arm's file) reads other ticks for the same pose,
+    so the import is refused there (the later ``--zero-only`` would refuse it anyway)."""
+    from armctl.errors import ArmError
+
+    wanted = {r.servo_id: (n, r.homing_offset) for n, r in results.items()
+              if r.homing_offset is not None}
+    if not wanted:
+        return
+    if st.dry_run or cfg.bus.backend == "sim":  # emulated servos hold the config's offsets
+        say("  homing offsets: not compared (simulated servos)")
+        return
+    if not (st.port or cfg.bus.port):
+        say("  homing offsets: not compared with the servos (no port): add --port DEVICE to "
+            "compare them before saving")
+        return
+    try:
+        bus = open_bus(cfg, st)
+        with bus:
+            held = {sid: bus.read(sid, "homing_offset") for sid in wanted}
+    except ArmError as exc:
+        say(f"  homing offsets: not compared with the servos ({exc.message})")
+        return
+    same = [f"{n} {off}" for sid, (n, off) in wanted.items() if held[sid] == off]
+    differ = [f"{n} (servo {sid}): servo {held[sid]}, file {off}"
+              for sid, (n, off) in wanted.items() if held[sid] != off]
+    if not differ:
+        say(f"  homing offsets: all {len(same)} match the servos ({', '.join(same)})")
+        return
+    from armctl.calibration.check import calibrate_command
+
+    raise CalibrationError(
+        f"the file's homing offsets do not match the servos for {len(differ)} joint(s): "
+        + "; ".join(differ) + " (re-homed since, or another arm's file); nothing was saved",
+        hint=f"calibrate fully: {calibrate_command(cfg, st.port).removesuffix(' --zero-only')}"
+        ", or import the file recorded on these servos")
 
 
 def _result_dict(r: object) -> dict[str, object]:

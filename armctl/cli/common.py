@@ -116,7 +116,7 @@ def announce(cfg: ArmConfig, st: State) -> None:
 
         typer.echo(
             f"armctl: warning: {cfg.name} is marked as needing calibration "
-            f"(run {calibrate_command(cfg)})",
+            f"(run {calibrate_command(cfg, st.port)})",
             err=True,
         )
 

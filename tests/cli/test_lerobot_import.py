@@ -129,13 +129,16 @@ def test_warnings_name_the_command_that_fixes_the_state(so101: Path, follower: P
     # the shipped config (real hardware, needs calibration): a full calibration fixes it
     real.write_text((ROOT / "config" / "so101.toml").read_text(encoding="utf-8"))
     res = runner.invoke(app, ["--config", str(real), "--port", "/dev/armctl-none", "pose"])
-    assert f"needing calibration (run armctl --config {real} calibrate)" in res.stderr
+    # with the port given, so that the command works as printed
+    assert (f"needing calibration (run armctl --config {real} --port /dev/armctl-none "
+            "calibrate)") in res.stderr
     # imported from LeRobot: only the zero pose is missing
     assert do_import(so101, follower).exit_code == 0
     real.write_text(so101.read_text(encoding="utf-8").replace(
         'backend = "sim"\nfamily = "feetech"', 'backend = "feetech"', 1))
     res = runner.invoke(app, ["--config", str(real), "--port", "/dev/armctl-none", "pose"])
-    assert f"needing calibration (run armctl --config {real} calibrate --zero-only)" in res.stderr
+    assert (f"needing calibration (run armctl --config {real} --port /dev/armctl-none "
+            "calibrate --zero-only)") in res.stderr
 
 
 def test_import_notes_name_the_command_for_what_was_left_out(so101: Path,

@@ -96,6 +96,12 @@ class SimWire:
         for servo_id, model in (servos or {}).items():
             self.add_servo(servo_id, model)
 
+    @property
+    def lock(self) -> threading.RLock:
+        """The wire's lock: held by whatever changes servos from another thread (the scripted
+        hand beside a pty server), so a reply never mixes two moments."""
+        return self._lock
+
     # --- building the bus ------------------------------------------------------------------------
 
     def add_servo(self, servo_id: int, model: str | ModelTable) -> SimServo:

@@ -1,0 +1,143 @@
+"""A scripted hand for the emulated servos: it turns their horns as a person would, so
+calibration and teleop can be tried (and tested) end to end with no arm on the desk.
+
+Two ways of moving, both in encoder ticks (the bus knows nothing of angles or geometry):
+
+* ``calibration_path``: the joints one after the other, each from where it is to the low end of
+  its span, then to the high end, then back, at a hand's pace, as the calibration's range step
+  asks ("move every joint slowly through its whole range"), and ``nudge`` for the direction
+  step ("move it a little in its positive direction");
+* ``leader_pose``: a slow, smooth motion of every joint at once inside its span, as a person
+  moves a leader arm during teleop.
+
+The hand only turns a servo whose torque is off: a real hand cannot turn a servo that holds its
+position, and a test that forgot to switch torque off must see the joint not move. ``HandThread``
+runs a hand on the wire's (real) clock beside ``armctl sim-bus``, so another process sees the
+arm move through the pty.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from armctl.bus.sim.wire import SimWire
+
+#: a hand's pace along a calibration sweep, ticks per second (about 45 degrees per second on a
+#: 4096-tick servo: slow enough for the calibration's table to see every tick range)
+SWEEP_TICKS_S = 512.0
+
+
+@dataclass(frozen=True)
+class Span:
+    """One joint for the hand: its servo, the ends it may be taken to and its home (ticks)."""
+
+    servo_id: int
+    lo: int
+    hi: int
+    home: int
+
+    def __post_init__(self) -> None:
+        if not self.lo <= self.home <= self.hi:
+            raise ValueError(f"servo {self.servo_id}: home {self.home} outside "
+                             f"{self.lo}..{self.hi}")
+
+
+class Hand:
+    """Turns the servos of ``wire`` (torque off only). ``spans``: the joints it may move."""
+
+    def __init__(self, wire: SimWire, spans: Sequence[Span]) -> None:
+        self.wire = wire
+        self.spans = list(spans)
+        self.skipped: set[int] = set()  # servos it found holding torque (not moved)
+
+    def place(self, targets: dict[int, float]) -> None:
+        """Put each servo's horn at ``targets[id]`` ticks, where its torque is off."""
+        with self.wire.lock:
+            for sid, ticks in targets.items():
+                servo = self.wire.servo(sid)
+                if servo.torque_on:
+                    self.skipped.add(sid)
+                    continue
+                servo.set("present_position", round(ticks))
+
+    def home(self) -> None:
+        self.place({s.servo_id: s.home for s in self.spans})
+
+    def nudge(self, servo_id: int, ticks: int) -> None:
+        """Turn one joint by ``ticks`` from where it is (the direction step)."""
+        servo = self.wire.servo(servo_id)
+        self.place({servo_id: servo.get("present_position") + ticks})
+
+    # -------------------------------------------------------------- the calibration's sweep
+    def calibration_path(self, speed: float = SWEEP_TICKS_S
+                         ) -> list[tuple[float, dict[int, float]]]:
+        """Waypoints (seconds from the start, {servo: ticks}) of the range step: each joint in
+        turn from home to its low end, to its high end, and home again, the others held."""
+        out: list[tuple[float, dict[int, float]]] = []
+        t = 0.0
+        pose = {s.servo_id: float(s.home) for s in self.spans}
+        out.append((t, dict(pose)))
+        for s in self.spans:
+            for target in (s.lo, s.hi, s.home):
+                t += abs(target - pose[s.servo_id]) / speed
+                pose[s.servo_id] = float(target)
+                out.append((t, dict(pose)))
+        return out
+
+    def sweep(self, sample: Callable[[], object], speed: float = SWEEP_TICKS_S,
+              step_ticks: float = 40.0) -> None:
+        """Walk ``calibration_path`` in steps of at most ``step_ticks`` (well under half a turn,
+        so an unwrapping reader never loses count), calling ``sample()`` after each step: the
+        calibration's live table reads the servos there, as it does while a person moves them."""
+        path = self.calibration_path(speed)
+        for (_, a), (_, b) in itertools.pairwise(path):
+            n = max(1, math.ceil(max(abs(b[k] - a[k]) for k in a) / step_ticks))
+            for i in range(1, n + 1):
+                self.place({k: a[k] + (b[k] - a[k]) * i / n for k in a})
+                sample()
+
+    # -------------------------------------------------------------- a leader in teleop
+    def leader_pose(self, t: float, amplitude: float = 0.35, period_s: float = 6.0
+                    ) -> dict[int, float]:
+        """Where the hand holds each joint ``t`` seconds in: a sine around the middle of its
+        span (``amplitude`` of the half-span), eased in from home over the first 3 s."""
+        w = math.tau * t / period_s
+        ease = 0.5 - 0.5 * math.cos(math.pi * min(1.0, max(t, 0.0) / 3.0))
+        out = {}
+        n = max(len(self.spans) - 1, 1)
+        for k, s in enumerate(self.spans):
+            mid, half = (s.lo + s.hi) / 2, (s.hi - s.lo) / 2
+            motion = mid + amplitude * half * math.sin(w + math.pi * k / n) * math.sin(w / 3 + 1)
+            out[s.servo_id] = s.home + ease * (motion - s.home)
+        return out
+
+
+class HandThread:
+    """A hand moving the leader motion on the wire's clock in the background (``sim-bus
+    --hand``), ``hz`` times a second, until ``stop()``."""
+
+    def __init__(self, hand: Hand, hz: float = 50.0) -> None:
+        self.hand = hand
+        self.period = 1.0 / hz
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="sim-hand", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+
+    def _run(self) -> None:
+        clock = self.hand.wire.clock
+        t0 = clock.now()
+        while not self._stop.wait(self.period):
+            self.hand.place(self.hand.leader_pose(clock.now() - t0))
+
+
+__all__ = ["SWEEP_TICKS_S", "Hand", "HandThread", "Span"]
