@@ -89,16 +89,24 @@ def set_baud_cmd(
 def setup_ids_cmd(
     ctx: typer.Context,
     joint: list[str] = typer.Option(None, "--joint", help="Only these joints (repeatable)."),
+    order: str = typer.Option("gripper-first", "--order", help="gripper-first (LeRobot's "
+                              "order, the default) or base-first (the config's)."),
     yes: bool = _YES,
 ) -> None:
     """Guided: connect each joint's servo alone, and it gets the config's id and baud rate."""
     from armctl.arm.connect import make_bus, trace_printer
     from armctl.cli.common import announce, load_config
-    from armctl.doctor.servo_setup import ConnectPrompt, assign_ids, factory_servo_plugger
+    from armctl.doctor.servo_setup import (
+        ConnectPrompt,
+        assign_ids,
+        factory_servo_plugger,
+        order_joints,
+    )
 
     st = state(ctx)
     cfg = load_config(st)
     known_joints(joint or [], [j.name for j in cfg.joints])
+    order_joints([], order)  # a bad --order before any question
     announce(cfg, st)
     _confirm(f"Set the id and baud rate of each servo of {cfg.name} (EEPROM writes)?", yes)
     bus = make_bus(cfg, port=st.port, simulate=st.dry_run,
@@ -114,5 +122,5 @@ def setup_ids_cmd(
             plug(prompt)  # dry run: a factory-new emulated servo is "connected"
 
     with bus:
-        assign_ids(cfg, bus, wait=wait, say=typer.echo, joints=joint or None)
+        assign_ids(cfg, bus, wait=wait, say=typer.echo, joints=joint or None, order=order)
     typer.echo("all servos set up; next: armctl calibrate")

@@ -47,14 +47,18 @@ class Found:
 
 
 def find_single_servo(
-    bus: Bus, baudrates: Iterable[int], likely_ids: Iterable[int] = (1,), full_scan: int = 2
+    bus: Bus, baudrates: Iterable[int], likely_ids: Iterable[int] = (1,), full_scan: int = 2,
+    also_ask: Iterable[int] = (),
 ) -> Found:
     """The one servo on the bus: tried at the likely ids at each speed, then every id at the
     first ``full_scan`` speeds (a full scan costs ~34 ms per id on a 16 ms adapter, so it is the
     fallback, not the first try).
 
     Two servos answering are refused: ids are set one servo at a time. Two servos sharing the id
-    asked collide on the wire, which shows as a corrupt reply; that is refused too.
+    asked collide on the wire, which shows as a corrupt reply; that is refused too. When a
+    likely id answers, ``also_ask`` (the arm's other ids: where servos already set up answer)
+    are asked too before the servo is taken as alone: a few pings, where a scan of every id
+    would cost seconds per joint on a 16 ms adapter.
     """
     from armctl.bus.models import model_by_number
     from armctl.errors import CorruptReplyError
@@ -93,6 +97,16 @@ def find_single_servo(
                     f"more than one servo answers at {bps} bps (ids {ids})",
                     hint="connect only the servo you want to set up",
                 )
+            if hits and phase == "likely":
+                # a likely id answered; the servos already set up answer at their own ids, and
+                # a write to this one must not be the first sign of them: they are asked at
+                # this speed (the only speed whose servos would hear the write)
+                others = sorted(set(_answering(bus, bps, set(also_ask) - set(hits))))
+                if others:
+                    ids = ", ".join(str(i) for i in sorted({*hits, *others}))
+                    raise BusError(
+                        f"more than one servo answers at {bps} bps (ids {ids}); nothing was "
+                        "written", hint="connect only the servo you want to set up")
             if hits:
                 ((sid, number),) = hits.items()
                 return Found(sid, bps, model_by_number(number, vendor=bus.backend))
@@ -101,6 +115,36 @@ def find_single_servo(
         f"no servo answers at {speeds_txt} bps",
         hint="check its power and cable (and that it is the only one connected)",
     )
+
+
+def _answering(bus: Bus, bps: int, ids: Iterable[int]) -> list[int]:
+    from armctl.errors import CorruptReplyError
+
+    out = []
+    try:
+        for sid in sorted(ids):
+            try:
+                bus.ping(sid)
+            except BusTimeoutError:
+                continue
+            out.append(sid)
+        return out
+    except CorruptReplyError:
+        raise BusError(f"garbled replies at {bps} bps: two servos may share an id; nothing was "
+                       "written", hint="connect only the servo you want to set up") from None
+
+
+def order_joints(names: list[str], order: str) -> list[str]:
+    """The order the joints are set up in. ``gripper-first`` (the default) is LeRobot's
+    (``lerobot-setup-motors`` asks for the gripper's motor first, then back down the chain to
+    the base), so a person following either guide connects the same servo at each step;
+    ``base-first`` is the config's order."""
+    if order == "gripper-first":
+        return list(reversed(names))
+    if order == "base-first":
+        return list(names)
+    raise UsageError(f"--order takes gripper-first or base-first, not {order!r}",
+                     hint="e.g. --order gripper-first")
 
 
 def set_id(bus: Bus, old: int, new: int) -> ModelTable:
@@ -172,15 +216,20 @@ def assign_ids(
     wait: Callable[[ConnectPrompt], None],
     say: Callable[[str], None],
     joints: Iterable[str] | None = None,
+    order: str = "gripper-first",
 ) -> list[tuple[str, Found]]:
     """Guided setup of a whole arm: for each joint, connect only its servo, then press Enter.
 
     Each servo is found wherever it is (factory id 1 at its factory speed, or anywhere), moved to
     the joint's id and to the config's baud rate, and checked against the config's model.
+    ``order``: see ``order_joints``.
     """
     from armctl.bus.models import model_by_name
 
-    names = list(joints) if joints is not None else [j.name for j in cfg.joints]
+    names = order_joints(list(joints) if joints is not None else [j.name for j in cfg.joints],
+                         order)
+    say(f"order: {', '.join(names)}"
+        + (" (gripper first, as LeRobot's setup-motors)" if order == "gripper-first" else ""))
     # The config's id -> model map describes the finished arm, not the bus as it is now (new
     # servos all sit at id 1): forget it, and learn each servo's model from its ping instead.
     bus.models.clear()
@@ -193,7 +242,8 @@ def assign_ids(
         wait(ConnectPrompt(
             f"Connect ONLY the servo for joint {j.name!r} ({want.name}) to the bus, power it, "
             "then press Enter", j.name))
-        found = find_single_servo(bus, speeds, likely_ids=(1, j.servo_id))
+        found = find_single_servo(bus, speeds, likely_ids=(1, j.servo_id),
+                                  also_ask=[k.servo_id for k in cfg.joints])
         bus.check_model(found.servo_id, want, who=f"the servo connected for {j.name!r}",
                         number=found.model.model_number,
                         hint="connect the right servo, or fix the config's model")

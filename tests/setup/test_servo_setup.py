@@ -101,14 +101,39 @@ def test_assign_ids_sets_up_a_whole_arm(name: str) -> None:
     with bus:
         done = assign_ids(cfg, bus, wait=wait_and_keep, say=said.append)
         kept.update(bus.sim.servos)
-    assert [n for n, _ in done] == [j.name for j in cfg.joints]
+    # gripper first, as LeRobot's setup-motors (the config's order reversed), and said so
+    assert [n for n, _ in done] == [j.name for j in reversed(cfg.joints)]
+    assert said[0].startswith("order: " + cfg.joints[-1].name)
     for j in cfg.joints:
         servo = kept[j.servo_id]
         assert servo.id == j.servo_id
         assert servo.model.name == j.model
         table = model_by_name(j.model)
         assert table.baud_rates[servo.get("baud_rate")] == cfg.bus.baudrate
-    assert len(said) == len(cfg.joints)
+    assert len(said) == len(cfg.joints) + 1
+
+
+def test_base_first_is_the_configs_order() -> None:
+    cfg = config.load(ROOT / "config" / "so101.toml")
+    bus, said, wait = _factory_flow(cfg)  # type: ignore[misc]
+    with bus:
+        done = assign_ids(cfg, bus, wait=wait, say=said.append, order="base-first")
+    assert [n for n, _ in done] == [j.name for j in cfg.joints]
+
+
+def test_the_whole_chain_connected_is_refused_before_the_first_write() -> None:
+    """All six servos already on the bus (ids 1..6): the first joint's likely id (1) answers,
+    but so do five others; refused before any write, not after "id 1 -> 1 ... verified"."""
+    cfg = config.load(ROOT / "config" / "so101.toml")
+    bus = sim_bus("feetech", {j.servo_id: j.model for j in cfg.joints})
+    said: list[str] = []
+    with bus, pytest.raises(BusError, match=r"more than one servo answers .*ids 1, 2, 3, 4, 5, "
+                            r"6\); nothing was written"):
+        assign_ids(cfg, bus, wait=lambda prompt: None, say=said.append, order="base-first")
+    writes = [p for p in bus.sim.instructions() if p.instruction in ("write", "reg_write",
+                                                                     "sync_write")]
+    assert writes == []
+    assert not any("verified" in s for s in said)
 
 
 def test_assign_ids_refuses_the_wrong_model() -> None:
@@ -169,5 +194,5 @@ def test_assign_ids_through_make_bus_with_the_configs_models() -> None:
     plug = factory_servo_plugger(cfg, bus)
     with bus:
         done = assign_ids(cfg, bus, wait=plug, say=lambda s: None)
-    assert [n for n, _ in done] == [j.name for j in cfg.joints]
-    assert list(bus.sim.servos) == [6]  # the last one, at its new id
+    assert [n for n, _ in done] == [j.name for j in reversed(cfg.joints)]
+    assert list(bus.sim.servos) == [1]  # the last one (shoulder_pan: gripper first), at its id
