@@ -114,10 +114,11 @@ def open_error(port: str, exc: BaseException) -> PortUnavailableError:
 
     code = getattr(exc, "errno", None)
     if code == errno.ENOENT:
+        from armctl.bus.discovery import candidates_text
+
         return PortUnavailableError(
             f"no such port: {port}",
-            hint="is the adapter plugged in? list candidates with `ls /dev/ttyUSB* /dev/ttyACM*` "
-            "(or /dev/serial/by-id/), then pass --port",
+            hint=f"is the adapter plugged in? {candidates_text()}; then pass --port DEVICE",
         )
     if code in (errno.EACCES, errno.EPERM):
         return PortUnavailableError(

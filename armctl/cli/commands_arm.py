@@ -58,9 +58,39 @@ def _run(st: State, arm: Arm, plan: Plan, plot: Path | None) -> None:
     data["final_deg"] = {n: round(math.degrees(v), 3)
                          for n, v in zip(arm.names, result.final, strict=True)}
     data["final_tip_mm"] = [round(v * 1000, 3) for v in final_tip]
-    emit(st, data, f"{'arrived' if result.arrived else 'stopped'}: tip at "
+    off = _off_the_plan(arm, plan, result) if result.arrived else None
+    if off is not None:
+        data["tip_off_mm"] = round(off[0], 3)
+    emit(st, data, lambda: f"{'arrived' if result.arrived else 'stopped'}: tip at "
                    f"({', '.join(f'{v * 1000:.1f}' for v in final_tip)}) mm"
-                   + (" (simulated)" if arm.simulated else ""))
+                   + (" (simulated)" if arm.simulated else "")
+                   + (f"\n  note: {off[1]}" if off is not None else ""))
+
+
+#: how far (mm) an arrived tip may be from the planned one before the result says so: the
+#: joints' arrival tolerance (motion.arrival_tolerance_deg) allows a few tenths of a mm at the tip
+TIP_OFF_MM = 2.0
+
+
+def _off_the_plan(arm: Arm, plan: Plan, result: MoveResult) -> tuple[float, str] | None:
+    """An arrival more than ``TIP_OFF_MM`` from the planned tip, and why: every joint counted
+    as arrived, so it is the small shortfalls adding up along the links, which is what a load
+    does (sag: a position-controlled servo holds a torque only with a position error)."""
+    import numpy as np
+
+    planned = np.asarray(arm.tip(plan.goal), dtype=float)
+    final = np.asarray(arm.tip(result.final), dtype=float)
+    dist = float(np.linalg.norm(final - planned)) * 1000
+    if dist <= TIP_OFF_MM:
+        return None
+    dz = (final[-1] - planned[-1]) * 1000 if len(planned) == 3 else None
+    short = max(zip(arm.names, np.degrees(np.asarray(result.final) - plan.goal), strict=True),
+                key=lambda nv: abs(nv[1]))
+    where = f" ({abs(dz):.1f} mm {'below' if dz < 0 else 'above'})" if dz is not None else ""
+    return dist, (f"the tip arrived {dist:.1f} mm from the planned one{where}: each joint is "
+                  f"within its arrival tolerance, but the shortfalls add up along the links "
+                  f"(most: {short[0]} {short[1]:+.2f} deg); under load a servo sags short of "
+                  "its goal (it holds a torque only with a position error)")
 
 
 DURATION_OPTION = typer.Option(None, "--duration", help="Move duration, s.",

@@ -121,6 +121,11 @@ def scan(
             for k, speed in enumerate(speeds):
                 if speed != bus.baudrate:
                     bus.set_baudrate(speed)
+                if progress is None and len(speeds) > 1:
+                    # not a terminal (a log, a pipe): no redrawn line, but a minute of silence
+                    # reads as a hang; one line per speed on stderr (stdout stays the table)
+                    print(f"scan: trying {speed} bps ({k + 1} of {len(speeds)}), "
+                          f"{len(found)} found so far", file=sys.stderr, flush=True)
                 for n, sid in enumerate(wanted):
                     if progress is not None:
                         progress.show(speed, k, len(speeds), n, len(wanted), len(found))
@@ -229,10 +234,13 @@ def _status_rows(bus: Bus, targets: list[int], names: dict[int, str]) -> tuple[
 
 
 def _status_text(rows: list[dict[str, Any]]) -> str:
-    lines = [f"{'id':>3}  {'joint':<10} {'position':>8} {'volt':>6} {'temp':>6} {'load':>7}"
+    """The status table; the joint column as wide as the longest name (``shoulder_lift``
+    overflowed a fixed 10 and pushed its row out of line)."""
+    w = max([10, *(len(r["joint"] or "-") for r in rows)])
+    lines = [f"{'id':>3}  {'joint':<{w}} {'position':>8} {'volt':>6} {'temp':>6} {'load':>7}"
              f"  torque  errors"]
     for r in rows:
-        head = f"{r['id']:>3}  {r['joint'] or '-':<10}"
+        head = f"{r['id']:>3}  {r['joint'] or '-':<{w}}"
         if "error" in r:
             lines.append(f"{head} {r['error']}")
             continue
