@@ -2,8 +2,10 @@
 """Start-up time of `armctl --help`, side by side with `feetech --help` (feetech-cli) and with
 typer's rich help formatting switched on, in one run.
 
-A user runs armctl many times a minute, so start-up is part of the product. The issue's target:
-`armctl --help` within 1.5x of feetech-cli's `--help` on the same machine.
+A user runs armctl many times a minute, so start-up is part of the product. The target (issue
+22): `armctl --help` within 1.3x of feetech-cli's `--help` on the same machine. Besides the
+median wall time, the CPU time (user + sys, the fastest run) is printed: on a machine shared with
+other work the wall time mostly measures the queue, the CPU time what the program does.
 
     pip install -e '.[bench]' && python scripts/bench_startup.py
 """
@@ -20,13 +22,23 @@ import time
 RUNS = int(os.environ.get("RUNS", "15"))
 
 
+CPU: dict[str, float] = {}
+
+
 def measure(cmd: list[str], env: dict[str, str] | None = None) -> float:
+    import resource
+
     times = []
+    cpu = []
     for _ in range(RUNS + 2):
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True,
                        env=env)
         times.append(time.perf_counter() - t0)
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu.append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
+    CPU[" ".join(cmd)] = min(cpu[2:])
     return statistics.median(times[2:])  # first runs warm the page cache
 
 
@@ -47,26 +59,32 @@ def main() -> None:
     cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     subprocess.run([py, "-m", "armctl", "--help"], env=cached, stdout=subprocess.DEVNULL,
                    check=True)  # writes the .pyc files
-    rows: list[tuple[str, float]] = []
-    rows.append(("python -c pass (interpreter floor)", measure([py, "-c", "pass"], cached)))
-    rows.append(("armctl --help", measure([py, "-m", "armctl", "--help"], cached)))
+    rows: list[tuple[str, float, float]] = []
+
+    def row(name: str, cmd: list[str]) -> None:
+        t = measure(cmd, cached)
+        rows.append((name, t, CPU[" ".join(cmd)]))
+
+    row("python -c pass (interpreter floor)", [py, "-c", "pass"])
+    row("armctl --help", [py, "-m", "armctl", "--help"])
     try:
         import rich  # noqa: F401
 
-        rows.append(("armctl --help, rich formatting on", measure([py, "-c", RICH], cached)))
+        row("armctl --help, rich formatting on", [py, "-c", RICH])
     except ImportError:
         pass
     feetech = shutil.which("feetech") or shutil.which("feetech-cli")
     if feetech:
-        rows.append(("feetech --help (feetech-cli)", measure([feetech, "--help"], cached)))
+        row("feetech --help (feetech-cli)", [feetech, "--help"])
     else:
         print("feetech-cli not installed (pip install -e '.[bench]'): no reference figure")
-    ref = dict(rows).get("feetech --help (feetech-cli)")
-    print(f"median of {RUNS} runs each")
-    print(f"{'command':<40} {'ms':>8} {'vs feetech':>11}")
-    for name, t in rows:
-        ratio = f"{t / ref:.2f}x" if ref else "-"
-        print(f"{name:<40} {t * 1000:8.1f} {ratio:>11}")
+    ref = next(((t, c) for n, t, c in rows if n.startswith("feetech")), None)
+    print(f"median wall time of {RUNS} runs each; CPU time (user + sys) of the fastest")
+    print(f"{'command':<40} {'ms':>8} {'vs feetech':>11} {'CPU ms':>8} {'vs feetech':>11}")
+    for name, t, c in rows:
+        ratio = f"{t / ref[0]:.2f}x" if ref else "-"
+        cratio = f"{c / ref[1]:.2f}x" if ref else "-"
+        print(f"{name:<40} {t * 1000:8.1f} {ratio:>11} {c * 1000:8.1f} {cratio:>11}")
 
 
 if __name__ == "__main__":
