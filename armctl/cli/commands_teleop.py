@@ -332,7 +332,9 @@ def record(
                                     "second (default: the config's control rate).",
                                     callback=bounded("--hz", CONTROL_HZ)),
     seconds: float | None = _SECONDS,
-    dry_run: bool = _DRY,
+    dry_run: bool = typer.Option(False, "--dry-run", "-n", help="On the simulated bus: with "
+                                 "--leader/--follower both arms, the leader moved by a scripted "
+                                 "hand; else the arm --config names, moved by a scripted hand."),
     threads: bool = _THREADS,
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace FILE if it exists "
                                    "(default: refused, so a take is never lost to a re-run)."),

@@ -54,3 +54,21 @@ def test_a_physics_move_that_sags_says_so() -> None:
     assert "below" in note and "sags" in note
     mm = float(note.split("arrived ")[1].split(" mm")[0])
     assert mm > 2.0  # the tolerance it is reported above
+
+
+def test_record_dry_run_records_the_configured_arm_moved_by_the_hand(tmp_path: Path) -> None:
+    """``record F --dry-run`` without --leader/--follower: the arm --config names (all six SO-101
+    joints, not the 2-link demo), moving (the scripted hand), not one constant row."""
+    import csv
+
+    take = tmp_path / "take.csv"
+    res = runner.invoke(app, ["--config", SO101, "record", str(take), "--dry-run",
+                              "--seconds", "4", "--hz", "20"])
+    assert res.exit_code == 0, res.output
+    with take.open() as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0])[1:] == [f"{j}_deg" for j in (
+        "shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll", "gripper")]
+    moved = [max(float(r[c]) for r in rows) - min(float(r[c]) for r in rows)
+             for c in list(rows[0])[1:]]
+    assert sum(m > 2.0 for m in moved) >= 4, moved
