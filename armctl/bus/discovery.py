@@ -125,7 +125,7 @@ def holders(device: str, proc: Path = Path("/proc"), *, skip_pid: int | None = N
                 target = os.readlink(fd)
             except OSError:
                 continue
-            if target in (real, device):
+            if target in (real, device) or os.path.realpath(fd) == real:
                 out.append((pid, _read_text(entry / "comm") or "?"))
                 break
     return sorted(out)

@@ -26,7 +26,8 @@ def check_port_exists(device: str, host: Host) -> Check:
         return Check("port", "ok", f"{shown} exists")
     from armctl.bus.discovery import candidates_text
 
-    fix = f"plug the adapter in and pass --port DEVICE; {candidates_text()}"
+    fix = (f"plug the adapter in and pass --port DEVICE (a /dev/serial/by-id/ name stays the "
+           f"same after a re-plug); {candidates_text()}")
     if _brltty_pids(host):
         fix = "brltty is running and may have claimed the adapter: " + BRLTTY_FIX
     return Check("port", "fail", f"{device} does not exist", fix)
@@ -110,26 +111,11 @@ def _brltty_pids(host: Host) -> list[int]:
 
 
 def port_holders(device: str, host: Host) -> list[tuple[int, str]]:
-    """Processes (pid, name) with ``device`` open, found through ``/proc/<pid>/fd``."""
-    real = os.path.realpath(device)
-    out: list[tuple[int, str]] = []
-    for p in _pids(host):
-        pid = int(p.name)
-        if pid == host.pid:
-            continue
-        try:
-            fds = list((p / "fd").iterdir())
-        except OSError:
-            continue  # another user's process, or gone
-        for fd in fds:
-            try:
-                target = os.readlink(fd)
-            except OSError:
-                continue
-            if target in (real, device) or os.path.realpath(fd) == real:
-                out.append((pid, _read_text(p / "comm") or "?"))
-                break
-    return out
+    """Processes (pid, name) with ``device`` open, found through ``/proc/<pid>/fd`` (the same
+    look as ``armctl find-port``'s: ``armctl.bus.discovery.holders``)."""
+    from armctl.bus.discovery import holders
+
+    return holders(device, host.proc, skip_pid=host.pid)
 
 
 def _is_pty(device: str) -> bool:
