@@ -542,8 +542,13 @@ class Calibration:
         return True
 
     def _where(self) -> str:
-        """``armctl --config FILE``: the start of a command line for this arm."""
-        return f"armctl --config {self.cfg.path}" if self.cfg.path is not None else "armctl"
+        """``armctl --config FILE``: the start of a command line for this arm, with the port
+        this run used where the config names none (so the hint works as printed)."""
+        where = f"armctl --config {self.cfg.path}" if self.cfg.path is not None else "armctl"
+        port = getattr(self.bus, "port", None)
+        if not self.bus.simulated and not self.cfg.bus.port and port:
+            where += f" --port {port}"
+        return where
 
     # ------------------------------------------------------------------ torque
     def _restore_torque(self) -> None:
