@@ -8,9 +8,11 @@ import itertools
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from armctl.bus.sim.hand import Hand, Span
+from armctl.bus.sim.hand import Hand, Span, leader_pose
 from armctl.cli.main import app
 from armctl.config import loader as config
 from tests.support.calibration import ROOT, open_sim
@@ -109,3 +111,19 @@ def test_the_sweep_reaches_both_ends_and_comes_back(so101_file: Path) -> None:
         assert min(values) == 1000 and max(values) == 3000 and values[-1] == 2048
         steps = [abs(b - a) for a, b in itertools.pairwise(values)]
         assert max(steps) <= 40  # a hand's steps: never a jump an unwrapping reader could miss
+
+
+@given(spans=st.lists(st.tuples(st.integers(0, 4000), st.integers(1, 4095), st.floats(0, 1)),
+                      min_size=1, max_size=6),
+       t=st.floats(0, 1e5, allow_nan=False))
+@settings(max_examples=200, deadline=None)
+def test_the_leader_motion_stays_inside_every_span(spans: list[tuple[int, int, float]],
+                                                   t: float) -> None:
+    """Wherever the hand is in its motion, no joint leaves its span (the config's range)."""
+    made = []
+    for k, (a, width, h) in enumerate(spans):
+        lo, hi = a, min(a + width, 4095)
+        made.append(Span(k + 1, lo, hi, round(lo + h * (hi - lo))))
+    pose = leader_pose(made, t)
+    for s in made:
+        assert s.lo - 1e-6 <= pose[s.servo_id] <= s.hi + 1e-6

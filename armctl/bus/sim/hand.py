@@ -103,17 +103,23 @@ class Hand:
     # -------------------------------------------------------------- a leader in teleop
     def leader_pose(self, t: float, amplitude: float = 0.35, period_s: float = 6.0
                     ) -> dict[int, float]:
-        """Where the hand holds each joint ``t`` seconds in: a sine around the middle of its
-        span (``amplitude`` of the half-span), eased in from home over the first 3 s."""
-        w = math.tau * t / period_s
-        ease = 0.5 - 0.5 * math.cos(math.pi * min(1.0, max(t, 0.0) / 3.0))
-        out = {}
-        n = max(len(self.spans) - 1, 1)
-        for k, s in enumerate(self.spans):
-            mid, half = (s.lo + s.hi) / 2, (s.hi - s.lo) / 2
-            motion = mid + amplitude * half * math.sin(w + math.pi * k / n) * math.sin(w / 3 + 1)
-            out[s.servo_id] = s.home + ease * (motion - s.home)
-        return out
+        return leader_pose(self.spans, t, amplitude, period_s)
+
+
+def leader_pose(spans: Sequence[Span], t: float, amplitude: float = 0.35,
+                period_s: float = 6.0) -> dict[int, float]:
+    """Where the hand holds each joint ``t`` seconds in: a sine around the middle of its span
+    (``amplitude`` of the half-span, the joints out of phase), eased in from home over the
+    first 3 s; always inside every span (a blend of two points inside it)."""
+    w = math.tau * t / period_s
+    ease = 0.5 - 0.5 * math.cos(math.pi * min(1.0, max(t, 0.0) / 3.0))
+    out = {}
+    n = max(len(spans) - 1, 1)
+    for k, s in enumerate(spans):
+        mid, half = (s.lo + s.hi) / 2, (s.hi - s.lo) / 2
+        motion = mid + amplitude * half * math.sin(w + math.pi * k / n) * math.sin(w / 3 + 1)
+        out[s.servo_id] = s.home + ease * (motion - s.home)
+    return out
 
 
 class HandThread:
@@ -140,4 +146,4 @@ class HandThread:
             self.hand.place(self.hand.leader_pose(clock.now() - t0))
 
 
-__all__ = ["SWEEP_TICKS_S", "Hand", "HandThread", "Span"]
+__all__ = ["SWEEP_TICKS_S", "Hand", "HandThread", "Span", "leader_pose"]
