@@ -166,3 +166,25 @@ def test_doctor_without_port_lists_candidates(tmp_path: Path) -> None:
     assert res.returncode == 2
     assert "no serial port configured" in res.stdout
     assert "armctl find-port" in res.stdout
+
+
+def test_by_id_names_and_usb_facts_are_attached(two_ptys: list[Path], tmp_path: Path) -> None:
+    """A by-id symlink (as udev makes them) and pyserial's USB facts land on the device they
+    point at, matched through the real path."""
+    by_id = tmp_path / "by-id"
+    by_id.mkdir()
+    link = by_id / "usb-1a86_USB_Single_Serial_5A68009871-if00"
+    link.symlink_to(two_ptys[0])
+
+    class Info:  # the fields of pyserial's ListPortInfo that find-port reads
+        device = os.path.realpath(two_ptys[0])
+        vid, pid = 0x1A86, 0x55D3
+        manufacturer, product, serial_number = "QinHeng", "USB Single Serial", "5A68009871"
+
+    found = discovery.list_devices([str(tmp_path / "ttyACM*")], by_id_dir=str(by_id),
+                                   usb_facts=lambda: {Info.device: Info}, with_holders=False)
+    first, second = found
+    assert first.by_id == (str(link),) and second.by_id == ()
+    assert (first.vid, first.pid, first.chip) == ("1a86", "55d3", "CH343 (QinHeng)")
+    assert first.serial_number == "5A68009871" and second.vid is None
+    assert f"by-id {link}" in first.describe()
