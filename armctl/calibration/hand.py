@@ -16,6 +16,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from armctl.bus.sim.hand import Hand, Span
+from armctl.bus.sim.hand_remote import RemoteHand
 from armctl.calibration.flow import SUPPORT
 from armctl.errors import ConfigError
 
@@ -53,13 +54,18 @@ class HandOperator:
     ``save``: the answer to "Save?" (a dry run of a real arm's config saves only to --output)."""
 
     def __init__(self, cfg: ArmConfig, bus: Bus, write: Callable[[str], None], *,
-                 save: bool) -> None:
-        wire = bus.sim
-        if wire is None:
-            raise ConfigError("the scripted hand moves emulated servos",
-                              hint="add --dry-run (or use a config with backend = 'sim')")
+                 save: bool, remote: str | None = None) -> None:
         self.cfg = cfg
-        self.hand = Hand(wire, spans(cfg))
+        self.hand: Hand | RemoteHand
+        if remote is not None:  # sim-bus --hand in another process, told over its socket
+            self.hand = RemoteHand(remote, spans(cfg))
+        else:
+            wire = bus.sim
+            if wire is None:
+                raise ConfigError("the scripted hand moves emulated servos",
+                                  hint="add --dry-run (or use a config with backend = 'sim'), "
+                                  "or --hand-at SOCKET for sim-bus --hand")
+            self.hand = Hand(wire, spans(cfg))
         self.write = write
         self.save = save
 

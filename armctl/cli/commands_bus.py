@@ -382,19 +382,25 @@ def sim_bus(
     server = PtyServer(wire)
     path = server.start()
     ids = ", ".join(f"{sid} ({wire.servos[sid].model.name})" for sid in sorted(wire.servos))
-    mover = None
+    mover = control = None
     if hand:
         from armctl.bus.sim.hand import Hand, HandThread
+        from armctl.bus.sim.hand_remote import HandServer
         from armctl.calibration.hand import spans
 
         wire.record_trace = False  # served until Ctrl-C: the trace must not grow for hours
-        mover = HandThread(Hand(wire, spans(cfg)))
+        the_hand = Hand(wire, spans(cfg))
+        control = HandServer(the_hand)
+        mover = HandThread(the_hand, pause=control.pause)
     typer.echo(path)
     typer.echo(f"serving {cfg.bus.family} servos {ids} at {wire.baudrate} bps"
                + ("; a scripted hand moves every joint whose torque is off" if hand else "")
                + "; Ctrl-C stops", err=True)
     try:
-        if mover is not None:
+        if control is not None and mover is not None:
+            sock = control.start()
+            typer.echo(f"hand: {sock} (calibrate --port {path} --hand-at {sock} --output FILE "
+                       "tells it what to do)", err=True)
             mover.start()
         while True:
             time.sleep(0.5)
@@ -403,4 +409,6 @@ def sim_bus(
     finally:
         if mover is not None:
             mover.stop()
+        if control is not None:
+            control.stop()
         server.stop()

@@ -70,6 +70,10 @@ def calibrate(
         False, "--hand", help="With --dry-run (or a sim config): a scripted hand moves the "
         "emulated joints and presses Enter, to try the whole flow without an arm (a real "
         "arm's config is saved only with --output)."),
+    hand_at: str | None = typer.Option(
+        None, "--hand-at", metavar="SOCKET", help="The scripted hand of `armctl sim-bus "
+        "--hand` (the socket it prints), with --port its pty: the whole flow over a real "
+        "serial port; saved only with --output."),
 ) -> None:
     """Find each joint's zero, direction and range by moving the arm by hand, and save them."""
     from armctl.cli.common import announce, load_config
@@ -89,6 +93,13 @@ def calibrate(
     target = output if output is not None else cfg.path
     assert target is not None
     simulated = st.dry_run or cfg.bus.backend == "sim"
+    if hand_at is not None and (simulated or hand or import_lerobot is not None):
+        from armctl.errors import UsageError
+
+        raise UsageError("--hand-at moves the arm sim-bus --hand serves: it needs --port (its "
+                         "pty), not --dry-run, --hand or --import-lerobot",
+                         hint="e.g. armctl --config NAME --port /dev/pts/N calibrate --hand-at "
+                         "SOCKET --output FILE")
     if hand and (not simulated or import_lerobot is not None):
         from armctl.errors import UsageError
 
@@ -96,8 +107,10 @@ def calibrate(
                          "and has nothing to do with --import-lerobot",
                          hint="add --dry-run, e.g. armctl --config NAME --dry-run calibrate "
                          "--hand")
-    # a dry run of a real arm's config: made-up values never go into that config
-    saving = not (hand and st.dry_run and cfg.bus.backend != "sim" and output is None)
+    # a scripted hand on a real arm's config (a dry run, or sim-bus's arm behind a pty):
+    # made-up values never go into that config, only to --output
+    made_up = (hand and st.dry_run and cfg.bus.backend != "sim") or hand_at is not None
+    saving = not (made_up and output is None)
     if saving:
         _refuse_packaged(target)
     source_text = _source_text(cfg)
@@ -113,11 +126,11 @@ def calibrate(
     from armctl.calibration.flow import Calibration
 
     bus = open_bus(cfg, st)
-    if hand:
+    if hand or hand_at is not None:
         from armctl.calibration.hand import HandOperator
 
         operator: Operator = HandOperator(
-            cfg, bus, lambda text: typer.echo(text, err=st.json), save=saving)
+            cfg, bus, lambda text: typer.echo(text, err=st.json), save=saving, remote=hand_at)
         if not saving:
             typer.echo(f"armctl: dry run with a scripted hand: the result is shown, not saved "
                        f"into {cfg.path} (pass --output FILE to keep it)", err=True)

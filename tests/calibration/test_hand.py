@@ -127,3 +127,9 @@ def test_the_leader_motion_stays_inside_every_span(spans: list[tuple[int, int, f
     pose = leader_pose(made, t)
     for s in made:
         assert s.lo - 1e-6 <= pose[s.servo_id] <= s.hi + 1e-6
+
+
+def test_hand_at_needs_a_port_not_a_dry_run(tmp_path: Path) -> None:
+    r = runner.invoke(app, ["--config", str(_real_copy(tmp_path, "so101")), "--dry-run",
+                            "calibrate", "--hand-at", str(tmp_path / "hand.sock")])
+    assert r.exit_code == 2 and "--hand-at" in r.output and "--port" in r.output

@@ -86,3 +86,69 @@ def test_teleop_follows_the_scripted_leader_over_a_pty(tmp_path: Path) -> None:
         # the follower goes with the leader: behind it by the follower's speed limit and the
         # loop's latency (more on a busy machine), so compared as a whole, not sample by sample
         assert float(np.corrcoef(lead, follow)[0, 1]) > 0.5, (joint, lead[::10], follow[::10])
+
+
+def test_calibration_over_a_pty_with_the_sim_bus_hand(tmp_path: Path) -> None:
+    """The whole calibration as on a real arm: the SDK on a pty, the servos behind it
+    emulated by ``sim-bus --hand``, whose hand is told over its socket what a person would do
+    at each prompt. What is saved (to --output only) is what the hand did."""
+    from armctl.config import loader as config
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "ARMCTL_LOCK_DIR": str(tmp_path)}
+    cfg = tmp_path / "so101.toml"
+    cfg.write_text((ROOT / "config" / "so101.toml").read_text())
+    before = cfg.read_bytes()
+    out = tmp_path / "calibrated.toml"
+    server = subprocess.Popen([sys.executable, "-m", "armctl", "--config", str(cfg), "sim-bus",
+                               "--hand"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, env=env)
+    try:
+        assert server.stdout is not None and server.stderr is not None
+        path = server.stdout.readline().strip()
+        while not (line := server.stderr.readline()).startswith("hand: "):
+            assert line, "sim-bus --hand ended before naming its hand socket"
+        sock = line.split()[1]
+        res = subprocess.run([sys.executable, "-m", "armctl", "--config", str(cfg), "--port",
+                              path, "calibrate", "--hand-at", sock, "--output", str(out)],
+                             capture_output=True, text=True, env=env, timeout=180)
+        assert res.returncode == 0, res.stdout[-2000:] + res.stderr
+    finally:
+        server.send_signal(signal.SIGINT)
+        try:
+            server.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            raise
+    assert cfg.read_bytes() == before  # the arm's own config: untouched
+    nominal, done = config.load(cfg), config.load(out)
+    assert not done.needs_calibration
+    for a, b in zip(nominal.joints, done.joints, strict=True):
+        assert b.direction == a.direction, a.name
+        assert abs(b.min_rad - a.min_rad) < 0.01 and abs(b.max_rad - a.max_rad) < 0.01, a.name
+
+
+def test_the_hand_socket_refuses_what_a_hand_cannot_do(tmp_path: Path) -> None:
+    from armctl.bus import create_bus
+    from armctl.bus.sim.hand import Hand, Span
+    from armctl.bus.sim.hand_remote import HandServer, RemoteHand
+    from armctl.errors import BusError
+
+    bus = create_bus("sim", family="feetech", servos={1: "sts3215"})
+    spans = [Span(1, 1000, 3000, 2048)]
+    server = HandServer(Hand(bus.sim, spans), str(tmp_path / "hand.sock"))
+    server.start()
+    remote = RemoteHand(server.path, spans)
+    try:
+        remote.place({1: 2100})
+        assert bus.sim.servo(1).get("present_position") == 2100
+        with pytest.raises(BusError, match="no servo"):
+            remote.nudge(9, 10)
+        bus.sim.servo(1).set("torque_enable", 1)
+        with pytest.raises(BusError, match="torque is on"):
+            remote.nudge(1, 100)
+        assert server.pause.is_set()  # the leader motion holds while a client talks
+    finally:
+        remote.close()
+        server.stop()
+    with pytest.raises(BusError, match="cannot reach the scripted hand"):
+        RemoteHand(str(tmp_path / "hand.sock"), spans)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import itertools
 import math
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 from armctl.bus.sim.wire import SimWire
@@ -75,35 +75,47 @@ class Hand:
     # -------------------------------------------------------------- the calibration's sweep
     def calibration_path(self, speed: float = SWEEP_TICKS_S
                          ) -> list[tuple[float, dict[int, float]]]:
-        """Waypoints (seconds from the start, {servo: ticks}) of the range step: each joint in
-        turn from home to its low end, to its high end, and home again, the others held."""
-        out: list[tuple[float, dict[int, float]]] = []
-        t = 0.0
-        pose = {s.servo_id: float(s.home) for s in self.spans}
-        out.append((t, dict(pose)))
-        for s in self.spans:
-            for target in (s.lo, s.hi, s.home):
-                t += abs(target - pose[s.servo_id]) / speed
-                pose[s.servo_id] = float(target)
-                out.append((t, dict(pose)))
-        return out
+        return calibration_path(self.spans, speed)
 
-    def sweep(self, sample: Callable[[], object], speed: float = SWEEP_TICKS_S,
-              step_ticks: float = 40.0) -> None:
-        """Walk ``calibration_path`` in steps of at most ``step_ticks`` (well under half a turn,
-        so an unwrapping reader never loses count), calling ``sample()`` after each step: the
-        calibration's live table reads the servos there, as it does while a person moves them."""
-        path = self.calibration_path(speed)
-        for (_, a), (_, b) in itertools.pairwise(path):
-            n = max(1, math.ceil(max(abs(b[k] - a[k]) for k in a) / step_ticks))
-            for i in range(1, n + 1):
-                self.place({k: a[k] + (b[k] - a[k]) * i / n for k in a})
-                sample()
+    def sweep(self, sample: Callable[[], object], step_ticks: float = 40.0) -> None:
+        """Walk ``calibration_path`` in steps of at most ``step_ticks`` (``sweep_steps``),
+        calling ``sample()`` after each step: the calibration's live table reads the servos
+        there, as it does while a person moves them."""
+        for pose in sweep_steps(self.spans, step_ticks):
+            self.place(pose)
+            sample()
 
     # -------------------------------------------------------------- a leader in teleop
     def leader_pose(self, t: float, amplitude: float = 0.35, period_s: float = 6.0
                     ) -> dict[int, float]:
         return leader_pose(self.spans, t, amplitude, period_s)
+
+
+def calibration_path(spans: Sequence[Span], speed: float = SWEEP_TICKS_S
+                     ) -> list[tuple[float, dict[int, float]]]:
+    """Waypoints (seconds from the start at ``speed`` ticks/s, {servo: ticks}) of the range
+    step: each joint in turn from home to its low end, to its high end, and home again, the
+    others held at home."""
+    out: list[tuple[float, dict[int, float]]] = []
+    t = 0.0
+    pose = {s.servo_id: float(s.home) for s in spans}
+    out.append((t, dict(pose)))
+    for s in spans:
+        for target in (s.lo, s.hi, s.home):
+            t += abs(target - pose[s.servo_id]) / speed
+            pose[s.servo_id] = float(target)
+            out.append((t, dict(pose)))
+    return out
+
+
+def sweep_steps(spans: Sequence[Span], step_ticks: float = 40.0) -> Iterator[dict[int, float]]:
+    """``calibration_path`` in poses at most ``step_ticks`` apart on any joint: well under half
+    a turn, so a reader that unwraps the encoder between two samples never loses count."""
+    path = calibration_path(spans)
+    for (_, a), (_, b) in itertools.pairwise(path):
+        n = max(1, math.ceil(max(abs(b[k] - a[k]) for k in a) / step_ticks))
+        for i in range(1, n + 1):
+            yield {k: a[k] + (b[k] - a[k]) * i / n for k in a}
 
 
 def leader_pose(spans: Sequence[Span], t: float, amplitude: float = 0.35,
@@ -126,9 +138,11 @@ class HandThread:
     """A hand moving the leader motion on the wire's clock in the background (``sim-bus
     --hand``), ``hz`` times a second, until ``stop()``."""
 
-    def __init__(self, hand: Hand, hz: float = 50.0) -> None:
+    def __init__(self, hand: Hand, hz: float = 50.0,
+                 pause: threading.Event | None = None) -> None:
         self.hand = hand
         self.period = 1.0 / hz
+        self.pause = pause or threading.Event()  # set: hold still (the hand is told elsewhere)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="sim-hand", daemon=True)
 
@@ -143,7 +157,9 @@ class HandThread:
         clock = self.hand.wire.clock
         t0 = clock.now()
         while not self._stop.wait(self.period):
-            self.hand.place(self.hand.leader_pose(clock.now() - t0))
+            if not self.pause.is_set():
+                self.hand.place(self.hand.leader_pose(clock.now() - t0))
 
 
-__all__ = ["SWEEP_TICKS_S", "Hand", "HandThread", "Span", "leader_pose"]
+__all__ = ["SWEEP_TICKS_S", "Hand", "HandThread", "Span", "calibration_path", "leader_pose",
+           "sweep_steps"]
