@@ -355,8 +355,8 @@ def sim_bus(
     ctx: typer.Context,
     hand: bool = typer.Option(
         False, "--hand", help="A scripted hand moves the emulated joints (torque off only) as "
-        "a person moves a leader arm: serve it as teleop's --leader-port, or record it. "
-        "(Calibration's hand is calibrate --dry-run --hand: it must see the prompts.)"),
+        "a person moves a leader arm: serve it as teleop's --leader-port, or record it. It "
+        "also listens on a socket (printed) for calibrate --hand-at SOCKET."),
 ) -> None:
     """Emulate the config's servos (the demo arm's without --config) on a pseudo-terminal.
 
