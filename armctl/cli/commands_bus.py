@@ -121,6 +121,11 @@ def scan(
             for k, speed in enumerate(speeds):
                 if speed != bus.baudrate:
                     bus.set_baudrate(speed)
+                if progress is None and len(speeds) > 1:
+                    # not a terminal (a log, a pipe): no redrawn line, but a minute of silence
+                    # reads as a hang; one line per speed on stderr (stdout stays the table)
+                    print(f"scan: trying {speed} bps ({k + 1} of {len(speeds)}), "
+                          f"{len(found)} found so far", file=sys.stderr, flush=True)
                 for n, sid in enumerate(wanted):
                     if progress is not None:
                         progress.show(speed, k, len(speeds), n, len(wanted), len(found))
@@ -229,10 +234,13 @@ def _status_rows(bus: Bus, targets: list[int], names: dict[int, str]) -> tuple[
 
 
 def _status_text(rows: list[dict[str, Any]]) -> str:
-    lines = [f"{'id':>3}  {'joint':<10} {'position':>8} {'volt':>6} {'temp':>6} {'load':>7}"
+    """The status table; the joint column as wide as the longest name (``shoulder_lift``
+    overflowed a fixed 10 and pushed its row out of line)."""
+    w = max([10, *(len(r["joint"] or "-") for r in rows)])
+    lines = [f"{'id':>3}  {'joint':<{w}} {'position':>8} {'volt':>6} {'temp':>6} {'load':>7}"
              f"  torque  errors"]
     for r in rows:
-        head = f"{r['id']:>3}  {r['joint'] or '-':<10}"
+        head = f"{r['id']:>3}  {r['joint'] or '-':<{w}}"
         if "error" in r:
             lines.append(f"{head} {r['error']}")
             continue
@@ -343,7 +351,13 @@ def _hold_goals(st: State, bus: Bus, targets: list[int], configured: bool) -> di
 
 @app.command("sim-bus")
 @user_errors
-def sim_bus(ctx: typer.Context) -> None:
+def sim_bus(
+    ctx: typer.Context,
+    hand: bool = typer.Option(
+        False, "--hand", help="A scripted hand moves the emulated joints (torque off only) as "
+        "a person moves a leader arm: serve it as teleop's --leader-port, or record it. It "
+        "also listens on a socket (printed) for calibrate --hand-at SOCKET."),
+) -> None:
     """Emulate the config's servos (the demo arm's without --config) on a pseudo-terminal.
 
     Prints the tty path and serves until Ctrl-C: point ``armctl --port PATH`` (with a config for
@@ -368,13 +382,33 @@ def sim_bus(ctx: typer.Context) -> None:
     server = PtyServer(wire)
     path = server.start()
     ids = ", ".join(f"{sid} ({wire.servos[sid].model.name})" for sid in sorted(wire.servos))
+    mover = control = None
+    if hand:
+        from armctl.bus.sim.hand import Hand, HandThread
+        from armctl.bus.sim.hand_remote import HandServer
+        from armctl.calibration.hand import spans
+
+        wire.record_trace = False  # served until Ctrl-C: the trace must not grow for hours
+        the_hand = Hand(wire, spans(cfg))
+        control = HandServer(the_hand)
+        mover = HandThread(the_hand, pause=control.pause)
     typer.echo(path)
-    typer.echo(f"serving {cfg.bus.family} servos {ids} at {wire.baudrate} bps; Ctrl-C stops",
-               err=True)
+    typer.echo(f"serving {cfg.bus.family} servos {ids} at {wire.baudrate} bps"
+               + ("; a scripted hand moves every joint whose torque is off" if hand else "")
+               + "; Ctrl-C stops", err=True)
     try:
+        if control is not None and mover is not None:
+            sock = control.start()
+            typer.echo(f"hand: {sock} (calibrate --port {path} --hand-at {sock} --output FILE "
+                       "tells it what to do)", err=True)
+            mover.start()
         while True:
             time.sleep(0.5)
     except KeyboardInterrupt:
         typer.echo("sim-bus: stopped", err=True)
     finally:
+        if mover is not None:
+            mover.stop()
+        if control is not None:
+            control.stop()
         server.stop()

@@ -20,8 +20,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from armctl.errors import StorageError
-from armctl.record import take as record
 from armctl.record import recorder
+from armctl.record import take as record
 from tests.support.files import (
     ROOT,
     calibrated,

@@ -26,8 +26,8 @@ from hypothesis import strategies as st
 from armctl.arm.core import Arm
 from armctl.clock import VirtualClock
 from armctl.errors import ConfigError
-from armctl.record import take as record
 from armctl.record import replay
+from armctl.record import take as record
 from tests.support.robust import assert_clean, invoke, time_bound
 from tests.support.teleop import demo_text, follower_goals, so101
 
