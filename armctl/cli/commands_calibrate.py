@@ -57,6 +57,9 @@ def calibrate(
     import_lerobot: Path | None = typer.Option(
         None, "--import-lerobot", metavar="FILE", help="Import a LeRobot calibration JSON "
         "instead of measuring."),
+    export_lerobot: Path | None = typer.Option(
+        None, "--export-lerobot", metavar="FILE", help="Write this config's calibration as a "
+        "LeRobot calibration JSON (for LeRobot's robot classes); change nothing else."),
     write_servo_limits: bool = typer.Option(
         False, "--write-servo-limits", help="After saving, also write each range into the "
         "servo's own limit registers (asks first; verified by read-back)."),
@@ -73,6 +76,17 @@ def calibrate(
     announce(cfg, st)
     if check:
         _check(cfg, st)
+        return
+    if export_lerobot is not None:  # reads the config only: no bus, no question
+        from armctl.calibration import lerobot_export
+
+        if cfg.needs_calibration and not st.allow_uncalibrated:
+            raise CalibrationError(
+                f"{cfg.name} is not calibrated (needs_calibration = true): LeRobot would get "
+                "its nominal values", hint="calibrate it first (or --allow-uncalibrated)")
+        written = lerobot_export.write(cfg, export_lerobot)
+        emit(st, {"output": str(written), "motors": list(lerobot_export.lerobot_calibration(cfg))},
+             f"wrote LeRobot's calibration of {cfg.name} to {written}")
         return
     if cfg.builtin and output is None:
         raise CalibrationError(

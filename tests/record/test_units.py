@@ -1,0 +1,219 @@
+"""LeRobot's units against an independent transcription of LeRobot's formulas, on random
+calibrations; and ``calibrate --export-lerobot``, with the import-then-export round trip.
+
+The transcription below is written from LeRobot's ``src/lerobot/motors/motors_bus.py``
+(``MotorsBus._normalize`` / ``_unnormalize``, scalar Python as there), not from armctl's code.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+from typer.testing import CliRunner
+
+from armctl.calibration import lerobot as lerobot_import
+from armctl.calibration import lerobot_export
+from armctl.calibration.result import apply_to_text
+from armctl.cli.main import app
+from armctl.config import loader as config
+from armctl.errors import ArmError, ConfigError
+from armctl.record import units
+from tests.support.calibration import ROOT
+
+runner = CliRunner()
+
+
+# ----------------------------------------------------------------------- LeRobot, transcribed
+def lr_normalize(val: int, mode: str, min_: int, max_: int, drive_mode: bool, max_res: int
+                 ) -> float:
+    bounded_val = min(max_, max(min_, val))
+    if mode == "range_m100_100":
+        norm = (((bounded_val - min_) / (max_ - min_)) * 200) - 100
+        return -norm if drive_mode else norm
+    if mode == "range_0_100":
+        norm = ((bounded_val - min_) / (max_ - min_)) * 100
+        return 100 - norm if drive_mode else norm
+    mid = (min_ + max_) / 2
+    return (val - mid) * 360 / max_res
+
+
+def lr_unnormalize(val: float, mode: str, min_: int, max_: int, drive_mode: bool,
+                   max_res: int) -> int:
+    if mode == "range_m100_100":
+        val = -val if drive_mode else val
+        bounded_val = min(100.0, max(-100.0, val))
+        return int(((bounded_val + 100) / 200) * (max_ - min_) + min_)
+    if mode == "range_0_100":
+        val = 100 - val if drive_mode else val
+        bounded_val = min(100.0, max(0.0, val))
+        return int((bounded_val / 100) * (max_ - min_) + min_)
+    mid = (min_ + max_) / 2
+    return int((val * max_res / 360) + mid)
+
+
+MODES = ("range_m100_100", "range_0_100", "degrees")
+
+
+@st.composite
+def motors(draw: Any) -> units.MotorUnits:
+    lo = draw(st.integers(0, 4094))
+    hi = draw(st.integers(lo + 1, 4095))
+    return units.MotorUnits(
+        name="m", servo_id=1, mode=draw(st.sampled_from(MODES)), range_min=lo, range_max=hi,
+        drive_mode=draw(st.integers(0, 1)), apply_drive_mode=draw(st.booleans()),
+        resolution=4096, homing_offset=draw(st.integers(-2047, 2047)))
+
+
+@given(m=motors(), ticks=st.lists(st.integers(0, 4095), min_size=1, max_size=20))
+@settings(max_examples=300, deadline=None)
+def test_normalize_is_lerobots_formula(m: units.MotorUnits, ticks: list[int]) -> None:
+    got = units.normalize(m, np.array(ticks))
+    want = [lr_normalize(t, m.mode, m.range_min, m.range_max,
+                         m.apply_drive_mode and bool(m.drive_mode), 4095) for t in ticks]
+    assert got.tolist() == pytest.approx(want, abs=1e-9)
+
+
+@given(m=motors(), data=st.data())
+@settings(max_examples=300, deadline=None)
+def test_ticks_come_back_exactly_and_lerobot_lands_within_a_tick(m: units.MotorUnits,
+                                                                 data: Any) -> None:
+    t = data.draw(st.integers(m.range_min, m.range_max))
+    v = float(units.normalize(m, np.array([t]))[0])
+    back = units.unnormalize(m, np.array([v]))
+    assert int(np.rint(back[0])) == t
+    lr = lr_unnormalize(v, m.mode, m.range_min, m.range_max,
+                        m.apply_drive_mode and bool(m.drive_mode), 4095)
+    assert t - 1 <= lr <= t  # LeRobot's int() truncates: a tick low at worst
+
+
+# ---------------------------------------------------------------- from an armctl calibration
+def so101_text() -> str:
+    text = (ROOT / "config" / "so101.toml").read_text()
+    return text.replace('backend = "feetech"', 'backend = "sim"\nfamily = "feetech"')
+
+
+@st.composite
+def lerobot_files(draw: Any) -> dict[str, dict[str, int]]:
+    """LeRobot calibrations of an SO-101: each range about its middle, wide enough for the
+    shipped config's rest pose and gripper angles after import."""
+    out = {}
+    for k, name in enumerate(units.LEROBOT_ARM_MOTORS):
+        mid = draw(st.integers(1700, 2400))
+        lo = mid - draw(st.integers(1300, 1690))
+        hi = mid + draw(st.integers(1300, 1690))
+        out[name] = {"id": k + 1, "drive_mode": draw(st.integers(0, 1)),
+                     "homing_offset": draw(st.integers(-2047, 2047)),
+                     "range_min": lo, "range_max": hi}
+    return out
+
+
+def imported(data: dict[str, dict[str, int]]) -> config.ArmConfig:
+    text = so101_text().replace("open_deg = 80", "open_deg = 60")
+    cfg = config.loads(text)
+    results, _ = lerobot_import.to_results(cfg, lerobot_import.parse(data))
+    new = apply_to_text(text, results, all_joints=True)
+    return config.loads(new)
+
+
+@given(data=lerobot_files())
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_import_then_export_is_byte_stable(data: dict[str, dict[str, int]]) -> None:
+    text = json.dumps(data, indent=4)  # as LeRobot's draccus.dump(..., indent=4) writes it
+    try:
+        cfg = imported(json.loads(text))
+    except ArmError:
+        assume(False)  # a range the shipped config's other values do not fit
+        raise
+    assert lerobot_export.to_json(cfg) == text
+
+
+@given(data=lerobot_files(), mode=st.sampled_from(units.UNITS), seed=st.integers(0, 2**32 - 1))
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_an_arms_angles_in_lerobots_units(data: dict[str, dict[str, int]], mode: Any,
+                                          seed: int) -> None:
+    """What LeRobot's so101_follower records for the servo ticks armctl read: from the angles
+    armctl keeps, through the arm's calibration, equal to LeRobot's formula on the ticks."""
+    try:
+        cfg = imported(data)
+    except ArmError:
+        assume(False)
+        raise
+    rng = np.random.default_rng(seed)
+    ticks = np.column_stack([rng.integers(data[n]["range_min"], data[n]["range_max"] + 1, 25)
+                             for n in units.LEROBOT_ARM_MOTORS])
+    from armctl.plan.model import joint_map
+
+    angles = joint_map(cfg.joints).to_angles(ticks)  # what armctl's reading is, in rad
+    um = units.unit_map(cfg, "so101_follower", mode)
+    got = um.from_ticks(units.ticks_from_angles(cfg, angles))
+    for k, name in enumerate(units.LEROBOT_ARM_MOTORS):
+        c = data[name]
+        nm = "range_0_100" if name == "gripper" else (
+            "degrees" if mode == "degrees" else "range_m100_100")
+        want = [lr_normalize(int(t), nm, c["range_min"], c["range_max"],
+                             bool(c["drive_mode"]), 4095) for t in ticks[:, k]]
+        assert got[:, k].tolist() == pytest.approx(want, abs=1e-9), name
+    assert um.to_ticks(got).tolist() == ticks.tolist()
+
+
+def test_a_robot_type_with_other_joints_is_refused() -> None:
+    text = so101_text().replace('name = "wrist_roll"', 'name = "x"').replace(
+        "wrist_roll = 0", "x = 0")
+    cfg = config.loads(text)
+    with pytest.raises(ConfigError, match=r"--robot-type koch_follower: the arm has no joint "
+                       r"'wrist_roll' \(LeRobot's koch_follower has shoulder_pan, "):
+        units.unit_map(cfg, "koch_follower", "range")
+    um = units.unit_map(cfg, "my_arm", "degrees")  # an unknown type keeps the config's names
+    assert um.feature_names[4] == "x.pos" and um.modes["gripper"] == "range_0_100"
+    assert um.modes["x"] == "degrees"
+
+
+def test_values_outside_lerobots_bounds_are_refused_not_clipped() -> None:
+    um = units.unit_map(config.loads(so101_text()), "so101_follower", "range")
+    row = np.zeros((1, 6))
+    row[0, 2] = 100.5
+    with pytest.raises(ConfigError, match=r"elbow_flex.pos is 100.5 at frame 0"):
+        um.to_ticks(row)
+    row[0, 2] = math.nan
+    with pytest.raises(ConfigError, match="elbow_flex"):
+        um.to_ticks(row)
+
+
+# -------------------------------------------------------------------------------- the CLI
+def test_export_lerobot_writes_lerobots_file(tmp_path: Path) -> None:
+    src = tmp_path / "so101.toml"
+    src.write_text(so101_text().replace("needs_calibration = true", "needs_calibration = false"))
+    out = tmp_path / "follower.json"
+    r = runner.invoke(app, ["--config", str(src), "calibrate", "--export-lerobot", str(out)])
+    assert r.exit_code == 0, r.output
+    data = json.loads(out.read_text())
+    assert list(data) == list(units.LEROBOT_ARM_MOTORS)
+    assert all(list(v) == ["id", "drive_mode", "homing_offset", "range_min", "range_max"]
+               for v in data.values())
+    assert out.read_text() == lerobot_export.to_json(config.load(src))
+    # again: the previous file kept
+    r = runner.invoke(app, ["--config", str(src), "calibrate", "--export-lerobot", str(out)])
+    assert r.exit_code == 0 and (tmp_path / "follower.json.bak").exists()
+
+
+def test_export_lerobot_refuses_an_uncalibrated_arm_and_a_bad_place(tmp_path: Path) -> None:
+    src = tmp_path / "so101.toml"
+    src.write_text(so101_text())
+    out = tmp_path / "a.json"
+    r = runner.invoke(app, ["--config", str(src), "calibrate", "--export-lerobot", str(out)])
+    assert r.exit_code != 0 and "not calibrated" in r.output and not out.exists()
+    assert "Traceback" not in r.output
+    src.write_text(src.read_text().replace("needs_calibration = true",
+                                           "needs_calibration = false"))
+    for bad in (tmp_path / "missing" / "a.json", tmp_path, Path("/proc/self/x.json"),
+                tmp_path / ("n" * 250 + ".json")):
+        r = runner.invoke(app, ["--config", str(src), "calibrate", "--export-lerobot", str(bad)])
+        assert r.exit_code == 3, (bad, r.output)
+        assert "Traceback" not in r.output and len(r.output.strip().splitlines()) <= 2
