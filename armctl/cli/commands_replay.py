@@ -1,7 +1,7 @@
 """``replay`` and ``export-lerobot``: a recording (``armctl record``) played back within the
 arm's limits, or written as a LeRobot dataset. The logic is in ``armctl.record.take`` and
-``armctl.record.lerobot``; this module checks the command line and the file before any arm is
-opened, and reports."""
+``armctl.record.lerobot`` (LeRobot v3.0); this module checks the command line and the file
+before any arm is opened, and reports."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from armctl.cli.checks import bounded, plot_file
 #: replay's pace factor (--speed), as ``record.plan_replay`` checks it
 SPEED_FACTOR = Bound("", 0.05, 10.0)
 #: a LeRobot dataset's frame rate (--fps), as ``lerobot_export`` checks it
-FPS = Bound("fps", 1.0, 1000.0)
+FPS = Bound("fps", 1, 1000, integer=True)
 
 
 @app.command("replay")
@@ -79,25 +79,36 @@ def replay(
 @user_errors
 def export_lerobot(
     ctx: typer.Context,
-    file: Path = typer.Argument(..., help="A recording (CSV from armctl record)."),
-    outdir: Path = typer.Argument(..., help="The dataset directory to create (must not "
-                                  "exist)."),
-    fps: float = typer.Option(30.0, "--fps", help="Frames per second of the dataset (the "
-                              "recording is resampled on that grid).",
-                              callback=bounded("--fps", FPS)),
+    files: list[Path] = typer.Argument(..., metavar="TAKE.csv... OUTDIR", help="Recordings "
+                                       "(CSV from armctl record), one episode each, then the "
+                                       "dataset directory (created, or added to)."),
+    fps: int = typer.Option(30, "--fps", help="Frames per second of the dataset (each frame "
+                            "takes the take's nearest sample).", callback=bounded("--fps", FPS)),
     task: str = typer.Option("teleoperated with armctl", "--task", help="The task, in words "
                              "(what a language-conditioned policy is told)."),
-    robot_type: str | None = typer.Option(None, "--robot-type", help="info.json's robot_type "
-                                          "(e.g. so101_follower)."),
+    robot_type: str | None = typer.Option(None, "--robot-type", help="LeRobot's robot type "
+                                          "(so101_follower, so100_follower, koch_follower; its "
+                                          "motor names are checked)."),
+    units: str = typer.Option("range", "--units", help="range: LeRobot's RANGE_M100_100 "
+                              "(gripper RANGE_0_100); degrees: LeRobot's use_degrees."),
 ) -> None:
-    """Write a recording as a LeRobot dataset (format v2.1: meta/info.json, one Parquet file a
-    episode), for training a LeRobot policy. Needs pyarrow: pip install 'armctl[lerobot]'."""
+    """Write takes as a LeRobot v3.0 dataset, in LeRobot's units from the arm's calibration
+    (--config), for training a LeRobot policy. Needs pyarrow: pip install 'armctl[lerobot]'."""
     st = state(ctx)
+    from armctl.cli.common import load_config
+    from armctl.errors import UsageError
     from armctl.record.lerobot import export
+    from armctl.record.units import UNITS
 
-    # export() loads the recording and bounds its frames before it imports pyarrow
-    info = export(file, outdir, fps=fps, task=task, robot_type=robot_type)
-    emit(st, {"dataset": str(outdir), "frames": info["total_frames"], "fps": info["fps"],
-              "codebase_version": info["codebase_version"]},
-         f"wrote a LeRobot dataset ({info['codebase_version']}, {info['total_frames']} frames "
-         f"at {info['fps']} fps) to {outdir}")
+    if len(files) < 2:
+        raise UsageError("export-lerobot needs at least one take and the dataset directory",
+                         hint="armctl export-lerobot TAKE.csv [TAKE.csv...] OUTDIR")
+    if units not in UNITS:
+        raise UsageError(f"--units must be one of {', '.join(UNITS)}, not {units!r}")
+    *takes, outdir = files
+    cfg = load_config(st)
+    info = export(takes, outdir, cfg=cfg, fps=fps, task=task, robot_type=robot_type,
+                  units=units)  # type: ignore[arg-type]
+    emit(st, info, f"wrote {len(info['episodes'])} episode(s) ({sum(info['frames'])} frames at "
+         f"{fps} fps, {units} units) to the LeRobot v3.0 dataset {info['dataset']}: now "
+         f"{info['total_episodes']} episode(s), {info['total_frames']} frames")

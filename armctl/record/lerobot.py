@@ -1,201 +1,159 @@
-"""A recording (``armctl record``'s CSV) as a LeRobot dataset, so it can train a LeRobot policy.
+"""Recordings (``armctl record``'s CSV takes) as a LeRobot v3.0 dataset: one episode a take, in
+LeRobot's units (``armctl export-lerobot TAKE.csv... OUTDIR``).
 
-The layout is LeRobot's dataset format v2.1 (one Parquet file per episode, JSON-lines metadata),
-the last one LeRobot writes episode by episode; LeRobot converts it to its newer v3.0 (episodes
-packed together) with its own script (``lerobot.datasets.v30.convert_dataset_v21_to_v30``)::
+A take's rows come when the loop wrote them; a dataset's frames are at exactly k / fps
+(LeRobot checks the spacing). Each frame takes the take's sample nearest to its time, so every
+value is a reading the servo gave (in ticks, exactly what LeRobot's ``so101_follower`` would have
+normalised), never an interpolation between two. ``observation.state`` is the follower's
+reading; ``action`` what it was told: the leader's angles during teleop (held inside the
+follower's range, as teleop holds the follower there), or, hand-guided, the next frame's state.
 
-    OUTDIR/meta/info.json                        the schema: fps, features, path templates
-    OUTDIR/meta/episodes.jsonl                   {"episode_index": 0, "tasks": [...], "length": N}
-    OUTDIR/meta/tasks.jsonl                      {"task_index": 0, "task": "..."}
-    OUTDIR/meta/episodes_stats.jsonl             min/max/mean/std/count of every feature
-    OUTDIR/data/chunk-000/episode_000000.parquet one row a frame
-
-A frame: ``observation.state`` (the follower's present angles), ``action`` (what it was told:
-the leader's angles during teleop; for a hand-guided recording, without a leader, the next
-frame's state, where the hand took it by then), both float32 in **degrees** in the recording's joint
-order, named ``<joint>.pos`` as LeRobot's SO-101 names them; then ``timestamp`` (s),
-``frame_index``, ``episode_index``, ``index`` and ``task_index``. LeRobot checks that
-timestamps step by exactly 1/fps, while a recording's rows come when the loop wrote them, so the
-recording is resampled on that grid (linear interpolation, never past its last sample).
-
-pyarrow (the ``[lerobot]`` extra) is imported here only, when the export runs.
+Every angle is checked before it is converted: finite, on the servo's encoder and inside the
+arm's recorded end stops (2 ticks of slack, as ``JointMap.check_present``); a take of another
+arm, or a corrupted one, is refused naming the joint and the sample. The units and the
+calibration: ``armctl.record.units``; the files: ``armctl.record.dataset``.
 """
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import shutil
-import tempfile
-from collections.abc import Mapping
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from armctl.errors import ArmError, ConfigError
-from armctl.record.take import LEADER_PREFIX, load
+from armctl.errors import ConfigError
+from armctl.record.dataset import MAX_EPISODE_S, DatasetSpec, DatasetWriter, Episode
+from armctl.record.take import LEADER_PREFIX, Recording, load
 
-CODEBASE_VERSION = "v2.1"
-CHUNKS_SIZE = 1000
-DATA_PATH = "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet"
-DEFAULT_FPS = 30.0
+if TYPE_CHECKING:
+    from armctl.config.loader import ArmConfig
+    from armctl.record.units import UnitMap, Units
+
+DEFAULT_FPS = 30
 DEFAULT_TASK = "teleoperated with armctl"
+#: the most frames an exported episode may have: MAX_EPISODE_S at 1000 fps
+MAX_FRAMES = int(MAX_EPISODE_S * 1000) + 1
 
 
-def _pyarrow() -> Any:
-    try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-    except ImportError:
-        raise ArmError(
-            "exporting to LeRobot's format needs pyarrow (to write Parquet)",
-            hint="install it: pip install -e '.[lerobot]' in a source checkout of armctl, "
-            "or pip install 'armctl[lerobot]'",
-        ) from None
-    return pa, pq
+def frame_count(last_time: float, fps: int, path: str | None = None) -> int:
+    """How many frames the grid k / fps up to ``last_time`` (s) has; refused (before anything
+    is allocated) past what an episode may hold, and for a time that is no number."""
+    t = float(last_time)
+    if not math.isfinite(t) or t < 0 or t > MAX_EPISODE_S:
+        raise ConfigError(f"the take lasts {t:.4g} s, more than the {MAX_EPISODE_S:.0f} s an "
+                          "episode may (LeRobot's float32 timestamps hold k/fps to 1e-4 s only "
+                          "below 1024 s)", path=path, hint="cut it into shorter takes")
+    return math.floor(t * fps + 1e-9) + 1
 
 
-#: the most frames an exported episode may have (46 hours at 30 fps; a few hundred MB)
-MAX_FRAMES = 5_000_000
-
-
-def frame_count(last_time: float, fps: float) -> int:
-    """How many frames the grid k / fps up to ``last_time`` (s) has."""
-    return math.floor(float(last_time) * fps + 1e-9) + 1
-
-
-def check_frames(last_time: float, fps: float, path: str | None = None) -> None:
-    """Refuse before anything is allocated: the resampled grid is allocated whole."""
-    frames = frame_count(last_time, fps)
-    if frames > MAX_FRAMES:
-        raise ConfigError(f"the recording lasts {float(last_time):.4g} s: {frames} frames at "
-                          f"{fps:g} fps, more than the {MAX_FRAMES} an episode may have here",
-                          path=path, hint="export part of it (cut it into shorter files)")
-
-
-def resample(times: np.ndarray, values: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
-    """``values`` (N, n) at ``times`` -> on the grid k / fps up to the last sample (at most
-    ``MAX_FRAMES``)."""
-    check_frames(float(times[-1]), fps)
+def nearest_rows(times: np.ndarray, fps: int) -> np.ndarray:
+    """For each frame k, the row whose time is nearest to k / fps (the earlier on a tie)."""
     n = frame_count(float(times[-1]), fps)
     grid = np.arange(n) / fps
-    out = np.empty((n, values.shape[1]))
-    for j in range(values.shape[1]):
-        out[:, j] = np.interp(grid, times, values[:, j])
-    return grid, out
+    right = np.searchsorted(times, grid, side="left").clip(0, len(times) - 1)
+    left = (right - 1).clip(0, len(times) - 1)
+    take_left = np.abs(grid - times[left]) <= np.abs(times[right] - grid)
+    out: np.ndarray = np.where(take_left, left, right)
+    return out
 
 
-def _stats(values: np.ndarray) -> dict[str, list[float] | list[int]]:
-    v = np.asarray(values, dtype=np.float64)
-    if v.ndim == 1:
-        v = v[:, None]
-    return {"min": v.min(axis=0).tolist(), "max": v.max(axis=0).tolist(),
-            "mean": v.mean(axis=0).tolist(), "std": v.std(axis=0).tolist(),
-            "count": [int(v.shape[0])]}
+def checked_ticks(cfg: ArmConfig, angles: np.ndarray, what: str, path: str | None,
+                  slack_ticks: float = 2.0) -> np.ndarray:
+    """Angles (rad, (frames, n), the config's joint order) -> integer ticks, each checked:
+    inside the recorded end stops (with ``slack_ticks``) and on the encoder."""
+    from armctl.plan.model import joint_map
+
+    jm = joint_map(cfg.joints)
+    a = np.asarray(angles, dtype=np.float64)
+    slack = slack_ticks / jm.scale
+    finite = np.isfinite(a)
+    bad = ~finite | (a < jm.stop_lo - slack) | (a > jm.stop_hi + slack)
+    ticks = np.rint(jm.raw_ticks(np.where(finite, a, 0.0)))
+    bad |= (ticks < jm.tick_lo) | (ticks > jm.tick_hi)
+    if bad.any():
+        row, col = (int(v[0]) for v in np.nonzero(bad))
+        j = jm.joints[col]
+        lo, hi = (math.degrees(x) for x in j.stops)
+        v = a[row, col]
+        said = "no finite number" if not math.isfinite(v) else f"{math.degrees(v):.6g} deg"
+        raise ConfigError(f"{what} of {j.name!r} at frame {row} is {said}, outside its range "
+                          f"{lo:g}..{hi:g} deg", path=path,
+                          hint="not a take of this arm (--config), or a corrupted one; "
+                               "nothing was written")
+    return ticks
 
 
-def export(recording: str | Path, outdir: str | Path, *, fps: float = DEFAULT_FPS,
-           task: str = DEFAULT_TASK, robot_type: str | None = None) -> dict[str, Any]:
-    """Write the dataset; returns its ``info.json``. ``outdir`` must not exist (nothing is
-    overwritten): the dataset is written beside it and renamed into place whole."""
-    if not (math.isfinite(fps) and 1 <= fps <= 1000):
-        raise ConfigError(f"--fps must be from 1 to 1000, not {fps:g}")
+def episode_from_take(cfg: ArmConfig, um: UnitMap, rec: Recording, lead: Recording | None,
+                      fps: int, task: str) -> Episode:
+    from armctl.plan.model import joint_map
+
+    where = str(rec.path) if rec.path else None
+    names = [j.name for j in cfg.joints]
+    rows = nearest_rows(rec.times, fps)
+    state_ticks = checked_ticks(cfg, rec.for_joints(names)[rows], "the follower's angle",
+                                where)
+    if lead is not None and lead.names:
+        jm = joint_map(cfg.joints)
+        q = lead.for_joints(names)[rows]
+        if not np.isfinite(q).all():
+            raise ConfigError("the leader's angles are not all finite", path=where)
+        goal = np.clip(q, jm.stop_lo, jm.stop_hi)  # as teleop held the follower
+        action_ticks = checked_ticks(cfg, goal, "the leader's angle", where)
+    else:
+        action_ticks = np.vstack([state_ticks[1:], state_ticks[-1:]])
+    return Episode(state=um.from_ticks(state_ticks), action=um.from_ticks(action_ticks),
+                   task=task)
+
+
+def spec_for(cfg: ArmConfig, um: UnitMap, fps: int,
+             cameras: dict[str, Any] | None = None) -> DatasetSpec:
+    from armctl.calibration.lerobot_export import lerobot_calibration
+
+    return DatasetSpec(fps=fps, robot_type=um.robot_type, joint_names=tuple(um.feature_names),
+                       cameras=cameras or {},
+                       armctl={"units": um.units, "modes": um.modes, "arm": cfg.name,
+                               "calibration": lerobot_calibration(cfg)})
+
+
+def export(recordings: Sequence[str | Path], outdir: str | Path, *, cfg: ArmConfig,
+           fps: int = DEFAULT_FPS, task: str = DEFAULT_TASK, robot_type: str | None = None,
+           units: Units = "range") -> dict[str, Any]:
+    """Each take an episode of the dataset at ``outdir`` (created, or appended to when it is
+    a dataset of the same arm, units and fps). Every take is loaded and checked before the
+    first episode is written; returns a summary."""
+    from armctl.record.units import unit_map
+
+    if isinstance(fps, bool) or not (isinstance(fps, int) and 1 <= fps <= 1000):
+        raise ConfigError(f"--fps must be a whole number from 1 to 1000, not {fps}",
+                          hint="LeRobot's info.json holds an integer fps")
     if not task.strip():
         raise ConfigError("--task must not be empty", hint="describe what was done, in words")
-    out = Path(outdir)
-    if out.exists():
-        raise ConfigError("the output directory already exists", path=str(out),
-                          hint="name a new directory; nothing was written")
-    rec = load(recording)
-    check_frames(float(rec.times[-1]), fps, str(rec.path))
-    lead = load(recording, LEADER_PREFIX)
-    names = list(rec.names)
-    if not names:
-        raise ConfigError("the recording has no joint columns", path=str(rec.path))
-    state = np.degrees(rec.angles)
-    if lead.names:
-        if list(lead.names) != names:
-            raise ConfigError("the leader's columns are not the follower's joints",
-                              path=str(rec.path),
-                              hint="leader_<joint>_deg for every <joint>_deg, in order")
-        times, both = resample(rec.times, np.hstack([state, np.degrees(lead.angles)]), fps)
-        state, action = both[:, :len(names)], both[:, len(names):]
-    else:  # hand-guided: where the hand took it by the next frame
-        times, state = resample(rec.times, state, fps)
-        action = np.vstack([state[1:], state[-1:]])
-    n = len(names)
-    frames = len(times)
-    pa, pq = _pyarrow()
-
-    vec = pa.list_(pa.float32(), n)
-    table = pa.table({
-        "observation.state": pa.array(state.astype(np.float32).tolist(), type=vec),
-        "action": pa.array(action.astype(np.float32).tolist(), type=vec),
-        "timestamp": pa.array(times.astype(np.float32), type=pa.float32()),
-        "frame_index": pa.array(np.arange(frames), type=pa.int64()),
-        "episode_index": pa.array(np.zeros(frames, dtype=np.int64), type=pa.int64()),
-        "index": pa.array(np.arange(frames), type=pa.int64()),
-        "task_index": pa.array(np.zeros(frames, dtype=np.int64), type=pa.int64()),
-    })
-    joint_names = [f"{name}.pos" for name in names]
-
-    def scalar(dtype: str) -> dict[str, Any]:
-        return {"dtype": dtype, "shape": [1], "names": None}
-
-    features: dict[str, Any] = {
-        "action": {"dtype": "float32", "shape": [n], "names": joint_names},
-        "observation.state": {"dtype": "float32", "shape": [n], "names": joint_names},
-        "timestamp": scalar("float32"),
-        "frame_index": scalar("int64"),
-        "episode_index": scalar("int64"),
-        "index": scalar("int64"),
-        "task_index": scalar("int64"),
-    }
-    info = {
-        "codebase_version": CODEBASE_VERSION,
-        "robot_type": robot_type,
-        "total_episodes": 1,
-        "total_frames": frames,
-        "total_tasks": 1,
-        "total_videos": 0,
-        "total_chunks": 1,
-        "chunks_size": CHUNKS_SIZE,
-        "fps": int(fps) if float(fps).is_integer() else fps,
-        "splits": {"train": "0:1"},
-        "data_path": DATA_PATH,
-        "video_path": None,
-        "features": features,
-    }
-    columns: Mapping[str, np.ndarray] = {
-        "observation.state": state, "action": action, "timestamp": times,
-        "frame_index": np.arange(frames), "episode_index": np.zeros(frames),
-        "index": np.arange(frames), "task_index": np.zeros(frames),
-    }
-    stats = {"episode_index": 0, "stats": {k: _stats(v) for k, v in columns.items()}}
-
-    parent = out.resolve().parent
-    if not parent.is_dir():
-        raise ConfigError("the output directory's parent does not exist", path=str(parent))
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
+    if not recordings:
+        raise ConfigError("no take to export")
+    um = unit_map(cfg, robot_type, units)
+    episodes = []
+    for path in recordings:
+        rec = load(path)
+        frame_count(float(rec.times[-1]), fps, str(rec.path))
+        lead = load(path, LEADER_PREFIX)
+        episodes.append(episode_from_take(cfg, um, rec, lead if lead.names else None, fps,
+                                          task))
+    writer = DatasetWriter(outdir, spec_for(cfg, um, fps))
     try:
-        (tmp / "meta").mkdir()
-        data = tmp / DATA_PATH.format(episode_chunk=0, episode_index=0)
-        data.parent.mkdir(parents=True)
-        pq.write_table(table, data)
+        indices = [writer.commit(ep) for ep in episodes]
+    except OSError as exc:
+        raise ConfigError(f"cannot write the dataset: {exc.strerror or exc}",
+                          path=str(outdir), hint=f"{writer.committed} take(s) were added "
+                          "whole before this; free space or choose another place") from None
+    finally:
+        writer.close()
+    return {"dataset": str(writer.root), "episodes": indices,
+            "total_episodes": writer.total_episodes, "total_frames": writer.total_frames,
+            "frames": [ep.frames for ep in episodes], "fps": fps, "units": um.units,
+            "codebase_version": "v3.0"}
 
-        def jsonl(name: str, rows: list[dict[str, Any]]) -> None:
-            (tmp / "meta" / name).write_text(
-                "".join(json.dumps(r) + "\n" for r in rows), encoding="utf-8")
 
-        (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=4) + "\n",
-                                               encoding="utf-8")
-        jsonl("episodes.jsonl", [{"episode_index": 0, "tasks": [task], "length": frames}])
-        jsonl("tasks.jsonl", [{"task_index": 0, "task": task}])
-        jsonl("episodes_stats.jsonl", [stats])
-        os.rename(tmp, out)  # whole, or not at all
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return info
+__all__ = ["DEFAULT_FPS", "DEFAULT_TASK", "episode_from_take", "export", "frame_count",
+           "nearest_rows", "spec_for"]
