@@ -25,23 +25,44 @@ FPS = Bound("fps", 1, 1000, integer=True)
 @user_errors
 def replay(
     ctx: typer.Context,
-    file: Path = typer.Argument(..., help="A recording (CSV from armctl record)."),
+    file: Path = typer.Argument(..., help="A recording (CSV from armctl record), or a LeRobot "
+                                "dataset directory with --episode."),
     speed: float = typer.Option(1.0, "--speed", help="Pace factor: 2 plays twice as fast, "
                                 "0.5 at half (never beyond the joints' limits).",
                                 callback=bounded("--speed", SPEED_FACTOR,
                                                  "1 plays at the recorded pace, 0.5 at half")),
     plot: Path | None = typer.Option(None, "--plot", help="Draw the replayed tip path to this "
                                      "PNG file (needs armctl[plot]).", callback=plot_file),
+    episode: int | None = typer.Option(None, "--episode", help="A dataset's episode to replay "
+                                       "(its actions, mapped back through the arm's "
+                                       "calibration)."),
 ) -> None:
     """Play a recording back: a planned approach to its first pose, then the recording,
     re-timed within every joint's limits and checked whole before the first byte."""
     st = state(ctx)
-    from armctl.cli.common import MoveProgress, load_config, make_arm
+    from armctl.cli.common import load_config
     from armctl.record import take as recmod
 
+    if file.is_dir() or episode is not None:
+        from armctl.cli.commands_dataset import replay_dataset
+        from armctl.errors import UsageError
+
+        if episode is None:
+            raise UsageError("replaying a dataset needs --episode K",
+                             hint="armctl replay DATASET --episode 0")
+        replay_dataset(st, file, episode, speed, plot)
+        return
     rec = recmod.load(file)  # a bad file is refused before any port is opened
     # so is a recording of another arm's joints, and an arm that may not move
     rec.check_replayable([j.name for j in load_config(st).joints])
+    play(st, rec, str(file), speed, plot)
+
+
+def play(st: Any, rec: Any, label: str, speed: float, plot: Path | None) -> None:
+    """Replay ``rec`` (an ``armctl.record.take.Recording``) on the arm of the global options."""
+    from armctl.cli.common import MoveProgress, make_arm
+    from armctl.record import take as recmod
+
     with make_arm(st) as arm:
         arm.require_calibrated()
         rp = recmod.plan_replay(arm, rec, speed)
@@ -52,7 +73,7 @@ def replay(
             "recorded_s": round(rp.recorded_seconds, 3), "slowed": rp.slowed,
             "steps": rp.replay.path.steps - 1,
         }
-        text = (f"replay of {file}: {len(rec.times)} samples; approach "
+        text = (f"replay of {label}: {len(rec.times)} samples; approach "
                 f"{rp.approach.path.duration:.2f} s, then {rp.replay.path.duration:.2f} s "
                 f"({rp.replay.path.steps - 1} steps; recorded pace {rp.recorded_seconds:.2f} s"
                 + (", slowed where it was faster than the limits)" if rp.slowed else ")"))

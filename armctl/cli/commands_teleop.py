@@ -33,8 +33,11 @@ LEADER_TIMEOUT_MS = Bound("ms", 1.0, 10_000.0)
 
 def _recording_file(value: Path) -> Path:
     """FILE of ``record``: refused while the command line is parsed (exit 2), before any arm is
-    opened or its torque switched off, if it cannot be written there."""
-    return output_file(value)
+    opened or its torque switched off, if it cannot be written there. A dataset (a directory,
+    or no ``.csv`` suffix) is checked by ``armctl.cli.commands_dataset``."""
+    from armctl.cli.commands_dataset import is_dataset
+
+    return value if is_dataset(value) else output_file(value)
 
 
 _LEADER = typer.Option(None, "--leader", help="The leader arm's config (TOML); its torque "
@@ -317,12 +320,16 @@ def teleop(
              leader_timeout_ms, None, threads)
 
 
+from armctl.cli import commands_dataset as _ds  # noqa: E402  (the dataset options)
+
+
 @app.command("record")
 @user_errors
 def record(
     ctx: typer.Context,
-    file: Path = typer.Argument(..., help="CSV file to write (t_s, then JOINT_deg columns).",
-                                callback=_recording_file),
+    file: Path = typer.Argument(..., help="CSV file to write (t_s, then JOINT_deg columns), or "
+                                "a LeRobot dataset directory (no .csv suffix: created or added "
+                                "to; see docs/datasets.md).", callback=_recording_file),
     leader: Path | None = _LEADER,
     follower: Path | None = _FOLLOWER,
     leader_port: str | None = _LEADER_PORT,
@@ -336,10 +343,27 @@ def record(
     threads: bool = _THREADS,
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace FILE if it exists "
                                    "(default: refused, so a take is never lost to a re-run)."),
+    episodes: int = _ds.EPISODES, episode_s: float = _ds.EPISODE_S, reset_s: float = _ds.RESET_S,
+    task: str = _ds.TASK, fps: int = _ds.FPS, robot_type: str | None = _ds.ROBOT_TYPE,
+    units: str = _ds.UNITS, camera: list[str] | None = _ds.CAMERA,
 ) -> None:
     """Record a session to FILE: during teleop (--leader/--follower: the follower's present
-    angles and the leader's), or hand-guided (--config: that arm's torque off, moved by hand)."""
+    angles and the leader's), or hand-guided (--config: that arm's torque off, moved by hand).
+    To a DATASET_DIR: episodes of a LeRobot v3.0 dataset, with cameras (docs/datasets.md)."""
     st = state(ctx)
+    if _ds.is_dataset(file):
+        from armctl.errors import UsageError
+
+        for option, value in (("--seconds", seconds), ("--overwrite", overwrite)):
+            if value:
+                raise UsageError(f"{option} applies to a CSV recording only", hint="a dataset "
+                                 "takes --episodes and --episode-s, and is added to, never "
+                                 "replaced")
+        _ds.record_dataset(st, file, leader=leader, follower=follower, leader_port=leader_port,
+                           follower_port=follower_port, hz=hz, dry=dry_run, threads=threads,
+                           episodes=episodes, episode_s=episode_s, reset_s=reset_s, task=task,
+                           fps=fps, robot_type=robot_type, units=units, cameras=camera)
+        return
     if file.exists() and not overwrite:  # before any arm is opened or its torque switched off
         from armctl.errors import ConfigError
 
@@ -422,3 +446,9 @@ def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | No
         path = rec.commit()
     emit(st, {"recording": str(path), "samples": rec.rows, "joints": list(arm.names)},
          f"recorded {rec.rows} samples of {', '.join(arm.names)} to {path}")
+
+
+# for ``armctl.cli.commands_dataset`` (``record DATASET_DIR`` opens the arms the same way)
+open_pair = _open_pair
+enter_arm = _enter
+StatusLine = _StatusLine

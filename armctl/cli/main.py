@@ -6,6 +6,7 @@ from armctl.cli import (  # noqa: F401  (each module registers its commands)
     commands_arm,
     commands_bus,
     commands_calibrate,
+    commands_dataset,
     commands_doctor,
     commands_kinematics,
     commands_replay,
