@@ -317,6 +317,7 @@ class Camera:
         self.report = CameraReport(self.arg.name)
         self.last_arrival = -1.0
         self.last_video: EpisodeVideo | None = None
+        self.write_failed = False  # the error is the disk's, not the camera's
         self._t0_set = threading.Event()
         self._t0 = 0.0
 
@@ -408,7 +409,8 @@ class Camera:
                 self.report.frames = video.count
                 k += 1
         except Exception as exc:  # an encoder failure (a full disk) ends the episode, said
-            self.error = f"camera {self.arg.name}: the video cannot be written: {exc}"
+            self.write_failed = True
+            self.error = f"camera {self.arg.name}: its video cannot be written: {exc}"
 
     def finish(self, frames: int, timeout: float) -> EpisodeVideo:
         """End the episode at ``frames`` frames: waits for the camera's frames up to the last

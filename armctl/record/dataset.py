@@ -66,6 +66,18 @@ DEFAULT_TASK = "teleoperated with armctl"
 STATE, ACTION = "observation.state", "action"
 
 
+class DatasetWriteError(ArmError):
+    """The dataset's files cannot be written (a full disk, a device error): exit 1, not a
+    config error; the finished episodes are kept."""
+
+
+def write_failed(exc: OSError, root: Path, committed: int) -> DatasetWriteError:
+    return DatasetWriteError(
+        f"{root}: cannot write the dataset: {exc.strerror or exc}",
+        hint=f"the {committed} episode(s) this run finished are kept whole; free space (or "
+             "choose another place) and record again")
+
+
 def pyarrow() -> tuple[Any, Any]:
     try:
         import pyarrow as pa
@@ -536,6 +548,7 @@ __all__ = [
     "CODEBASE_VERSION",
     "MAX_EPISODE_S",
     "DatasetSpec",
+    "DatasetWriteError",
     "DatasetWriter",
     "Episode",
     "VideoSpec",
@@ -544,4 +557,5 @@ __all__ = [
     "image_stats",
     "next_file",
     "pyarrow",
+    "write_failed",
 ]

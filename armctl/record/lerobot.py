@@ -24,7 +24,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from armctl.errors import ConfigError
-from armctl.record.dataset import MAX_EPISODE_S, DatasetSpec, DatasetWriter, Episode
+from armctl.record.dataset import (
+    MAX_EPISODE_S,
+    DatasetSpec,
+    DatasetWriter,
+    Episode,
+    write_failed,
+)
 from armctl.record.take import LEADER_PREFIX, Recording, load
 
 if TYPE_CHECKING:
@@ -144,9 +150,7 @@ def export(recordings: Sequence[str | Path], outdir: str | Path, *, cfg: ArmConf
     try:
         indices = [writer.commit(ep) for ep in episodes]
     except OSError as exc:
-        raise ConfigError(f"cannot write the dataset: {exc.strerror or exc}",
-                          path=str(outdir), hint=f"{writer.committed} take(s) were added "
-                          "whole before this; free space or choose another place") from None
+        raise write_failed(exc, writer.root, writer.committed) from None
     finally:
         writer.close()
     return {"dataset": str(writer.root), "episodes": indices,

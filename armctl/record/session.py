@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from armctl.errors import ArmError, ConfigError
-from armctl.record.dataset import MAX_EPISODE_S, DatasetWriter, Episode
+from armctl.record.dataset import MAX_EPISODE_S, DatasetWriter, Episode, write_failed
 
 if TYPE_CHECKING:
     from armctl.config.loader import ArmConfig
@@ -185,6 +185,15 @@ class Session:
     def _camera_error(self) -> str | None:
         return next((c.error for c in self.cameras if c.error), None)
 
+    def _camera_fault(self, msg: str) -> ArmError:
+        if any(c.write_failed for c in self.cameras):
+            from armctl.record.dataset import DatasetWriteError
+
+            return DatasetWriteError(f"{msg}; the finished episodes are kept",
+                                     hint="free space (or choose another place) and record "
+                                          "again")
+        return _camera_stopped(msg)
+
     # ------------------------------------------------------------------------------ run
     def run(self, run_episode: EpisodeRunner,
             hold: Callable[[float, threading.Event], None]) -> Result:
@@ -198,12 +207,15 @@ class Session:
                 self.result.rerecorded += 1
                 self.say("episode thrown away; recording it again")
                 continue
+            if not take.t:  # stopped before its first reading: nothing to keep
+                self.result.stopped = "key" if outcome == STOP else "done"
+                break
             self._commit(take)
             done += 1
             err = self._camera_error()
             if err is not None:
                 self.result.stopped = "fault"
-                raise _camera_stopped(err)
+                raise self._camera_fault(err)
             if outcome == STOP:
                 self.result.stopped = "key"
                 break
@@ -309,7 +321,7 @@ class Session:
         for c in self.cameras:
             video = c.last_video
             if c.error is not None or video is None or video.count != n:
-                raise _camera_stopped(c.error or f"camera {c.arg.name} fell short")
+                raise self._camera_fault(c.error or f"camera {c.arg.name} fell short")
             videos[c.arg.key] = video.path
             stats[c.arg.key] = video.stats()
         ep = Episode(state=self.um.from_ticks(present), action=self.um.from_ticks(action),
@@ -317,10 +329,7 @@ class Session:
         try:
             index = self.writer.commit(ep)
         except OSError as exc:
-            raise ConfigError(f"cannot write the dataset: {exc.strerror or exc}",
-                              path=str(self.writer.root),
-                              hint=f"{self.writer.committed} episode(s) of this run were "
-                              "added whole before this; free space and record again") from None
+            raise write_failed(exc, self.writer.root, self.writer.committed) from None
         self.result.added += 1
         self.result.frames.append(n)
         self.result.total_episodes = self.writer.total_episodes

@@ -1,0 +1,280 @@
+"""``armctl record DATASET_DIR``: teleop between two emulated SO-101s (the dry run) with a
+simulated camera, read back by the independent v3.0 reader (``tests/record/v30.py``); append,
+re-record, next and stop keys, Ctrl-C mid-episode, a camera that stops, bad input. And the
+session on its own, fed known ticks, against LeRobot's formulas."""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from armctl.cli.main import app
+from armctl.config import loader as config
+from armctl.record import camera as cam
+from armctl.record import session as sess
+from armctl.record.dataset import DatasetWriter, VideoSpec
+from armctl.record.lerobot import spec_for
+from armctl.record.units import unit_map
+from tests.record.lerobot_formulas import lr_normalize
+from tests.record.v30 import check
+from tests.support.calibration import ROOT
+
+pytest.importorskip("pyarrow", reason="needs the lerobot extra: pip install -e '.[lerobot]'")
+pytest.importorskip("av", reason="needs the lerobot extra: pip install -e '.[lerobot]'")
+
+runner = CliRunner()
+REPO = Path(__file__).resolve().parents[2]
+CAMERA = "front=sim:64x48@30"
+
+
+def record(*args: str) -> Any:
+    return runner.invoke(app, ["record", *args], catch_exceptions=False)
+
+
+def run_dry(root: Path, *extra: str) -> Any:
+    return record(str(root), "--dry-run", "--robot-type", "so101_follower", "--reset-s", "0.2",
+                  *extra)
+
+
+def test_teleop_with_a_camera_is_a_dataset_lerobot_reads(tmp_path: Path) -> None:
+    root = tmp_path / "ds"
+    r = run_dry(root, "--episodes", "2", "--episode-s", "1.5", "--camera", CAMERA,
+                "--task", "wave")
+    assert r.exit_code == 0, r.output
+    read = check(root)
+    assert read.info["total_episodes"] == 2 and read.tasks == {0: "wave"}
+    lengths = [e["length"] for e in read.episodes]
+    # 1.5 s at 30 fps, the first reading to the last: 45 frames, give or take one on a busy
+    # machine (the session ends on the clock, not on a frame count)
+    assert all(40 <= n <= 46 for n in lengths), lengths
+    assert read.video_frames == {("observation.images.front", 0): lengths[0],
+                                 ("observation.images.front", 1): lengths[1]}
+    names = read.info["features"]["action"]["names"]
+    assert names[-1] == "gripper.pos" and names[0] == "shoulder_pan.pos"
+    for key in ("observation.state", "action"):
+        v = read.data[key]
+        assert (v[:, :5] >= -100).all() and (v[:, :5] <= 100).all()
+        assert (v[:, 5] >= 0).all() and (v[:, 5] <= 100).all()
+        assert np.ptp(v[:, 0]) > 1  # the scripted hand moved the leader, the follower followed
+    assert "2 episode(s) added" in r.output and "camera front:" in r.output
+    # appended: indices go on, the camera's files too
+    r = run_dry(root, "--episodes", "1", "--episode-s", "0.8", "--camera", CAMERA)
+    assert r.exit_code == 0, r.output
+    read = check(root)
+    assert read.info["total_episodes"] == 3
+    assert read.episodes[2]["videos/observation.images.front/file_index"] == 2
+    assert read.episodes[2]["data/file_index"] == 1  # a run starts new files, as LeRobot
+
+
+@pytest.mark.parametrize(("args", "said"), [
+    (["--fps", "25"], "at 30 fps, this recording at 25"),
+    (["--units", "degrees"], "units 'range'"),
+    ([], "has a feature 'observation.images.front' this recording does not"),
+    (["--camera", "front=sim:96x64@30"], "observation.images.front shape"),
+])
+def test_a_mismatched_dataset_is_refused_and_left_as_it_was(tmp_path: Path, args: list[str],
+                                                            said: str) -> None:
+    root = tmp_path / "ds"
+    assert run_dry(root, "--episode-s", "0.5", "--camera", CAMERA).exit_code == 0
+    before = {p: p.read_bytes() for p in root.rglob("*") if p.is_file()}
+    base = [] if "--camera" in args or not args else ["--camera", CAMERA]
+    r = run_dry(root, "--episode-s", "0.5", *base, *args)
+    assert r.exit_code == 3, r.output
+    assert said in r.output and "Traceback" not in r.output
+    assert {p: p.read_bytes() for p in root.rglob("*") if p.is_file()} == before
+    assert not [p for p in tmp_path.iterdir() if ".staging-" in p.name]
+
+
+@pytest.mark.parametrize(("camera", "code", "said"), [
+    ("front=/dev/no-such-video", 6, "is not a V4L2 capture device"),
+    ("front", 2, "is not NAME=DEVICE"),
+    ("front=sim:63x48@30", 2, "not a usable frame size"),
+    ("front=sim:64x48@0", 2, "not a camera rate"),
+])
+def test_a_bad_camera_is_one_line_and_nothing_is_written(tmp_path: Path, camera: str,
+                                                         code: int, said: str) -> None:
+    root = tmp_path / "ds"
+    r = run_dry(root, "--camera", camera)
+    assert r.exit_code == code, r.output
+    assert said in r.output and "Traceback" not in r.output
+    errors = [ln for ln in r.output.splitlines() if ln.startswith("armctl: error")]
+    assert len(errors) == 1
+    assert not root.exists() and not [p for p in tmp_path.iterdir() if ".staging-" in p.name]
+
+
+class Keys:
+    """The keyboard, in the test: ``events`` pushed when the n-th episode starts recording."""
+
+    def __init__(self, script: dict[int, list[tuple[float, str]]]) -> None:
+        self.script = script
+
+    def reader(self, events: queue.Queue[str]) -> Any:
+        script = self.script
+        starts = {"n": -1}
+
+        class Reader:
+            def __enter__(self) -> Reader:
+                return self
+
+            def __exit__(self, *a: object) -> None:
+                pass
+
+        orig = sess.Session._episode
+
+        def episode(self: sess.Session, run: Any) -> Any:
+            starts["n"] += 1
+            for delay, ev in script.get(starts["n"], []):
+                threading.Timer(delay, events.put, (ev,)).start()
+            return orig(self, run)
+
+        sess.Session._episode = episode  # type: ignore[method-assign]
+        return Reader()
+
+
+@pytest.fixture
+def keys(monkeypatch: pytest.MonkeyPatch) -> Any:
+    orig = sess.Session._episode
+
+    def install(script: dict[int, list[tuple[float, str]]]) -> None:
+        k = Keys(script)
+        monkeypatch.setattr(sess, "KeyReader", k.reader)
+
+    yield install
+    sess.Session._episode = orig  # type: ignore[method-assign]
+
+
+def test_re_record_next_and_stop_keys(tmp_path: Path, keys: Any) -> None:
+    # the first take is thrown away at 2 s (after the approach move), the second ended early
+    # by "next" at 2 s, then "stop" in the third: three kept of the five asked for
+    keys({0: [(2.0, sess.RERECORD)], 1: [(2.0, sess.NEXT)], 3: [(2.0, sess.STOP)]})
+    root = tmp_path / "ds"
+    r = run_dry(root, "--episodes", "5", "--episode-s", "6", "--camera", CAMERA)
+    assert r.exit_code == 0, r.output
+    read = check(root)
+    assert read.info["total_episodes"] == 3, r.output
+    assert "1 re-recorded" in r.output
+    assert read.episodes[0]["length"] < 6 * 30 - 5  # ended by the key, not the clock
+    assert read.episodes[1]["length"] >= 6 * 30 - 1  # the clock
+    assert read.episodes[2]["length"] < 6 * 30 - 5  # stop keeps the episode, then stops
+
+
+def test_ctrl_c_mid_episode_keeps_the_finished_ones(tmp_path: Path) -> None:
+    root = tmp_path / "ds"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    p = subprocess.Popen([sys.executable, "-m", "armctl", "record", str(root), "--dry-run",
+                          "--episodes", "3", "--episode-s", "1", "--reset-s", "0.2",
+                          "--camera", CAMERA], stderr=subprocess.PIPE, text=True, env=env)
+    assert p.stderr is not None
+    deadline = time.monotonic() + 120
+    for line in p.stderr:
+        if "episode 1 (2 of 3)" in line:
+            break
+        assert time.monotonic() < deadline
+    time.sleep(1.5)  # inside the second episode (after its approach move)
+    p.send_signal(signal.SIGINT)
+    rest = p.stderr.read()
+    assert p.wait(60) == 130, rest
+    read = check(root)
+    assert read.info["total_episodes"] in (1, 2), rest  # the one in progress is lost
+    assert "interrupted" not in rest or "Traceback" not in rest
+    assert not [q for q in tmp_path.iterdir() if ".staging-" in q.name]
+    assert not list(root.rglob("*.tmp"))
+
+
+class StoppingCamera(cam.SimCamera):
+    """Stops delivering once the dataset has its first episode (mid-second-episode)."""
+
+    root: Path
+
+    def frames(self) -> Any:
+        for t, f in super().frames():
+            if (self.root / "meta" / "info.json").exists():
+                time.sleep(0.5)  # the second episode is under way
+                self._closed.wait()
+                return
+            yield t, f
+
+
+def test_a_camera_that_stops_ends_the_session_naming_it(tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch
+                                                        ) -> None:
+    root = tmp_path / "ds"
+
+    def source(arg: Any, clock: Any) -> Any:
+        s = StoppingCamera(arg, clock)
+        s.root = root
+        return s
+
+    monkeypatch.setattr(cam, "make_source", source)
+    r = run_dry(root, "--episodes", "3", "--episode-s", "1.5", "--camera", CAMERA)
+    assert r.exit_code == 6, r.output
+    assert "camera front (sim) stopped delivering" in r.output
+    assert "Traceback" not in r.output
+    read = check(root)
+    assert read.info["total_episodes"] == 1
+
+
+# ------------------------------------------------------------------ the session, known ticks
+def test_session_values_are_lerobots_for_the_ticks_read(tmp_path: Path) -> None:
+    """Readings at uneven times, a known tick each: frame k holds the reading nearest to
+    k / fps, normalised exactly as LeRobot's motors_bus would; the action is the goal sent."""
+    text = (ROOT / "config" / "so101.toml").read_text().replace(
+        "needs_calibration = true", "needs_calibration = false")
+    cfg = config.loads(text)
+    um = unit_map(cfg, "so101_follower", "degrees")
+    arg = cam.parse_camera("front=sim:64x48@60")
+    clock = time.monotonic
+    encoder, codec = cam.pick_encoder()
+    spec = spec_for(cfg, um, 30, {arg.key: VideoSpec(48, 64, codec, "yuv420p", {})})
+    writer = DatasetWriter(tmp_path / "ds", spec)
+    camera = cam.Camera(arg, cam.SimCamera(arg, clock), 30, encoder)
+    rng = np.random.default_rng(5)
+    from armctl.calibration.lerobot_export import lerobot_calibration
+
+    cal = lerobot_calibration(cfg)
+    lo = np.array([cal[j.name]["range_min"] for j in cfg.joints])
+    hi = np.array([cal[j.name]["range_max"] for j in cfg.joints])
+    sent: list[tuple[float, np.ndarray, np.ndarray]] = []
+
+    def run(stop: threading.Event, on_sample: Any, seconds: float) -> None:
+        t0 = clock()
+        while clock() - t0 < seconds and not stop.is_set():
+            p = rng.integers(lo, hi + 1).astype(float)
+            g = rng.integers(lo, hi + 1).astype(float)
+            now = clock()
+            sent.append((now, p, g))
+            on_sample(now, p, g)
+            time.sleep(rng.uniform(0.01, 0.03))
+
+    s = sess.Session(writer, cfg, um, sess.SessionSettings(1, 1.0, 0.0, "t", 30), clock=clock,
+                     cameras=[camera])
+    with sess.cameras_running([camera]):
+        s.run(run, lambda sec, stop: None)
+    writer.close()
+    read = check(tmp_path / "ds")
+    times = np.array([t for t, _, _ in sent]) - sent[0][0]
+    n = read.info["total_frames"]
+    for k in range(n):
+        i = int(np.argmin(np.abs(times - k / 30)))
+        for j, joint in enumerate(cfg.joints):
+            c = cal[joint.name]
+            mode = "range_0_100" if joint.role == "gripper" else "degrees"
+            for key, ticks in (("observation.state", sent[i][1]), ("action", sent[i][2])):
+                want = np.float32(lr_normalize(int(ticks[j]), mode, c["range_min"],
+                                               c["range_max"], bool(c["drive_mode"]), 4095))
+                assert read.data[key][k, j] == want, (k, joint.name, key)
+    assert json.loads((tmp_path / "ds" / "meta" / "armctl.json").read_text())["units"] == \
+        "degrees"
+    assert s.result.cameras["front"]["frames"] == n
