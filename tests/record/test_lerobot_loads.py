@@ -1,0 +1,87 @@
+"""LeRobot itself, where it is installed (never a dependency of armctl): a separate interpreter
+with ``lerobot`` (``LEROBOT_PYTHON``, default ``/tmp/lerobot-venv/bin/python``) loads a dataset
+armctl recorded with ``LeRobotDataset(repo_id, root=...)``, and LeRobot's own
+``FeetechMotorsBus._normalize`` gives the values armctl computes. Skipped without it."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from armctl.cli.main import app
+from armctl.config import loader as config
+from armctl.record import units
+from tests.support.calibration import ROOT
+
+LEROBOT = os.environ.get("LEROBOT_PYTHON", "/tmp/lerobot-venv/bin/python")
+pytestmark = pytest.mark.skipif(not Path(LEROBOT).exists(),
+                                reason="no interpreter with lerobot (set LEROBOT_PYTHON)")
+runner = CliRunner()
+
+
+def lerobot(code: str) -> str:
+    p = subprocess.run([LEROBOT, "-c", code], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return p.stdout
+
+
+def test_lerobot_loads_a_recorded_dataset(tmp_path: Path) -> None:
+    root = tmp_path / "ds"
+    r = runner.invoke(app, ["record", str(root), "--dry-run", "--episodes", "2",
+                            "--episode-s", "1", "--reset-s", "0.1", "--robot-type",
+                            "so101_follower", "--camera", "front=sim:64x48@30"])
+    assert r.exit_code == 0, r.output
+    info = json.loads((root / "meta" / "info.json").read_text())
+    out = lerobot(f"""
+import json
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+d = LeRobotDataset("local/armctl", root={str(root)!r}, video_backend="pyav")
+last = d[len(d) - 1]
+print(json.dumps({{"episodes": d.num_episodes, "frames": d.num_frames,
+                  "image": list(last["observation.images.front"].shape),
+                  "episode": int(last["episode_index"]),
+                  "state": last["observation.state"].tolist()}}))
+""")
+    got = json.loads(out.strip().splitlines()[-1])
+    assert got["episodes"] == 2 and got["frames"] == info["total_frames"]
+    assert got["image"] == [3, 48, 64] and got["episode"] == 1
+
+
+def test_lerobots_own_normalize_agrees(tmp_path: Path) -> None:
+    text = (ROOT / "config" / "so101.toml").read_text().replace(
+        "needs_calibration = true", "needs_calibration = false")
+    text = text.replace("direction = 1", "direction = -1", 2)  # two reversed joints
+    cfg = config.loads(text)
+    from armctl.calibration.lerobot_export import lerobot_calibration
+
+    cal = lerobot_calibration(cfg)
+    rng = np.random.default_rng(9)
+    ticks = {name: [int(t) for t in rng.integers(c["range_min"], c["range_max"] + 1, 20)]
+             for name, c in cal.items()}
+    out = lerobot(f"""
+import json
+from lerobot.motors import Motor, MotorCalibration, MotorNormMode
+from lerobot.motors.feetech import FeetechMotorsBus
+cal = json.loads({json.dumps(cal)!r})
+ticks = json.loads({json.dumps(ticks)!r})
+res = {{}}
+for body in (MotorNormMode.RANGE_M100_100, MotorNormMode.DEGREES):
+    motors = {{n: Motor(c["id"], "sts3215", MotorNormMode.RANGE_0_100 if n == "gripper" else body)
+              for n, c in cal.items()}}
+    bus = FeetechMotorsBus("/dev/null", motors, {{n: MotorCalibration(**c) for n, c in cal.items()}})
+    res[body.value] = {{n: [bus._normalize({{cal[n]["id"]: t}})[cal[n]["id"]] for t in ts]
+                       for n, ts in ticks.items()}}
+print(json.dumps(res))
+""")
+    res = json.loads(out.strip().splitlines()[-1])
+    for mode, key in (("range", "range_m100_100"), ("degrees", "degrees")):
+        um = units.unit_map(cfg, "so101_follower", mode)  # type: ignore[arg-type]
+        mine = um.from_ticks(np.column_stack([ticks[n] for n in um.names]))
+        for k, n in enumerate(um.names):
+            assert mine[:, k].tolist() == pytest.approx(res[key][n], abs=1e-9), (mode, n)
