@@ -74,7 +74,8 @@ res = {{}}
 for body in (MotorNormMode.RANGE_M100_100, MotorNormMode.DEGREES):
     motors = {{n: Motor(c["id"], "sts3215", MotorNormMode.RANGE_0_100 if n == "gripper" else body)
               for n, c in cal.items()}}
-    bus = FeetechMotorsBus("/dev/null", motors, {{n: MotorCalibration(**c) for n, c in cal.items()}})
+    cals = {{n: MotorCalibration(**c) for n, c in cal.items()}}
+    bus = FeetechMotorsBus("/dev/null", motors, cals)
     res[body.value] = {{n: [bus._normalize({{cal[n]["id"]: t}})[cal[n]["id"]] for t in ts]
                        for n, ts in ticks.items()}}
 print(json.dumps(res))

@@ -278,3 +278,71 @@ def test_session_values_are_lerobots_for_the_ticks_read(tmp_path: Path) -> None:
     assert json.loads((tmp_path / "ds" / "meta" / "armctl.json").read_text())["units"] == \
         "degrees"
     assert s.result.cameras["front"]["frames"] == n
+
+
+# ------------------------------------------------------------------------------- replay
+def so101_config(tmp_path: Path) -> Path:
+    text = (ROOT / "config" / "so101.toml").read_text()
+    text = text.replace('backend = "feetech"', 'backend = "sim"\nfamily = "feetech"')
+    p = tmp_path / "so101.toml"
+    p.write_text(text.replace("needs_calibration = true", "needs_calibration = false"))
+    return p
+
+
+def test_replay_of_an_episode_maps_back_through_the_same_formulas(tmp_path: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    cfg_path = so101_config(tmp_path)
+    root = tmp_path / "ds"
+    r = runner.invoke(app, ["--config", str(cfg_path), "record", str(root), "--dry-run",
+                            "--episode-s", "1", "--robot-type", "so101_follower",
+                            "--units", "degrees"])
+    assert r.exit_code == 0, r.output
+    read = check(root)
+    cfg = config.load(cfg_path)
+    um = unit_map(cfg, "so101_follower", "degrees")
+    from armctl.plan.model import joint_map
+
+    want = np.degrees(joint_map(cfg.joints).to_angles(um.to_ticks(read.data["action"][-1:])))[0]
+    r = runner.invoke(app, ["--json", "--config", str(cfg_path), "replay", str(root),
+                            "--episode", "0"])
+    assert r.exit_code == 0, r.output
+    data = json.loads(r.stdout.strip().splitlines()[-1])
+    assert data["arrived"] and data["samples"] == read.info["total_frames"]
+    got = np.array([data["final_deg"][j.name] for j in cfg.joints])
+    assert np.abs(got - want).max() < 0.1, (got, want)
+    # a value outside LeRobot's bounds is refused, not clipped; nothing moves
+    p = next((root / "data").glob("*/*.parquet"))
+    t = pq.read_table(p)
+    action = np.asarray(t.column("action").combine_chunks().flatten().to_numpy()).reshape(-1, 6)
+    action = action.copy()
+    action[3, 5] = 100.5  # the gripper is RANGE_0_100
+    col = pa.FixedSizeListArray.from_arrays(pa.array(action.reshape(-1)), 6)
+    pq.write_table(t.set_column(t.column_names.index("action"), "action",
+                                col.cast(t.schema.field("action").type)), p)
+    r = runner.invoke(app, ["--config", str(cfg_path), "replay", str(root), "--episode", "0"])
+    assert r.exit_code == 3, r.output
+    assert "gripper.pos is 100.5 at frame 3, outside 0..100" in r.output
+    assert "Traceback" not in r.output
+
+
+def test_cameras_lists_devices_or_says_there_are_none() -> None:
+    r = runner.invoke(app, ["--json", "cameras"])
+    assert r.exit_code == 0, r.output
+    devices = json.loads(r.stdout)["cameras"]
+    assert isinstance(devices, list)
+    assert all("device" in d and "modes" in d for d in devices)
+
+
+def test_v4l2_structures_have_the_kernels_sizes() -> None:
+    """videodev2.h: v4l2_capability 104 bytes, v4l2_fmtdesc 64, v4l2_frmsizeenum 44,
+    v4l2_frmivalenum 52; VIDIOC_QUERYCAP is 0x80685600, VIDIOC_ENUM_FMT 0xc0405602."""
+    from armctl.record import v4l2
+
+    assert (v4l2.CAP.size, v4l2.FMTDESC.size, v4l2.FRMSIZE.size, v4l2.FRMIVAL.size) == (
+        104, 64, 44, 52)
+    assert v4l2.VIDIOC_QUERYCAP == 0x80685600 and v4l2.VIDIOC_ENUM_FMT == 0xC0405602
+    assert v4l2.VIDIOC_ENUM_FRAMESIZES == 0xC02C564A
+    assert v4l2.VIDIOC_ENUM_FRAMEINTERVALS == 0xC034564B
+    assert v4l2.enumerate_devices(str(Path("/nonexistent") / "video*")) == []
