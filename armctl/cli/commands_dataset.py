@@ -80,11 +80,12 @@ def record_dataset(st: State, root: Path, *, leader: Path | None, follower: Path
         cfg = pair[1].config
     else:
         given = [o for o, v in (("--leader-port", leader_port),
-                                ("--follower-port", follower_port), ("--threads", threads)) if v]
+                                ("--follower-port", follower_port), ("--threads", threads),
+                                ("--hz", hz)) if v]
         if given:
             raise UsageError(f"{given[0]} applies to a teleop recording only",
-                             hint="add --leader and --follower, or use --config (and --port) "
-                                  "to record one arm by hand")
+                             hint="add --leader and --follower (a hand-guided dataset is read "
+                                  "at --fps)")
         from armctl.cli.common import load_config
 
         cfg = load_config(st)

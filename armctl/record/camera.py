@@ -398,8 +398,13 @@ class Camera:
                 age = abs(best.t - due) if best is not None else float("inf")
                 if best is None or age > self.max_age:
                     silent = clock() - self.last_arrival if self.last_arrival >= 0 else age
-                    self.error = (f"camera {self.arg.name} ({self.arg.device}) stopped "
-                                  f"delivering: no frame for {silent:.2f} s")
+                    if silent <= self.max_age:  # frames come, this thread is behind them
+                        self.error = (f"camera {self.arg.name}: its frames could not be "
+                                      f"encoded as fast as they came ({clock() - due:.2f} s "
+                                      "behind); try a smaller --camera mode")
+                    else:
+                        self.error = (f"camera {self.arg.name} ({self.arg.device}) stopped "
+                                      f"delivering: no frame for {silent:.2f} s")
                     return
                 if best.seq == last_seq:
                     self.report.dropped += 1

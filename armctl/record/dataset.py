@@ -264,6 +264,10 @@ class DatasetWriter:
         self.spec = spec
         self.pa, self.pq = pyarrow()
         self.features = spec.features()
+        # the files follow the umask, as any file the user makes (issue 19: not always 0600)
+        umask = os.umask(0o022)
+        os.umask(umask)
+        self.file_mode = 0o666 & ~umask
         self.exists = (self.root / "meta" / "info.json").exists()
         self.total_episodes = 0
         self.total_frames = 0
@@ -288,6 +292,7 @@ class DatasetWriter:
                               hint="name a new directory, or an existing dataset to add to")
         self.staging = Path(tempfile.mkdtemp(prefix=f".{self.root.name}.staging-",
                                              dir=os.path.realpath(self.root.parent)))
+        os.chmod(self.staging, 0o777 & ~umask)  # it becomes the dataset's root directory
 
     def _resume(self, existing: Any) -> None:
         self.total_episodes = existing.total_episodes
@@ -311,6 +316,7 @@ class DatasetWriter:
         final.parent.mkdir(parents=True, exist_ok=True)
         fd, name = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent)
         os.close(fd)
+        os.chmod(name, self.file_mode)  # mkstemp's 0600 would outlive the rename
         return Path(name)
 
     def _write_table(self, table: Any, final: Path) -> Path:
@@ -334,6 +340,7 @@ class DatasetWriter:
         d.mkdir(parents=True, exist_ok=True)
         fd, name = tempfile.mkstemp(suffix=".mp4", dir=d)
         os.close(fd)
+        os.chmod(name, self.file_mode)
         return Path(name)
 
     # ----------------------------------------------------------------------------- commit

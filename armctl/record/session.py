@@ -132,6 +132,9 @@ class Result:
              f"it holds {self.total_episodes} episode(s), {self.total_frames} frames")
         if self.rerecorded:
             s += f"; {self.rerecorded} re-recorded"
+        if self.frames:
+            s += (f"\njoint readings up to {self.max_sample_age_ms:.0f} ms from their frame's "
+                  "instant")
         for name, c in self.cameras.items():
             s += (f"\ncamera {name}: {c['dropped']} dropped frame(s), frames up to "
                   f"{c['max_age_ms']:.0f} ms from their instant")

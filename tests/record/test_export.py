@@ -208,3 +208,18 @@ def test_a_full_disk_keeps_the_finished_episodes(arm: Path, tmp_path: Path) -> N
     assert after.info == before.info
     assert not [q for q in out.rglob("*.tmp")]
     assert not [q for q in tmp_path.iterdir() if ".staging-" in q.name]
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077])
+def test_the_dataset_follows_the_umask(arm: Path, tmp_path: Path, umask: int) -> None:
+    make_take(tmp_path / "t.csv", arm, 1)
+    old = os.umask(umask)
+    try:
+        r = export(arm, str(tmp_path / "t.csv"), str(tmp_path / "ds"))
+    finally:
+        os.umask(old)
+    assert r.exit_code == 0, r.output
+    files = [p for p in (tmp_path / "ds").rglob("*") if p.is_file()]
+    dirs = [tmp_path / "ds", *(p for p in (tmp_path / "ds").rglob("*") if p.is_dir())]
+    assert files and all(p.stat().st_mode & 0o777 == 0o666 & ~umask for p in files)
+    assert all(p.stat().st_mode & 0o777 == 0o777 & ~umask for p in dirs)
