@@ -346,3 +346,45 @@ def test_v4l2_structures_have_the_kernels_sizes() -> None:
     assert v4l2.VIDIOC_ENUM_FRAMESIZES == 0xC02C564A
     assert v4l2.VIDIOC_ENUM_FRAMEINTERVALS == 0xC034564B
     assert v4l2.enumerate_devices(str(Path("/nonexistent") / "video*")) == []
+
+
+def test_memory_levels_off_over_many_camera_episodes(tmp_path: Path) -> None:
+    """Without ``bound_native_heap`` the resident size grew ~35 MB an episode at 640x480 without
+    end; with it, it levels off (measured: +67 MB over the first 8 episodes, +6 over the next
+    8). Here: 16 one-second episodes at 640x480; the last 8 may add at most 40 MB (without the
+    bound they added 190)."""
+    text = (ROOT / "config" / "so101.toml").read_text().replace(
+        "needs_calibration = true", "needs_calibration = false")
+    cfg = config.loads(text)
+    um = unit_map(cfg, "so101_follower", "range")
+    arg = cam.parse_camera("front=sim:640x480@30")
+    encoder, codec = cam.pick_encoder()
+    writer = DatasetWriter(tmp_path / "ds", spec_for(
+        cfg, um, 30, {arg.key: VideoSpec(480, 640, codec, "yuv420p", {})}))
+    camera = cam.Camera(arg, cam.SimCamera(arg, time.monotonic), 30, encoder)
+
+    def rss_mb() -> float:
+        return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf(
+            "SC_PAGE_SIZE") / 2**20
+
+    def run(stop: threading.Event, on_sample: Any, seconds: float) -> None:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < seconds and not stop.is_set():
+            on_sample(time.monotonic(), np.full(6, 2048.0), np.full(6, 2048.0))
+            time.sleep(1 / 30)
+
+    sizes: list[float] = []
+    s = sess.Session(writer, cfg, um, sess.SessionSettings(16, 1.0, 0.0, "t", 30),
+                     clock=time.monotonic, cameras=[camera])
+    commit = s._commit
+
+    def measured(take: Any) -> None:
+        commit(take)
+        sizes.append(rss_mb())
+
+    s._commit = measured  # type: ignore[method-assign]
+    with sess.cameras_running([camera]):
+        s.run(run, lambda sec, stop: None)
+    writer.close()
+    assert len(sizes) == 16
+    assert sizes[-1] - sizes[7] < 40, [round(x) for x in sizes]
