@@ -415,7 +415,7 @@ class Camera:
                 k += 1
         except Exception as exc:  # an encoder failure (a full disk) ends the episode, said
             self.write_failed = True
-            self.error = f"camera {self.arg.name}: its video cannot be written: {exc}"
+            self.error = f"camera {self.arg.name}: its video cannot be written: {_reason(exc)}"
 
     def finish(self, frames: int, timeout: float) -> EpisodeVideo:
         """End the episode at ``frames`` frames: waits for the camera's frames up to the last
@@ -430,7 +430,12 @@ class Camera:
             self.error = self.error or f"camera {self.arg.name}: encoding fell behind"
             self._stop.set()
             self._episode.join(5.0)
-        video.close()
+        try:
+            video.close()
+        except Exception as exc:  # the last packets cannot be written (a full disk)
+            self.write_failed = True
+            self.error = self.error or (f"camera {self.arg.name}: its video cannot be "
+                                        f"written: {_reason(exc)}")
         self.last_video = video
         self._video = None
         if self.error is None and video.count != frames:
@@ -481,6 +486,11 @@ def bound_native_heap() -> bool:
                     and libc.mallopt(m_arena_max, 1))
     except (OSError, AttributeError):
         return False
+
+
+def _reason(exc: Exception) -> str:
+    """An FFmpeg/OS error in a few words (its strerror, not the temporary file's path)."""
+    return str(getattr(exc, "strerror", None) or exc).splitlines()[0][:200]
 
 
 def check_cameras(args: list[CameraArg]) -> None:

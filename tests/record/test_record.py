@@ -388,3 +388,38 @@ def test_memory_levels_off_over_many_camera_episodes(tmp_path: Path) -> None:
     writer.close()
     assert len(sizes) == 16
     assert sizes[-1] - sizes[7] < 40, [round(x) for x in sizes]
+
+
+def test_a_full_disk_mid_recording_keeps_the_finished_episodes(tmp_path: Path) -> None:
+    """A file size limit (RLIMIT_FSIZE, as ``ulimit -f``) stands for a full device: the second
+    run's video cannot grow; the run stops (exit 1, one line), the first run's episode stays."""
+    root = tmp_path / "ds"
+    assert run_dry(root, "--episode-s", "0.5", "--camera", "front=sim:320x240@30").exit_code == 0
+    before = check(root)
+    code = ("import resource, sys; resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000));"
+            "from armctl.cli.main import main; sys.argv = sys.argv[1:]; main()")
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    p = subprocess.run([sys.executable, "-c", code, "armctl", "record", str(root), "--dry-run",
+                        "--robot-type", "so101_follower", "--episodes", "2", "--episode-s", "3",
+                        "--reset-s", "0.2", "--camera", "front=sim:320x240@30"],
+                       capture_output=True, text=True, timeout=180, env=env)
+    assert p.returncode == 1, p.stderr
+    errors = [ln for ln in p.stderr.splitlines() if ln.startswith("armctl: error")]
+    assert len(errors) == 1 and "cannot be written" in errors[0], p.stderr
+    assert "Traceback" not in p.stderr
+    assert check(root).info == before.info
+    assert not [q for q in tmp_path.iterdir() if ".staging-" in q.name]
+
+
+def test_a_mode_the_camera_does_not_offer_is_refused(tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    dev = tmp_path / "video7"
+    dev.write_text("")
+    listed = [{"device": str(dev), "card": "cam", "driver": "uvcvideo", "modes": [
+        {"format": "MJPG", "width": 640, "height": 480, "fps": [30.0, 15.0]}]}]
+    monkeypatch.setattr(cam, "list_devices", lambda: listed)
+    root = tmp_path / "ds"
+    r = run_dry(root, "--camera", f"front={dev}:1280x720@30")
+    assert r.exit_code == 6, r.output
+    assert "does not offer 1280x720@30; it offers 640x480@15, 640x480@30" in r.output
+    assert not root.exists()
