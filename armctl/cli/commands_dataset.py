@@ -40,7 +40,8 @@ ROBOT_TYPE = typer.Option(None, "--robot-type", help="Dataset: LeRobot's robot t
 UNITS = typer.Option("range", "--units", help="Dataset: range (LeRobot's RANGE_M100_100, "
                      "gripper RANGE_0_100) or degrees (LeRobot's use_degrees).")
 CAMERA = typer.Option(None, "--camera", help="Dataset: NAME=DEVICE[:WIDTHxHEIGHT@FPS] "
-                      "(repeatable; DEVICE sim: a simulated camera).")
+                      "(repeatable; DEVICE sim: a simulated camera; mujoco: a MuJoCo render "
+                      "of the arm).")
 
 
 def _settings(episodes: int, episode_s: float, reset_s: float, task: str, fps: int) -> Any:
@@ -90,14 +91,15 @@ def record_dataset(st: State, root: Path, *, leader: Path | None, follower: Path
 
         cfg = load_config(st)
         _check_hand_calibrated(st, cfg, dry)
-    writer, um, cams = _prepare(root, cfg, settings, robot_type, units, args)
+    pose = Pose()
+    writer, um, cams = _prepare(root, cfg, settings, robot_type, units, args, pose)
     try:
         for a in args:
             open_check(a)
         if pair is not None:
-            _teleop(st, writer, um, cfg, settings, cams, pair, hz, dry, threads)
+            _teleop(st, writer, um, cfg, settings, cams, pair, hz, dry, threads, pose)
         else:
-            _by_hand(st, writer, um, cfg, settings, cams, dry)
+            _by_hand(st, writer, um, cfg, settings, cams, dry, pose)
     finally:
         writer.close()
 
@@ -111,8 +113,18 @@ def _check_hand_calibrated(st: State, cfg: ArmConfig, dry: bool) -> None:
                                hint="calibrate it first: armctl calibrate")
 
 
+class Pose:
+    """The follower's latest reading (radians), for a camera that renders the arm."""
+
+    def __init__(self) -> None:
+        self.q: Any = None
+
+    def get(self) -> Any:
+        return self.q
+
+
 def _prepare(root: Path, cfg: ArmConfig, settings: Any, robot_type: str | None, units: str,
-             args: list[CameraArg]) -> tuple[Any, Any, list[Any]]:
+             args: list[CameraArg], pose: Pose) -> tuple[Any, Any, list[Any]]:
     from armctl.clock import RealClock
     from armctl.record.camera import Camera, make_source, pick_encoder
     from armctl.record.dataset import DatasetWriter, VideoSpec
@@ -130,7 +142,8 @@ def _prepare(root: Path, cfg: ArmConfig, settings: Any, robot_type: str | None, 
         for a in args:
             enc = {k: v for k, v in ENCODER.items() if encoder == "libsvtav1" or k != "preset"}
             specs[a.key] = VideoSpec(a.height, a.width, codec, "yuv420p", enc)
-            cams.append(Camera(a, make_source(a, clock.now), settings.fps, encoder))
+            cams.append(Camera(a, make_source(a, clock.now, cfg, pose.get), settings.fps,
+                               encoder))
     writer = DatasetWriter(root, spec_for(cfg, um, settings.fps, specs))
     return writer, um, cams
 
@@ -152,7 +165,8 @@ def _finish(st: State, session: Any, how: str | None = None) -> None:
 
 
 def _teleop(st: State, writer: Any, um: Any, cfg: ArmConfig, settings: Any, cams: list[Any],
-            pair: tuple[Any, Any], hz: float | None, dry: bool, threads: bool) -> None:
+            pair: tuple[Any, Any], hz: float | None, dry: bool, threads: bool,
+            pose: Pose) -> None:
     import contextlib
     import queue
 
@@ -183,6 +197,7 @@ def _teleop(st: State, writer: Any, um: Any, cfg: ArmConfig, settings: Any, cams
 
             def sample(t: float, ql: Any, qf: Any) -> None:
                 assert tele is not None
+                pose.q = np.array(qf)
                 present = np.rint(fa.joints.raw_ticks(qf))
                 goals = tele.stream.last_goals
                 goal = (np.array([goals[i] for i in ids], dtype=float)
@@ -215,7 +230,7 @@ def _run(st: State, session: Any, run_episode: Any, hold: Any) -> None:
 
 
 def _by_hand(st: State, writer: Any, um: Any, cfg: ArmConfig, settings: Any,
-             cams: list[Any], dry: bool) -> None:
+             cams: list[Any], dry: bool, pose: Pose) -> None:
     import contextlib
     import queue
 
@@ -254,7 +269,9 @@ def _by_hand(st: State, writer: Any, um: Any, cfg: ArmConfig, settings: Any,
                 if hand is not None:
                     hand(now)
                 ticks = arm.bus.read_positions(ids)
-                on_sample(now, np.array([ticks[i] for i in ids], dtype=float), None)
+                present = np.array([ticks[i] for i in ids], dtype=float)
+                pose.q = arm.joints.to_angles(present)
+                on_sample(now, present, None)
                 nxt += period
                 if nxt < clock.now() - period:
                     nxt = clock.now() + period

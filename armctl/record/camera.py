@@ -2,13 +2,14 @@
 a simulated camera (a synthetic moving pattern), and each episode's frames encoded as LeRobot
 stores them.
 
-``--camera NAME=DEVICE[:WIDTHxHEIGHT@FPS]``: ``front=/dev/video0:640x480@30``; DEVICE ``sim``
-is the simulated camera. Every frame is stamped on arrival with the clock the joint samples use
-(``armctl.clock``), kept in a short buffer, and frame k of an episode is the camera's frame
-nearest to the episode's start + k / fps: its age (how far it is from that instant) is measured
-and reported, and a frame older than ``max_age`` means the camera stopped delivering, which
-ends the episode naming the camera. A camera frame used for two dataset frames (the camera
-slower than the dataset, or one frame late) counts as a dropped frame.
+``--camera NAME=DEVICE[:WIDTHxHEIGHT@FPS]``: ``front=/dev/video0:640x480@30``; DEVICE ``sim`` is
+a simulated camera (a synthetic moving pattern), ``mujoco`` a MuJoCo render of the recorded arm
+posed by its readings (the physics extra). Every frame is stamped on arrival with the clock the
+joint samples use (``armctl.clock``), kept in a short buffer, and frame k of an episode is the
+camera's frame nearest to the episode's start + k / fps: its age (how far it is from that
+instant) is measured and reported, and a frame older than ``max_age`` means the camera stopped
+delivering, which ends the episode naming the camera. A camera frame used for two dataset frames
+(the camera slower than the dataset, or one frame late) counts as a dropped frame.
 
 Encoding: LeRobot's defaults (``src/lerobot/configs/video.py`` ``VideoEncoderConfig``):
 ``libsvtav1``, ``yuv420p``, ``g`` 2, ``crf`` 30, ``preset`` 12; the PyAV wheel's FFmpeg has
@@ -39,6 +40,7 @@ from armctl.errors import ArmError, UsageError
 CAMERA_RE = re.compile(r"^(?P<name>[A-Za-z0-9_]+)=(?P<device>[^:]+)"
                        r"(?::(?P<w>\d{1,5})x(?P<h>\d{1,5})@(?P<fps>\d{1,4}))?$")
 SIM_DEVICE = "sim"
+MUJOCO_DEVICE = "mujoco"
 DEFAULT_MODE = (640, 480, 30)
 SIM_DEFAULT_MODE = (160, 120, 30)
 #: LeRobot's VideoEncoderConfig defaults (libsvtav1); the fallback encoder keeps g and crf
@@ -72,7 +74,7 @@ def parse_camera(text: str) -> CameraArg:
         raise UsageError(f"--camera {text!r} is not NAME=DEVICE[:WIDTHxHEIGHT@FPS]",
                          hint="e.g. --camera front=/dev/video0:640x480@30, or front=sim")
     dev = m["device"]
-    default = SIM_DEFAULT_MODE if dev == SIM_DEVICE else DEFAULT_MODE
+    default = SIM_DEFAULT_MODE if dev in (SIM_DEVICE, MUJOCO_DEVICE) else DEFAULT_MODE
     w, h, fps = ((int(m["w"]), int(m["h"]), int(m["fps"])) if m["w"] else default)
     if not (16 <= w <= 7680 and 16 <= h <= 4320 and w % 2 == 0 and h % 2 == 0):
         raise UsageError(f"--camera {m['name']}: {w}x{h} is not a usable frame size",
@@ -199,8 +201,89 @@ class V4L2Camera(Source):
             self._c.close()
 
 
-def make_source(arg: CameraArg, clock: Callable[[], float]) -> Source:
-    return SimCamera(arg, clock) if arg.device == SIM_DEVICE else V4L2Camera(arg, clock)
+class MujocoCamera(Source):
+    """A MuJoCo render of the arm from a fixed viewpoint, posed by the follower's latest
+    reading (``pose()``: radians in the config's joint order, None before the first): the arm's
+    MJCF as the physical simulation builds it (``armctl.physics.mjcf``), rendered offscreen (EGL
+    where there is no display) on this camera's thread, at its rate. Needs the physics extra."""
+
+    def __init__(self, arg: CameraArg, clock: Callable[[], float], cfg: Any,
+                 pose: Callable[[], np.ndarray | None]) -> None:
+        super().__init__(arg, clock)
+        self.cfg = cfg
+        self.pose = pose
+        self._closed = threading.Event()
+
+    def open(self) -> None:
+        if not os.environ.get("DISPLAY"):
+            os.environ.setdefault("MUJOCO_GL", "egl")
+        from armctl.physics import require_mujoco
+        from armctl.physics.mjcf import build_mjcf
+
+        mj = require_mujoco()
+        self.mj = mj
+        # the physics' scene, seen: a floor and a light (the render only; nothing collides)
+        xml = build_mjcf(self.cfg).replace("<worldbody>", (
+            '<worldbody><light pos="0.3 -0.3 1.2" dir="-0.2 0.2 -1" directional="true" '
+            'castshadow="false"/>'
+            '<geom name="render_floor" type="plane" size="1 1 0.01" rgba="0.75 0.75 0.7 1" '
+            'contype="0" conaffinity="0"/>'), 1)
+        self.model = mj.MjModel.from_xml_string(xml)
+        self.model.vis.headlight.ambient[:] = (0.35, 0.35, 0.35)
+        self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, self.arg.width)
+        self.model.vis.global_.offheight = max(self.model.vis.global_.offheight,
+                                               self.arg.height)
+        self.data = mj.MjData(self.model)
+        self.qadr = [int(self.model.jnt_qposadr[mj.mj_name2id(
+            self.model, mj.mjtObj.mjOBJ_JOINT, j.name)]) for j in self.cfg.joints]
+
+    def frames(self) -> Any:
+        mj = self.mj
+        try:
+            renderer = mj.Renderer(self.model, self.arg.height, self.arg.width)
+        except Exception as exc:  # no OpenGL: said by the first-frame wait
+            raise CameraError(f"camera {self.arg.name}: MuJoCo cannot render here: "
+                              f"{str(exc).splitlines()[0][:160]}",
+                              hint="set MUJOCO_GL=egl or osmesa, or use --camera NAME=sim"
+                              ) from None
+        view = mj.MjvCamera()
+        view.lookat[:] = (0.15, 0.0, 0.12)
+        view.distance, view.azimuth, view.elevation = 0.6, 135.0, -25.0
+        period = 1.0 / self.arg.fps
+        t0 = self.clock()
+        k = 0
+        try:
+            while not self._closed.is_set():
+                wait = t0 + k * period - self.clock()
+                if wait > 0:
+                    time.sleep(wait)
+                q = self.pose()
+                if q is not None:
+                    for adr, v in zip(self.qadr, q, strict=True):
+                        self.data.qpos[adr] = v
+                mj.mj_forward(self.model, self.data)
+                renderer.update_scene(self.data, camera=view)
+                yield self.clock(), renderer.render().copy()
+                k += 1
+        finally:
+            renderer.close()
+
+    def close(self) -> None:
+        self._closed.set()
+
+
+def make_source(arg: CameraArg, clock: Callable[[], float], cfg: Any = None,
+                pose: Callable[[], np.ndarray | None] | None = None) -> Source:
+    """The camera ``arg`` names: ``sim`` (a pattern), ``mujoco`` (a render of ``cfg``'s arm
+    posed by ``pose``), else a V4L2 device."""
+    if arg.device == SIM_DEVICE:
+        return SimCamera(arg, clock)
+    if arg.device == MUJOCO_DEVICE:
+        if cfg is None or pose is None:
+            raise UsageError(f"--camera {arg.name}=mujoco renders the recorded arm; it needs "
+                             "an arm")
+        return MujocoCamera(arg, clock, cfg, pose)
+    return V4L2Camera(arg, clock)
 
 
 # ------------------------------------------------------------------------------ recording
@@ -328,6 +411,14 @@ class Camera:
         self._reader.start()
 
     def _read(self) -> None:
+        try:
+            self._read_frames()
+        except ArmError as exc:
+            self.error = exc.message
+            with self._lock:
+                self._lock.notify_all()
+
+    def _read_frames(self) -> None:
         for t, frame in self.source.frames():
             if self._stop.is_set():
                 break
@@ -513,7 +604,7 @@ def list_devices() -> list[dict[str, Any]]:
 def open_check(arg: CameraArg) -> None:
     """A mode the device does not offer is refused before anything runs (``armctl cameras``
     enumerates them): only where the device can be enumerated."""
-    if arg.device == SIM_DEVICE:
+    if arg.device in (SIM_DEVICE, MUJOCO_DEVICE):
         return
     devices = {d["device"]: d for d in list_devices()}
     real = os.path.realpath(arg.device)

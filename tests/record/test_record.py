@@ -423,3 +423,28 @@ def test_a_mode_the_camera_does_not_offer_is_refused(tmp_path: Path,
     assert r.exit_code == 6, r.output
     assert "does not offer 1280x720@30; it offers 640x480@15, 640x480@30" in r.output
     assert not root.exists()
+
+
+def test_a_mujoco_render_of_the_arm_as_a_camera(tmp_path: Path) -> None:
+    """``--camera NAME=mujoco``: the follower rendered from a fixed viewpoint, posed by its
+    readings; the pictures change as the scripted hand moves the arm."""
+    import importlib.util
+
+    if importlib.util.find_spec("mujoco") is None:
+        pytest.skip("needs the physics extra")
+    if "mujoco" not in sys.modules and not os.environ.get("DISPLAY"):
+        os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco picks its GL, at import
+    root = tmp_path / "ds"
+    r = run_dry(root, "--episode-s", "2", "--camera", "top=mujoco:64x48@30")
+    if r.exit_code == 6 and "cannot render here" in r.output:
+        pytest.skip("no OpenGL for MuJoCo on this machine")
+    assert r.exit_code == 0, r.output
+    read = check(root)
+    import av
+
+    video = next((root / "videos").rglob("*.mp4"))
+    with av.open(str(video)) as c:
+        frames = [f.to_ndarray(format="rgb24").astype(int) for f in c.decode(video=0)]
+    assert len(frames) == read.info["total_frames"]
+    assert frames[0].mean() > 40  # lit, not black
+    assert np.abs(frames[-1] - frames[0]).mean() > 0.5  # the arm moved
