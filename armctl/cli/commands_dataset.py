@@ -207,9 +207,11 @@ def _teleop(st: State, writer: Any, um: Any, cfg: ArmConfig, settings: Any, cams
             tele = Teleop(la, fa, hz=hz, threaded=threads, on_status=line, on_sample=sample,
                           leader_hook=hook, readback_hz=float(settings.fps))
             try:
-                tele.run(seconds, stop)
+                s = tele.run(seconds, stop)
             finally:
                 line.end()
+            typer.echo(f"teleop: {s.rate_hz:.0f} Hz, leader->follower latency p50 "
+                       f"{s.latency_p50_ms:.2f} ms, p99 {s.latency_p99_ms:.2f} ms", err=True)
 
         def hold(seconds: float, stop: threading.Event) -> None:
             stop.wait(seconds)  # no goal is written: the follower holds its last one
