@@ -14,9 +14,10 @@ delivering, which ends the episode naming the camera. A camera frame used for tw
 Encoding: LeRobot's defaults (``src/lerobot/configs/video.py`` ``VideoEncoderConfig``):
 ``libsvtav1``, ``yuv420p``, ``g`` 2, ``crf`` 30, ``preset`` 12; the PyAV wheel's FFmpeg has
 ``libsvtav1``. Where a build lacks it, ``h264`` (libx264) with the same g and crf is used, and
-``meta/info.json`` says which (``video.codec``). Frames are encoded while the episode runs, on
-the camera's own thread (FFmpeg releases the interpreter while it encodes), so memory stays
-bounded by the short buffer whatever the episode's length.
+``meta/info.json`` says which (``video.codec``). Frames are encoded while the episode runs, by a
+child process fed through a pipe (``armctl.record.encoder``: FFmpeg's encoders hold the
+interpreter lock, and the teleop loop must not wait for it), so memory stays bounded by the short
+buffer whatever the episode's length.
 """
 
 from __future__ import annotations
@@ -29,7 +30,6 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -296,23 +296,25 @@ class CameraReport:
 
 
 class EpisodeVideo:
-    """One episode's video of one camera, encoded frame by frame into ``path``."""
+    """One episode's video of one camera, encoded frame by frame into ``path`` by a child
+    process (``armctl.record.encoder``: FFmpeg's encoders hold the interpreter lock, which the
+    teleop loop must not wait for). Frames go to it through a pipe; ``close`` waits for it and
+    raises ``OSError`` with its reason when it could not write the file."""
 
     def __init__(self, path: Path, arg: CameraArg, fps: int, encoder: str) -> None:
-        import av
+        import subprocess
+        import sys
 
-        os.environ.setdefault("SVT_LOG", "1")  # SVT-AV1 prints its banner otherwise
         self.path = path
         self.fps = fps
-        self._out = av.open(str(path), "w")
-        opts = {"g": str(ENCODER["g"]), "crf": str(ENCODER["crf"])}
-        if encoder == "libsvtav1":
-            opts["preset"] = str(ENCODER["preset"])
-        stream: Any = self._out.add_stream(encoder, fps, options=opts)
-        self._stream = stream
-        self._stream.pix_fmt = "yuv420p"
-        self._stream.width = arg.width
-        self._stream.height = arg.height
+        self.shape = (arg.height, arg.width, 3)
+        env = {**os.environ, "SVT_LOG": os.environ.get("SVT_LOG", "1")}
+        root = str(Path(__file__).resolve().parents[2])
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "armctl.record.encoder", str(path), str(arg.width),
+             str(arg.height), str(fps), encoder],
+            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
         self.count = 0
         # the frames that go into the stats, LeRobot's way: compute_stats.sample_indices needs
         # the length, unknown while recording, so a strided sample is kept and thinned later
@@ -320,13 +322,14 @@ class EpisodeVideo:
         self._stride = 1
 
     def add(self, frame: np.ndarray) -> None:
-        import av
-
-        vf = av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format="rgb24")
-        vf.pts = self.count
-        vf.time_base = Fraction(1, self.fps)
-        for p in self._stream.encode(vf):
-            self._out.mux(p)
+        if frame.shape != self.shape:
+            raise ValueError(f"a {frame.shape} frame for a {self.shape} video")
+        stdin = self._proc.stdin
+        assert stdin is not None
+        try:
+            stdin.write(np.ascontiguousarray(frame, dtype=np.uint8).tobytes())
+        except (BrokenPipeError, OSError):
+            raise OSError(self._failure()) from None
         if self.count % self._stride == 0:
             self.samples.append((self.count, _downsample(frame)))
             if len(self.samples) >= 2000:  # bounded: keep every other one
@@ -334,12 +337,43 @@ class EpisodeVideo:
                 self._stride *= 2
         self.count += 1
 
+    def _failure(self) -> str:
+        with contextlib.suppress(Exception):
+            self._proc.wait(10)
+        err = b""
+        with contextlib.suppress(Exception):
+            assert self._proc.stderr is not None
+            err = self._proc.stderr.read()
+        lines = [ln for ln in err.decode(errors="replace").splitlines() if ln.strip()]
+        return lines[-1] if lines else f"the encoder stopped (exit {self._proc.returncode})"
+
     def close(self) -> None:
+        """Flush and wait for the encoder; ``OSError`` with its reason if the file is not
+        whole."""
+        stdin = self._proc.stdin
+        with contextlib.suppress(BrokenPipeError, OSError):
+            if stdin is not None:
+                stdin.close()
         try:
-            for p in self._stream.encode():
-                self._out.mux(p)
-        finally:
-            self._out.close()
+            code = self._proc.wait(60 + self.count / max(self.fps, 1))
+        except Exception:
+            self._proc.kill()
+            self._proc.wait(5)
+            raise OSError("the video encoder did not finish") from None
+        if code != 0:
+            raise OSError(self._failure())
+        if self._proc.stderr is not None:
+            self._proc.stderr.close()
+
+    def kill(self) -> None:
+        """Drop the episode's video (re-record, Ctrl-C): the encoder is stopped at once."""
+        with contextlib.suppress(Exception):
+            self._proc.kill()
+            self._proc.wait(5)
+        for f in (self._proc.stdin, self._proc.stderr):
+            with contextlib.suppress(Exception):
+                if f is not None:
+                    f.close()
 
     def stats(self) -> dict[str, np.ndarray]:
         """LeRobot's image stats of the episode (``compute_stats.sample_images``: about
@@ -540,8 +574,7 @@ class Camera:
         if self._episode is not None:
             self._episode.join(5.0)
         if self._video is not None:
-            with contextlib.suppress(Exception):
-                self._video.close()
+            self._video.kill()
             with contextlib.suppress(OSError):
                 self._video.path.unlink()
         self._video = None
@@ -551,32 +584,6 @@ class Camera:
         self.source.close()
         if self._reader is not None:
             self._reader.join(2.0)
-
-
-def bound_native_heap() -> bool:
-    """Keep the process's native heap bounded over many episodes (glibc only; True if set).
-
-    Measured: 16 one-second episodes of a 640x480 camera grew the resident size by ~35 MB an
-    episode without end (Python's own allocations stayed flat at 63 MB): SVT-AV1's buffers and
-    the camera's 0.9 MB frames, freed by other threads, fragment glibc's heap arenas and its
-    dynamic mmap threshold keeps large blocks in them. A fixed mmap threshold (256 KiB: every
-    frame is mmap-ed and returned when freed) and one arena made the same run level off at 271
-    MB after 8 episodes. (libx264 alone did not grow.)"""
-    import ctypes
-    import ctypes.util
-    import sys
-
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        if not hasattr(libc, "gnu_get_libc_version"):
-            return False  # musl and others: their allocators behave otherwise
-        m_mmap_threshold, m_arena_max = -3, -8  # malloc.h
-        return bool(libc.mallopt(m_mmap_threshold, 256 * 1024)
-                    and libc.mallopt(m_arena_max, 1))
-    except (OSError, AttributeError):
-        return False
 
 
 def _reason(exc: Exception) -> str:
@@ -627,7 +634,6 @@ __all__ = [
     "CameraReport",
     "EpisodeVideo",
     "SimCamera",
-    "bound_native_heap",
     "check_cameras",
     "list_devices",
     "make_source",

@@ -351,10 +351,6 @@ def _camera_stopped(msg: str) -> ArmError:
 def cameras_running(cameras: list[Camera], first_frame_s: float = 5.0) -> Iterator[None]:
     """Start every camera, wait for its first frame (refused, naming it, if none comes), and
     close them all on the way out."""
-    from armctl.record.camera import bound_native_heap
-
-    if cameras:
-        bound_native_heap()
     started: list[Camera] = []
     try:
         for c in cameras:

@@ -212,7 +212,7 @@ def test_a_camera_that_stops_ends_the_session_naming_it(tmp_path: Path,
                                                         ) -> None:
     root = tmp_path / "ds"
 
-    def source(arg: Any, clock: Any) -> Any:
+    def source(arg: Any, clock: Any, *rest: Any) -> Any:
         s = StoppingCamera(arg, clock)
         s.root = root
         return s
@@ -349,10 +349,11 @@ def test_v4l2_structures_have_the_kernels_sizes() -> None:
 
 
 def test_memory_levels_off_over_many_camera_episodes(tmp_path: Path) -> None:
-    """Without ``bound_native_heap`` the resident size grew ~35 MB an episode at 640x480 without
-    end; with it, it levels off (measured: +67 MB over the first 8 episodes, +6 over the next
-    8). Here: 16 one-second episodes at 640x480; the last 8 may add at most 40 MB (without the
-    bound they added 190)."""
+    """With the encoder in this process (a thread) the resident size grew ~35 MB an episode at
+    640x480 without end (SVT-AV1's buffers fragmenting the heap); with it in a child process
+    (``armctl.record.encoder``) it stays level (measured: 171 MB, then 189-190 for 15 more
+    episodes). Here: 16 one-second episodes at 640x480; the last 8 may add at most 40 MB (in a
+    thread they added 190)."""
     text = (ROOT / "config" / "so101.toml").read_text().replace(
         "needs_calibration = true", "needs_calibration = false")
     cfg = config.loads(text)
