@@ -44,6 +44,22 @@ CAMERA = typer.Option(None, "--camera", help="Dataset: NAME=DEVICE[:WIDTHxHEIGHT
                       "of the arm).")
 
 
+DATASET_OPTIONS = {"episodes": "--episodes", "episode_s": "--episode-s", "reset_s": "--reset-s",
+                   "task": "--task", "fps": "--fps", "robot_type": "--robot-type",
+                   "units": "--units", "camera": "--camera"}
+
+
+def refuse_dataset_options(ctx: typer.Context) -> None:
+    """A dataset option given for a CSV recording is refused, not ignored (``--camera`` on a
+    CSV take would otherwise record no camera without a word)."""
+    for name, option in DATASET_OPTIONS.items():
+        source = ctx.get_parameter_source(name)  # typer's click, whichever it vendors
+        if source is not None and source.name == "COMMANDLINE":
+            raise UsageError(f"{option} applies to a dataset, not a CSV recording",
+                             hint="record to a directory (a name without .csv) for a LeRobot "
+                                  "dataset")
+
+
 def _settings(episodes: int, episode_s: float, reset_s: float, task: str, fps: int) -> Any:
     from armctl.record.session import SessionSettings
 

@@ -364,6 +364,7 @@ def record(
                            episodes=episodes, episode_s=episode_s, reset_s=reset_s, task=task,
                            fps=fps, robot_type=robot_type, units=units, cameras=camera)
         return
+    _ds.refuse_dataset_options(ctx)
     if file.exists() and not overwrite:  # before any arm is opened or its torque switched off
         from armctl.errors import ConfigError
 

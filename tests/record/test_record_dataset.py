@@ -449,3 +449,13 @@ def test_a_mujoco_render_of_the_arm_as_a_camera(tmp_path: Path) -> None:
     assert len(frames) == read.info["total_frames"]
     assert frames[0].mean() > 40  # lit, not black
     assert np.abs(frames[-1] - frames[0]).mean() > 0.5  # the arm moved
+
+
+@pytest.mark.parametrize("option", [["--camera", CAMERA], ["--episodes", "2"], ["--fps", "30"],
+                                    ["--units", "degrees"], ["--robot-type", "so101_follower"]])
+def test_a_dataset_option_on_a_csv_recording_is_refused(tmp_path: Path, option: list[str]
+                                                        ) -> None:
+    r = record(str(tmp_path / "t.csv"), "--dry-run", "--seconds", "1", *option)
+    assert r.exit_code == 2, r.output
+    assert f"{option[0]} applies to a dataset" in r.output
+    assert not (tmp_path / "t.csv").exists()
