@@ -281,10 +281,11 @@ class DatasetWriter:
         self.session_meta: list[dict[str, Any]] = []  # this run's episode rows
         self.committed = 0  # episodes this run added
         if self.exists:
-            from armctl.record.dataset_read import check_compatible, load_existing
+            from armctl.record.dataset_read import check_compatible, load_existing, repair
 
             existing = load_existing(self.root)
-            check_compatible(existing, self)
+            check_compatible(existing, self)  # a refused run leaves the dataset untouched
+            repair(existing)
             self._resume(existing)
         elif self.root.exists() and any(self.root.iterdir()):
             raise ConfigError("the directory exists and is not a LeRobot dataset (no "

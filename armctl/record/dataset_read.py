@@ -82,6 +82,7 @@ def _int(v: Any, what: str, root: Path, lo: int = 0, hi: int = 10**12) -> int:
 
 
 def load_existing(root: Path) -> Existing:
+    """The dataset at ``root``, checked (read only)."""
     info = _json(root / "meta" / "info.json", root)
     if not isinstance(info, dict):
         raise ConfigError("meta/info.json is not an object", path=str(root))
@@ -118,7 +119,11 @@ def load_existing(root: Path) -> Existing:
         if isinstance(raw, dict):
             ex.stats = {f: {k: np.asarray(v, dtype=np.float64) for k, v in s.items()}
                         for f, s in raw.items() if isinstance(s, dict)}
+    keys = ("length", "dataset_from_index", "dataset_to_index", "data/chunk_index",
+            "data/file_index", "meta/episodes/chunk_index", "meta/episodes/file_index")
     for e in episodes:
+        for k in keys:
+            _int(e.get(k), f"episode {e['episode_index']} {k}", root)
         ex.last_data_file = max(ex.last_data_file, (e["data/chunk_index"], e["data/file_index"]))
         ex.last_meta_file = max(ex.last_meta_file, (e["meta/episodes/chunk_index"],
                                                     e["meta/episodes/file_index"]))
@@ -126,14 +131,14 @@ def load_existing(root: Path) -> Existing:
             c = e.get(f"videos/{k}/chunk_index")
             if c is not None:
                 cur = ex.last_video_file.get(k, (0, 0))
-                ex.last_video_file[k] = max(cur, (c, e[f"videos/{k}/file_index"]))
-    _repair_orphans(ex)
+                f = _int(e.get(f"videos/{k}/file_index"), f"videos/{k}/file_index", root)
+                ex.last_video_file[k] = max(cur, (_int(c, f"videos/{k}/chunk_index", root), f))
     return ex
 
 
-def _repair_orphans(ex: Existing) -> None:
-    """Rows of an episode the metadata does not name (a power cut between two renames of a
-    commit) are removed from the data file, which is rewritten atomically."""
+def repair(ex: Existing) -> None:
+    """Before appending: rows of an episode the metadata does not name (a power cut between
+    two renames of a commit) are removed from their data file, rewritten atomically."""
     from armctl.record.dataset import pyarrow
 
     pa, pq = pyarrow()
@@ -231,4 +236,4 @@ def read_episode(root: str | Path, episode: int) -> tuple[Existing, np.ndarray, 
                                                    dtype=np.float64)
 
 
-__all__ = ["Existing", "check_compatible", "load_existing", "read_episode"]
+__all__ = ["Existing", "check_compatible", "load_existing", "read_episode", "repair"]

@@ -223,3 +223,26 @@ def test_the_dataset_follows_the_umask(arm: Path, tmp_path: Path, umask: int) ->
     dirs = [tmp_path / "ds", *(p for p in (tmp_path / "ds").rglob("*") if p.is_dir())]
     assert files and all(p.stat().st_mode & 0o777 == 0o666 & ~umask for p in files)
     assert all(p.stat().st_mode & 0o777 == 0o777 & ~umask for p in dirs)
+
+
+def test_rows_no_episode_names_are_removed_before_appending(arm: Path, tmp_path: Path) -> None:
+    """A power cut between the data file's rename and the episode file's leaves rows of an
+    episode the metadata does not name: the next run removes them, then appends."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    for k in range(3):
+        make_take(tmp_path / f"t{k}.csv", arm, k)
+    out = tmp_path / "ds"
+    assert export(arm, str(tmp_path / "t0.csv"), str(out)).exit_code == 0
+    p = out / "data" / "chunk-000" / "file-000.parquet"
+    t = pq.read_table(p)
+    orphan = t.set_column(t.column_names.index("episode_index"), "episode_index",
+                          pa.array([1] * t.num_rows, type=pa.int64()))
+    pq.write_table(pa.concat_tables([t, orphan]), p)
+    with pytest.raises(AssertionError):
+        check(out)
+    assert export(arm, str(tmp_path / "t1.csv"), str(out)).exit_code == 0
+    read = check(out)
+    assert read.info["total_episodes"] == 2
+    assert pq.read_table(p).num_rows == t.num_rows
