@@ -246,3 +246,36 @@ def test_rows_no_episode_names_are_removed_before_appending(arm: Path, tmp_path:
     read = check(out)
     assert read.info["total_episodes"] == 2
     assert pq.read_table(p).num_rows == t.num_rows
+
+
+@pytest.mark.parametrize("damage", ["info-not-json", "v2.1", "total-episodes", "no-episodes",
+                                    "data-garbage", "info-fifo", "info-devzero"])
+def test_a_damaged_dataset_is_a_one_line_refusal(arm: Path, tmp_path: Path, damage: str
+                                                 ) -> None:
+    make_take(tmp_path / "t.csv", arm, 1)
+    out = tmp_path / "ds"
+    assert export(arm, str(tmp_path / "t.csv"), str(out)).exit_code == 0
+    info = out / "meta" / "info.json"
+    data = json.loads(info.read_text())
+    if damage == "info-not-json":
+        info.write_text("{")
+    elif damage == "v2.1":
+        info.write_text(json.dumps({**data, "codebase_version": "v2.1"}))
+    elif damage == "total-episodes":
+        info.write_text(json.dumps({**data, "total_episodes": "x"}))
+    elif damage == "no-episodes":
+        for p in (out / "meta" / "episodes").rglob("*.parquet"):
+            p.unlink()
+    elif damage == "data-garbage":
+        next((out / "data").rglob("*.parquet")).write_bytes(b"not parquet")
+    elif damage == "info-fifo":
+        info.unlink()
+        os.mkfifo(info)
+    elif damage == "info-devzero":
+        info.unlink()
+        info.symlink_to("/dev/zero")
+    for args in (["replay", str(out), "--episode", "0"], ["export-lerobot", str(tmp_path / "t.csv"),
+                                                          str(out)]):
+        r = runner.invoke(app, ["--config", str(arm), *args])
+        assert r.exit_code == 3, (damage, args, r.output)
+        assert "Traceback" not in r.output and len(r.output.strip().splitlines()) == 1, r.output
