@@ -142,7 +142,8 @@ class Pose:
 def _prepare(root: Path, cfg: ArmConfig, settings: Any, robot_type: str | None, units: str,
              args: list[CameraArg], pose: Pose) -> tuple[Any, Any, list[Any]]:
     from armctl.clock import RealClock
-    from armctl.record.camera import Camera, make_source, pick_encoder
+    from armctl.record.camera import make_source, pick_encoder
+    from armctl.record.camera_episode import Camera
     from armctl.record.dataset import DatasetWriter, VideoSpec
     from armctl.record.lerobot import spec_for
     from armctl.record.units import unit_map

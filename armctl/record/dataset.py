@@ -39,7 +39,7 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from armctl.errors import ArmError, ConfigError
+from armctl.record.stats import aggregate, feature_stats, flat_stats, plain
 
 CODEBASE_VERSION = "v3.0"
 CHUNKS_SIZE = 1000  # LeRobot's DEFAULT_CHUNK_SIZE: files a chunk directory holds
@@ -61,7 +62,6 @@ ARMCTL_PATH = "meta/armctl.json"  # what LeRobot does not record: the units, the
 MAX_EPISODE_S = 1000.0
 #: rows a data file of one run holds before the next file starts (~100 MB of joint data)
 MAX_ROWS_PER_FILE = 1_000_000
-QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)  # compute_stats.py DEFAULT_QUANTILES
 DEFAULT_TASK = "teleoperated with armctl"
 STATE, ACTION = "observation.state", "action"
 
@@ -154,67 +154,6 @@ class Episode:
     @property
     def frames(self) -> int:
         return int(self.state.shape[0])
-
-
-# ------------------------------------------------------------------------------------ stats
-def feature_stats(values: np.ndarray) -> dict[str, np.ndarray]:
-    """LeRobot's ``get_feature_stats`` over frames (axis 0): min, max, mean, std (population),
-    count and the quantiles; quantiles exact here (LeRobot's are histogram estimates within a
-    5000th of the range), the mean of a single frame for each quantile (``_compute_basic_stats``).
-    """
-    v = np.asarray(values, dtype=np.float64)
-    if v.ndim == 1:
-        v = v[:, None]
-    out = {"min": v.min(axis=0), "max": v.max(axis=0), "mean": v.mean(axis=0),
-           "std": v.std(axis=0), "count": np.array([v.shape[0]])}
-    for q in QUANTILES:
-        key = f"q{int(q * 100):02d}"
-        out[key] = np.quantile(v, q, axis=0) if v.shape[0] >= 2 else out["mean"].copy()
-    return out
-
-
-def image_stats(frames: np.ndarray) -> dict[str, np.ndarray]:
-    """Per-channel stats of (k, H, W, 3) uint8 frames, in [0, 1], shaped (3, 1, 1) as
-    ``compute_episode_stats`` keeps them for a video; ``count`` is the sampled frames."""
-    f = np.asarray(frames, dtype=np.float64) / 255.0
-    flat = f.reshape(-1, 3)
-    out = {"min": flat.min(axis=0), "max": flat.max(axis=0), "mean": flat.mean(axis=0),
-           "std": flat.std(axis=0)}
-    for q in QUANTILES:
-        out[f"q{int(q * 100):02d}"] = np.quantile(flat, q, axis=0)
-    shaped = {k: v.reshape(3, 1, 1) for k, v in out.items()}
-    shaped["count"] = np.array([f.shape[0]])
-    return shaped
-
-
-def aggregate(stats: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
-    """LeRobot's ``aggregate_feature_stats``: weighted mean, parallel variance, envelope of the
-    quantiles (min of the lower, max of the upper)."""
-    means = np.stack([s["mean"] for s in stats])
-    variances = np.stack([s["std"] ** 2 for s in stats])
-    counts = np.stack([s["count"] for s in stats]).astype(np.float64)
-    total = counts.sum(axis=0)
-    while counts.ndim < means.ndim:
-        counts = np.expand_dims(counts, axis=-1)
-    mean = (means * counts).sum(axis=0) / total
-    var = ((variances + (means - mean) ** 2) * counts).sum(axis=0) / total
-    out = {"min": np.min(np.stack([s["min"] for s in stats]), axis=0),
-           "max": np.max(np.stack([s["max"] for s in stats]), axis=0),
-           "mean": mean, "std": np.sqrt(var),
-           "count": np.stack([s["count"] for s in stats]).sum(axis=0)}
-    for key in stats[0]:
-        if key.startswith("q") and key[1:].isdigit() and all(key in s for s in stats):
-            qs = np.stack([s[key] for s in stats])
-            out[key] = qs.min(axis=0) if int(key[1:]) <= 50 else qs.max(axis=0)
-    return out
-
-
-def _plain(stats: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, dict[str, Any]]:
-    return {f: {k: np.asarray(v).tolist() for k, v in s.items()} for f, s in stats.items()}
-
-
-def _arrays(stats: Mapping[str, Any]) -> dict[str, dict[str, np.ndarray]]:
-    return {f: {k: np.asarray(v) for k, v in s.items()} for f, s in stats.items()}
 
 
 # ------------------------------------------------------------------------------ the writer
@@ -387,7 +326,7 @@ class DatasetWriter:
             renames.append((meta_tmp, meta_final))
             new_stats = (stats if self.stats is None else
                          {f: aggregate([self.stats[f], stats[f]]) for f in stats})
-            renames.append((self._write_json(_plain(new_stats), tree / "meta" / "stats.json"),
+            renames.append((self._write_json(plain(new_stats), tree / "meta" / "stats.json"),
                             tree / "meta" / "stats.json"))
             info = self._info(index + 1, self.total_frames + n, len({*self.tasks, ep.task}))
             renames.append((self._write_json(info, tree / "meta" / "info.json"),
@@ -413,7 +352,7 @@ class DatasetWriter:
         for v in videos:
             self.video_file[v] = next_file(*self.video_file[v])
         self.tasks.setdefault(ep.task, task_index)
-        self.session_meta.append({**ep_meta, **_flat_stats(stats)})
+        self.session_meta.append({**ep_meta, **flat_stats(stats)})
         self.stats = new_stats
         self.total_episodes = index + 1
         self.total_frames += n
@@ -519,7 +458,7 @@ class DatasetWriter:
                            stats: Mapping[str, Mapping[str, np.ndarray]], tree: Path
                            ) -> tuple[Path, Path]:
         chunk, file = self.meta_file
-        row = {**ep_meta, **_flat_stats(stats),
+        row = {**ep_meta, **flat_stats(stats),
                "meta/episodes/chunk_index": chunk, "meta/episodes/file_index": file}
         rows = [{**r, "meta/episodes/chunk_index": chunk, "meta/episodes/file_index": file}
                 for r in self.session_meta] + [row]
@@ -546,12 +485,6 @@ class DatasetWriter:
         shutil.rmtree(self.staging, ignore_errors=True)
 
 
-def _flat_stats(stats: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, Any]:
-    """``stats/<feature>/<stat>`` columns, as LeRobot's ``flatten_dict({"stats": ...})``."""
-    return {f"stats/{f}/{k}": np.asarray(v).tolist() for f, s in stats.items()
-            for k, v in s.items()}
-
-
 __all__ = [
     "CODEBASE_VERSION",
     "MAX_EPISODE_S",
@@ -560,9 +493,6 @@ __all__ = [
     "DatasetWriter",
     "Episode",
     "VideoSpec",
-    "aggregate",
-    "feature_stats",
-    "image_stats",
     "next_file",
     "pyarrow",
     "write_failed",

@@ -39,7 +39,7 @@ from armctl.record.dataset import MAX_EPISODE_S, DatasetWriter, Episode, write_f
 
 if TYPE_CHECKING:
     from armctl.config.loader import ArmConfig
-    from armctl.record.camera import Camera
+    from armctl.record.camera_episode import Camera
     from armctl.record.units import UnitMap
 
 NEXT, RERECORD, STOP = "next", "rerecord", "stop"

@@ -24,6 +24,7 @@ from armctl.cli.main import app
 from armctl.config import loader as config
 from armctl.record import camera as cam
 from armctl.record import session as sess
+from armctl.record.camera_episode import Camera
 from armctl.record.dataset import DatasetWriter, VideoSpec
 from armctl.record.lerobot import spec_for
 from armctl.record.units import unit_map
@@ -239,7 +240,7 @@ def test_session_values_are_lerobots_for_the_ticks_read(tmp_path: Path) -> None:
     encoder, codec = cam.pick_encoder()
     spec = spec_for(cfg, um, 30, {arg.key: VideoSpec(48, 64, codec, "yuv420p", {})})
     writer = DatasetWriter(tmp_path / "ds", spec)
-    camera = cam.Camera(arg, cam.SimCamera(arg, clock), 30, encoder)
+    camera = Camera(arg, cam.SimCamera(arg, clock), 30, encoder)
     rng = np.random.default_rng(5)
     from armctl.calibration.lerobot_export import lerobot_calibration
 
@@ -362,7 +363,7 @@ def test_memory_levels_off_over_many_camera_episodes(tmp_path: Path) -> None:
     encoder, codec = cam.pick_encoder()
     writer = DatasetWriter(tmp_path / "ds", spec_for(
         cfg, um, 30, {arg.key: VideoSpec(480, 640, codec, "yuv420p", {})}))
-    camera = cam.Camera(arg, cam.SimCamera(arg, time.monotonic), 30, encoder)
+    camera = Camera(arg, cam.SimCamera(arg, time.monotonic), 30, encoder)
 
     def rss_mb() -> float:
         return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf(

@@ -1,0 +1,325 @@
+"""A camera's episodes: frames picked from its buffer on the episode's grid (the joint readings'
+clock), encoded as they come due (by ``EpisodeVideo``'s child process), the drops and ages
+counted, and a camera that stops delivering said by name. The sources, the ``--camera`` syntax
+and the encoder's settings: ``armctl.record.camera``."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import threading
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from armctl.errors import ArmError
+from armctl.record.camera import CameraArg, CameraError, Source
+
+
+@dataclass
+class CameraReport:
+    name: str
+    frames: int = 0  # dataset frames written
+    dropped: int = 0  # camera frames used twice (or more) in a row
+    max_age_ms: float = 0.0  # the oldest frame matched to a dataset frame
+
+
+class EpisodeVideo:
+    """One episode's video of one camera, encoded frame by frame into ``path`` by a child
+    process (``armctl.record.encoder``: FFmpeg's encoders hold the interpreter lock, which the
+    teleop loop must not wait for). Frames go to it through a pipe; ``close`` waits for it and
+    raises ``OSError`` with its reason when it could not write the file."""
+
+    def __init__(self, path: Path, arg: CameraArg, fps: int, encoder: str) -> None:
+        import subprocess
+        import sys
+
+        self.path = path
+        self.fps = fps
+        self.shape = (arg.height, arg.width, 3)
+        env = {**os.environ, "SVT_LOG": os.environ.get("SVT_LOG", "1")}
+        root = str(Path(__file__).resolve().parents[2])
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "armctl.record.encoder", str(path), str(arg.width),
+             str(arg.height), str(fps), encoder],
+            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+        self.count = 0
+        # the frames that go into the stats, LeRobot's way: compute_stats.sample_indices needs
+        # the length, unknown while recording, so a strided sample is kept and thinned later
+        self.samples: list[tuple[int, np.ndarray]] = []
+        self._stride = 1
+
+    def add(self, frame: np.ndarray) -> None:
+        if frame.shape != self.shape:
+            raise ValueError(f"a {frame.shape} frame for a {self.shape} video")
+        stdin = self._proc.stdin
+        assert stdin is not None
+        try:
+            stdin.write(np.ascontiguousarray(frame, dtype=np.uint8).tobytes())
+        except (BrokenPipeError, OSError):
+            raise OSError(self._failure()) from None
+        if self.count % self._stride == 0:
+            self.samples.append((self.count, _downsample(frame)))
+            if len(self.samples) >= 2000:  # bounded: keep every other one
+                self.samples = self.samples[::2]
+                self._stride *= 2
+        self.count += 1
+
+    def _failure(self) -> str:
+        with contextlib.suppress(Exception):
+            self._proc.wait(10)
+        err = b""
+        with contextlib.suppress(Exception):
+            assert self._proc.stderr is not None
+            err = self._proc.stderr.read()
+        lines = [ln for ln in err.decode(errors="replace").splitlines() if ln.strip()]
+        return lines[-1] if lines else f"the encoder stopped (exit {self._proc.returncode})"
+
+    def close(self) -> None:
+        """Flush and wait for the encoder; ``OSError`` with its reason if the file is not
+        whole."""
+        stdin = self._proc.stdin
+        with contextlib.suppress(BrokenPipeError, OSError):
+            if stdin is not None:
+                stdin.close()
+        try:
+            code = self._proc.wait(60 + self.count / max(self.fps, 1))
+        except Exception:
+            self._proc.kill()
+            self._proc.wait(5)
+            raise OSError("the video encoder did not finish") from None
+        if code != 0:
+            raise OSError(self._failure())
+        if self._proc.stderr is not None:
+            self._proc.stderr.close()
+
+    def kill(self) -> None:
+        """Drop the episode's video (re-record, Ctrl-C): the encoder is stopped at once."""
+        with contextlib.suppress(Exception):
+            self._proc.kill()
+            self._proc.wait(5)
+        for f in (self._proc.stdin, self._proc.stderr):
+            with contextlib.suppress(Exception):
+                if f is not None:
+                    f.close()
+
+    def stats(self) -> dict[str, np.ndarray]:
+        """LeRobot's image stats of the episode (``compute_stats.sample_images``: about
+        ``estimate_num_samples`` frames spread over it, downsampled, per channel in [0, 1])."""
+        from armctl.record.stats import image_stats
+
+        want = _sample_indices(self.count)
+        have = np.array([k for k, _ in self.samples])
+        picks = sorted({int(np.argmin(np.abs(have - k))) for k in want})
+        return image_stats(np.stack([self.samples[i][1] for i in picks]))
+
+
+def _sample_indices(n: int) -> list[int]:
+    """``compute_stats.sample_indices`` / ``estimate_num_samples`` (100..10000, n ** 0.75)."""
+    lo = min(100, n)
+    num = max(lo, min(int(n ** 0.75), 10_000))
+    out: list[int] = np.round(np.linspace(0, n - 1, num)).astype(int).tolist()
+    return out
+
+
+def _downsample(frame: np.ndarray) -> np.ndarray:
+    """``compute_stats.auto_downsample_height_width``: to about 150 px past 300 px."""
+    h, w = frame.shape[:2]
+    if max(w, h) < 300:
+        return frame.copy()
+    f = int(w / 150) if w > h else int(h / 150)
+    return frame[::f, ::f].copy()
+
+
+@dataclass
+class _Buffered:
+    t: float
+    frame: np.ndarray
+    seq: int
+
+
+@dataclass
+class Camera:
+    """A source read on its own thread into a short buffer, and each episode's frames picked
+    from it on the episode's grid and encoded (on a second thread) as they come due."""
+
+    arg: CameraArg
+    source: Source
+    fps: int  # the dataset's
+    encoder: str
+    max_age: float = 0.5
+    buffer: deque[_Buffered] = field(default_factory=lambda: deque(maxlen=64))
+    error: str | None = None
+
+    def __post_init__(self) -> None:
+        self._lock = threading.Condition()
+        self._seq = 0
+        self._stop = threading.Event()
+        self._reader: threading.Thread | None = None
+        self._episode: threading.Thread | None = None
+        self._video: EpisodeVideo | None = None
+        self._target = -1  # frames the episode must have (-1: still running)
+        self.report = CameraReport(self.arg.name)
+        self.last_arrival = -1.0
+        self.last_video: EpisodeVideo | None = None
+        self.write_failed = False  # the error is the disk's, not the camera's
+        self._t0_set = threading.Event()
+        self._t0 = 0.0
+
+    def start(self) -> None:
+        self.source.open()
+        self._reader = threading.Thread(target=self._read, name=f"camera-{self.arg.name}",
+                                        daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        try:
+            self._read_frames()
+        except ArmError as exc:
+            self.error = exc.message
+            with self._lock:
+                self._lock.notify_all()
+
+    def _read_frames(self) -> None:
+        for t, frame in self.source.frames():
+            if self._stop.is_set():
+                break
+            if frame.shape != (self.arg.height, self.arg.width, 3):
+                self.error = (f"camera {self.arg.name} delivered {frame.shape[1]}x"
+                              f"{frame.shape[0]} frames, not {self.arg.width}x{self.arg.height}")
+                break
+            with self._lock:
+                self._seq += 1
+                self.buffer.append(_Buffered(t, frame, self._seq))
+                self.last_arrival = t
+                self._lock.notify_all()
+
+    def wait_first_frame(self, timeout: float) -> None:
+        """Before an episode starts: the camera delivers (else refused, naming it)."""
+        with self._lock:
+            self._lock.wait_for(lambda: bool(self.buffer) or self.error is not None, timeout)
+        if self.error or not self.buffer:
+            raise CameraError(self.error or f"camera {self.arg.name} ({self.arg.device}) "
+                              f"delivered no frame in {timeout:g} s",
+                              hint="is it in use by another program? armctl cameras")
+
+    # ------------------------------------------------------------------------ episodes
+    def begin(self, t0: float | None, path: Path) -> None:
+        """Start an episode's video; frame k is due at ``t0`` + k / fps (``t0`` None: set by
+        ``set_t0`` at the episode's first joint reading)."""
+        self._video = EpisodeVideo(path, self.arg, self.fps, self.encoder)
+        self.last_video = None
+        self._target = -1
+        self._t0_set = threading.Event()
+        self._t0 = 0.0
+        if t0 is not None:
+            self.set_t0(t0)
+        self.report = CameraReport(self.arg.name)
+        self._episode = threading.Thread(target=self._run_episode, daemon=True,
+                                         name=f"camera-{self.arg.name}-episode")
+        self._episode.start()
+
+    def set_t0(self, t0: float) -> None:
+        self._t0 = t0
+        self._t0_set.set()
+
+    def _run_episode(self) -> None:
+        video = self._video
+        assert video is not None
+        clock = self.source.clock
+        while not self._t0_set.wait(0.05):
+            with self._lock:
+                if self._target >= 0 or self._stop.is_set():
+                    return
+        last_seq = -1
+        k = 0
+        lag = 1.5 / self.arg.fps  # a frame due at t may arrive this much after t
+        try:
+            while True:
+                with self._lock:
+                    if 0 <= self._target <= k:
+                        return
+                due = self._t0 + k / self.fps
+                wait = due + lag - clock()
+                if wait > 0:
+                    if self._stop.wait(min(wait, 0.05)):
+                        return
+                    continue
+                with self._lock:
+                    frames = list(self.buffer)
+                best = min(frames, key=lambda b: abs(b.t - due)) if frames else None
+                age = abs(best.t - due) if best is not None else float("inf")
+                if best is None or age > self.max_age:
+                    silent = clock() - self.last_arrival if self.last_arrival >= 0 else age
+                    if silent <= self.max_age:  # frames come, this thread is behind them
+                        self.error = (f"camera {self.arg.name}: its frames could not be "
+                                      f"encoded as fast as they came ({clock() - due:.2f} s "
+                                      "behind); try a smaller --camera mode")
+                    else:
+                        self.error = (f"camera {self.arg.name} ({self.arg.device}) stopped "
+                                      f"delivering: no frame for {silent:.2f} s")
+                    return
+                if best.seq == last_seq:
+                    self.report.dropped += 1
+                last_seq = best.seq
+                self.report.max_age_ms = max(self.report.max_age_ms, age * 1e3)
+                video.add(best.frame)
+                self.report.frames = video.count
+                k += 1
+        except Exception as exc:  # an encoder failure (a full disk) ends the episode, said
+            self.write_failed = True
+            self.error = f"camera {self.arg.name}: its video cannot be written: {_reason(exc)}"
+
+    def finish(self, frames: int, timeout: float) -> EpisodeVideo:
+        """End the episode at ``frames`` frames: waits for the camera's frames up to the last
+        one (bounded by ``timeout``), closes the video and returns it."""
+        with self._lock:
+            self._target = frames
+            self._lock.notify_all()
+        assert self._episode is not None and self._video is not None
+        self._episode.join(timeout)
+        video = self._video
+        if self._episode.is_alive():
+            self.error = self.error or f"camera {self.arg.name}: encoding fell behind"
+            self._stop.set()
+            self._episode.join(5.0)
+        try:
+            video.close()
+        except Exception as exc:  # the last packets cannot be written (a full disk)
+            self.write_failed = True
+            self.error = self.error or (f"camera {self.arg.name}: its video cannot be "
+                                        f"written: {_reason(exc)}")
+        self.last_video = video
+        self._video = None
+        if self.error is None and video.count != frames:
+            self.error = f"camera {self.arg.name} has {video.count} frames, not {frames}"
+        return video
+
+    def abandon(self) -> None:
+        """Drop the episode in progress (re-record, Ctrl-C)."""
+        with self._lock:
+            self._target = 0
+        if self._episode is not None:
+            self._episode.join(5.0)
+        if self._video is not None:
+            self._video.kill()
+            with contextlib.suppress(OSError):
+                self._video.path.unlink()
+        self._video = None
+
+    def close(self) -> None:
+        self._stop.set()
+        self.source.close()
+        if self._reader is not None:
+            self._reader.join(2.0)
+
+
+def _reason(exc: Exception) -> str:
+    """An FFmpeg/OS error in a few words (its strerror, not the temporary file's path)."""
+    return str(getattr(exc, "strerror", None) or exc).splitlines()[0][:200]
+
+
+__all__ = ["Camera", "CameraReport", "EpisodeVideo"]
