@@ -86,3 +86,26 @@ print(json.dumps(res))
         mine = um.from_ticks(np.column_stack([ticks[n] for n in um.names]))
         for k, n in enumerate(um.names):
             assert mine[:, k].tolist() == pytest.approx(res[key][n], abs=1e-9), (mode, n)
+
+
+def test_export_lerobot_is_the_file_lerobot_writes_and_reads(tmp_path: Path) -> None:
+    """``calibrate --export-lerobot``'s text is byte for byte what LeRobot's
+    ``Robot._save_calibration`` (``draccus.dump(..., indent=4)``) writes for the same motors, and
+    LeRobot's ``_load_calibration`` (``draccus.load``) reads it back."""
+    from armctl.calibration.lerobot_export import to_json
+
+    text = (ROOT / "config" / "so101.toml").read_text().replace(
+        "needs_calibration = true", "needs_calibration = false")
+    mine = to_json(config.loads(text))
+    (tmp_path / "cal.json").write_text(mine)
+    out = lerobot(f"""
+import io, json, draccus
+from lerobot.motors import MotorCalibration
+with open({str(tmp_path / "cal.json")!r}) as f, draccus.config_type("json"):
+    cal = draccus.load(dict[str, MotorCalibration], f)
+buf = io.StringIO()
+with draccus.config_type("json"):
+    draccus.dump(cal, buf, indent=4)
+print(json.dumps(buf.getvalue()))
+""")
+    assert json.loads(out.strip().splitlines()[-1]) == mine
