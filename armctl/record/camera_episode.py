@@ -42,10 +42,14 @@ class EpisodeVideo:
         env = {**os.environ, "SVT_LOG": os.environ.get("SVT_LOG", "1")}
         root = str(Path(__file__).resolve().parents[2])
         env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
-        self._proc = subprocess.Popen(
-            [sys.executable, "-m", "armctl.record.encoder", str(path), str(arg.width),
-             str(arg.height), str(fps), encoder],
-            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+        # its messages go to a file, not a pipe: a chatty FFmpeg must never block on a full
+        # pipe while this process blocks writing it frames
+        self._log = path.with_name(path.name + ".log")
+        with open(self._log, "wb") as log:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "armctl.record.encoder", str(path), str(arg.width),
+                 str(arg.height), str(fps), encoder],
+                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=log, env=env)
         self.count = 0
         # the frames that go into the stats, LeRobot's way: compute_stats.sample_indices needs
         # the length, unknown while recording, so a strided sample is kept and thinned later
@@ -72,9 +76,9 @@ class EpisodeVideo:
         with contextlib.suppress(Exception):
             self._proc.wait(10)
         err = b""
-        with contextlib.suppress(Exception):
-            assert self._proc.stderr is not None
-            err = self._proc.stderr.read()
+        with contextlib.suppress(OSError), open(self._log, "rb") as fh:
+            fh.seek(max(0, os.path.getsize(self._log) - 4096))
+            err = fh.read()
         lines = [ln for ln in err.decode(errors="replace").splitlines() if ln.strip()]
         return lines[-1] if lines else f"the encoder stopped (exit {self._proc.returncode})"
 
@@ -93,18 +97,19 @@ class EpisodeVideo:
             raise OSError("the video encoder did not finish") from None
         if code != 0:
             raise OSError(self._failure())
-        if self._proc.stderr is not None:
-            self._proc.stderr.close()
+        with contextlib.suppress(OSError):
+            self._log.unlink()
 
     def kill(self) -> None:
         """Drop the episode's video (re-record, Ctrl-C): the encoder is stopped at once."""
         with contextlib.suppress(Exception):
             self._proc.kill()
             self._proc.wait(5)
-        for f in (self._proc.stdin, self._proc.stderr):
-            with contextlib.suppress(Exception):
-                if f is not None:
-                    f.close()
+        with contextlib.suppress(Exception):
+            if self._proc.stdin is not None:
+                self._proc.stdin.close()
+        with contextlib.suppress(OSError):
+            self._log.unlink()
 
     def stats(self) -> dict[str, np.ndarray]:
         """LeRobot's image stats of the episode (``compute_stats.sample_images``: about
