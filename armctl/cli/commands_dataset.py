@@ -37,8 +37,10 @@ FPS = typer.Option(30, "--fps", help="Dataset: frames per second.")
 ROBOT_TYPE = typer.Option(None, "--robot-type", help="Dataset: LeRobot's robot type "
                           "(so101_follower, so100_follower, koch_follower; the joints must "
                           "carry its motor names).")
-UNITS = typer.Option("range", "--units", help="Dataset: range (LeRobot's RANGE_M100_100, "
-                     "gripper RANGE_0_100) or degrees (LeRobot's use_degrees).")
+UNITS = typer.Option(None, "--units", help="Dataset: range (LeRobot's RANGE_M100_100, "
+                     "gripper RANGE_0_100) or degrees (LeRobot's use_degrees); default: what "
+                     "LeRobot's robot type records by default (so10x_follower: degrees, "
+                     "koch_follower: range; other types: range).")
 CAMERA = typer.Option(None, "--camera", help="Dataset: NAME=DEVICE[:WIDTHxHEIGHT@FPS] "
                       "(repeatable; DEVICE sim: a simulated camera; mujoco: a MuJoCo render "
                       "of the arm).")
@@ -76,13 +78,15 @@ def _settings(episodes: int, episode_s: float, reset_s: float, task: str, fps: i
 def record_dataset(st: State, root: Path, *, leader: Path | None, follower: Path | None,
                    leader_port: str | None, follower_port: str | None, hz: float | None,
                    dry: bool, threads: bool, episodes: int, episode_s: float, reset_s: float,
-                   task: str, fps: int, robot_type: str | None, units: str,
+                   task: str, fps: int, robot_type: str | None, units: str | None,
                    cameras: list[str] | None) -> None:
     """``armctl record DATASET_DIR``; every refusal comes before any port is opened."""
     from armctl.record.camera import check_cameras, open_check, parse_camera
     from armctl.record.units import UNITS as UNIT_NAMES
+    from armctl.record.units import default_units
 
     settings = _settings(episodes, episode_s, reset_s, task, fps)
+    units = units or default_units(robot_type)
     if units not in UNIT_NAMES:
         raise UsageError(f"--units must be one of {', '.join(UNIT_NAMES)}, not {units!r}")
     args = [parse_camera(c) for c in cameras or []]

@@ -110,8 +110,10 @@ def export_lerobot(
     robot_type: str | None = typer.Option(None, "--robot-type", help="LeRobot's robot type "
                                           "(so101_follower, so100_follower, koch_follower; its "
                                           "motor names are checked)."),
-    units: str = typer.Option("range", "--units", help="range: LeRobot's RANGE_M100_100 "
-                              "(gripper RANGE_0_100); degrees: LeRobot's use_degrees."),
+    units: str | None = typer.Option(None, "--units", help="range: LeRobot's RANGE_M100_100 "
+                                     "(gripper RANGE_0_100); degrees: LeRobot's use_degrees; "
+                                     "default: the robot type's LeRobot default "
+                                     "(so10x_follower: degrees; else range)."),
 ) -> None:
     """Write takes as a LeRobot v3.0 dataset, in LeRobot's units from the arm's calibration
     (--config), for training a LeRobot policy. Needs pyarrow: pip install 'armctl[lerobot]'."""
@@ -119,8 +121,9 @@ def export_lerobot(
     from armctl.cli.common import load_config
     from armctl.errors import UsageError
     from armctl.record.lerobot import export
-    from armctl.record.units import UNITS
+    from armctl.record.units import UNITS, default_units
 
+    units = units or default_units(robot_type)
     if len(files) < 2:
         raise UsageError("export-lerobot needs at least one take and the dataset directory",
                          hint="armctl export-lerobot TAKE.csv [TAKE.csv...] OUTDIR")

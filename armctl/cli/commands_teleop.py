@@ -345,7 +345,7 @@ def record(
                                    "(default: refused, so a take is never lost to a re-run)."),
     episodes: int = _ds.EPISODES, episode_s: float = _ds.EPISODE_S, reset_s: float = _ds.RESET_S,
     task: str = _ds.TASK, fps: int = _ds.FPS, robot_type: str | None = _ds.ROBOT_TYPE,
-    units: str = _ds.UNITS, camera: list[str] | None = _ds.CAMERA,
+    units: str | None = _ds.UNITS, camera: list[str] | None = _ds.CAMERA,
 ) -> None:
     """Record a session to FILE: during teleop (--leader/--follower: the follower's present
     angles and the leader's), or hand-guided (--config: that arm's torque off, moved by hand).

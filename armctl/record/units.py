@@ -58,6 +58,17 @@ ROBOT_TYPES: dict[str, tuple[str, ...]] = {
     "so101_follower": LEROBOT_ARM_MOTORS,
     "koch_follower": LEROBOT_ARM_MOTORS,
 }
+#: what LeRobot's robot config records by default (``use_degrees``): ``SOFollowerConfig.
+#: use_degrees = True`` (``robots/so_follower/config_so_follower.py``, "for backward
+#: compatibility with previous policies/dataset"), ``KochFollowerConfig.use_degrees = False``
+DEFAULT_UNITS: dict[str, str] = {"so100_follower": "degrees", "so101_follower": "degrees",
+                                 "koch_follower": "range"}
+
+
+def default_units(robot_type: str | None) -> Units:
+    """``--units`` when it is not given: LeRobot's default for the robot type (range for any
+    other type)."""
+    return "degrees" if DEFAULT_UNITS.get(robot_type or "") == "degrees" else "range"
 
 
 @dataclass(frozen=True)

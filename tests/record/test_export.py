@@ -78,7 +78,7 @@ def test_takes_become_episodes_in_lerobots_units(arm: Path, tmp_path: Path) -> N
     takes = [make_take(tmp_path / f"t{k}.csv", arm, k) for k in range(3)]
     out = tmp_path / "ds"
     r = export(arm, *(str(tmp_path / f"t{k}.csv") for k in range(3)), str(out),
-               "--robot-type", "so101_follower", "--task", "pick the cube")
+               "--robot-type", "so101_follower", "--units", "range", "--task", "pick the cube")
     assert r.exit_code == 0, r.output
     read = check(out)
     assert read.info["robot_type"] == "so101_follower" and read.info["total_episodes"] == 3
@@ -102,6 +102,18 @@ def test_takes_become_episodes_in_lerobots_units(arm: Path, tmp_path: Path) -> N
             want_action = np.float32([lr(t) for t in l_ticks[rows, k]])
             assert np.array_equal(read.data["action"][sl, k], want_action), name
         start += len(rows)
+
+
+def test_units_default_to_what_lerobots_robot_type_records(arm: Path, tmp_path: Path) -> None:
+    """LeRobot's SO followers default to use_degrees = True, its Koch follower to False."""
+    make_take(tmp_path / "t.csv", arm, 1)
+    for robot_type, units in (("so101_follower", "degrees"), ("so100_follower", "degrees"),
+                              (None, "range")):
+        out = tmp_path / f"ds-{robot_type}"
+        args = ["--robot-type", robot_type] if robot_type else []
+        assert export(arm, str(tmp_path / "t.csv"), str(out), *args).exit_code == 0
+        meta = json.loads((out / "meta" / "armctl.json").read_text())
+        assert meta["units"] == units and meta["modes"]["gripper"] == "range_0_100"
 
 
 def test_append_continues_indices_and_refuses_another_kind(arm: Path, tmp_path: Path) -> None:

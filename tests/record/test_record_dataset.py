@@ -64,9 +64,10 @@ def test_teleop_with_a_camera_is_a_dataset_lerobot_reads(tmp_path: Path) -> None
                                  ("observation.images.front", 1): lengths[1]}
     names = read.info["features"]["action"]["names"]
     assert names[-1] == "gripper.pos" and names[0] == "shoulder_pan.pos"
-    for key in ("observation.state", "action"):
+    assert json.loads((root / "meta" / "armctl.json").read_text())["units"] == "degrees"
+    for key in ("observation.state", "action"):  # LeRobot's SO-101 default: use_degrees
         v = read.data[key]
-        assert (v[:, :5] >= -100).all() and (v[:, :5] <= 100).all()
+        assert (np.abs(v[:, :5]) <= 180).all()
         assert (v[:, 5] >= 0).all() and (v[:, 5] <= 100).all()
         assert np.ptp(v[:, 0]) > 1  # the scripted hand moved the leader, the follower followed
     assert "2 episode(s) added" in r.output and "camera front:" in r.output
@@ -81,7 +82,7 @@ def test_teleop_with_a_camera_is_a_dataset_lerobot_reads(tmp_path: Path) -> None
 
 @pytest.mark.parametrize(("args", "said"), [
     (["--fps", "25"], "at 30 fps, this recording at 25"),
-    (["--units", "degrees"], "units 'range'"),
+    (["--units", "range"], "units 'degrees'"),
     ([], "has a feature 'observation.images.front' this recording does not"),
     (["--camera", "front=sim:96x64@30"], "observation.images.front shape"),
 ])
