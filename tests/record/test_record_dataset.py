@@ -461,3 +461,11 @@ def test_a_dataset_option_on_a_csv_recording_is_refused(tmp_path: Path, option: 
     assert r.exit_code == 2, r.output
     assert f"{option[0]} applies to a dataset" in r.output
     assert not (tmp_path / "t.csv").exists()
+
+
+def test_a_device_pyav_cannot_open_as_v4l2_is_a_camera_error() -> None:
+    """PyAV's v4l2 input on a node that is no camera (``/dev/null``): one line, no traceback."""
+    a = cam.parse_camera("front=/dev/null:640x480@30")
+    with pytest.raises(cam.CameraError, match=r"camera front \(/dev/null\) does not open in "
+                       r"640x480@30"):
+        cam.V4L2Camera(a, time.monotonic).open()
