@@ -27,6 +27,7 @@ nav:
   - Home: index.md
   - Setup: setup.md
   - Teleoperation and recording: teleop-and-recording.md
+  - LeRobot datasets: datasets.md
   - Safety: safety.md
   - Config reference: config-reference.md
   - Physics: physics.md

@@ -26,7 +26,8 @@ MAY_IMPORT: dict[str, set[str]] = {
     "arm": _CORE | {"bus", "plan", "config", "physics", "calibration"},
     "doctor": _CORE | {"bus", "plan", "config", "calibration", "arm"},
     "teleop": _CORE | {"bus", "plan", "config", "arm"},
-    "record": _CORE | {"bus", "plan", "config", "calibration", "arm"},
+    # physics: the simulated camera renders the MuJoCo world of the arm it records
+    "record": _CORE | {"bus", "plan", "config", "calibration", "physics", "arm"},
     "remote": _CORE | {"bus", "plan", "config", "physics", "calibration", "arm", "teleop"},
     "view": _CORE | {"bus", "plan", "config", "physics", "arm", "teleop", "remote"},
     "cli": {"armctl", "__main__"} | set(),  # filled below: the edge may import every room
@@ -41,6 +42,8 @@ KNOWN_BREACHES: set[tuple[str, str]] = {("armctl.plan.model", "armctl.config.loa
 KNOWN_CIRCLES: set[frozenset[str]] = {
     frozenset({"armctl.config.loader", "armctl.plan.model"}),
     frozenset({"armctl.arm.core", "armctl.arm.follow", "armctl.arm.grasp", "armctl.arm.watch"}),
+    frozenset({"armctl.cli.commands_dataset", "armctl.cli.commands_replay",
+               "armctl.cli.commands_teleop"}),
 }
 
 

@@ -1,0 +1,21 @@
+"""pyarrow, imported when a dataset is first read or written (an optional extra: the rest of
+armctl works without it), with the install command when it is missing."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from armctl.errors import ArmError
+
+
+def pyarrow() -> tuple[Any, Any]:
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise ArmError(
+            "writing a LeRobot dataset needs pyarrow (to write Parquet)",
+            hint="install it: pip install -e '.[lerobot]' in a source checkout of armctl, "
+            "or pip install 'armctl[lerobot]'",
+        ) from None
+    return pa, pq
