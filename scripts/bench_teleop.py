@@ -17,7 +17,14 @@ follower's writes.
 Beside it, what the wires themselves allow at 1 Mbps, from the packets' byte counts (10 bits a
 byte) and the servos' return delay: the two buses in turn, and overlapped (a thread per bus).
 
-    python scripts/bench_teleop.py [--cycles 500] [--repeats 9]
+    python scripts/bench_teleop.py [--cycles 500] [--repeats 9] [--workspace] [--moving]
+
+``--workspace`` gives both arms the real SO-101's ``[workspace]`` (``config/so101.toml``: the
+floor and the base column), so every goal of the stream is checked against it, as on a real
+arm; ``--moving`` moves the leader every cycle (the dry run's scripted hand), so the follower's
+target and its ramped goal change every cycle and each is checked anew (a still leader costs
+the check only while the follower still moves). The hand's own cost is in the armctl loops'
+figures (the raw loop reads the same wire but does not run it).
 """
 
 from __future__ import annotations
@@ -42,8 +49,25 @@ IDS = [1, 2, 3, 4, 5, 6]
 BAUD = 1_000_000
 
 
+WORKSPACE = False  # --workspace
+MOVING = False  # --moving
+
+
+def so101_workspace() -> str:
+    """The ``[workspace]`` tables of ``config/so101.toml`` (the real arm's), as TOML text."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "config" / "so101.toml").read_text(
+        encoding="utf-8")
+    start = text.index("[workspace]")
+    end = text.index("\n[motion]", start)
+    return text[start:end]
+
+
 def demo_cfg() -> Any:
     text = resources.files("armctl").joinpath("data/demo-so101.toml").read_text(encoding="utf-8")
+    if WORKSPACE:
+        text += "\n" + so101_workspace() + "\n"
     return config.loads(text)
 
 
@@ -122,7 +146,13 @@ class Loop:
 
 
 def armctl_loop(la: Arm, fa: Arm, threaded: bool, loop: Loop) -> Teleop:
-    tele = Teleop(la, fa, threaded=threaded)
+    hook = None
+    if MOVING:
+        from armctl.teleop.hand import ScriptedHand
+
+        hand = ScriptedHand(la, amplitude=0.2)
+        hook = hand
+    tele = Teleop(la, fa, threaded=threaded, leader_hook=hook)
     tele.prepare()
     if threaded:
         tele.reader.start(0.0)
@@ -227,7 +257,13 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=9)
     ap.add_argument("--block", type=int, default=100,
                     help="cycles a loop runs before the next takes its turn")
+    ap.add_argument("--workspace", action="store_true",
+                    help="both arms get the real SO-101's [workspace] (floor, base column)")
+    ap.add_argument("--moving", action="store_true",
+                    help="the leader moves every cycle (the dry run's scripted hand)")
     args = ap.parse_args()
+    global WORKSPACE, MOVING
+    WORKSPACE, MOVING = args.workspace, args.moving
 
     la, fa = make_pair(OwnTime())
     raw = Loop("raw SDK loop (sync read -> sync write)")
@@ -235,7 +271,7 @@ def main() -> None:
     thr = Loop("armctl teleop, threaded (a thread per bus)")
     bare = Loop("  the same, no periodic reads (for the cost)")
     raw_loop(la, fa, raw)  # the same two wires as the default loop
-    armctl_loop(la, fa, False, seq)
+    tele_s = armctl_loop(la, fa, False, seq)
     la2, fa2 = make_pair()  # the threaded loop's reader runs on: its own pair of wires
     tele_t = armctl_loop(la2, fa2, True, thr)
     la3, fa3 = make_pair(OwnTime())
@@ -292,6 +328,9 @@ def main() -> None:
     lb, fb, in_turn, overlapped = wire_limits(la, fa)
     print(f"wire limit at 1 Mbps: leader read {lb} B, follower write {fb} B per cycle: "
           f"{in_turn:.0f}/s in turn, {overlapped:.0f}/s with the buses overlapped")
+    if WORKSPACE or MOVING:
+        held = tele_s.summary().saturated
+        print(f"default loop: {tele_s.cycles} cycles, held at an edge (cycles): {held or 'never'}")
     for a in (la, fa, la2, fa2, la3, fa3):
         a.close()
 
