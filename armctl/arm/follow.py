@@ -10,10 +10,22 @@ and slowing down within its acceleration limit, and never by more than the per-s
 the targets come at.
 
 Targets are checked like any move: a joint target outside its range, or a tip target no posture
-of the present branch reaches, is refused (``set_joints`` / ``set_tip`` raise) and the arm keeps
-following the previous one. Teleoperation (``saturate=True``) is the one exception: there a
-leader arm beyond the follower's range holds the follower at the edge (less the margin), and
-``held`` says which joint and why; refusing would stop a person mid-gesture.
+of the present branch reaches, or one outside the workspace, is refused (``set_joints`` /
+``set_tip`` raise) and the arm keeps following the previous one. Teleoperation
+(``saturate=True``) is the one exception: there a leader arm beyond the follower's range holds
+the follower at the edge (less the margin), and ``held`` says which joint and why; refusing
+would stop a person mid-gesture.
+
+Every goal is checked, not only the targets (issue 19): the ramp's steps between two poses that
+are both inside the workspace are joint-space steps, and the tip between them can dip below the
+floor or a link sweep through a keep-out. So each step's goal is checked against the workspace
+on the planner's points (``armctl.plan.guard``) before it is written (``advance``, the one
+per-step path of teleop, ``arm.follow()`` and ``jog --cartesian``). A goal outside is not
+written: the stream holds at its last safe goal, ``workspace_hold`` says why and
+``workspace_holds`` counts the refused steps. Teleop goes on trying each cycle (the follower
+stays at the edge, and follows again once the leader's path is clear); any other stream drops
+its target there (it holds, settled) and ``wait`` raises the reason, so ``jog --cartesian``
+says it and the next key starts from where the tip is held.
 
 Posture continuity for tip targets: IK is seeded from the last solution, the elbow branch is
 fixed to the one the stream started in, and a solution that would turn the base round to reach
@@ -33,7 +45,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from armctl.clock import VirtualClock
-from armctl.errors import ArmError, JointLimitError, UnreachableError
+from armctl.errors import ArmError, JointLimitError, UnreachableError, WorkspaceError
+from armctl.plan.guard import WorkspaceGuard
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
@@ -127,13 +140,17 @@ class Follow:
         self._t: list[float] = [0.0] * len(self.names)  # the target, as floats (the hot path)
         self._lo_m, self._hi_m = self.lo.tolist(), self.hi.tolist()
         self._held: list[tuple[int, float]] = []  # (joint index, angle asked) while saturated
-        # the arm's workspace check for one posture (floor, keep-outs), where the arm has one:
-        # a target outside is refused (a stream) or not taken (teleop: the follower stays at
-        # the last pose inside, and ``workspace_hold`` says why)
-        self._ws_check = getattr(arm, "check_posture_workspace", None)
-        self.workspace_hold: str | None = None
+        # the arm's workspace (floor, keep-outs), where it has one, checked on the planner's
+        # points for every target and every goal: a target outside is refused (a stream) or not
+        # taken (teleop: the follower stays at the last pose inside); a goal outside is not
+        # written (the stream holds at its last safe goal); ``workspace_hold`` says why
+        self._guard = WorkspaceGuard.for_model(arm.model)
         self._ws_last: list[float] | None = None  # the last target checked, and its refusal
         self._ws_refusal: str | None = None
+        self._target_hold: str | None = None  # why the newest target was not taken
+        self._step_hold: str | None = None  # why the last goal was not written
+        self.workspace_holds = 0  # goals not written because they were outside the workspace
+        self._t_lock = threading.Lock()  # a held step drops the target it aimed at, not a newer
         self.steps_written = 0
         self._threaded = thread
         self._thread: threading.Thread | None = None
@@ -161,6 +178,9 @@ class Follow:
         self._q_list = q.tolist()
         self.target = np.clip(q, self.lo, self.hi)
         self.ramp.stop()
+        if self._guard is not None:
+            self._guard.start(self._q_list)  # a point resting past a limit may go no deeper
+        self._target_hold = self._step_hold = None
         self._last_t = None
         self._started = True
         if self._threaded:
@@ -259,6 +279,12 @@ class Follow:
             ))
         return out
 
+    @property
+    def workspace_hold(self) -> str | None:
+        """Why the stream stands at the workspace's edge now, or None: the last goal was not
+        written (it was outside), or (teleop) the newest target was not taken."""
+        return self._step_hold or self._target_hold
+
     def set_vector(self, q: np.ndarray) -> None:
         """All joint targets at once, in ``arm.names`` order (radians)."""
         q = np.asarray(q, dtype=float)
@@ -266,9 +292,13 @@ class Follow:
             self.set_list(q.tolist())
             return
         self.joints.check(q)
-        if self._ws_check is not None:
-            self._ws_check(q, "at the stream's target")  # raises: the old target stays
-        self._t = q.tolist()
+        if self._guard is not None:
+            why = self._guard.posture_problem(q, "at the stream's target")
+            if why is not None:  # refused: the old target stays
+                raise WorkspaceError(why, hint="stream targets inside the arm's workspace")
+        with self._t_lock:
+            self._t = q.tolist()
+            self._step_hold = None  # a new target: the stream tries again from where it holds
 
     def set_list(self, q: list[float]) -> None:
         """Saturate mode: targets as floats; a joint beyond its range (less the margin) is
@@ -288,20 +318,16 @@ class Follow:
                                           "number", joint=self.names[i])
                 held.append((i, v))
                 out[i] = lo_m[i] if v < lo_m[i] else hi_m[i]
-        if self._ws_check is not None:
+        if self._guard is not None:
             # checked again only when the target changed (a still leader reads the same ticks,
-            # so the same floats): the check is FK through numpy, ~140 us for an SO-101
+            # so the same floats): the check is FK through numpy, ~40 us for an SO-101
             if out != self._ws_last:
                 self._ws_last = out
-                try:
-                    self._ws_check(np.array(out), "at the leader's pose")
-                    self._ws_refusal = None
-                except ArmError as exc:
-                    self._ws_refusal = exc.message
+                self._ws_refusal = self._guard.posture_problem(out, "at the leader's pose")
             if self._ws_refusal is not None:
-                self.workspace_hold = self._ws_refusal
+                self._target_hold = self._ws_refusal
                 return
-        self.workspace_hold = None
+        self._target_hold = None
         self._t = out  # one assignment: a stepping thread sees the old list or the new one
         self._held = held
 
@@ -354,7 +380,8 @@ class Follow:
         return self.q_cmd
 
     def advance(self, t: float) -> dict[int, int]:
-        """``step`` without building arrays (the teleop loop's hot path): the goals written.
+        """``step`` without building arrays (the teleop loop's hot path): the goals written, or
+        (a goal outside the workspace: nothing written) the goals standing, ``last_goals``.
 
         One pass over the joints, on plain floats, with every list precomputed in ``__init__``:
 
@@ -366,7 +393,10 @@ class Follow:
           construction, short of a fraction of a step when a target jumps back, and a joint that
           starts outside it (in the margin) may only move inward, never pulled in by a jump;
         * the tick, checked against the servo's own position range once more (the net under
-          everything else).
+          everything else);
+        * the whole pose, against the workspace (``armctl.plan.guard``), when it moved: a goal
+          outside is not written, the ramp stops (the next step starts from rest) and
+          ``workspace_hold`` says why (see the module docstring).
 
         All goals are computed and checked before the one sync write."""
         dt = self.period if self._last_t is None else t - self._last_t
@@ -416,12 +446,38 @@ class Follow:
                     joint=self.names[i])
             q.append(qi)
             goals[ids[i]] = tick
+        guard = self._guard
+        if guard is not None:
+            if q != prev:
+                why = guard.step_problem(q, "at the stream's next goal")
+                if why is not None:
+                    return self._hold_at_edge(t, why, target)
+                self._step_hold = None
+            elif self.saturate and q == target:
+                self._step_hold = None  # arrived: a target is only taken inside
         self.arm.bus.write_goals(goals)
         self._q_list = q
         self._last_t = t
         self.steps_written += 1
         self.last_goals = goals
         return goals
+
+    def _hold_at_edge(self, t: float, why: str, target: list[float]) -> dict[int, int]:
+        """A goal outside the workspace: nothing written, the servos keep the last safe goal,
+        the ramp stops. Teleop tries again next cycle (toward the leader's newest pose); any
+        other stream drops its target here (it stands, settled, and ``wait`` raises ``why``)."""
+        self.workspace_holds += 1
+        self.ramp.stop()
+        self._last_t = t
+        if self.saturate:
+            self._step_hold = f"{why}; held at the last goal inside"
+        else:
+            with self._t_lock:  # unless a new target came meanwhile (threaded: the producer)
+                if self._t is target:
+                    self._step_hold = (f"{why}, on the way to the stream's target; the stream "
+                                       "holds at its last goal inside")
+                    self._t = list(self._q_list)
+        return self.last_goals
 
     @property
     def q_cmd(self) -> np.ndarray:
@@ -452,6 +508,7 @@ class Follow:
                     raise ArmError("the stream did not reach its target in time")
                 time.sleep(self.period)
             self._raise_pending()
+            self._raise_workspace_hold()
             return
         end = clock.now() + timeout
         while not self.settled:
@@ -460,6 +517,14 @@ class Follow:
                 raise ArmError("the stream did not reach its target in time")
             self.step()
             clock.sleep(self.period)
+        self._raise_workspace_hold()
+
+    def _raise_workspace_hold(self) -> None:
+        """``wait`` ended because a goal on the way was outside the workspace: say so."""
+        why = self._step_hold
+        if why is not None and not self.saturate:
+            raise WorkspaceError(why, hint="the path there leaves the workspace: go round "
+                                           "(an intermediate target) or choose another")
 
 
 def _posture(arm: Arm, q: np.ndarray) -> tuple[float, float]:

@@ -152,12 +152,7 @@ def chain_points(
     last = fr.shape[1] - 1
     pieces = [fr[:, first:, :]]
     names = ["the tip" if i == last else f"joint {labels[i]!r}" for i in range(first, last + 1)]
-    for i in range(max(first - 1, 0), fr.shape[1] - 1):
-        length = float(np.linalg.norm(fr[0, i + 1] - fr[0, i]))
-        count = max(1, math.ceil(length / link_step))
-        if count < 2:
-            continue
-        s = np.arange(1, count) / count  # interior fractions
+    for i, s, length in link_fractions(fr[0], first, link_step):
         a = fr[:, i, None, :]
         b = fr[:, i + 1, None, :]
         pieces.append(a + (b - a) * s[None, :, None])
@@ -166,6 +161,42 @@ def chain_points(
             f"{labels[i]}" for v in s
         )
     return Points(np.concatenate(pieces, axis=1), tuple(names))
+
+
+def link_fractions(
+    frames: FloatArray, first: int, link_step: float = DEFAULT_LINK_STEP
+) -> list[tuple[int, FloatArray, float]]:
+    """Where ``chain_points`` puts the points along the links, from one posture's frames (F, d):
+    (link i, from frame i to i + 1; the interior fractions along it; its length in m), in
+    ``chain_points``' order. Links are rigid, so one posture's lengths hold for all (and the
+    count of points does not depend on the posture's rounding)."""
+    fr = np.asarray(frames, dtype=float)
+    out = []
+    for i in range(max(first - 1, 0), fr.shape[0] - 1):
+        length = float(np.linalg.norm(fr[i + 1] - fr[i]))
+        # a link of a whole number of steps (the SO-101's 100 mm at 10 mm) must not get one
+        # point more in one posture than in another as its length rounds a hair up or down
+        count = max(1, math.ceil(length / link_step - 1e-9))
+        if count < 2:
+            continue
+        out.append((i, np.arange(1, count) / count, length))  # interior fractions
+    return out
+
+
+def point_weights(frames: FloatArray, first: int,
+                  link_step: float = DEFAULT_LINK_STEP) -> FloatArray:
+    """(P, F): ``chain_points``' points as weighted sums of the frames (a point on a link is
+    ``(1 - s) a + s b``), so one posture's points are one matrix product (``armctl.plan.guard``:
+    a stream checks every control step). ``frames``: one posture's (F, d), for the lengths."""
+    fr = np.asarray(frames, dtype=float)
+    n = fr.shape[0]
+    rows = [np.eye(n)[first:]]
+    for i, s, _ in link_fractions(fr, first, link_step):
+        w = np.zeros((len(s), n))
+        w[:, i] = 1.0 - s
+        w[:, i + 1] = s
+        rows.append(w)
+    return np.vstack(rows)
 
 
 def violations(ws: Workspace, pts: FloatArray) -> NDArray[np.bool_]:
@@ -246,5 +277,7 @@ __all__ = [
     "chain_points",
     "check",
     "first_problem",
+    "link_fractions",
+    "point_weights",
     "violations",
 ]

@@ -377,8 +377,10 @@ class Teleop:
         loop): the leader's raw ticks go to follower targets in one multiply-add per joint
         (``TeleopMap.from_ticks``), saturate at the range (``Follow.set_list``, which also runs
         the workspace check when the target changed), and one pass of the ramp, the band and
-        the servo-range check makes the goals (``Follow.advance``). Then at most one periodic
-        read (``_periodic``), so no cycle carries two."""
+        the servo-range check makes the goals, which are checked against the workspace before
+        they are written (``Follow.advance``: a goal outside is not written, and the cycle
+        counts as a workspace hold). Then at most one periodic read (``_periodic``), so no
+        cycle carries two."""
         if self.fault is not None:
             raise self.fault
         r = self.reader
@@ -443,9 +445,8 @@ class Teleop:
             for i, _ in stream._held:
                 name = stream.names[i]
                 self.saturated[name] = self.saturated.get(name, 0) + 1
-        if stream.workspace_hold is not None:
-            self.saturated["workspace"] = self.saturated.get("workspace", 0) + 1
         watch = self.follower.watch
+        written = stream.steps_written
         try:
             # asked ahead, whatever was due went at the start (``_periodic_ahead``); else the
             # torque check goes before the goal (a goal would switch a Feetech servo's torque
@@ -460,6 +461,13 @@ class Teleop:
                 self._periodic(t_w)
         except BusError as exc:
             raise self._follower_fault(exc) from None
+        if stream.workspace_hold is not None:
+            # the leader's pose outside (not taken), or the step toward it (not written): the
+            # follower stays at its last goal inside, and this cycle counts as a hold
+            self.saturated["workspace"] = self.saturated.get("workspace", 0) + 1
+        if stream.steps_written == written:
+            self._maybe_status(t_w, None)
+            return False
         if fresh:
             self.latencies.append(t_w - t_read)
         self.cycles += 1

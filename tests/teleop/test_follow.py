@@ -11,7 +11,7 @@ import pytest
 from armctl.arm.core import Arm
 from armctl.arm.follow import _posture
 from armctl.clock import RealClock, VirtualClock
-from armctl.errors import JointLimitError, KinematicsError
+from armctl.errors import JointLimitError, KinematicsError, WorkspaceError
 from tests.support.teleop import follower_goals, so101
 
 
@@ -100,18 +100,13 @@ def test_the_background_thread_follows_at_any_rate() -> None:
 
 
 def test_a_target_outside_the_workspace_is_refused() -> None:
-    with yaw_arm() as arm:
-        def floor(q: np.ndarray, where: str) -> None:
-            if arm.tip(np.asarray(q))[2] < 0.05:
-                raise KinematicsError(f"the tip would go below the floor {where}")
-
-        arm.check_posture_workspace = floor  # type: ignore[attr-defined]
-        with arm.follow(thread=False) as f:
-            f.set_tip([0.2, 0.0, 0.10])
-            before = f.target.copy()
-            with pytest.raises(KinematicsError, match="below the floor at the stream's target"):
-                f.set_tip([0.2, 0.0, 0.02])
-            assert np.array_equal(f.target, before)
+    arm = Arm.from_config(so101("[workspace]\nz_min_mm = 50\n"), clock=VirtualClock())
+    with arm, arm.follow(thread=False) as f:
+        f.set_tip([0.2, 0.0, 0.10])
+        before = f.target.copy()
+        with pytest.raises(WorkspaceError, match=r"at the stream's target, .* below the floor"):
+            f.set_tip([0.2, 0.0, 0.02])
+        assert np.array_equal(f.target, before)
 
 
 def test_a_joint_resting_a_hair_outside_its_range_is_ramped_back_not_pulled() -> None:

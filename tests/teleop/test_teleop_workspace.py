@@ -10,7 +10,6 @@ import math
 import numpy as np
 import pytest
 
-from armctl.errors import UnreachableError
 from armctl.teleop.loop import Teleop
 from tests.support.teleop import Hand, follower_goals, pair, so101
 
@@ -38,15 +37,8 @@ def drive(tele: Teleop, clock: object, seconds: float) -> list[object]:
 
 
 def test_follower_stays_inside_a_workspace_floor() -> None:
-    la, fa, clock = pair()
+    la, fa, clock = pair(follower_cfg=so101(f"[workspace]\nz_min_mm = {Z_MIN * 1000:g}\n"))
     with la, fa:
-        def floor(q: np.ndarray, where: str) -> None:  # the arm's workspace check (one pose)
-            z = float(fa.tip(np.asarray(q))[2])
-            if z < Z_MIN:
-                raise UnreachableError(f"the tip would go to z = {z * 1000:.1f} mm {where}, "
-                                       f"below the floor at {Z_MIN * 1000:.0f} mm")
-
-        fa.check_posture_workspace = floor  # type: ignore[attr-defined]
         t0 = [math.inf]  # the dip starts once the follower follows
         tele = Teleop(la, fa, leader_hook=Hand(la, lambda t: dip(max(0.0, t - t0[0]))))
         tele.prepare()

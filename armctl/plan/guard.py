@@ -1,0 +1,108 @@
+"""The workspace check of a stream's every control step, fast enough for teleop's rate.
+
+A planned move checks its whole path before the first byte (``Planner.check_workspace``). A
+stream (``armctl.arm.follow``: teleop, ``arm.follow()``, ``jog --cartesian``) learns its next
+goal only one control period ahead, so each goal is checked on its own, just before it is
+written: the ramp's steps between two poses that are both inside the workspace are joint-space
+steps, and the tip between them can dip below the floor (issue 19 measured 25.6 mm) or a link
+sweep through a keep-out. Checking only the targets left that hole open.
+
+The points checked are the planner's (``armctl.plan.workspace.chain_points``: every moving
+frame and points along every link at most ``link_step`` apart), computed from the kinematic
+model's own ``fk_frames_batch`` (no link length is written here: the geometry is the model's).
+What makes it fast (~40 us a step for an SO-101 instead of ~170 us for the planner's one-pose
+check): the points along the links are a fixed weighted sum of the frames
+(``workspace.point_weights``), so they are one matrix product, and no label is formatted unless
+a step is refused; the refusal itself is then worded by the planner's own check, on the same
+points, so the message names the point and the limit as for a planned move.
+
+The same rule as a planned move for a pose that starts in violation (an arm resting a hair into
+the table by model error): measured against where the stream started (``start``), a point may
+stay as deep or come out, never go deeper.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from armctl.errors import WorkspaceError
+from armctl.plan.workspace import TOL, check, point_weights
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from armctl.plan.model import ArmModel
+    from armctl.plan.workspace import FloatArray, Workspace
+
+
+class WorkspaceGuard:
+    """One arm's workspace, checked one posture at a time (``for_model``: None without one)."""
+
+    def __init__(self, model: ArmModel, ws: Workspace) -> None:
+        self.model = model
+        self.ws = ws
+        self._idx = model.chain_idx
+        self._fk = model.kinematics.fk_frames_batch
+        rest = np.array([[model.rest_pose[n] for n in model.chain_names]])
+        self._weights = point_weights(self._fk(rest)[0], model.first_moving_frame,
+                                      ws.link_step)
+        self._allowed: FloatArray | None = None  # per point and limit: the start's depth, >= 0
+        self._start_q: np.ndarray | None = None
+
+    @classmethod
+    def for_model(cls, model: ArmModel) -> WorkspaceGuard | None:
+        ws = model.workspace
+        if ws is None or ws.empty:
+            return None
+        return cls(model, ws)
+
+    def points(self, q: Sequence[float] | np.ndarray) -> FloatArray:
+        """The checked points (P, d) of one full joint vector (rad, ``model.names`` order), in
+        ``chain_points``' order."""
+        chain = np.asarray(q, dtype=float)[self._idx][None, :]
+        pts: FloatArray = self._weights @ self._fk(chain)[0]
+        return pts
+
+    def start(self, q: Sequence[float] | np.ndarray) -> None:
+        """Where the stream starts: a point already past a limit there may go no deeper."""
+        self._start_q = np.array(q, dtype=float)
+        self._allowed = np.maximum(self.ws.depths(self.points(q)), 0.0)
+
+    def posture_problem(self, q: Sequence[float] | np.ndarray, where: str) -> str | None:
+        """A target: every point strictly inside (as ``Planner.check_posture_workspace``); the
+        refusal's wording (``where`` says what the pose is: "at the leader's pose"), or None."""
+        d = self.ws.depths(self.points(q))
+        if not (d > TOL).any():
+            return None
+        return self._worded(q, False, where)
+
+    def step_problem(self, q: Sequence[float] | np.ndarray, where: str) -> str | None:
+        """A goal about to be written: no point past a limit, or deeper than at the stream's
+        start (``start``); the refusal's wording, or None."""
+        d = self.ws.depths(self.points(q))
+        allowed = self._allowed
+        bad = (d > TOL) if allowed is None else (d - allowed > TOL)
+        if not bad.any():
+            return None
+        return self._worded(q, True, where)
+
+    def _worded(self, q: Sequence[float] | np.ndarray, from_start: bool,
+                where: str) -> str | None:
+        """The planner's own check on the planner's own points, for its wording (a refusal
+        only, so the labels are built only then); None if it finds nothing (a rounding-level
+        disagreement at the limit: the planner's check is the one that counts)."""
+        m = self.model
+        rows = [np.asarray(q, dtype=float)]
+        if from_start and self._start_q is not None:
+            rows.insert(0, self._start_q)  # row 0: where the stream started (its allowance)
+        pts = m.workspace_points(m.chain_angles_batch(np.vstack(rows)))
+        try:
+            check(self.ws, pts, None, from_start=len(rows) == 2)
+        except WorkspaceError as exc:
+            return exc.message.replace(" mm, ", f" mm {where}, ", 1)
+        return None
+
+
+__all__ = ["WorkspaceGuard"]
