@@ -449,7 +449,10 @@ class Follow:
         guard = self._guard
         if guard is not None:
             if q != prev:
-                why = guard.step_problem(q, "at the stream's next goal")
+                # the pose the servos are sent, whole ticks (a tick's rounding moves a point a
+                # fraction of a millimetre: at the floor that is the difference)
+                sent = [(goals[ids[i]] - zero[i]) / kk[i] for i in range(len(ids))]
+                why = guard.step_problem(sent, "at the stream's next goal")
                 if why is not None:
                     return self._hold_at_edge(t, why, target)
                 self._step_hold = None

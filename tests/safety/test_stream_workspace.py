@@ -1,0 +1,245 @@
+"""Issue 19, unsafe #1: every goal a stream writes is inside the workspace, between poses too.
+
+Teleop's ramped in-between goals, ``arm.follow()`` and ``jog --cartesian`` step the joints one by
+one toward a target: between two poses that are both inside the workspace the tip can dip below
+the floor (the issue measured 25.6 mm). Here a Hypothesis search over pose pairs, both inside
+the SO-101's real workspace (``config/so101.toml``: the floor and the base column), runs each
+stream on emulated arms, and judges every goal on the follower's simulated wire: decoded from
+the wire's bytes by the config (``joint_map``), put through the kinematic model's FK onto the
+planner's checked points (``workspace_points``), and measured against the workspace. Where a
+goal would have been outside, the stream holds, counts it and says why.
+
+The pair in ``@example`` is one the code before the fix took 8.2 mm below the floor.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, Phase, assume, example, given, settings
+from hypothesis import strategies as st
+
+from armctl.arm.core import Arm
+from armctl.clock import VirtualClock
+from armctl.config.loader import ArmConfig
+from armctl.errors import WorkspaceError
+from armctl.plan.model import build_kinematics, joint_map, kinematic_joint_names, workspace_points
+from armctl.teleop.loop import Teleop
+from tests.support.teleop import Hand, follower_goals, pair, so101
+
+ROOT = Path(__file__).resolve().parents[2]
+CYCLE = 0.004  # s of virtual time per teleop cycle (the real loop runs at ~2-3 ms)
+SLACK = 1e-6  # m: the judge's float noise (its FK is not the guard's); a real dip is mm
+
+
+def real_workspace() -> str:
+    """The real SO-101's ``[workspace]`` tables, as written in ``config/so101.toml``."""
+    text = (ROOT / "config" / "so101.toml").read_text(encoding="utf-8")
+    start = text.index("[workspace]")
+    return text[start:text.index("\n[motion]", start)]
+
+
+CFG = so101(real_workspace())
+JM = joint_map(CFG.joints)
+KIN = build_kinematics(CFG)
+CHAIN = [JM.names.index(n) for n in kinematic_joint_names(CFG)]
+
+
+def depth(cfg: ArmConfig, qs: np.ndarray) -> float:
+    """How far (m) the worst checked point of any of the postures ``qs`` (N, joints) is past the
+    floor or into a keep-out (<= 0: all inside)."""
+    assert cfg.workspace is not None
+    qs = np.atleast_2d(qs)
+    if not len(qs):
+        return -math.inf
+    pts = workspace_points(cfg, KIN, qs[:, CHAIN])
+    return float(cfg.workspace.depths(pts.xyz).max())
+
+
+def wire_depth(arm: Arm) -> tuple[float, int]:
+    """(the deepest goal on the arm's wire past a limit, the number of goals)."""
+    goals = follower_goals(arm)
+    return depth(arm.config, np.array([q for _, q in goals])), len(goals)
+
+
+def place(arm: Arm, q: np.ndarray) -> None:
+    """The emulated servos rest at ``q`` (rad)."""
+    for sid, tk in zip(JM.ids, JM.raw_ticks(q), strict=True):
+        arm.bus.sim.servo(sid).set("present_position", round(float(tk)))
+
+
+# a degree inside every joint's usable range (the follower holds a leader beyond it at the edge,
+# which is another test's business), and inside the workspace: the poses a person may ask for
+_lo = JM.lower + math.radians(1.0)
+_hi = JM.upper - math.radians(1.0)
+joint_pose = st.tuples(*[st.floats(float(a), float(b)) for a, b in zip(_lo, _hi, strict=True)])
+
+
+def inside_pose(q: tuple[float, ...]) -> np.ndarray:
+    a = np.array(q)
+    assume(depth(CFG, a) <= -0.001)  # clearly inside (a mm), as the issue's two poses
+    return a
+
+
+# the code before the fix: 8.2 mm below the floor between these two (degrees)
+UNSAFE_A = tuple(math.radians(v) for v in (65.7, 11.6, -39.4, -15.9, 97.4, 58.2))
+UNSAFE_B = tuple(math.radians(v) for v in (97.4, -25.1, 9.8, 17.1, 106.7, 8.0))
+
+
+
+def search(examples: int) -> settings:
+    """Hypothesis settings: no deadline (a busy machine), and no shrinking (a failure prints
+    its example; shrinking a teleop example took minutes)."""
+    return settings(max_examples=examples, deadline=None,
+                    phases=[Phase.explicit, Phase.reuse, Phase.generate],
+                    suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+
+
+def travel_time(arm_cfg: ArmConfig, a: np.ndarray, b: np.ndarray, dt: float) -> float:
+    """Generously, how long the ramp takes from ``a`` to ``b`` (s): each joint at its top speed
+    (or the per-step cap, whichever is lower), plus the time to speed up and slow down, twice
+    over, plus half a second."""
+    from armctl.plan.model import ArmModel
+
+    m = ArmModel.from_config(arm_cfg)
+    v = np.minimum(m.vmax, arm_cfg.motion.max_step / dt)
+    t = np.abs(b - a) / v + 2 * v / m.amax
+    return float(2 * t.max() + 0.5)
+
+
+def teleop_jump(a: np.ndarray, b: np.ndarray) -> tuple[Teleop, Arm, list]:
+    """Both arms rest at ``a``; the hand jumps the leader to ``b`` (a fast gesture) and keeps it
+    there; teleop runs until the follower can have arrived (``travel_time``, in virtual time).
+    The follower's wire holds only the stream."""
+    seconds = travel_time(CFG, a, b, CYCLE)
+    la, fa, clock = pair(leader_cfg=CFG, follower_cfg=CFG)
+    seen: list = []
+    la.open()
+    fa.open()
+    place(la, a)
+    place(fa, a)
+    t_jump = [math.inf]
+    tele = Teleop(la, fa, leader_hook=Hand(la, lambda t: b if t >= t_jump[0] else a),
+                  on_status=seen.append, status_hz=1e9)
+    tele.prepare()
+    t_jump[0] = clock.now()
+    fa.bus.sim.clear_trace()
+    end = clock.now() + seconds
+    while clock.now() < end:
+        tele.cycle()
+        clock.advance(CYCLE)
+    la.close()
+    fa.close()
+    return tele, fa, seen
+
+
+@given(joint_pose, joint_pose)
+@example(UNSAFE_A, UNSAFE_B)
+@search(12)  # each a few thousand emulated bus cycles (1-3 s)
+def test_teleop_never_writes_a_goal_outside_the_workspace(
+    qa: tuple[float, ...], qb: tuple[float, ...]
+) -> None:
+    a, b = inside_pose(qa), inside_pose(qb)
+    tele, fa, seen = teleop_jump(a, b)
+    worst, n = wire_depth(fa)
+    assert n > 0
+    assert worst <= SLACK, f"a goal {worst * 1000:.2f} mm past the workspace"
+    held = tele.stream.workspace_holds
+    counted = tele.summary().saturated.get("workspace", 0)
+    said = [s.workspace for s in seen if s.workspace]
+    if held:  # a goal was not written: the summary counts it and the status said why
+        assert counted >= held
+        assert any("next goal" in w and "held at the last goal inside" in w for w in said)
+    else:  # nothing held: the follower went all the way to the leader
+        assert counted == 0
+        assert np.max(np.abs(follower_goals(fa)[-1][1] - b)) < math.radians(0.5)
+
+
+def test_the_unsafe_pair_is_held_counted_and_said() -> None:
+    """The regression by itself, in words: held at the floor, not 8 mm under it."""
+    tele, fa, seen = teleop_jump(np.array(UNSAFE_A), np.array(UNSAFE_B))
+    worst, _ = wire_depth(fa)
+    assert worst <= SLACK
+    assert worst > -0.002  # it went right down to the floor, held there: not stopped early
+    assert tele.stream.workspace_holds > 0
+    assert tele.summary().saturated["workspace"] >= tele.stream.workspace_holds
+    said = next(s.workspace for s in seen if s.workspace)
+    assert "below the floor" in said and "at the stream's next goal" in said
+
+
+@given(joint_pose, joint_pose)
+@example(UNSAFE_A, UNSAFE_B)
+@search(60)
+def test_follow_never_writes_a_goal_outside_the_workspace(
+    qa: tuple[float, ...], qb: tuple[float, ...]
+) -> None:
+    a, b = inside_pose(qa), inside_pose(qb)
+    with Arm.from_config(CFG, clock=VirtualClock()) as arm:
+        place(arm, a)
+        arm.bus.sim.clear_trace()
+        with arm.follow(thread=False) as f:
+            f.set_vector(b)  # inside: taken
+            try:
+                f.wait(timeout=30.0)
+                refused = None
+            except WorkspaceError as exc:
+                refused = exc
+            worst, _ = wire_depth(arm)
+            assert worst <= SLACK, f"a goal {worst * 1000:.2f} mm past the workspace"
+            if refused is None:
+                assert f.workspace_holds == 0
+                assert np.max(np.abs(f.q_cmd - b)) < math.radians(0.1)
+            else:  # held where the next goal would have left it, and said so
+                assert f.workspace_holds > 0
+                assert "at the stream's next goal" in refused.message
+                assert "holds at its last goal inside" in refused.message
+                assert f.settled and np.array_equal(f.target, f.q_cmd)  # target dropped
+                assert f.workspace_hold == refused.message
+                f.set_vector(a)  # a new target: the stream goes on (back the way it came)
+                f.wait(timeout=30.0)
+                assert f.workspace_hold is None
+                assert wire_depth(arm)[0] <= SLACK
+
+
+def test_a_threaded_follow_holds_and_wait_says_why() -> None:
+    from armctl.clock import RealClock
+
+    with Arm.from_config(CFG, clock=RealClock()) as arm:
+        place(arm, np.array(UNSAFE_A))
+        arm.bus.sim.clear_trace()
+        with arm.follow() as f:
+            f.set_vector(np.array(UNSAFE_B))
+            with pytest.raises(WorkspaceError,
+                               match=r"at the stream's next goal, .* below the floor"):
+                f.wait(timeout=60.0)
+        assert wire_depth(arm)[0] <= SLACK
+
+
+jog_keys = st.text(alphabet="xXyYzZpP[]", max_size=14)
+
+
+@given(joint_pose, jog_keys)
+@example(UNSAFE_A, "[[zzzzpppzzz")
+@search(50)
+def test_jog_cartesian_never_writes_a_goal_outside_the_workspace(
+    qa: tuple[float, ...], keys: str
+) -> None:
+    from armctl.cli.jog_cartesian import jog_cartesian
+
+    a = inside_pose(qa)
+    with Arm.from_config(CFG, clock=VirtualClock()) as arm:
+        place(arm, a)
+        arm.bus.sim.clear_trace()
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            try:
+                jog_cartesian(arm, 0.02, io.StringIO(keys + "q"))
+            except WorkspaceError:
+                pytest.fail("a workspace refusal must not end the jog session")
+        worst, _ = wire_depth(arm)
+        assert worst <= SLACK, f"a goal {worst * 1000:.2f} mm past the workspace"
