@@ -145,10 +145,12 @@ class Follow:
         # taken (teleop: the follower stays at the last pose inside); a goal outside is not
         # written (the stream holds at its last safe goal); ``workspace_hold`` says why
         self._guard = WorkspaceGuard.for_model(arm.model)
-        self._ws_last: list[float] | None = None  # the last target checked, and its refusal
-        self._ws_refusal: str | None = None
-        self._target_hold: str | None = None  # why the newest target was not taken
-        self._step_hold: str | None = None  # why the last goal was not written
+        # in the loop only poses are kept; the words (~100 us) are made when read
+        self._ws_last: list[float] | None = None  # the last target checked, and if it was out
+        self._ws_out = False
+        self._target_refused: list[float] | None = None  # the newest target, not taken
+        self._step_refused: list[float] | None = None  # the last goal, not written
+        self._worded: tuple[object, str] | None = None  # (the pose, its words): the last said
         self.workspace_holds = 0  # goals not written because they were outside the workspace
         self._t_lock = threading.Lock()  # a held step drops the target it aimed at, not a newer
         self.steps_written = 0
@@ -180,7 +182,7 @@ class Follow:
         self.ramp.stop()
         if self._guard is not None:
             self._guard.start(self._q_list)  # a point resting past a limit may go no deeper
-        self._target_hold = self._step_hold = None
+        self._target_refused = self._step_refused = None
         self._last_t = None
         self._started = True
         if self._threaded:
@@ -280,10 +282,31 @@ class Follow:
         return out
 
     @property
+    def at_workspace_edge(self) -> bool:
+        """The stream stands at the workspace's edge now (``workspace_hold`` says why; this
+        costs nothing, for the loop)."""
+        return self._step_refused is not None or self._target_refused is not None
+
+    @property
     def workspace_hold(self) -> str | None:
         """Why the stream stands at the workspace's edge now, or None: the last goal was not
         written (it was outside), or (teleop) the newest target was not taken."""
-        return self._step_hold or self._target_hold
+        step, target, guard = self._step_refused, self._target_refused, self._guard
+        pose = step if step is not None else target
+        if pose is None or guard is None:
+            return None
+        said = self._worded
+        if said is not None and said[0] is pose:
+            return said[1]
+        if step is not None:
+            why = guard.reason(step, "at the stream's next goal", from_start=True)
+            text = (f"{why}; held at the last goal inside" if self.saturate else
+                    f"{why}, on the way to the stream's target; the stream holds at its last "
+                    "goal inside")
+        else:
+            text = guard.reason(pose, "at the leader's pose", from_start=False)
+        self._worded = (pose, text)
+        return text
 
     def set_vector(self, q: np.ndarray) -> None:
         """All joint targets at once, in ``arm.names`` order (radians)."""
@@ -298,7 +321,7 @@ class Follow:
                 raise WorkspaceError(why, hint="stream targets inside the arm's workspace")
         with self._t_lock:
             self._t = q.tolist()
-            self._step_hold = None  # a new target: the stream tries again from where it holds
+            self._step_refused = None  # a new target: the stream tries again from where it holds
 
     def set_list(self, q: list[float]) -> None:
         """Saturate mode: targets as floats; a joint beyond its range (less the margin) is
@@ -323,11 +346,11 @@ class Follow:
             # so the same floats): the check is FK through numpy, ~40 us for an SO-101
             if out != self._ws_last:
                 self._ws_last = out
-                self._ws_refusal = self._guard.posture_problem(out, "at the leader's pose")
-            if self._ws_refusal is not None:
-                self._target_hold = self._ws_refusal
+                self._ws_out = not self._guard.posture_ok(out)
+            if self._ws_out:
+                self._target_refused = out
                 return
-        self._target_hold = None
+        self._target_refused = None
         self._t = out  # one assignment: a stepping thread sees the old list or the new one
         self._held = held
 
@@ -452,12 +475,11 @@ class Follow:
                 # the pose the servos are sent, whole ticks (a tick's rounding moves a point a
                 # fraction of a millimetre: at the floor that is the difference)
                 sent = [(goals[ids[i]] - zero[i]) / kk[i] for i in range(len(ids))]
-                why = guard.step_problem(sent, "at the stream's next goal")
-                if why is not None:
-                    return self._hold_at_edge(t, why, target)
-                self._step_hold = None
+                if not guard.step_ok(sent):
+                    return self._hold_at_edge(t, sent, target)
+                self._step_refused = None
             elif self.saturate and q == target:
-                self._step_hold = None  # arrived: a target is only taken inside
+                self._step_refused = None  # arrived: a target is only taken inside
         self.arm.bus.write_goals(goals)
         self._q_list = q
         self._last_t = t
@@ -465,20 +487,20 @@ class Follow:
         self.last_goals = goals
         return goals
 
-    def _hold_at_edge(self, t: float, why: str, target: list[float]) -> dict[int, int]:
-        """A goal outside the workspace: nothing written, the servos keep the last safe goal,
-        the ramp stops. Teleop tries again next cycle (toward the leader's newest pose); any
-        other stream drops its target here (it stands, settled, and ``wait`` raises ``why``)."""
+    def _hold_at_edge(self, t: float, sent: list[float], target: list[float]) -> dict[int, int]:
+        """A goal (``sent``) outside the workspace: nothing written, the servos keep the last
+        safe goal, the ramp stops. Teleop tries again next cycle (toward the leader's newest
+        pose); any other stream drops its target here (it stands, settled, and ``wait`` raises
+        why)."""
         self.workspace_holds += 1
         self.ramp.stop()
         self._last_t = t
         if self.saturate:
-            self._step_hold = f"{why}; held at the last goal inside"
+            self._step_refused = sent
         else:
             with self._t_lock:  # unless a new target came meanwhile (threaded: the producer)
                 if self._t is target:
-                    self._step_hold = (f"{why}, on the way to the stream's target; the stream "
-                                       "holds at its last goal inside")
+                    self._step_refused = sent
                     self._t = list(self._q_list)
         return self.last_goals
 
@@ -524,8 +546,10 @@ class Follow:
 
     def _raise_workspace_hold(self) -> None:
         """``wait`` ended because a goal on the way was outside the workspace: say so."""
-        why = self._step_hold
-        if why is not None and not self.saturate:
+        if self._step_refused is None or self.saturate:
+            return
+        why = self.workspace_hold
+        if why is not None:
             raise WorkspaceError(why, hint="the path there leaves the workspace: go round "
                                            "(an intermediate target) or choose another")
 

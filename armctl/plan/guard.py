@@ -70,29 +70,30 @@ class WorkspaceGuard:
         self._start_q = np.array(q, dtype=float)
         self._allowed = np.maximum(self.ws.depths(self.points(q)), 0.0)
 
-    def posture_problem(self, q: Sequence[float] | np.ndarray, where: str) -> str | None:
-        """A target: every point strictly inside (as ``Planner.check_posture_workspace``); the
-        refusal's wording (``where`` says what the pose is: "at the leader's pose"), or None."""
-        d = self.ws.depths(self.points(q))
-        if not (d > TOL).any():
-            return None
-        return self._worded(q, False, where)
+    def posture_ok(self, q: Sequence[float] | np.ndarray) -> bool:
+        """A target: every point inside (strictly, as ``Planner.check_posture_workspace``)."""
+        return not bool((self.ws.depths(self.points(q)) > TOL).any())
 
-    def step_problem(self, q: Sequence[float] | np.ndarray, where: str) -> str | None:
+    def step_ok(self, q: Sequence[float] | np.ndarray) -> bool:
         """A goal about to be written: no point past a limit, or deeper than at the stream's
-        start (``start``); the refusal's wording, or None."""
+        start (``start``)."""
         d = self.ws.depths(self.points(q))
         allowed = self._allowed
-        bad = (d > TOL) if allowed is None else (d - allowed > TOL)
-        if not bad.any():
-            return None
-        return self._worded(q, True, where)
+        return not bool(((d > TOL) if allowed is None else (d - allowed > TOL)).any())
 
-    def _worded(self, q: Sequence[float] | np.ndarray, from_start: bool,
-                where: str) -> str | None:
-        """The planner's own check on the planner's own points, for its wording (a refusal
-        only, so the labels are built only then); None if it finds nothing (a rounding-level
-        disagreement at the limit: the planner's check is the one that counts)."""
+    def posture_problem(self, q: Sequence[float] | np.ndarray, where: str) -> str | None:
+        """``posture_ok``, with the refusal's wording (``where`` says what the pose is: "at the
+        leader's pose"), or None."""
+        return None if self.posture_ok(q) else self.reason(q, where, from_start=False)
+
+    def step_problem(self, q: Sequence[float] | np.ndarray, where: str) -> str | None:
+        """``step_ok``, with the refusal's wording, or None."""
+        return None if self.step_ok(q) else self.reason(q, where, from_start=True)
+
+    def reason(self, q: Sequence[float] | np.ndarray, where: str, *, from_start: bool) -> str:
+        """Why a pose ``*_ok`` refused is refused: the planner's own check on the planner's own
+        points, for its wording (only for a refusal, and only when somebody reads it: the labels
+        cost ~100 us). ``from_start``: a step (measured against the stream's start)."""
         m = self.model
         rows = [np.asarray(q, dtype=float)]
         if from_start and self._start_q is not None:
@@ -102,7 +103,8 @@ class WorkspaceGuard:
             check(self.ws, pts, None, from_start=len(rows) == 2)
         except WorkspaceError as exc:
             return exc.message.replace(" mm, ", f" mm {where}, ", 1)
-        return None
+        # the fast check and the planner's disagree by a rounding (1e-16 m) at a limit
+        return f"a point {where} is on the workspace's limit"
 
 
 __all__ = ["WorkspaceGuard"]

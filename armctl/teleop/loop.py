@@ -461,7 +461,7 @@ class Teleop:
                 self._periodic(t_w)
         except BusError as exc:
             raise self._follower_fault(exc) from None
-        if stream.workspace_hold is not None:
+        if stream.at_workspace_edge:
             # the leader's pose outside (not taken), or the step toward it (not written): the
             # follower stays at its last goal inside, and this cycle counts as a hold
             self.saturated["workspace"] = self.saturated.get("workspace", 0) + 1
