@@ -5,7 +5,8 @@ policy, put calibration's torque back as it was found. A second Ctrl-C (people p
 a ``kill`` after a Ctrl-C, or a terminal closing mid-move must not abort that sequence half-way
 and leave a joint limp or a goal unsent. So:
 
-* ``install()`` (the CLI does it at start) makes SIGTERM and SIGHUP behave exactly like Ctrl-C:
+* ``install()`` (the CLI does it first, before importing its commands: ``armctl.cli.main``)
+  makes SIGTERM and SIGHUP behave exactly like Ctrl-C:
   they raise ``KeyboardInterrupt`` in the main thread, which every code path already handles
   (hold, exit policy, torque restored as found). The exception is an ``Interrupted``, which
   knows which signal it was.
@@ -96,6 +97,15 @@ def _handler(signum: int, frame: FrameType | None) -> None:
     raise Interrupted(signum)
 
 
+def early_stop(exc: BaseException) -> None:
+    """A stop that landed outside every command's own handling (while the CLI was still
+    importing its commands, or parsing the command line): one line on stderr, as a command
+    would say it; the caller exits 130."""
+    stopping()
+    why = f" ({exc.args[0]})" if isinstance(exc, Interrupted) and exc.args else ""
+    _note(f"interrupted{why}")
+
+
 def install() -> None:
     """SIGINT, SIGTERM and SIGHUP stop armctl the way Ctrl-C does (main thread only)."""
     global _installed
@@ -156,6 +166,7 @@ class shielded:
 __all__ = [
     "SIGNALS",
     "Interrupted",
+    "early_stop",
     "exiting",
     "install",
     "shielded",

@@ -1,30 +1,58 @@
-"""Entry point: import the command modules (cheap: they import only typer) and run the app."""
+"""Entry point: install the signal handlers, then import the command modules and run the app.
+
+The handlers go first (``main``): importing the command modules (typer, click, rich and every
+``commands_*`` module) takes 0.1-0.4 s, and a SIGTERM in that window used to find Python's
+default action and kill the process by the signal (exit 143) instead of stopping it as Ctrl-C
+does (exit 130, the README's table). So this module imports nothing at its top; ``app`` (for
+the tests and scripts that run the Typer app in-process) is built when first asked for.
+What is left before the handlers is the interpreter's own start-up (``site``), which no code
+of armctl's runs in.
+"""
 
 from __future__ import annotations
 
-from armctl.cli import (  # noqa: F401  (each module registers its commands)
-    commands_arm,
-    commands_bus,
-    commands_calibrate,
-    commands_doctor,
-    commands_kinematics,
-    commands_replay,
-    commands_servo,
-    commands_teleop,
-    commands_view,
-)
-from armctl.cli.app import app
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import typer
+
+
+def _app() -> typer.Typer:
+    """The Typer app with every command group registered (each module registers its own)."""
+    from armctl.cli import (  # noqa: F401
+        commands_arm,
+        commands_bus,
+        commands_calibrate,
+        commands_doctor,
+        commands_kinematics,
+        commands_replay,
+        commands_servo,
+        commands_teleop,
+        commands_view,
+    )
+    from armctl.cli.app import app
+
+    return app
+
+
+def __getattr__(name: str) -> Any:
+    """``from armctl.cli.main import app``: the app, its commands registered."""
+    if name == "app":
+        return _app()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def main() -> None:
     from armctl import interrupts
 
-    # SIGTERM and SIGHUP stop armctl like Ctrl-C (hold, exit policy, torque as found), and a
-    # second signal cannot cut that clean-up short (armctl.interrupts)
+    # first of all: SIGTERM and SIGHUP stop armctl like Ctrl-C (hold, exit policy, torque as
+    # found), and a second signal cannot cut that clean-up short (armctl.interrupts); from
+    # here a signal during the imports below is a Ctrl-C too
     interrupts.install()
     try:
-        app()
-    except KeyboardInterrupt:  # one that landed outside every command's own handling
+        _app()()
+    except KeyboardInterrupt as exc:  # one that landed outside every command's own handling
+        interrupts.early_stop(exc)
         raise SystemExit(130) from None
     finally:
         interrupts.exiting()
