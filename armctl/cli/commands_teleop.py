@@ -98,11 +98,12 @@ def _open_pair(st: State, leader: Path | None, follower: Path | None, leader_por
                follower_port: str | None, dry: bool) -> tuple[Arm, Arm]:
     from armctl.cli.common import announce
     from armctl.clock import RealClock
-    from armctl.teleop.loop import check_calibrated
+    from armctl.teleop.loop import check_calibrated, settings_for
 
     lcfg, fcfg = _configs(st, leader, follower, dry)
     check_calibrated(lcfg, "leader")  # before any port is opened
     check_calibrated(fcfg, "follower")
+    settings_for(lcfg, fcfg)  # the [teleop] table (margin, scales, map) too: a config error
     sub = State(config=None, dry_run=dry, json=st.json, trace=st.trace)
     announce(lcfg, sub)
     announce(fcfg, sub)

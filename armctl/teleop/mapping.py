@@ -19,7 +19,7 @@ from armctl.arm.follow import DEFAULT_MARGIN
 from armctl.errors import CalibrationError, ConfigError
 
 if TYPE_CHECKING:
-    from armctl.config.loader import ArmConfig
+    from armctl.config.loader import ArmConfig, JointConfig
     from armctl.plan.joints import JointMap
 
 DEFAULT_LEADER_TIMEOUT = 0.100  # s
@@ -118,6 +118,48 @@ class TeleopMap:
         return [a * ticks[sid] + b for sid, a, b in self._lead]
 
 
+#: the least a follower joint may move over its leader joint's whole usable range (rad): a
+#: scale that moves it less (``1e-300``) freezes the joint as a scale of 0 would
+MIN_FOLLOWED_SPAN = math.radians(1.0)
+
+
+def check_margin(follower: ArmConfig, margin: float, where: str | None) -> None:
+    """``teleop.margin_deg`` comes off both ends of every follower joint's usable range (the
+    band a saturated joint is held in): a margin of half a range or more leaves no band at all
+    (the follower would be asked for an angle outside its range), and one of nearly half
+    freezes the joint silently. So it must leave every joint at least half its usable range:
+    at most a quarter of the narrowest range."""
+    for j in follower.joints:
+        span = j.hi_rad - j.lo_rad
+        if 2 * margin > span / 2:
+            raise ConfigError(
+                f"a margin of {math.degrees(margin):g} deg off both ends leaves joint "
+                f"{j.name!r} (usable {math.degrees(j.lo_rad):.1f}..{math.degrees(j.hi_rad):.1f}"
+                f" deg) {max(0.0, math.degrees(span - 2 * margin)):.1f} deg to move in, less "
+                "than half its range",
+                path=where, key="teleop.margin_deg",
+                hint=f"use at most {math.floor(math.degrees(span / 4) * 10) / 10:g} deg for this "
+                "arm (a quarter of its narrowest usable range), or 0",
+            )
+
+
+def check_scale(leader_joint: JointConfig, follower_joint: str, scale: float,
+                where: str | None, key: str) -> None:
+    """A scale so small that the leader's whole usable range moves the follower joint less
+    than ``MIN_FOLLOWED_SPAN`` freezes it, as a scale of 0 would: refused the same way."""
+    span = leader_joint.hi_rad - leader_joint.lo_rad
+    if abs(scale) * span < MIN_FOLLOWED_SPAN:
+        least = MIN_FOLLOWED_SPAN / span
+        raise ConfigError(
+            f"a scale of {scale:.3g} would freeze joint {follower_joint!r}: the leader's whole "
+            f"range ({math.degrees(span):.1f} deg) would move it "
+            f"{math.degrees(abs(scale) * span):.2g} deg",
+            path=where, key=key,
+            hint=f"use a scale of at least {math.ceil(least * 1e4) / 1e4:g} (in size), or "
+            "leave the joint's scale out (1)",
+        )
+
+
 def settings_for(leader: ArmConfig, follower: ArmConfig) -> TeleopSettings:
     """The joint links and limits, from the follower config's ``[teleop]`` table::
 
@@ -154,6 +196,7 @@ def settings_for(leader: ArmConfig, follower: ArmConfig) -> TeleopSettings:
     margin = DEFAULT_MARGIN
     if "margin_deg" in table:
         margin = math.radians(number("teleop.margin_deg", table["margin_deg"], 0, 20))
+        check_margin(follower, margin, where)
     joints = table.get("joints", {})
     if not isinstance(joints, Mapping):
         raise ConfigError("must be a table of follower joints", path=where, key="teleop.joints")
@@ -184,6 +227,8 @@ def settings_for(leader: ArmConfig, follower: ArmConfig) -> TeleopSettings:
             )
         lj = leader.joint(src)
         scale = number(f"{key}.scale", entry.get("scale", 1.0), -10, 10)
+        if "scale" in entry and scale != 0.0:
+            check_scale(lj, fj.name, scale, where, f"{key}.scale")
         offset = math.radians(number(f"{key}.offset_deg", entry.get("offset_deg", 0.0),
                                      -360, 360))
         grip = None
