@@ -12,6 +12,16 @@ the goal. The hold goal is then a little past the
 contact (``HOLD_SQUEEZE``), so the set force, not the position error, is what holds the object,
 and the servo's current stays at that fraction of its stall current. Opening (``release``)
 restores the full limit.
+
+A grasp is bounded in time and refused below a force that can do it (issue 19). A servo whose
+duty is limited to a fraction of full output also closes at most that fraction of its no-load
+speed (``_reachable_speed``), so at 1 % of stall torque an STS3215 gripper took 80 s to close
+and at 1e-9 % forever; and so weak a jaw barely moves at all, so its own friction read as
+contact ("caught" at 100 % open with nothing there, on the physical simulation). So the force
+must close the gripper's whole travel within ``MAX_CLOSE_S`` at the speed it allows, and be at
+least ``MIN_FORCE_PCT`` (``min_force`` says how much that is for an arm; less is refused before
+anything is written); and the loop stops at a deadline from the travel and that speed
+(``close_time``), whatever the servo does.
 """
 
 from __future__ import annotations
@@ -22,7 +32,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from armctl.errors import ConfigError, MoveInterrupted, UnsupportedError
+from armctl.errors import (
+    ConfigError,
+    MotionError,
+    MoveInterrupted,
+    UnsupportedError,
+    UsageError,
+)
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
@@ -33,6 +49,15 @@ HOLD_SQUEEZE = math.radians(10.0)  # the hold goal, past the contact toward clos
 SETTLE_S = 0.3  # after contact, before the holding load is read
 FINISH_S = 1.0  # after the goal reached "closed", how long the jaw has to get there
 CONTACT_CYCLES = 2  # contact seen this many control periods in a row
+#: the longest a grasp may take to close the gripper's whole travel (s): a force whose speed
+#: cap (``_reachable_speed``) needs longer is refused (on the physical simulation an STS3215
+#: gripper closing its 80 deg at less than this speed, 5 % force, stalled on its own friction)
+MAX_CLOSE_S = 10.0
+#: the least holding force (percent of stall torque) a grasp accepts on any servo: below it the
+#: jaw's own friction and the load's noise are a sizeable part of the force (contact unreliable)
+MIN_FORCE_PCT = 5.0
+#: the loop's deadline past the expected close (``close_time``), on top of ``FINISH_S``
+DEADLINE_SLACK = 1.5
 
 
 @dataclass(frozen=True)
@@ -123,6 +148,66 @@ def _reachable_speed(model: ModelTable, name: str, fraction: float) -> float:
     return 0.5 * fraction * float(rpm) * 2 * math.pi / 60
 
 
+def close_speed(arm: Arm, name: str, force_pct: float) -> float:
+    """The speed (rad/s) the jaw closes at: the config's ``[gripper] speed_deg_s``, at most what
+    the force allows (``_reachable_speed``)."""
+    g = arm.config.gripper
+    assert g is not None
+    model = arm.bus.model_of(g.servo_id)
+    return min(math.radians(arm.config.grasp.speed_deg_s),
+               _reachable_speed(model, name, force_pct / 100.0))
+
+
+def close_time(arm: Arm, name: str, force_pct: float) -> float:
+    """How long (s) closing the gripper's whole travel (open to closed) takes at
+    ``close_speed``."""
+    g = arm.config.gripper
+    assert g is not None and g.open_rad is not None and g.closed_rad is not None
+    return abs(g.open_rad - g.closed_rad) / close_speed(arm, name, force_pct)
+
+
+def min_force(arm: Arm, name: str) -> float:
+    """The least force (percent) a grasp on this arm accepts: ``MIN_FORCE_PCT``, or more if the
+    speed that force allows would not close the whole travel within ``MAX_CLOSE_S``."""
+    g = arm.config.gripper
+    assert g is not None and g.open_rad is not None and g.closed_rad is not None
+    travel = abs(g.open_rad - g.closed_rad)
+    per_pct = _reachable_speed(arm.bus.model_of(g.servo_id), name, 0.01)  # rad/s per percent
+    need = travel / MAX_CLOSE_S / per_pct if math.isfinite(per_pct) and per_pct > 0 else 0.0
+    return max(MIN_FORCE_PCT, math.ceil(need * 10) / 10)
+
+
+def check_grasp(arm: Arm, name: str, force: float, given: bool) -> None:
+    """Refuse (before anything is written) a grasp that could not close in time: a force below
+    ``min_force``, or a configured closing speed too slow for the gripper's travel."""
+    g = arm.config.gripper
+    assert g is not None
+    least = min_force(arm, name)
+    where = "--force" if given else "[gripper] force_pct"
+    if force < least:
+        assert g.open_rad is not None and g.closed_rad is not None
+        speed = math.degrees(close_speed(arm, name, force))
+        t = close_time(arm, name, force)
+        message = (
+            f"{where} {force:g} % is too weak to grasp with: at it the {g.model} gripper closes "
+            f"at {speed:.2g} deg/s, {f'{t:.1f}' if t < 100 else f'{t:.3g}'} s for its "
+            f"{math.degrees(abs(g.open_rad - g.closed_rad)):.0f} deg travel; a grasp needs at "
+            f"least {least:g} % here (the travel in {MAX_CLOSE_S:g} s, and never below "
+            f"{MIN_FORCE_PCT:g} %)")
+        if given:  # a bad command line (exit 2, as --force 0 is)
+            raise UsageError(message, hint=f"e.g. --force {max(least, 30.0):g}")
+        raise ConfigError(message, path=str(arm.config.path) if arm.config.path else None,
+                          key="gripper.force_pct", hint=f"set it to at least {least:g}")
+    t = close_time(arm, name, force)
+    if t > MAX_CLOSE_S:
+        raise ConfigError(
+            f"[gripper] speed_deg_s = {arm.config.grasp.speed_deg_s:g} closes the gripper's "
+            f"travel in {t:.3g} s, more than a grasp may take ({MAX_CLOSE_S:g} s)",
+            path=str(arm.config.path) if arm.config.path else None, key="gripper.speed_deg_s",
+            hint="raise it (60 is the default)",
+        )
+
+
 def check_force(force: float) -> float:
     """A holding force in percent of stall torque, refused (never clamped) outside (0, 100]."""
     if not (math.isfinite(force) and 0 < force <= 100):
@@ -142,6 +227,7 @@ def grasp(arm: Arm, force_pct: float | None = None) -> GraspResult:
     bus, sid = arm.bus, g.servo_id
     model = bus.model_of(sid)
     name = limit_register(model, bus, sid)
+    check_grasp(arm, name, force, force_pct is not None)  # reads only so far: nothing changed
     gi = arm.names.index(g.name)
     jm = arm.joints
     q = arm.read_vector()
@@ -155,9 +241,12 @@ def grasp(arm: Arm, force_pct: float | None = None) -> GraspResult:
     start = float(q[gi])
     direction = 1.0 if closed > start else -1.0
     distance = abs(closed - start)
-    speed = min(math.radians(settings.speed_deg_s), _reachable_speed(model, name, force / 100.0))
+    speed = close_speed(arm, name, force)
     dt = arm.dt
     t0 = arm.clock.now()
+    # the net under the loop's own ends (contact, arrival, FINISH_S after the goal is closed):
+    # a grasp is over by the time its travel takes at its speed, however the servo behaves
+    deadline = t0 + DEADLINE_SLACK * distance / speed + FINISH_S + DEADLINE_SLACK
     goal = start
     contact: float | None = None
     present = previous = start
@@ -202,6 +291,13 @@ def grasp(arm: Arm, force_pct: float | None = None) -> GraspResult:
                 if abs(present - closed) <= arm.config.motion.arrival_tolerance or \
                         arm.clock.now() >= finish_by:
                     break
+            if arm.clock.now() >= deadline:
+                bus.write_goals({sid: ticks(present)})
+                raise MotionError(
+                    f"the gripper did not close in {deadline - t0:.1f} s (its travel at "
+                    f"{math.degrees(speed):.3g} deg/s, with time to spare): it holds at "
+                    f"{math.degrees(present):.1f} deg with {force:g} % force",
+                    hint="check the gripper for a jam; `armctl gripper open` releases it")
     except KeyboardInterrupt:
         arm._interrupted = True
         bus.write_goals({sid: ticks(present)})

@@ -27,6 +27,7 @@ from armctl.physics.settings import (
     GraspSettings,
     PhysicsSettings,
     WatchSettings,
+    check_supply,
     parse_grasp,
     parse_physics,
     parse_watch,
@@ -333,6 +334,7 @@ def _parse(root: _Reader, path: Path | None) -> ArmConfig:
         if rname not in names:
             raise root.err("motion.rest_pose_deg", f"unknown joint {rname!r}")
     motion = _resolve_rest(motion, rest_ends, joints, root)
+    check_supply(physics, [j.model for j in joints], root.path)  # needs the servo models
 
     cfg = ArmConfig(
         name=name,

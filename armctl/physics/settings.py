@@ -13,6 +13,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from armctl.config.loader import _Reader
 
 WATCH_ACTIONS = ("stop", "lower", "limp")
@@ -77,6 +79,31 @@ def parse_physics(t: _Reader) -> PhysicsSettings:
         raise t.err("ambient_c", "must be between -20 and 60 C")
     t.finish()
     return out
+
+
+def check_supply(physics: PhysicsSettings, models: Sequence[str], path: str | None) -> None:
+    """``[physics] supply_v`` within the voltage range of every servo model on the arm (the
+    models' ``voltage_min`` .. ``voltage_max``, the rated operating range): a supply outside it
+    (0.001 V) left every physical move to fail with a voltage fault (exit 6) instead of the
+    config being refused. Checked once the joints, and so the models, are known."""
+    v = physics.supply_v
+    if v is None:
+        return
+    from armctl.bus.models import model_by_name  # tables only; no SDK import
+    from armctl.errors import ConfigError
+
+    for name in dict.fromkeys(models):
+        m = model_by_name(name)
+        lo, hi = m.voltage_min, m.voltage_max
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            span = f"{lo:g}..{hi:g} V" if lo is not None and hi is not None else \
+                f"at least {lo:g} V" if lo is not None else f"at most {hi:g} V"
+            raise ConfigError(
+                f"a supply of {v:g} V is outside the {m.name}'s operating range ({span})",
+                path=path, key="physics.supply_v",
+                hint="give the supply the servos are powered from, or leave supply_v out for "
+                "the servo model's nominal one",
+            )
 
 
 def parse_grasp(t: _Reader) -> GraspSettings:
