@@ -81,11 +81,19 @@ def parse_physics(t: _Reader) -> PhysicsSettings:
     return out
 
 
+#: how far above a servo model's ``voltage_min`` a simulated supply must be: the supply sags
+#: under the servos' current (``supply_resistance_ohm``), and at the bottom of the range any load
+#: takes it below the firmware's cut-off (an SO-101 on 4.0 V, 4.2 V: every move a voltage fault;
+#: 4.4 V moved)
+SUPPLY_HEADROOM = 0.10
+
+
 def check_supply(physics: PhysicsSettings, models: Sequence[str], path: str | None) -> None:
     """``[physics] supply_v`` within the voltage range of every servo model on the arm (the
-    models' ``voltage_min`` .. ``voltage_max``, the rated operating range): a supply outside it
-    (0.001 V) left every physical move to fail with a voltage fault (exit 6) instead of the
-    config being refused. Checked once the joints, and so the models, are known."""
+    models' ``voltage_min`` .. ``voltage_max``, the rated operating range, the bottom raised by
+    ``SUPPLY_HEADROOM``): a supply outside it (0.001 V) left every physical move to fail with a
+    voltage fault (exit 6) instead of the config being refused. Checked once the joints, and so
+    the models, are known."""
     v = physics.supply_v
     if v is None:
         return
@@ -94,10 +102,14 @@ def check_supply(physics: PhysicsSettings, models: Sequence[str], path: str | No
 
     for name in dict.fromkeys(models):
         m = model_by_name(name)
-        lo, hi = m.voltage_min, m.voltage_max
+        lo = None if m.voltage_min is None else round(m.voltage_min * (1 + SUPPLY_HEADROOM), 2)
+        hi = m.voltage_max
         if (lo is not None and v < lo) or (hi is not None and v > hi):
             span = f"{lo:g}..{hi:g} V" if lo is not None and hi is not None else \
                 f"at least {lo:g} V" if lo is not None else f"at most {hi:g} V"
+            if lo is not None:
+                span += (f": its {m.voltage_min:g} V minimum raised {SUPPLY_HEADROOM:.0%} for "
+                         "the supply's sag under load")
             raise ConfigError(
                 f"a supply of {v:g} V is outside the {m.name}'s operating range ({span})",
                 path=path, key="physics.supply_v",
