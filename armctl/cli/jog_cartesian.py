@@ -3,6 +3,12 @@ streaming API (``Arm.follow``): the same limits as every move, IK continuing fro
 solution in the same posture, and a step that would leave the workspace or a joint's range
 refused with the reason on screen (the tip stays where it was).
 
+The joints step toward each new tip target one by one (the stream's ramp), so the tip between
+two targets inside the workspace can stray from the straight line; every goal on the way is
+checked against the workspace too (``armctl.plan.guard``), and one that would leave it is not
+written: the tip stops at the last goal inside, the reason is shown, and the next key steps from
+where the tip stopped.
+
 Works on a terminal (one key at a time) and on a pipe (the same keys from stdin), so it can be
 scripted and tested.
 """
@@ -16,7 +22,7 @@ from typing import TYPE_CHECKING, TextIO
 import numpy as np
 import typer
 
-from armctl.errors import ArmError
+from armctl.errors import ArmError, WorkspaceError
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
@@ -69,6 +75,13 @@ def jog_cartesian(arm: Arm, step: float, stream: TextIO | None = None) -> None:
                 try:
                     f.set_tip(new_tip, pitch=new_pitch)
                     f.wait()
+                except WorkspaceError as exc:
+                    typer.echo(f"refused: {exc}", err=True)
+                    if f.workspace_hold is not None:  # stopped on the way: step from there
+                        tip = arm.tip(f.q_cmd)
+                        pitch = float(np.sum(f.q_cmd[pj])) if pj else None
+                        typer.echo(_status(arm, tip, pitch, step))
+                    continue
                 except ArmError as exc:  # refused: the tip stays, the session goes on
                     typer.echo(f"refused: {exc}", err=True)
                     continue

@@ -235,11 +235,33 @@ def test_jog_cartesian_never_writes_a_goal_outside_the_workspace(
     with Arm.from_config(CFG, clock=VirtualClock()) as arm:
         place(arm, a)
         arm.bus.sim.clear_trace()
-        err = io.StringIO()
-        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        err, out = io.StringIO(), io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
             try:
                 jog_cartesian(arm, 0.02, io.StringIO(keys + "q"))
             except WorkspaceError:
                 pytest.fail("a workspace refusal must not end the jog session")
         worst, _ = wire_depth(arm)
         assert worst <= SLACK, f"a goal {worst * 1000:.2f} mm past the workspace"
+        said = [ln for ln in err.getvalue().splitlines() if "at the stream's next goal" in ln]
+        assert all("holds at its last goal inside" in ln for ln in said)
+
+
+def test_jog_cartesian_stops_at_the_edge_says_so_and_steps_on_from_there() -> None:
+    from armctl.cli.jog_cartesian import jog_cartesian
+
+    with Arm.from_config(CFG, clock=VirtualClock()) as arm:
+        place(arm, np.array(UNSAFE_A))
+        arm.bus.sim.clear_trace()
+        err, out = io.StringIO(), io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+            jog_cartesian(arm, 0.02, io.StringIO("]]xxxxq"))  # 50 mm steps toward the base
+        assert wire_depth(arm)[0] <= SLACK
+        held = [ln for ln in err.getvalue().splitlines() if "at the stream's next goal" in ln]
+        assert len(held) == 1 and "below the floor" in held[0]
+        # after the hold the status shows where the tip stopped: the last goal's tip, by FK
+        last = out.getvalue().strip().splitlines()[-1]
+        q = follower_goals(arm)[-1][1]
+        tip = np.asarray(KIN.fk(q[CHAIN])) * 1000
+        shown = [float(v) for v in last.split("(")[1].split(")")[0].split(",")]
+        assert np.allclose(shown, tip, atol=0.3)  # a tick's rounding apart
