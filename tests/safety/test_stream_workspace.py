@@ -265,3 +265,43 @@ def test_jog_cartesian_stops_at_the_edge_says_so_and_steps_on_from_there() -> No
         tip = np.asarray(KIN.fk(q[CHAIN])) * 1000
         shown = [float(v) for v in last.split("(")[1].split(")")[0].split(",")]
         assert np.allclose(shown, tip, atol=0.3)  # a tick's rounding apart
+
+
+def test_the_cli_dry_run_never_writes_a_goal_outside_the_workspace(
+    tmp_path: Path, captured_buses: list, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """End to end: ``armctl teleop --dry-run`` with the real SO-101 workspace on the follower,
+    the dry run's scripted hand on the leader (it sweeps every joint), in real time; every goal
+    on the follower's wire judged, and the holds in the summary."""
+    from typer.testing import CliRunner
+
+    from armctl.bus.sim.wire import SimWire
+    from armctl.cli.main import app
+    from tests.support.teleop import demo_text
+
+    # the dry run switches its wires' traces off (an endless run must not grow one): kept on
+    # here, for 8 s, so that every goal can be judged
+    monkeypatch.setattr(SimWire, "record_trace", property(lambda self: True,
+                                                          lambda self, value: None),
+                        raising=False)
+
+    lead = tmp_path / "leader.toml"
+    lead.write_text(demo_text())
+    foll = tmp_path / "follower.toml"
+    foll.write_text(demo_text() + "\n" + real_workspace() + "\n")
+    res = CliRunner().invoke(app, ["--json", "teleop", "--leader", str(lead), "--follower",
+                                   str(foll), "--dry-run", "--seconds", "8"])
+    assert res.exit_code == 0, res.output
+    goals = max((b.sim.goal_writes() for b in captured_buses), key=len)  # the follower's
+    assert len(goals) > 100
+    arm_cfg = so101(real_workspace())
+    jm = joint_map(arm_cfg.joints)
+    qs = np.array([jm.to_angles([g[sid] for sid in jm.ids]) for _, g in goals
+                   if set(g) == set(jm.ids)])
+    worst = depth(arm_cfg, qs)
+    assert worst <= SLACK, f"a goal {worst * 1000:.2f} mm past the workspace"
+    import json
+
+    summary = json.loads(res.stdout.strip().splitlines()[-1])
+    # the hand's sweep takes the follower to the floor: held there, and counted
+    assert summary["saturated_cycles"].get("workspace", 0) > 0
