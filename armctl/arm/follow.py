@@ -172,6 +172,7 @@ class Follow:
         hold = self.joints.hold_ticks(q)  # refuses a servo resting outside its range
         arm.bus.engage(hold)
         q = self.joints.to_angles([hold[sid] for sid in self.joints.ids])  # what it holds
+        self.last_goals = dict(hold)  # the goals standing (a first step held writes none)
         arm._moved = True
         arm._apply_profile()
         arm.watch.reset(None)  # a stream: watched like a move (``step``)
