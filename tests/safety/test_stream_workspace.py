@@ -305,3 +305,58 @@ def test_the_cli_dry_run_never_writes_a_goal_outside_the_workspace(
     summary = json.loads(res.stdout.strip().splitlines()[-1])
     # the hand's sweep takes the follower to the floor: held there, and counted
     assert summary["saturated_cycles"].get("workspace", 0) > 0
+
+
+PLANAR_WS = ('[workspace]\ny_min_mm = -50\nlink_step_mm = 7\n'
+             '[[workspace.keep_out]]\nname = "camera mount"\nkind = "box"\n'
+             'min_mm = [-40, 120]\nmax_mm = [40, 200]\n'
+             '[[workspace.keep_out]]\nname = "post"\nkind = "cylinder"\n'
+             'center_mm = [-80, 30]\nradius_mm = 25\n')
+
+
+def guard_configs() -> list[ArmConfig]:
+    from armctl.config import loader as config
+
+    planar = (ROOT / "config" / "planar-3link.toml").read_text(encoding="utf-8")
+    planar = planar.replace("needs_calibration = true", "needs_calibration = false")
+    return [CFG, config.loads(planar + "\n" + PLANAR_WS)]
+
+
+@pytest.mark.parametrize("cfg", guard_configs(), ids=["so101", "planar-3link"])
+def test_the_guard_checks_the_planner_s_points_and_agrees_with_it(cfg: ArmConfig) -> None:
+    """The stream's fast check (``WorkspaceGuard``) is the planner's: the same points, in the
+    same order, from the model's own FK; and the same verdict as ``Planner.check_workspace``
+    on a path from the stream's start, for random postures of a yaw and a planar arm."""
+    from armctl.plan.guard import WorkspaceGuard
+    from armctl.plan.model import ArmModel
+    from armctl.plan.motion import Path as MotionPath
+    from armctl.plan.planner import Planner
+
+    model = ArmModel.from_config(cfg)
+    guard = WorkspaceGuard.for_model(model)
+    assert guard is not None
+    planner = Planner(model)
+    rng = np.random.default_rng(19)
+    lo, hi = model.joints.lower, model.joints.upper
+    start = np.array([model.rest_pose[n] for n in model.names])
+    guard.start(start)
+    disagreements = outside = 0
+    for _ in range(400):
+        q = rng.uniform(lo, hi)
+        mine = guard.points(q)
+        theirs = model.workspace_points(model.chain_angles_batch(q)).xyz[0]
+        assert mine.shape == theirs.shape
+        assert np.abs(mine - theirs).max() < 1e-12
+        path = MotionPath(times=np.array([0.0, 0.1]), angles=np.vstack([start, q]),
+                          tips=np.zeros((2, model.dims)))
+        try:
+            planner.check_workspace(path)
+            planned_ok = True
+        except WorkspaceError:
+            planned_ok = False
+        outside += not planned_ok
+        disagreements += planned_ok != guard.step_ok(q)
+        if not guard.step_ok(q):
+            assert "at the next goal" in guard.reason(q, "at the next goal", from_start=True)
+    assert disagreements == 0
+    assert 20 < outside < 380  # both verdicts were exercised
