@@ -50,6 +50,14 @@ class WorkspaceGuard:
                                       ws.link_step)
         self._allowed: FloatArray | None = None  # per point and limit: the start's depth, >= 0
         self._start_q: np.ndarray | None = None
+        # the weights assume rigid links (true of every serial chain armctl models); a model
+        # whose frames are not (a future one) gets the planner's own points, slower but the same
+        probe = 0.5 * (model.joints.lower + model.joints.upper) + 0.1
+        planned = model.workspace_points(model.chain_angles_batch(probe)).xyz[0]
+        self.fast = True  # (for the probe's own points, next line)
+        mine = self.points(probe)
+        #: True: one posture's points are one matrix product of its frames (else the planner's)
+        self.fast = mine.shape == planned.shape and bool(np.allclose(mine, planned, atol=1e-12))
 
     @classmethod
     def for_model(cls, model: ArmModel) -> WorkspaceGuard | None:
@@ -62,6 +70,9 @@ class WorkspaceGuard:
         """The checked points (P, d) of one full joint vector (rad, ``model.names`` order), in
         ``chain_points``' order."""
         chain = np.asarray(q, dtype=float)[self._idx][None, :]
+        if not self.fast:
+            slow: FloatArray = self.model.workspace_points(chain).xyz[0]
+            return slow
         pts: FloatArray = self._weights @ self._fk(chain)[0]
         return pts
 

@@ -334,7 +334,7 @@ def test_the_guard_checks_the_planner_s_points_and_agrees_with_it(cfg: ArmConfig
 
     model = ArmModel.from_config(cfg)
     guard = WorkspaceGuard.for_model(model)
-    assert guard is not None
+    assert guard is not None and guard.fast  # the one-matrix-product path, not the fallback
     planner = Planner(model)
     rng = np.random.default_rng(19)
     lo, hi = model.joints.lower, model.joints.upper
