@@ -141,15 +141,13 @@ class Follow:
         self._lo_m, self._hi_m = self.lo.tolist(), self.hi.tolist()
         self._held: list[tuple[int, float]] = []  # (joint index, angle asked) while saturated
         # the arm's workspace (floor, keep-outs), where it has one, checked on the planner's
-        # points for every target and every goal: a target outside is refused (a stream) or not
-        # taken (teleop: the follower stays at the last pose inside); a goal outside is not
-        # written (the stream holds at its last safe goal); ``workspace_hold`` says why
+        # points for every goal, and for every target of a stream (not teleop's: see
+        # ``set_list``): a target outside is refused; a goal outside is not written (the stream
+        # holds at its last safe goal); ``workspace_hold`` says why
         self._guard = WorkspaceGuard.for_model(arm.model)
         # in the loop only poses are kept; the words (~100 us) are made when read
-        self._ws_last: list[float] | None = None  # the last target checked, and if it was out
-        self._ws_out = False
-        self._target_refused: list[float] | None = None  # the newest target, not taken
         self._step_refused: list[float] | None = None  # the last goal, not written
+        self._step_target: list[float] | None = None  # ... and the target it was on the way to
         self._worded: tuple[object, str] | None = None  # (the pose, its words): the last said
         self.workspace_holds = 0  # goals not written because they were outside the workspace
         self._t_lock = threading.Lock()  # a held step drops the target it aimed at, not a newer
@@ -183,7 +181,7 @@ class Follow:
         self.ramp.stop()
         if self._guard is not None:
             self._guard.start(self._q_list)  # a point resting past a limit may go no deeper
-        self._target_refused = self._step_refused = None
+        self._step_refused = self._step_target = None
         self._last_t = None
         self._started = True
         if self._threaded:
@@ -284,29 +282,31 @@ class Follow:
 
     @property
     def at_workspace_edge(self) -> bool:
-        """The stream stands at the workspace's edge now (``workspace_hold`` says why; this
-        costs nothing, for the loop)."""
-        return self._step_refused is not None or self._target_refused is not None
+        """The stream stands at the workspace's edge now: its last goal was not written
+        (``workspace_hold`` says why; this costs nothing, for the loop)."""
+        return self._step_refused is not None
 
     @property
     def workspace_hold(self) -> str | None:
         """Why the stream stands at the workspace's edge now, or None: the last goal was not
-        written (it was outside), or (teleop) the newest target was not taken."""
-        step, target, guard = self._step_refused, self._target_refused, self._guard
-        pose = step if step is not None else target
-        if pose is None or guard is None:
+        written, it was outside; in teleop, because the leader's pose itself is (then that is
+        what is said) or because the way to it leaves the workspace."""
+        step, target, guard = self._step_refused, self._step_target, self._guard
+        if step is None or guard is None:
             return None
         said = self._worded
-        if said is not None and said[0] is pose:
+        if said is not None and said[0] is step:
             return said[1]
-        if step is not None:
-            why = guard.reason(step, "at the stream's next goal", from_start=True)
-            text = (f"{why}; held at the last goal inside" if self.saturate else
-                    f"{why}, on the way to the stream's target; the stream holds at its last "
-                    "goal inside")
+        next_goal = "at the stream's next goal"
+        if not self.saturate:
+            text = (f"{guard.reason(step, next_goal, from_start=True)}, on the way to the "
+                    "stream's target; the stream holds at its last goal inside")
+        elif target is not None and not guard.posture_ok(target):
+            why = guard.reason(target, "at the leader's pose", from_start=False)
+            text = f"{why}; held at the last goal inside"
         else:
-            text = guard.reason(pose, "at the leader's pose", from_start=False)
-        self._worded = (pose, text)
+            text = f"{guard.reason(step, next_goal, from_start=True)}; held at the last goal inside"
+        self._worded = (step, text)
         return text
 
     def set_vector(self, q: np.ndarray) -> None:
@@ -326,9 +326,14 @@ class Follow:
 
     def set_list(self, q: list[float]) -> None:
         """Saturate mode: targets as floats; a joint beyond its range (less the margin) is
-        held at the edge and listed in ``held``; a pose outside the workspace is not taken
-        (the previous target stays, ``workspace_hold`` says why). Non-finite values are
-        refused. The stream takes ``q`` over (it is clamped in place, and kept)."""
+        held at the edge and listed in ``held``. Non-finite values are refused. The stream
+        takes ``q`` over (it is clamped in place, and kept).
+
+        A pose outside the workspace is taken like any other: the goals toward it are checked
+        (``advance``), so the follower goes as far toward it as the workspace allows, holds
+        at the edge, and ``workspace_hold`` says that the leader's pose is outside. (Checking
+        the target here too, as this once did, cost a second FK a cycle for nothing the goals'
+        check does not already guarantee.)"""
         if len(q) != len(self.names):
             raise ValueError(f"{len(q)} targets for {len(self.names)} joints")
         held = []
@@ -342,16 +347,6 @@ class Follow:
                                           "number", joint=self.names[i])
                 held.append((i, v))
                 out[i] = lo_m[i] if v < lo_m[i] else hi_m[i]
-        if self._guard is not None:
-            # checked again only when the target changed (a still leader reads the same ticks,
-            # so the same floats): the check is FK through numpy, ~40 us for an SO-101
-            if out != self._ws_last:
-                self._ws_last = out
-                self._ws_out = not self._guard.posture_ok(out)
-            if self._ws_out:
-                self._target_refused = out
-                return
-        self._target_refused = None
         self._t = out  # one assignment: a stepping thread sees the old list or the new one
         self._held = held
 
@@ -497,7 +492,7 @@ class Follow:
         self.ramp.stop()
         self._last_t = t
         if self.saturate:
-            self._step_refused = sent
+            self._step_refused, self._step_target = sent, target
         else:
             with self._t_lock:  # unless a new target came meanwhile (threaded: the producer)
                 if self._t is target:

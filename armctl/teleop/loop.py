@@ -375,11 +375,11 @@ class Teleop:
 
         The hot path, kept lean (``scripts/bench_teleop.py`` measures it against a bare SDK
         loop): the leader's raw ticks go to follower targets in one multiply-add per joint
-        (``TeleopMap.from_ticks``), saturate at the range (``Follow.set_list``, which also runs
-        the workspace check when the target changed), and one pass of the ramp, the band and
-        the servo-range check makes the goals, which are checked against the workspace before
-        they are written (``Follow.advance``: a goal outside is not written, and the cycle
-        counts as a workspace hold). Then at most one periodic read (``_periodic``), so no
+        (``TeleopMap.from_ticks``), saturate at the range (``Follow.set_list``), and one pass of
+        the ramp, the band and the servo-range check makes the goals, which are checked against
+        the workspace before they are written (``Follow.advance``: a goal outside is not
+        written, and the cycle counts as a workspace hold; a leader pose outside is followed
+        only as far as the workspace allows). Then at most one periodic read (``_periodic``), so no
         cycle carries two."""
         if self.fault is not None:
             raise self.fault
@@ -462,8 +462,8 @@ class Teleop:
         except BusError as exc:
             raise self._follower_fault(exc) from None
         if stream.at_workspace_edge:
-            # the leader's pose outside (not taken), or the step toward it (not written): the
-            # follower stays at its last goal inside, and this cycle counts as a hold
+            # the goal toward the leader's pose was outside (not written): the follower stays
+            # at its last goal inside, and this cycle counts as a hold
             self.saturated["workspace"] = self.saturated.get("workspace", 0) + 1
         if stream.steps_written == written:
             self._maybe_status(t_w, None)
