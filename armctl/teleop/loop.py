@@ -14,7 +14,8 @@ The steps, and why each is there:
    acceleration limits and the per-step cap, so a jerk of the leader never makes the follower
    lunge. A leader beyond the follower's range holds the follower at the edge (less the margin)
    and the status says which joint and why: the only place armctl holds at a limit instead of
-   refusing.
+   refusing. Every goal is checked against the follower's ``[workspace]`` before it is written
+   (``Follow.advance``); one outside is not written, and the follower holds at the edge.
 5. A leader that cannot be read (a timeout, a corrupt reply, the port gone) for longer than
    ``leader_timeout`` (default 100 ms): the follower holds where it is and no goal is written
    until the leader reads again; it then catches up along the same ramp. A follower fault stops
