@@ -14,7 +14,8 @@ The steps, and why each is there:
    acceleration limits and the per-step cap, so a jerk of the leader never makes the follower
    lunge. A leader beyond the follower's range holds the follower at the edge (less the margin)
    and the status says which joint and why: the only place armctl holds at a limit instead of
-   refusing.
+   refusing. Every goal is checked against the follower's ``[workspace]`` before it is written
+   (``Follow.advance``); one outside is not written, and the follower holds at the edge.
 5. A leader that cannot be read (a timeout, a corrupt reply, the port gone) for longer than
    ``leader_timeout`` (default 100 ms): the follower holds where it is and no goal is written
    until the leader reads again; it then catches up along the same ramp. A follower fault stops
@@ -375,10 +376,12 @@ class Teleop:
 
         The hot path, kept lean (``scripts/bench_teleop.py`` measures it against a bare SDK
         loop): the leader's raw ticks go to follower targets in one multiply-add per joint
-        (``TeleopMap.from_ticks``), saturate at the range (``Follow.set_list``, which also runs
-        the workspace check when the target changed), and one pass of the ramp, the band and
-        the servo-range check makes the goals (``Follow.advance``). Then at most one periodic
-        read (``_periodic``), so no cycle carries two."""
+        (``TeleopMap.from_ticks``), saturate at the range (``Follow.set_list``), and one pass of
+        the ramp, the band and the servo-range check makes the goals, which are checked against
+        the workspace before they are written (``Follow.advance``: a goal outside is not
+        written, and the cycle counts as a workspace hold; a leader pose outside is followed
+        only as far as the workspace allows). Then at most one periodic read (``_periodic``), so no
+        cycle carries two."""
         if self.fault is not None:
             raise self.fault
         r = self.reader
@@ -439,13 +442,12 @@ class Teleop:
         self.holding = False
         stream = self.stream
         stream.set_list(self.map.from_ticks(ticks))
-        if stream._held:
-            for i, _ in stream._held:
+        if stream.saturation:
+            for i, _ in stream.saturation:
                 name = stream.names[i]
                 self.saturated[name] = self.saturated.get(name, 0) + 1
-        if stream.workspace_hold is not None:
-            self.saturated["workspace"] = self.saturated.get("workspace", 0) + 1
         watch = self.follower.watch
+        written = stream.steps_written
         try:
             # asked ahead, whatever was due went at the start (``_periodic_ahead``); else the
             # torque check goes before the goal (a goal would switch a Feetech servo's torque
@@ -460,6 +462,13 @@ class Teleop:
                 self._periodic(t_w)
         except BusError as exc:
             raise self._follower_fault(exc) from None
+        if stream.at_workspace_edge:
+            # the goal toward the leader's pose was outside (not written): the follower stays
+            # at its last goal inside, and this cycle counts as a hold
+            self.saturated["workspace"] = self.saturated.get("workspace", 0) + 1
+        if stream.steps_written == written:
+            self._maybe_status(t_w, None)
+            return False
         if fresh:
             self.latencies.append(t_w - t_read)
         self.cycles += 1

@@ -22,13 +22,9 @@ STDLIB_PUBLIC = {"_getframe", "_exit", "_replace", "_asdict", "_fields", "_make"
                  "_field_defaults", "_value_", "_name_", "_missing_", "_generate_next_value_"}
 # Known accesses being removed in this wave (issue 20): (module, attribute). Only shrinks.
 KNOWN: set[tuple[str, str]] = {
-    ("armctl.arm.follow", "_moved"), ("armctl.arm.follow", "_apply_profile"),
-    ("armctl.arm.follow", "_interrupted"), ("armctl.arm.grasp", "_moved"),
-    ("armctl.arm.grasp", "_interrupted"),
     ("armctl.kinematics.yaw", "_tol"), ("armctl.kinematics.yaw", "_l"),
     ("armctl.kinematics.yaw", "_lo"), ("armctl.kinematics.yaw", "_hi"),
     ("armctl.kinematics.yaw", "_method"),
-    ("armctl.teleop.loop", "_held"),
     ("armctl.view.share", "_lock"),
 }
 
