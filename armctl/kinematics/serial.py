@@ -1,0 +1,426 @@
+"""``ChainArm``: the ``KinematicModel`` of a real serial chain (a ``Chain``, e.g. from a URDF).
+
+Forward kinematics are the chain's own (every offset kept). Inverse kinematics put the tip on a
+3-D target:
+
+- **closed form** where the structure allows it: a yaw joint about the vertical, then two or
+  three revolute pitch joints whose axes are parallel and horizontal, anything after them (the
+  wrist roll) held at its current value. The shoulder may be off the yaw axis forward and to the
+  side and every link may be bent (the SO-101, the Koch). Such an arm is a planar chain in the
+  vertical plane the yaw turns, with a *lateral* offset ``d`` (the tip's distance from that
+  plane through the yaw axis, which includes the jaw tip's offset from the roll axis at the
+  current roll): the yaw is the angle that puts the target at ``d`` to the side,
+  ``atan2(y, x) - asin(d / rho)`` facing it, or the one reaching back over the top; the pitch
+  joints then solve the planar problem with the existing solvers (``free3``: the tool pitch free,
+  the posture nearest the current one; ``PlanarChain``: the tool pitch given), their angles
+  mapped affinely (offset and sign) between the planar convention and the URDF's.
+- **numeric** (``chain_ik``: damped least squares with limits, deterministic seeds) otherwise,
+  and to polish a closed form on a chain only nearly of that structure (quarter turns written
+  as 1.5708 in a URDF tilt an axis by 4e-6 rad: the polish takes the last micrometre out).
+
+``pitch`` (closed form only) is the tool's angle in the arm's vertical plane, from the horizontal
+pointing away from the yaw axis towards the target, positive up, as for ``YawArm``; the tool is the
+first joint after the pitch joints (the wrist roll axis), or the line to the tip if none.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from armctl.errors import JointLimitError, KinematicsError, UnreachableError
+from armctl.kinematics import chain_ik, free3
+from armctl.kinematics._common import (
+    FloatArray,
+    as_angles_tuple,
+    as_batch,
+    as_batch_current,
+    as_point,
+    clamp_free,
+    limit_error,
+    not_finite,
+    unreachable,
+    wrap_scalar,
+)
+from armctl.kinematics.chain import Chain
+from armctl.kinematics.two_link import check_elbow, solve2_opt
+
+BoolArray = NDArray[np.bool_]
+PARALLEL_TOL = 1e-4  # rad: axes this close to the structure still take the closed form (polished)
+EXACT_TOL = 1e-12  # rad: closer than this, no polish is needed
+BACK_PENALTY = 1e9  # with no current posture, prefer facing the target
+AXIS_TOL = 1e-12  # m
+
+
+@dataclass(frozen=True)
+class YawPitch:
+    """The closed-form structure's numbers (metres, radians), at yaw 0 and pitch 0."""
+
+    k: int  # pitch joints (joints 1..k)
+    s0: float  # +1: a positive yaw turns anticlockwise seen from above
+    axis_xy: tuple[float, float]  # where the yaw axis meets z = 0
+    phi_u0: float  # the arm plane's forward direction (atan2) at yaw 0
+    signs: tuple[float, ...]  # per pitch joint: +1 if positive lifts forward towards up
+    root_uv: tuple[float, float]  # the first pitch axis in the plane (forward, height)
+    links: tuple[tuple[float, float], ...]  # k - 1 fixed link vectors (u, v) between axes
+    # the tip relative to the last pitch axis as (1, cos r, sin r) coefficients: rows u, v, lateral
+    tip_coef: FloatArray
+    held: int  # joints after the pitch joints (held at their current values)
+    tool_angle: float  # the tool direction's angle in the plane at zero (rad)
+    exact: bool  # within EXACT_TOL of the structure (no polish)
+
+
+def _structure(ch: Chain) -> YawPitch | None:
+    """The closed-form numbers of ``ch``, or None if it is not a yaw-then-pitch arm."""
+    if ch.n < 3 or any(ch.joints[i].kind != "revolute" for i in ch.moving[:1]):
+        return None
+    q0 = np.zeros(ch.n)
+    pts, dirs = ch.axes_at(q0)
+    z = np.array([0.0, 0.0, 1.0])
+    dev = float(np.linalg.norm(np.cross(dirs[0], z)))
+    if dev > PARALLEL_TOL:
+        return None
+    s0 = 1.0 if dirs[0] @ z > 0 else -1.0
+    w1 = dirs[1]
+    if ch.joints[ch.moving[1]].kind != "revolute" or abs(float(w1 @ z)) > PARALLEL_TOL:
+        return None
+    devs = [dev, abs(float(w1 @ z))]
+    k = 0
+    for i in range(1, ch.n):
+        j = ch.joints[ch.moving[i]]
+        par = float(np.linalg.norm(np.cross(dirs[i], w1)))
+        if j.kind != "revolute" or par > PARALLEL_TOL:
+            break
+        devs.append(par)
+        k += 1
+    if k not in (2, 3):
+        return None
+    held = ch.n - 1 - k
+    if held > 1:
+        return None  # two held joints: the tip is no longer (1, cos, sin)-linear; numeric
+    axis_xy = (float(pts[0, 0]), float(pts[0, 1]))
+    origin = np.array([axis_xy[0], axis_xy[1], 0.0])
+    tip0 = ch.tip_positions(q0)[0]
+    eu = np.cross(z, w1)
+    eu[2] = 0.0
+    eu /= np.linalg.norm(eu)
+    if (tip0 - origin) @ eu < 0:
+        eu = -eu
+    el = np.cross(z, eu)
+    signs = tuple(1.0 if float(np.cross(dirs[i], eu) @ z) > 0 else -1.0 for i in range(1, 1 + k))
+
+    def uvl(p: FloatArray) -> tuple[float, float, float]:
+        r = p - origin
+        return float(r @ eu), float(r @ z), float(r @ el)
+
+    axes_uv = [uvl(pts[i])[:2] for i in range(1, 1 + k)]
+    links = tuple((b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(axes_uv))
+    last = axes_uv[-1]
+    # the tip for held joint r = 0, pi/2, pi: p(r) = c0 + c1 cos r + c2 sin r
+    coef = np.zeros((3, 3))
+    if held:
+        samples = []
+        for r in (0.0, math.pi / 2, math.pi):
+            q = q0.copy()
+            q[-1] = r
+            samples.append(uvl(ch.tip_positions(q)[0]))
+        p0, p1, p2 = (np.array(s) for s in samples)
+        c0 = (p0 + p2) / 2.0
+        coef[:, 0] = c0
+        coef[:, 1] = p0 - c0
+        coef[:, 2] = p1 - c0
+        # the roll moves the tip in a circle (held joint revolute) or on a line (prismatic)
+        if ch.joints[ch.moving[-1]].kind == "prismatic":
+            return None
+    else:
+        coef[:, 0] = uvl(tip0)
+    coef[0, 0] -= last[0]
+    coef[1, 0] -= last[1]
+    if held:
+        wr = dirs[-1]
+        tu, tv = float(wr @ eu), float(wr @ z)
+        tipu, tipv = coef[0, 0], coef[1, 0]
+        if tu * tipu + tv * tipv < 0:
+            tu, tv = -tu, -tv
+        if math.hypot(tu, tv) < 0.5:
+            return None  # the roll axis is not in the arm's plane
+        tool = math.atan2(tv, tu)
+    else:
+        tool = math.atan2(coef[1, 0], coef[0, 0])
+    phi_u0 = math.atan2(float(eu[1]), float(eu[0]))
+    return YawPitch(k, s0, axis_xy, phi_u0, signs, axes_uv[0], links, coef, held, tool,
+                    max(devs) < EXACT_TOL)
+
+
+class ChainArm:
+    """A ``Chain`` as a ``KinematicModel``: joints in chain order, positions in the base frame."""
+
+    def __init__(self, chain: Chain, limits: Any = None) -> None:
+        self.chain = chain if limits is None else chain.with_limits(
+            [tuple(r) for r in np.asarray(limits, dtype=float).tolist()])
+        self.n: int = self.chain.n
+        self.names = self.chain.names
+        self.limits: FloatArray = self.chain.limits.copy()
+        self._lo = tuple(float(v) for v in self.limits[:, 0])
+        self._hi = tuple(float(v) for v in self.limits[:, 1])
+        self.structure = _structure(self.chain)
+        # the frames reported: the base, each moving joint's, the tip
+        self.frame_index = (0, *(i + 1 for i in self.chain.moving), len(self.chain.joints))
+        self.frame_labels = ("base", *self.names, "tip")
+        span = float(np.linalg.norm(np.diff(self.chain.link_positions(np.zeros(self.n))[0],
+                                            axis=0), axis=1).sum())
+        self.span = span  # the chain's length along its links (m)
+
+    def __repr__(self) -> str:
+        return f"ChainArm({self.chain!r}, closed_form={self.structure is not None})"
+
+    # ------------------------------------------------------------------------------ forward
+
+    def fk(self, angles: Any, *, all_joints: bool = False) -> FloatArray:
+        """The tip (3,), or every frame (``frame_labels``) with ``all_joints``: (F, 3)."""
+        q = np.asarray(as_angles_tuple(angles, self.n))[None, :]
+        if all_joints:
+            out: FloatArray = self.chain.link_positions(q)[0][list(self.frame_index)]
+            return out
+        tip: FloatArray = self.chain.tip_positions(q)[0]
+        return tip
+
+    def fk_batch(self, angles: Any) -> FloatArray:
+        return self.chain.tip_positions(self._batch(angles))
+
+    def fk_frames_batch(self, angles: Any) -> FloatArray:
+        """(N, F, 3): the base, each moving joint's frame, the tip, for postures (N, n)."""
+        out: FloatArray = self.chain.link_positions(self._batch(angles))[:, list(self.frame_index)]
+        return out
+
+    def _batch(self, angles: Any) -> FloatArray:
+        q = np.asarray(angles, dtype=np.float64)
+        if q.ndim != 2 or q.shape[1] != self.n:
+            raise KinematicsError(f"angles must have shape (N, {self.n}), got {q.shape}")
+        return q
+
+    # ------------------------------------------------------------------------------ inverse
+
+    def ik(self, target: Any, current: Any = None, *, pitch: float | None = None,
+           elbow: str = "nearest", method: str | None = None) -> FloatArray:
+        """Angles (n,) putting the tip on ``target`` (x, y, z metres), nearest ``current``;
+        joints after the pitch joints keep their current values. ``method``: None (closed
+        form where the structure allows it, else numeric), "exact" or "numeric"."""
+        x, y, z = as_point(target, 3)
+        check_elbow(elbow)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            raise not_finite((x, y, z))
+        if pitch is not None and not math.isfinite(float(pitch)):
+            raise KinematicsError(f"pitch must be finite (radians), got {pitch}")
+        if method not in (None, "exact", "numeric"):
+            raise KinematicsError(f"unknown IK method {method!r} for a chain: use exact or numeric")
+        cur = None if current is None else as_angles_tuple(current, self.n, "current")
+        st = self.structure
+        if st is not None and method != "numeric":
+            q = self._closed(st, x, y, z, cur, pitch, elbow)
+            if not st.exact:
+                q = self._polish(q, (x, y, z))
+            return q
+        if method == "exact":
+            raise KinematicsError("this chain has no closed form (not a yaw joint then 2-3 "
+                                  "parallel pitch joints); use the numeric solver")
+        if pitch is not None:
+            raise KinematicsError("a tool pitch needs the closed-form structure (a yaw joint "
+                                  "then parallel pitch joints); this chain solves position only")
+        if elbow != "nearest":
+            raise KinematicsError("elbow up/down needs the closed-form structure; this chain "
+                                  "takes the posture nearest the current one")
+        sol = chain_ik.solve(self.chain, self.limits, np.array([x, y, z]),
+                             None if cur is None else np.array(cur))
+        if sol is None:
+            raise UnreachableError(
+                f"target ({x * 1e3:.2f}, {y * 1e3:.2f}, {z * 1e3:.2f}) mm: no posture inside "
+                "the joint limits reaches it (numeric solver, every seed tried)")
+        return sol
+
+    def _polish(self, q: FloatArray, target: tuple[float, float, float]) -> FloatArray:
+        """A few damped least-squares steps on the real chain from the closed form's answer."""
+        t = np.array(target)
+        out, err = chain_ik.dls(self.chain, self.limits, t, q, chain_ik.TOL, 8)
+        if err <= chain_ik.TOL:
+            return out
+        sol = chain_ik.solve(self.chain, self.limits, t, q)
+        if sol is None:  # pragma: no cover - the closed form was within micrometres
+            raise UnreachableError("the closed-form answer could not be refined onto the "
+                                   "target within the joint limits")
+        return sol
+
+    def _closed(self, st: YawPitch, x: float, y: float, z: float,
+                cur: tuple[float, ...] | None, pitch: float | None, elbow: str) -> FloatArray:
+        n, k = self.n, st.k
+        lo, hi = self._lo, self._hi
+        have = cur is not None
+        ref = cur if cur is not None else (0.0,) * n
+        # the held joint (the roll) keeps its value, inside its limits
+        roll = clamp_free(ref[-1], lo[-1], hi[-1]) if st.held else 0.0
+        cr, sr = math.cos(roll), math.sin(roll)
+        c = st.tip_coef
+        tu = float(c[0, 0] + c[0, 1] * cr + c[0, 2] * sr)
+        tv = float(c[1, 0] + c[1, 1] * cr + c[1, 2] * sr)
+        d = float(c[2, 0] + c[2, 1] * cr + c[2, 2] * sr)
+        vecs = (*st.links, (tu, tv))
+        lengths = tuple(math.hypot(a, b) for a, b in vecs)
+        beta = [math.atan2(b, a) for a, b in vecs]
+        offs = [beta[0]] + [beta[i] - beta[i - 1] for i in range(1, k)]
+        plo: list[float] = []
+        phi: list[float] = []
+        for i in range(k):
+            s, o = st.signs[i], offs[i]
+            a, b = o + s * lo[1 + i], o + s * hi[1 + i]
+            plo.append(min(a, b))
+            phi.append(max(a, b))
+        pref = tuple(offs[i] + st.signs[i] * ref[1 + i] for i in range(k))
+        delta = st.tool_angle - beta[-1]  # tool direction minus the last link's, in the plane
+        # yaw candidates
+        xa, ya = x - st.axis_xy[0], y - st.axis_xy[1]
+        rho = math.hypot(xa, ya)
+        v = z - st.root_uv[1]
+        inner, outer = _band(lengths)
+        tol = 1e-12 * sum(lengths)
+        cands: list[tuple[float, float, float]] = []  # (yaw cost, yaw, planar u)
+        if rho < abs(d) - 1e-9:
+            raise UnreachableError(
+                f"target ({x * 1e3:.2f}, {y * 1e3:.2f}, {z * 1e3:.2f}) mm is {rho * 1e3:.3f} mm "
+                f"from the yaw axis, inside the {abs(d) * 1e3:.3f} mm the tip stays off it")
+        if rho < AXIS_TOL and abs(d) < AXIS_TOL:
+            w = clamp_free(ref[0], lo[0], hi[0])
+            cands.append(((w - ref[0]) ** 2, w, -st.root_uv[0]))
+        else:
+            phi_t = math.atan2(ya, xa)
+            a_s = math.asin(max(-1.0, min(1.0, d / rho)))
+            f = math.sqrt(max(rho * rho - d * d, 0.0))
+            for psi, fwd, pen in ((phi_t - a_s, f, 0.0),
+                                  (phi_t - math.pi + a_s, -f, 0.0 if have else BACK_PENALTY)):
+                wy = wrap_scalar(st.s0 * (psi - st.phi_u0), ref[0], lo[0], hi[0])
+                if wy is not None:
+                    cands.append(((wy - ref[0]) ** 2 + pen, wy, fwd - st.root_uv[0]))
+            cands.sort(key=lambda t: t[0])
+        best: tuple[float, float, tuple[float, ...]] | None = None
+        first_err: Exception | None = None
+        for ycost, yaw, u in cands:
+            if best is not None and ycost >= best[0]:
+                break
+            dist = math.hypot(u, v)
+            if dist > outer + tol or dist < inner - tol:
+                continue
+            res: tuple[float, tuple[float, ...]] | None
+            if pitch is not None:
+                back = u + st.root_uv[0] < 0
+                ppsi = (math.pi - pitch if back else pitch) - delta
+                res, err = _pitched(lengths, plo, phi, u, v, pref if have else None, elbow,
+                                    ppsi)
+                first_err = first_err or err
+            elif k == 3:
+                res = free3.solve_free_scalar_dense(lengths, tuple(plo), tuple(phi), u, v,
+                                                    (pref[0], pref[1], pref[2]), have, elbow)
+            else:
+                qp = solve2_opt(lengths[0], lengths[1], tuple(plo), tuple(phi), u, v,
+                                (pref[0], pref[1]) if have else None, elbow)
+                res = None if qp is None else (
+                    sum((qp[i] - pref[i]) ** 2 for i in range(2)), qp)
+            if res is None:
+                continue
+            total = ycost + res[0]
+            if best is None or total < best[0]:
+                best = (total, yaw, res[1])
+        if best is None:
+            raise self._diagnose(st, cands, v, lengths, x, y, z, first_err)
+        _, yaw, th = best
+        out = [yaw]
+        for i in range(k):
+            qi = st.signs[i] * (th[i] - offs[i])
+            out.append(min(max(qi, lo[1 + i]), hi[1 + i]))  # rounding only: th is in limits
+        if st.held:
+            out.append(roll)
+        return np.array(out)
+
+    def _diagnose(self, st: YawPitch, cands: list[tuple[float, float, float]], v: float,
+                  lengths: tuple[float, ...], x: float, y: float, z: float,
+                  err: Exception | None) -> Exception:
+        if err is not None:
+            return err
+        if not cands:
+            return limit_error(0, 0.0, self._lo[0], self._hi[0],
+                               "neither facing the target nor reaching back over the top: the "
+                               "yaw range allows neither yaw;")
+        inner, outer = _band(lengths)
+        dists = [math.hypot(u, v) for _, _, u in cands]
+        if all(dd > outer for dd in dists) or all(dd < inner for dd in dists):
+            dd = min(dists, key=lambda t: abs(t - (inner + outer) / 2))
+            return unreachable(dd, inner, outer, "shoulder", (x, y, z))
+        # reachable ignoring limits: name the joint a free solve puts out of range
+        free = ChainArm(self.chain.with_limits([(-math.inf, math.inf)] * self.n))
+        q = free.ik((x, y, z), None)
+        bad = [(max(self._lo[i] - q[i], q[i] - self._hi[i]), i) for i in range(self.n)]
+        depth, i = max(bad)
+        if depth > 0:
+            return JointLimitError(
+                f"target ({x * 1e3:.2f}, {y * 1e3:.2f}, {z * 1e3:.2f}) mm is reachable only "
+                f"outside the joint limits: joint {i} ({self.names[i]}) would be at "
+                f"{math.degrees(q[i]):.1f} deg, outside its range "
+                f"[{math.degrees(self._lo[i]):.1f}, {math.degrees(self._hi[i]):.1f}] deg",
+                joint=i)
+        return JointLimitError("target reachable only outside the joint limits")
+
+    def ik_batch(self, targets: Any, current: Any = None, *, pitch: Any = None,
+                 elbow: str = "nearest", method: str | None = None
+                 ) -> tuple[FloatArray, BoolArray]:
+        """``ik`` per row: (angles (N, n), ok (N,)); unreachable rows NaN/False, never raises."""
+        pts = as_batch(targets, 3)
+        nb = pts.shape[0]
+        check_elbow(elbow)
+        cur = as_batch_current(current, nb, self.n)
+        psi = None
+        if pitch is not None:
+            psi = np.broadcast_to(np.asarray(pitch, dtype=np.float64), (nb,))
+        out = np.full((nb, self.n), np.nan)
+        ok = np.zeros(nb, dtype=bool)
+        for r in range(nb):
+            try:
+                out[r] = self.ik(pts[r], None if cur is None else cur[r],
+                                 pitch=None if psi is None else float(psi[r]), elbow=elbow,
+                                 method=method)
+                ok[r] = True
+            except KinematicsError:
+                pass
+        return out, ok
+
+    def ik_track(self, target: Any, seed: Any, *, elbow: str = "nearest",
+                 pitch: float | None = None) -> FloatArray:
+        """``ik`` nearest ``seed`` (the closed form is as fast as a tracking step)."""
+        return self.ik(target, seed, elbow=elbow, pitch=pitch)
+
+
+def _band(lengths: tuple[float, ...]) -> tuple[float, float]:
+    outer = sum(lengths)
+    longest = max(lengths)
+    return max(0.0, 2 * longest - outer), outer
+
+
+def _pitched(lengths: tuple[float, ...], lo: list[float], hi: list[float], u: float, v: float,
+             ref: tuple[float, ...] | None, elbow: str, ppsi: float
+             ) -> tuple[tuple[float, tuple[float, ...]] | None, Exception | None]:
+    """The planar solve with the last link's absolute angle given."""
+    from armctl.kinematics.planar import PlanarChain
+
+    pc = PlanarChain(list(lengths), list(zip(lo, hi, strict=True)))
+    try:
+        q = pc.ik((u, v), ref, pitch=ppsi, elbow=elbow)
+    except KinematicsError as exc:
+        return None, exc
+    qt = tuple(float(a) for a in q)
+    r = ref if ref is not None else (0.0,) * len(qt)
+    return (sum((a - b) ** 2 for a, b in zip(qt, r, strict=True)), qt), None
+
+
+__all__ = ["ChainArm", "YawPitch"]
