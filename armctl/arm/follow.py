@@ -468,6 +468,10 @@ def _posture(arm: Arm, q: np.ndarray) -> tuple[float, float]:
     planar = list(arm.model.planar_idx)
     elbow = float(np.sign(q[planar[1]])) if len(planar) >= 2 else 0.0
     reach = 0.0
+    kin_signs = getattr(arm.kinematics, "posture_signs", None)
+    if kin_signs is not None:  # a URDF chain knows its own planar convention
+        signs: tuple[float, float] = kin_signs(arm.chain_angles(q))
+        return signs
     if arm.config.kind == "yaw":
         from armctl.kinematics import YawArm
 

@@ -176,13 +176,14 @@ def deg(values: Sequence[float]) -> list[float]:
 def posture(cfg: ArmConfig, q: Sequence[float] | np.ndarray) -> dict[str, Any]:
     """The arm's posture for joint vector ``q``: the elbow's side (the second planar joint:
     negative is "up", as ``--elbow`` counts it) and, with three planar joints, the tool pitch."""
-    planar = [i for i, j in enumerate(cfg.joints) if j.role == "planar"]
+    from armctl.plan.model import pose_numbers
+
+    e, pitch = pose_numbers(cfg, q)
     out: dict[str, Any] = {}
-    if len(planar) >= 2:
-        e = float(q[planar[1]])
+    if e is not None:
         out["elbow"] = "straight" if abs(e) < 1e-6 else "up" if e < 0 else "down"
-    if len(planar) >= 3:
-        out["pitch_deg"] = round(math.degrees(sum(float(q[i]) for i in planar)), 3)
+    if pitch is not None:
+        out["pitch_deg"] = round(math.degrees(pitch), 3)
     return out
 
 

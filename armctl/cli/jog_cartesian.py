@@ -46,7 +46,7 @@ def jog_cartesian(arm: Arm, step: float, stream: TextIO | None = None) -> None:
     typer.echo(HELP, err=True)
     with arm.follow(thread=False) as f:
         tip = arm.tip(f.q_cmd)
-        pitch = float(np.sum(f.q_cmd[pj])) if pj else None
+        pitch = arm.model.tool_pitch(f.q_cmd) if pj else None
         with cbreak(inp):
             typer.echo(_status(arm, tip, pitch, step))
             for key in key_presses(inp):

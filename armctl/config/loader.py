@@ -33,6 +33,7 @@ from armctl.physics.settings import (
 )
 
 if TYPE_CHECKING:
+    from armctl.config.geometry import UrdfGeometry
     from armctl.plan.workspace import KeepOut, Workspace
 
 if sys.version_info >= (3, 11):
@@ -116,6 +117,9 @@ class ArmConfig:
     watch: WatchSettings = field(default_factory=WatchSettings)
     # the [teleop] table as written (joint renames, scales, offsets); parsed by armctl.teleop.loop
     teleop: Mapping[str, Any] = field(default_factory=dict)
+    # [geometry] urdf = ...: the arm's own description (None: segments_mm describe the chain;
+    # then ``segments`` and ``shoulder_height`` are the description's, at its zero pose)
+    geometry: UrdfGeometry | None = None
 
     def joint(self, name: str) -> JointConfig:
         for j in self.joints:
@@ -276,15 +280,31 @@ def _parse(root: _Reader, path: Path | None) -> ArmConfig:
     bus = _parse_bus(root.table("bus"))
 
     geo = root.table("geometry")
-    seg_mm = geo.get("segments_mm", list)
-    numeric = all(isinstance(s, (int, float)) and not isinstance(s, bool) for s in seg_mm)
-    if not seg_mm or not numeric:
-        raise geo.err("segments_mm", "must be a non-empty array of lengths in mm")
-    for i, s in enumerate(seg_mm):
-        problem = bounds.SEGMENT_MM.problem(s)
-        if problem:
-            raise geo.err("segments_mm", f"segment {i + 1}: {problem}")
-    shoulder_mm = geo.bounded("shoulder_height_mm", bounds.OFFSET_MM, 0.0)
+    urdf_ref: tuple[str, str | None, str] | None = None
+    seg_mm: list[Any] = []
+    shoulder_mm = 0.0
+    if "urdf" in geo.data:
+        # the arm's own description: segments come from it (armctl.config.geometry)
+        for other in ("segments_mm", "shoulder_height_mm"):
+            if other in geo.data:
+                raise geo.err(other, "the geometry comes from the URDF; remove this key")
+        if kind != "yaw":
+            raise root.err("kind", "an arm described by a URDF is a 3-D arm: set kind = 'yaw'")
+        urdf_ref = (geo.get("urdf", str), geo.get("base_frame", str, None),
+                    geo.get("tip_frame", str))
+    else:
+        for only in ("base_frame", "tip_frame"):
+            if only in geo.data:
+                raise geo.err(only, "only with [geometry] urdf = \"...\"")
+        seg_mm = geo.get("segments_mm", list)
+        numeric = all(isinstance(s, (int, float)) and not isinstance(s, bool) for s in seg_mm)
+        if not seg_mm or not numeric:
+            raise geo.err("segments_mm", "must be a non-empty array of lengths in mm")
+        for i, s in enumerate(seg_mm):
+            problem = bounds.SEGMENT_MM.problem(s)
+            if problem:
+                raise geo.err("segments_mm", f"segment {i + 1}: {problem}")
+        shoulder_mm = geo.bounded("shoulder_height_mm", bounds.OFFSET_MM, 0.0)
     geo.finish()
 
     motion, rest_ends = _parse_motion(root.table("motion", default={}))
@@ -317,6 +337,16 @@ def _parse(root: _Reader, path: Path | None) -> ArmConfig:
             raise root.err("joints", f"servo id {sid} is used by two joints")
     roles = [j.role for j in joints]
     planar = roles.count("planar")
+    geometry = None
+    segments = tuple(s / 1000.0 for s in seg_mm)
+    shoulder = shoulder_mm / 1000.0
+    if urdf_ref is not None:
+        from armctl.config.geometry import derived_numbers, load_geometry
+
+        geometry = load_geometry(*urdf_ref, path, joints)
+        segments, shoulder = derived_numbers(
+            geometry, [j.name for j in joints if j.role == "planar"])
+        seg_mm = [s * 1000.0 for s in segments]
     if planar != len(seg_mm):
         raise root.err(
             "geometry.segments_mm",
@@ -338,10 +368,11 @@ def _parse(root: _Reader, path: Path | None) -> ArmConfig:
         name=name,
         kind=kind,
         bus=bus,
-        segments=tuple(s / 1000.0 for s in seg_mm),
+        segments=segments,
         joints=joints,
         motion=motion,
-        shoulder_height=shoulder_mm / 1000.0,
+        shoulder_height=shoulder,
+        geometry=geometry,
         needs_calibration=needs_cal,
         physics=physics,
         grasp=grasp,
@@ -466,8 +497,16 @@ def _check_workspace(cfg: ArmConfig, root: _Reader) -> None:
     ws = cfg.workspace
     assert ws is not None
     shoulder = np.array([[0.0, 0.0, cfg.shoulder_height]] if ws.dims == 3 else [[0.0, 0.0]])
+    label = "the shoulder"
+    if cfg.geometry is not None:
+        # the description's frames that never move: the base and the yaw joint on its axis
+        ch = cfg.geometry.chain
+        pos = ch.link_positions(np.zeros(ch.n))[0]
+        shoulder = pos[[0, ch.moving[0] + 1]] if ch.n else pos[:1]
+        label = f"the base or joint {ch.names[0]!r}" if ch.n else "the base"
     try:
-        check(ws, Points(shoulder[None, :, :], ("the shoulder",)), None, from_start=False)
+        check(ws, Points(shoulder[None, :, :], (label,) * len(shoulder)), None,
+              from_start=False)
     except WorkspaceError as exc:
         raise root.err("workspace", f"{exc.message}; it never moves, so no move could "
                        "leave it") from None

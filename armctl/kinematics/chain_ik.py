@@ -69,15 +69,21 @@ def dls(chain: Chain, lim: FloatArray, target: FloatArray, start: FloatArray,
 
 
 def solve(chain: Chain, lim: FloatArray, target: FloatArray, current: FloatArray | None,
-          tol: float = TOL) -> FloatArray | None:
+          tol: float = TOL, held: int = 0) -> FloatArray | None:
     """Angles putting the tip on ``target``, from ``current`` then the fixed seeds; None if no
-    start converges (the target is out of reach, or only outside the limits)."""
+    start converges (the target is out of reach, or only outside the limits). ``held``: the
+    last joints keep their current values (the wrist roll a position target does not set)."""
     ref = np.zeros(chain.n) if current is None else np.asarray(current, dtype=float)
     ref_in = np.clip(ref, lim[:, 0], lim[:, 1])
+    if held:
+        lim = lim.copy()
+        lim[-held:, 0] = lim[-held:, 1] = ref_in[-held:]
     q, err = dls(chain, lim, target, ref_in, tol)
     if err <= tol:
         return q
     seeds = seeds_for(lim, N_SEEDS)
+    if held:
+        seeds[:, -held:] = ref_in[-held:]
     order = np.argsort(((seeds - ref_in) ** 2).sum(axis=1), kind="stable")
     for i in order:
         q, err = dls(chain, lim, target, seeds[i], tol)

@@ -263,15 +263,7 @@ class ChainArm:
         ref = cur if cur is not None else (0.0,) * n
         # the held joint (the roll) keeps its value, inside its limits
         roll = clamp_free(ref[-1], lo[-1], hi[-1]) if st.held else 0.0
-        cr, sr = math.cos(roll), math.sin(roll)
-        c = st.tip_coef
-        tu = float(c[0, 0] + c[0, 1] * cr + c[0, 2] * sr)
-        tv = float(c[1, 0] + c[1, 1] * cr + c[1, 2] * sr)
-        d = float(c[2, 0] + c[2, 1] * cr + c[2, 2] * sr)
-        vecs = (*st.links, (tu, tv))
-        lengths = tuple(math.hypot(a, b) for a, b in vecs)
-        beta = [math.atan2(b, a) for a, b in vecs]
-        offs = [beta[0]] + [beta[i] - beta[i - 1] for i in range(1, k)]
+        lengths, beta, offs, d = _virtual(st, roll)
         plo: list[float] = []
         phi: list[float] = []
         for i in range(k):
@@ -334,6 +326,13 @@ class ChainArm:
             if best is None or total < best[0]:
                 best = (total, yaw, res[1])
         if best is None:
+            # the pitch search samples the redundancy: a narrow window of in-limit postures
+            # can fall between its samples, so the full chain's numeric solver has the last word
+            if pitch is None and elbow == "nearest":
+                sol = chain_ik.solve(self.chain, self.limits, np.array([x, y, z]),
+                                     np.array(ref), held=st.held)
+                if sol is not None:
+                    return sol
             raise self._diagnose(st, cands, v, lengths, x, y, z, first_err)
         _, yaw, th = best
         out = [yaw]
@@ -372,6 +371,41 @@ class ChainArm:
                 joint=i)
         return JointLimitError("target reachable only outside the joint limits")
 
+    def posture_signs(self, angles: Any) -> tuple[float, float]:
+        """(elbow sign, reach sign) of chain angles (n,), in the planar convention of the
+        closed form: the elbow's bend (the second pitch joint's planar angle) and whether the
+        pitch joints reach forward (+1) or back over the base (-1); (0, 0) without the
+        structure. For the follower, which refuses a stream that flips posture."""
+        st = self.structure
+        if st is None:
+            return 0.0, 0.0
+        q = as_angles_tuple(angles, self.n)
+        lengths, _, offs, _ = _virtual(st, q[-1] if st.held else 0.0)
+        th = [offs[i] + st.signs[i] * q[1 + i] for i in range(st.k)]
+        elbow = float(np.sign(th[1]))
+        acc, u = 0.0, 0.0
+        for ln, t in zip(lengths, th, strict=True):
+            acc += t
+            u += ln * math.cos(acc)
+        u += st.root_uv[0]
+        return elbow, (float(np.sign(u)) if abs(u) > 1e-6 else 0.0)
+
+    def tool_pitch(self, angles: Any) -> float:
+        """The tool pitch (``ik``'s ``pitch``) of chain angles (n,): the tool direction's angle
+        in the arm's plane from the horizontal pointing away from the yaw axis towards the tip,
+        positive up. NaN without the structure."""
+        st = self.structure
+        if st is None:
+            return math.nan
+        q = as_angles_tuple(angles, self.n)
+        lengths, beta, offs, _ = _virtual(st, q[-1] if st.held else 0.0)
+        acc, u = 0.0, st.root_uv[0]
+        for i in range(st.k):
+            acc += offs[i] + st.signs[i] * q[1 + i]
+            u += lengths[i] * math.cos(acc)
+        tool = acc + st.tool_angle - beta[-1]
+        return math.remainder(math.pi - tool if u < 0 else tool, math.tau)
+
     def ik_batch(self, targets: Any, current: Any = None, *, pitch: Any = None,
                  elbow: str = "nearest", method: str | None = None
                  ) -> tuple[FloatArray, BoolArray]:
@@ -399,6 +433,23 @@ class ChainArm:
                  pitch: float | None = None) -> FloatArray:
         """``ik`` nearest ``seed`` (the closed form is as fast as a tracking step)."""
         return self.ik(target, seed, elbow=elbow, pitch=pitch)
+
+
+def _virtual(st: YawPitch, roll: float
+             ) -> tuple[tuple[float, ...], list[float], list[float], float]:
+    """The planar chain the pitch joints make at wrist roll ``roll``: (lengths, each link's
+    angle at zero, each joint's angle offset (planar = offset + sign * URDF), the tip's lateral
+    offset ``d``)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    c = st.tip_coef
+    tu = float(c[0, 0] + c[0, 1] * cr + c[0, 2] * sr)
+    tv = float(c[1, 0] + c[1, 1] * cr + c[1, 2] * sr)
+    d = float(c[2, 0] + c[2, 1] * cr + c[2, 2] * sr)
+    vecs = (*st.links, (tu, tv))
+    lengths = tuple(math.hypot(a, b) for a, b in vecs)
+    beta = [math.atan2(b, a) for a, b in vecs]
+    offs = [beta[0]] + [beta[i] - beta[i - 1] for i in range(1, st.k)]
+    return lengths, beta, offs, d
 
 
 def _band(lengths: tuple[float, ...]) -> tuple[float, float]:

@@ -13,6 +13,7 @@ radians <-> ticks formula itself lives in ``armctl.plan.joints``, which this mod
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -24,8 +25,10 @@ from armctl.plan.joints import Joint, JointMap
 
 if TYPE_CHECKING:
     from armctl.choices import ArmKind
+    from armctl.config.geometry import UrdfGeometry
     from armctl.config.loader import ArmConfig, JointConfig, MotionConfig
     from armctl.kinematics.protocol import KinematicModel
+    from armctl.kinematics.serial import ChainArm
     from armctl.plan.workspace import Points, Workspace
 
 
@@ -78,7 +81,10 @@ def joint_map(joints: Sequence[JointConfig]) -> JointMap:
 
 
 def kinematic_joint_names(cfg: ArmConfig) -> tuple[str, ...]:
-    """The joints that place the tip, in kinematic order: yaw, the planar chain, wrist roll."""
+    """The joints that place the tip, in kinematic order: yaw, the planar chain, wrist roll;
+    with a URDF, the moving joints from its base frame to its tip frame."""
+    if cfg.geometry is not None:
+        return cfg.geometry.joint_names
     yaw = [j.name for j in cfg.joints if j.role == "yaw"]
     planar = [j.name for j in cfg.joints if j.role == "planar"]
     roll = [j.name for j in cfg.joints if j.role == "roll"]
@@ -87,7 +93,13 @@ def kinematic_joint_names(cfg: ArmConfig) -> tuple[str, ...]:
 
 def frame_labels(cfg: ArmConfig) -> tuple[tuple[str, ...], int]:
     """Names of the chain's frames (``fk_frames_batch`` order) and the index of the first that
-    moves: a yaw arm's base and shoulder, a planar arm's root joint, never move."""
+    moves: a yaw arm's base and shoulder, a planar arm's root joint, never move. With a URDF:
+    the base frame, each moving joint's frame, the tip; the base and the first joint's frame
+    (on its own axis) never move."""
+    if cfg.geometry is not None:
+        ch = cfg.geometry.chain
+        first = 2 if ch.n and ch.joints[ch.moving[0]].kind == "revolute" else 1
+        return ("base", *ch.names, "tip"), first
     planar = [j.name for j in cfg.joints if j.role == "planar"]
     if cfg.kind == "yaw":
         return ("base", *planar, "tip"), 2
@@ -125,7 +137,8 @@ def workspace_problem(cfg: ArmConfig, kin: KinematicModel, chain_q: np.ndarray) 
 
 
 def build_kinematics(cfg: ArmConfig) -> KinematicModel:
-    """The kinematic model of ``cfg`` (a ``PlanarChain`` or a ``YawArm``), limits included.
+    """The kinematic model of ``cfg`` (a ``ChainArm`` from its URDF, else a ``PlanarChain`` or a
+    ``YawArm`` from its segments), limits included.
 
     With a ``[workspace]``, the rest pose is checked against it here (a ``ConfigError``): a
     ``home`` that would be refused, or a limp arm dropped into the table, is a config mistake.
@@ -136,7 +149,12 @@ def build_kinematics(cfg: ArmConfig) -> KinematicModel:
     # the usable ranges (the recorded stops less the margin): what a move may command
     limits = [(cfg.joint(n).lo_rad, cfg.joint(n).hi_rad) for n in names]
     kin: KinematicModel
-    if cfg.kind == "yaw":
+    if cfg.geometry is not None:
+        from armctl.kinematics.serial import ChainArm
+
+        # the one chain: planning, every workspace check, the follower and the view use it
+        kin = ChainArm(cfg.geometry.chain, limits)
+    elif cfg.kind == "yaw":
         has_roll = any(j.role == "roll" for j in cfg.joints)
         kin = YawArm(list(cfg.segments), cfg.shoulder_height, limits, wrist_roll=has_roll)
     else:
@@ -156,6 +174,32 @@ def build_kinematics(cfg: ArmConfig) -> KinematicModel:
                 hint="fold the rest pose clear of the floor and the keep-outs",
             ) from None
     return kin
+
+
+@functools.lru_cache(maxsize=8)
+def _chain_model(geo: UrdfGeometry) -> ChainArm:
+    from armctl.kinematics.serial import ChainArm
+
+    return ChainArm(geo.chain)
+
+
+def pose_numbers(cfg: ArmConfig, q: Sequence[float] | np.ndarray
+                 ) -> tuple[float | None, float | None]:
+    """(elbow sign, tool pitch in rad) of a full joint vector ``q``, in the convention of
+    ``--elbow`` (negative is "up") and ``--pitch``; None where the arm has none. A segment arm's
+    elbow is its second planar joint and its pitch the sum of the planar angles; a URDF chain's
+    come from its own planar convention (``ChainArm.posture_signs``, ``tool_pitch``)."""
+    planar = [i for i, j in enumerate(cfg.joints) if j.role == "planar"]
+    if cfg.geometry is not None:
+        kin = _chain_model(cfg.geometry)
+        if kin.structure is None:
+            return None, None
+        names = [j.name for j in cfg.joints]
+        cq = [float(q[names.index(n)]) for n in cfg.geometry.joint_names]
+        return kin.posture_signs(cq)[0], kin.tool_pitch(cq)
+    elbow = float(q[planar[1]]) if len(planar) >= 2 else None
+    pitch = sum(float(q[i]) for i in planar) if len(planar) >= 3 else None
+    return elbow, pitch
 
 
 # ------------------------------------------------------------------------------- the arm
@@ -248,6 +292,10 @@ class ArmModel:
     def workspace(self) -> Workspace | None:
         return self.config.workspace
 
+    def tool_pitch(self, q: np.ndarray) -> float | None:
+        """The tool pitch (rad) of full joint vector ``q`` (``pose_numbers``), None if none."""
+        return pose_numbers(self.config, q)[1]
+
     def chain_angles(self, q: np.ndarray) -> np.ndarray:
         """The chain's angles (kinematic order) out of a full joint vector."""
         return np.asarray(q, dtype=float)[self.chain_idx]
@@ -262,4 +310,4 @@ class ArmModel:
 
 
 __all__ = ["ArmModel", "Gripper", "Resolution", "build_kinematics", "frame_labels", "joint_map",
-           "joint_of", "kinematic_joint_names", "resolution", "workspace_points"]
+           "joint_of", "kinematic_joint_names", "pose_numbers", "resolution", "workspace_points"]

@@ -231,6 +231,10 @@ class Planner:
         if len(planar) not in (2, 3):
             return None
         elbow_q = float(q_goal[planar[1]]) or float(q0[planar[1]])
+        signs = getattr(self.kinematics, "posture_signs", None)
+        if signs is not None:  # a URDF chain: its elbow sign in the planar convention
+            elbow_q = (signs(self.model.chain_angles(q_goal))[0]
+                       or signs(self.model.chain_angles(q0))[0])
         branch: Elbow = "up" if elbow_q < 0 else "down" if elbow_q > 0 else "nearest"
         idx = self.model.chain_idx
         start = self.model.chain_angles(q0)
@@ -275,6 +279,10 @@ class Planner:
             return lambda p: pitch
         start = float(np.sum(q0[planar]))
         end = float(np.sum(q_goal[planar])) if pitch is None else pitch
+        tool = getattr(self.kinematics, "tool_pitch", None)
+        if tool is not None:  # a URDF chain: the tool pitch is not the sum of its angles
+            start = float(tool(self.model.chain_angles(q0)))
+            end = float(tool(self.model.chain_angles(q_goal))) if pitch is None else pitch
         # the shorter way round
         end = start + math.remainder(end - start, math.tau)
         span = float(np.linalg.norm(p1 - p0))

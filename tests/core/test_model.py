@@ -51,10 +51,11 @@ def test_a_jog_adds_to_the_last_goal_only_when_the_servo_sits_near_it() -> None:
     planner = Planner(model)
     q0 = _rest(model)
     i = model.names.index("elbow_flex")
-    delta = math.radians(3.0)
+    # the SO-101 rests with the elbow on its upper stop (URDF convention): jog away from it
+    delta = math.radians(-3.0)
     near, far = q0.copy(), q0.copy()
-    near[i] += 0.5 * model.motion.arrival_tolerance  # settled a little short of it
-    far[i] += 3.0 * model.motion.arrival_tolerance  # moved by hand since
+    near[i] -= 0.5 * model.motion.arrival_tolerance  # settled a little short of it
+    far[i] -= 3.0 * model.motion.arrival_tolerance  # moved by hand since
     assert planner.plan_jog("elbow_flex", delta, start=q0, last_goal=near).goal[i] == \
         pytest.approx(near[i] + delta, abs=1e-12)
     assert planner.plan_jog("elbow_flex", delta, start=q0, last_goal=far).goal[i] == \

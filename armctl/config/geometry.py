@@ -1,0 +1,105 @@
+"""``[geometry] urdf = ...``: an arm's geometry from its own description (URDF), checked against
+its ``[[joints]]``.
+
+With a URDF, a joint angle in armctl *is* the URDF's joint angle: the config's ``zero_ticks`` and
+``direction`` map servo ticks onto it, and the URDF's limits are the outer bound of the config's
+ranges (a range beyond them is refused, naming both: a calibration that records a wider range
+than the description allows is a wrong calibration or a wrong description, and either would let
+the arm be commanded where the model says it cannot go). Config joints are matched to URDF joints
+by name; every moving joint between ``base_frame`` and ``tip_frame`` must have a config joint,
+and every config joint must be in the URDF (the gripper need not be on the chain to the tip).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from armctl.errors import ConfigError
+
+if TYPE_CHECKING:
+    from armctl.config.loader import JointConfig
+    from armctl.kinematics.chain import Chain
+
+#: rounding allowed between a config range (degrees, as written) and a URDF limit (radians)
+LIMIT_SLACK_RAD = math.radians(0.01)
+
+
+@dataclass(frozen=True)
+class UrdfGeometry:
+    """Where the geometry came from, and the chain it describes (base_frame .. tip_frame)."""
+
+    urdf: Path
+    base_frame: str
+    tip_frame: str
+    chain: Chain
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The chain's moving joints, base to tip: the kinematic order."""
+        return self.chain.names
+
+
+def load_geometry(urdf: str, base_frame: str | None, tip_frame: str,
+                  config_path: Path | None, joints: Sequence[JointConfig]) -> UrdfGeometry:
+    """Load ``urdf`` (relative to the config file) and check ``joints`` against it."""
+    from armctl.kinematics import urdf as urdf_mod
+
+    where = str(config_path) if config_path else None
+    p = Path(urdf).expanduser()
+    if not p.is_absolute() and config_path is not None:
+        p = config_path.parent / p
+    desc = urdf_mod.load(p)
+    chain = desc.chain(base_frame, tip_frame)
+    in_urdf = {j.name: j for j in desc.joints.values()}
+    for jc in joints:
+        uj = in_urdf.get(jc.name)
+        if uj is None:
+            raise ConfigError(
+                f"joint {jc.name!r} is not in the URDF {p}", path=where, key="joints",
+                hint="name each [[joints]] entry after its URDF <joint>: "
+                     + ", ".join(n for n, j in in_urdf.items() if j.kind != "fixed"))
+        if uj.kind != "revolute":
+            raise ConfigError(f"joint {jc.name!r} is a {uj.kind} joint in the URDF {p}; "
+                              "armctl drives revolute joints", path=where, key="joints")
+        for end, value, bound, beyond in (
+            ("min_deg", jc.min_rad, uj.lower, jc.min_rad < uj.lower - LIMIT_SLACK_RAD),
+            ("max_deg", jc.max_rad, uj.upper, jc.max_rad > uj.upper + LIMIT_SLACK_RAD),
+        ):
+            if beyond:
+                raise ConfigError(
+                    f"joint {jc.name!r}: {end} = {math.degrees(value):g} is beyond the URDF's "
+                    f"limit {math.degrees(bound):.2f} deg (<joint name={jc.name!r}> in {p})",
+                    path=where, key="joints",
+                    hint="keep the range inside the description's limits, or fix the URDF")
+    names = {jc.name for jc in joints}
+    for n in chain.names:
+        if n not in names:
+            raise ConfigError(
+                f"the URDF's joint {n!r} moves the tip ({tip_frame!r}) but has no [[joints]] "
+                "entry", path=where, key="joints",
+                hint="add it (its servo), or pick a tip_frame it does not move")
+    return UrdfGeometry(p, chain.base, tip_frame, chain)
+
+
+def derived_numbers(geo: UrdfGeometry, planar: Sequence[str]) -> tuple[tuple[float, ...], float]:
+    """(segments, shoulder height) of the chain at its zero pose, for what still draws the arm
+    as segments: the distances between successive planar joints' axes and the tip, and the
+    first planar joint's height (metres)."""
+    import numpy as np
+
+    ch = geo.chain
+    pos = ch.link_positions(np.zeros(ch.n))[0]
+    pts = [pos[ch.moving[ch.names.index(n)] + 1] for n in planar if n in ch.names]
+    pts.append(pos[-1])
+    if len(pts) < 2:
+        return (float(np.linalg.norm(pos[-1] - pos[0])) or 0.1,), 0.0
+    segs = tuple(float(np.linalg.norm(b - a)) for a, b in itertools.pairwise(pts))
+    return segs, float(pts[0][2])
+
+
+__all__ = ["LIMIT_SLACK_RAD", "UrdfGeometry", "derived_numbers", "load_geometry"]
