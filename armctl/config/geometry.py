@@ -25,6 +25,9 @@ if TYPE_CHECKING:
     from armctl.config.loader import JointConfig
     from armctl.kinematics.chain import Chain
 
+#: the prefix of a description shipped with armctl (``armctl/data``): ``urdf = "armctl:so101.urdf"``
+BUILTIN = "armctl:"
+
 #: rounding allowed between a config range (degrees, as written) and a URDF limit (radians)
 LIMIT_SLACK_RAD = math.radians(0.01)
 
@@ -50,10 +53,24 @@ def load_geometry(urdf: str, base_frame: str | None, tip_frame: str,
     from armctl.kinematics import urdf as urdf_mod
 
     where = str(config_path) if config_path else None
-    p = Path(urdf).expanduser()
-    if not p.is_absolute() and config_path is not None:
-        p = config_path.parent / p
-    desc = urdf_mod.load(p)
+    if urdf.startswith(BUILTIN):
+        # a description shipped with armctl: a config copied anywhere (a calibration's output,
+        # a test's tmp file) still finds it
+        from importlib import resources
+
+        name = urdf[len(BUILTIN):]
+        res = resources.files("armctl").joinpath(f"data/{name}")
+        if "/" in name or "\\" in name or not res.is_file():
+            raise ConfigError(f"no description {name!r} ships with armctl", path=where,
+                              key="geometry.urdf", hint="armctl ships: armctl:so101.urdf, "
+                              "armctl:koch.urdf; or give a path to your own URDF")
+        desc = urdf_mod.parse(res.read_text(encoding="utf-8"), urdf)
+        p = Path(urdf)
+    else:
+        p = Path(urdf).expanduser()
+        if not p.is_absolute() and config_path is not None:
+            p = config_path.parent / p
+        desc = urdf_mod.load(p)
     chain = desc.chain(base_frame, tip_frame)
     in_urdf = {j.name: j for j in desc.joints.values()}
     for jc in joints:
@@ -102,4 +119,4 @@ def derived_numbers(geo: UrdfGeometry, planar: Sequence[str]) -> tuple[tuple[flo
     return segs, float(pts[0][2])
 
 
-__all__ = ["LIMIT_SLACK_RAD", "UrdfGeometry", "derived_numbers", "load_geometry"]
+__all__ = ["BUILTIN", "LIMIT_SLACK_RAD", "UrdfGeometry", "derived_numbers", "load_geometry"]
