@@ -311,7 +311,9 @@ class ChainArm:
                 ppsi = (math.pi - pitch if back else pitch) - delta
                 res, err = _pitched(lengths, plo, phi, u, v, pref if have else None, elbow,
                                     ppsi)
-                first_err = first_err or err
+                if err is not None and first_err is None:
+                    first_err = self._pitch_error(st, offs, lengths, u, v, pref, elbow, ppsi,
+                                                  pitch, (x, y, z))
             elif k == 3:
                 res = free3.solve_free_scalar_dense(lengths, tuple(plo), tuple(phi), u, v,
                                                     (pref[0], pref[1], pref[2]), have, elbow)
@@ -343,6 +345,32 @@ class ChainArm:
             out.append(roll)
         return np.array(out)
 
+    def _pitch_error(self, st: YawPitch, offs: list[float], lengths: tuple[float, ...],
+                     u: float, v: float, pref: tuple[float, ...], elbow: str, ppsi: float,
+                     pitch: float, target: tuple[float, float, float]) -> Exception:
+        """Why a pitched target failed, in the URDF's angles (not the planar solver's)."""
+        from armctl.kinematics.planar import PlanarChain
+
+        pt = ", ".join(f"{c * 1e3:.2f}" for c in target)
+        try:
+            th = PlanarChain(list(lengths)).ik((u, v), pref, pitch=ppsi, elbow=elbow)
+        except KinematicsError:
+            return UnreachableError(
+                f"target ({pt}) mm cannot be reached with the tool pitch at "
+                f"{math.degrees(pitch):.1f} deg: the wrist would be out of the arm's reach",
+                hint="pick another pitch (or none), or a nearer target")
+        worst: tuple[float, int, float] = (-math.inf, 0, 0.0)
+        for i in range(st.k):
+            qi = math.remainder(st.signs[i] * (float(th[i]) - offs[i]), math.tau)
+            depth = max(self._lo[1 + i] - qi, qi - self._hi[1 + i])
+            worst = max(worst, (depth, 1 + i, qi))
+        _, j, qj = worst
+        return JointLimitError(
+            f"target ({pt}) mm with the tool pitch at {math.degrees(pitch):.1f} deg is reachable "
+            f"only outside the joint limits: joint {j} would be at {math.degrees(qj):.1f} deg, "
+            f"outside its range [{math.degrees(self._lo[j]):.1f}, "
+            f"{math.degrees(self._hi[j]):.1f}] deg", joint=j)
+
     def _diagnose(self, st: YawPitch, cands: list[tuple[float, float, float]], v: float,
                   lengths: tuple[float, ...], x: float, y: float, z: float,
                   err: Exception | None) -> Exception:
@@ -365,7 +393,7 @@ class ChainArm:
         if depth > 0:
             return JointLimitError(
                 f"target ({x * 1e3:.2f}, {y * 1e3:.2f}, {z * 1e3:.2f}) mm is reachable only "
-                f"outside the joint limits: joint {i} ({self.names[i]}) would be at "
+                f"outside the joint limits: joint {i} would be at "
                 f"{math.degrees(q[i]):.1f} deg, outside its range "
                 f"[{math.degrees(self._lo[i]):.1f}, {math.degrees(self._hi[i]):.1f}] deg",
                 joint=i)
@@ -382,7 +410,7 @@ class ChainArm:
         q = as_angles_tuple(angles, self.n)
         lengths, _, offs, _ = _virtual(st, q[-1] if st.held else 0.0)
         th = [offs[i] + st.signs[i] * q[1 + i] for i in range(st.k)]
-        elbow = float(np.sign(th[1]))
+        elbow = 0.0 if abs(th[1]) < 1e-9 else float(np.sign(th[1]))
         acc, u = 0.0, 0.0
         for ln, t in zip(lengths, th, strict=True):
             acc += t

@@ -166,7 +166,9 @@ def test_elbow_choice_is_honoured() -> None:
 def test_yaw_arm_line_is_straight_on_the_wire() -> None:
     so101 = PLANAR_CONFIGS[0].parent / "so101.toml"
     with Arm.from_config(so101, dry_run=True) as arm:
-        arm.move_to([0.22, 0.0, 0.15])
+        # out of the folded rest pose in joint space (a straight line from rest would keep the
+        # rest's tool pitch, which the real arm's elbow stop does not allow there)
+        arm.move_to([0.22, 0.0, 0.15], path="joint")
         arm.bus.sim.clear_trace()  # type: ignore[attr-defined]
         start = arm.tip()
         # (0.18, 0.08, 0.08) would swing the upper arm down into the base column, which the

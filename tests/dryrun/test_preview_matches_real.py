@@ -26,12 +26,13 @@ from tests.support.dryrun import ROOT, calibrated_copy
 # (config, joint moved away from zero and by how much in degrees, the move to preview)
 CASES = [
     ("planar-2link.toml", "elbow", 30, ["move-to-xy", "150", "80"]),
-    # the issue's case: after `jog elbow_flex 10` the old preview took another posture
-    ("so101.toml", "elbow_flex", 10, ["move-to-xy", "200", "50", "--z", "100"]),
+    # the issue's case: after `jog elbow_flex 10` the old preview took another posture (the
+    # SO-101's elbow now rests on its upper stop, the URDF's convention: jogged off it)
+    ("so101.toml", "elbow_flex", -10, ["move-to-xy", "200", "50", "--z", "100"]),
 ]
 API_CASES = [("planar-2link.toml", {"shoulder": 12, "elbow": 25}, [0.15, 0.08]),
              ("planar-3link.toml", {"elbow": -40, "wrist": 25}, [0.1, -0.08]),
-             ("so101.toml", {"shoulder_pan": -8, "elbow_flex": 10}, [0.2, 0.05, 0.1])]
+             ("so101.toml", {"shoulder_pan": -8, "elbow_flex": -10}, [0.2, 0.05, 0.1])]
 
 
 def turn(wire: Any, cfg: config.ArmConfig, joint: str, degrees: float) -> None:

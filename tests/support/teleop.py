@@ -30,8 +30,13 @@ def so101(extra: str = "", **replace: str) -> ArmConfig:
 
 
 def wide_leader() -> ArmConfig:
-    """A leader whose elbow goes further than the follower's (-97..97): for saturation."""
-    return so101(**{"min_deg = -97\nmax_deg = 97": "min_deg = -130\nmax_deg = 130"})
+    """A leader whose elbow goes further than the follower's (-96.8..96.8): for saturation."""
+    # the URDF bounds the description's ranges: a leader with a wider elbow is a segment arm
+    # (a leader's geometry plays no part in joint-space teleop)
+    return so101(**{
+        'urdf = "armctl:so101.urdf"\nbase_frame = "mount"\ntip_frame = "gripperframe"':
+            "shoulder_height_mm = 116.6\nsegments_mm = [116, 135, 100]",
+        "min_deg = -96.8\nmax_deg = 96.8": "min_deg = -130\nmax_deg = 130"})
 
 
 def pair(leader_cfg: ArmConfig | None = None,

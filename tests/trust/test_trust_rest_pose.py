@@ -14,7 +14,13 @@ import pytest
 
 from armctl.arm.core import Arm
 from armctl.config import loader as config
-from armctl.plan.model import build_kinematics, joint_map, kinematic_joint_names, workspace_points
+from armctl.plan.model import (
+    ArmModel,
+    build_kinematics,
+    joint_map,
+    kinematic_joint_names,
+    workspace_points,
+)
 from armctl.plan.workspace import check
 from tests.support.trust import KOCH, PLANAR2, ROOT, SO101, error_lines, run, sim_copy, writes
 
@@ -41,14 +47,16 @@ def test_yaw_arms_rest_folded_on_their_stops(path: Path) -> None:
     rest = cfg.motion.rest_pose
     lift, elbow, wrist = (cfg.joint(n) for n in ("shoulder_lift", "elbow_flex", "wrist_flex"))
     # on the stops (the ends of the usable range): upper arm back, forearm and wrist folded
-    assert rest["shoulder_lift"] == pytest.approx(lift.hi_rad)
-    assert rest["elbow_flex"] == pytest.approx(elbow.lo_rad)
-    assert rest["wrist_flex"] == pytest.approx(wrist.lo_rad)
-    assert rest["shoulder_lift"] > math.radians(90)  # leaning back past the vertical
+    # (which end is which is the description's sign convention: the URDF's for the SO-101)
+    for j in (lift, elbow, wrist):
+        assert min(abs(rest[j.name] - j.lo_rad), abs(rest[j.name] - j.hi_rad)) < 1e-9, j.name
     kin = build_kinematics(cfg)
     names = kinematic_joint_names(cfg)
     q = np.array([rest.get(n, 0.0) for n in names])
     pts = np.atleast_2d(kin.fk(q, all_joints=True))
+    frames = ArmModel.from_config(cfg).frames
+    shoulder, elbow_pt = pts[frames.index("shoulder_lift")], pts[frames.index("elbow_flex")]
+    assert elbow_pt[0] < shoulder[0] - 0.01  # the upper arm leaning back past the vertical
     reach = sum(cfg.segments)
     # folded, not stretched out: every point within half the reach of the yaw axis
     assert np.all(np.hypot(pts[:, 0], pts[:, 1]) < 0.5 * reach)
@@ -58,10 +66,11 @@ def test_yaw_arms_rest_folded_on_their_stops(path: Path) -> None:
 
 def test_rest_ends_follow_a_recalibrated_range(tmp_path: Path) -> None:
     p = tmp_path / "so.toml"
-    p.write_text(SO101.read_text().replace("min_deg = -97\nmax_deg = 97",
-                                           "min_deg = -120\nmax_deg = 60"))
+    # the elbow rests on its upper stop (the URDF's convention), inside the URDF's limits
+    p.write_text(SO101.read_text().replace("min_deg = -96.8\nmax_deg = 96.8",
+                                           "min_deg = -90\nmax_deg = 60"))
     cfg = config.load(p)
-    assert math.degrees(cfg.motion.rest_pose["elbow_flex"]) == pytest.approx(-119.0)
+    assert math.degrees(cfg.motion.rest_pose["elbow_flex"]) == pytest.approx(59.0)
 
 
 def test_home_goes_to_the_rest_pose(tmp_path: Path) -> None:
