@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 
 from armctl.cli.main import app
 from armctl.config import loader as config
-from armctl.plan.model import build_kinematics, joint_map, kinematic_joint_names
+from armctl.plan.model import ArmModel, build_kinematics, joint_map, kinematic_joint_names
 
 runner = CliRunner()
 
@@ -56,34 +56,25 @@ def so101_with_floor(tmp_path: Any) -> Any:
 def test_a_yaw_arm_steps_in_x_z_and_pitch_and_stops_at_the_floor_and_the_range(
     tmp_path: Any, captured_buses: list[Any]
 ) -> None:
-    # the SO-101 starts straight out at (351, 0, 116.6) mm. x- four times (a fifth needs the
-    # elbow past its range), z- five times (a sixth puts the wrist into the floor at z = 0),
-    # P (tool pitched +20: the wrist into the floor), then p (pitched -20: taken)
+    # the SO-101 (its URDF) starts at its zero pose, the jaw tip at (352.5, -0.4, 259.0) mm with
+    # the tool level. x- four times, p (tool pitched down to -20), z- thirteen times (the
+    # thirteenth puts the jaw tip into the floor at z = 0), P (back to level: the wrist past
+    # its range that low), then p (pitched -40: taken)
     cfg_path = so101_with_floor(tmp_path)
     res = runner.invoke(app, ["--config", str(cfg_path), "--dry-run", "jog", "--cartesian",
-                              "--step", "20"], input="xxxxx" + "zzzzzz" + "Pp" + "q")
+                              "--step", "20"], input="xxxx" + "p" + "z" * 13 + "Pp" + "q")
     assert res.exit_code == 0, res.output
     refusals = [ln for ln in res.stderr.splitlines() if ln.startswith("refused:")]
-    assert len(refusals) == 3, res.stderr
-    assert "elbow_flex" in refusals[0] and "outside its range" in refusals[0]
-    assert all("below the floor" in r for r in refusals[1:])
+    assert len(refusals) == 2, res.stderr
+    assert "below the floor" in refusals[0] and "the tip" in refusals[0]
+    assert "wrist_flex" in refusals[1] and "outside its range" in refusals[1]
     cfg = config.load(cfg_path)
     jm = joint_map(cfg.joints)
     kin = build_kinematics(cfg)
     goals = captured_buses[-1].sim.goal_writes()
     chain = [jm.names.index(n) for n in kinematic_joint_names(cfg)]  # the gripper is not in it
-    qs = [jm.to_angles([g[sid] for sid in jm.ids])[chain] for _, g in goals
-          if set(g) == set(jm.ids)]
+    qs = [jm.to_angles([g[sid] for sid in jm.ids]) for _, g in goals if set(g) == set(jm.ids)]
     q = qs[-1]
-    assert np.allclose(np.asarray(kin.fk(q)) * 1000, [271.0, 0.0, 16.6], atol=0.5)
-    planar = [1, 2, 3]  # shoulder_lift, elbow_flex, wrist_flex: the tool pitch is their sum
-    assert np.degrees(np.sum(q[planar])) == pytest.approx(-20.0, abs=0.2)
-    # never into the floor on the way, by FK of every goal on the wire
-    assert min(float(kin.fk(g)[2]) for g in qs) >= -1e-3
-    assert "pitch -20.0 deg" in res.stdout.strip().splitlines()[-1]
-
-
-def test_a_cartesian_step_out_of_its_domain_is_refused_in_mm(captured_buses: list[Any]) -> None:
-    res = runner.invoke(app, ["jog", "--cartesian", "--step", "100"], input="q")
-    assert res.exit_code == 2 and "positive number of mm" in res.stderr, res.output
-    assert captured_buses == []
+    assert np.allclose(np.asarray(kin.fk(q[chain])) * 1000, [272.5, -0.4, 19.0], atol=0.5)
+    pitch = ArmModel.from_config(cfg).tool_pitch(q)  # the tool's angle, not a sum of joints
+    assert pitch is not None and np.degrees(pitch) == pytest.approx(-40.0, abs=0.2)

@@ -19,9 +19,11 @@ Z_MIN = 0.09  # m
 
 
 def dip(t: float) -> np.ndarray:
-    """The hand lowers the arm (shoulder_lift negative lowers the tip) and raises it again."""
+    """The hand lowers the arm (on the SO-101's URDF, shoulder_lift positive lowers the tip:
+    from the zero pose's 259 mm, 35 degrees take the jaw tip to about 55 mm) and raises it
+    again."""
     q = np.zeros(6)
-    q[1] = -math.radians(12.0) * math.sin(math.pi * min(t, 4.0) / 4.0)
+    q[1] = math.radians(35.0) * math.sin(math.pi * min(t, 4.0) / 4.0)
     q[5] = math.radians(40)
     return q
 
