@@ -29,14 +29,21 @@ def so101(extra: str = "", **replace: str) -> ArmConfig:
     return config.loads(text + "\n" + extra)
 
 
+SEGMENTS = {'urdf = "armctl:so101.urdf"\nbase_frame = "mount"\ntip_frame = "gripperframe"':
+            "shoulder_height_mm = 116.6\nsegments_mm = [116, 135, 100]"}
+
+
+def segment_so101(extra: str = "", **replace: str) -> ArmConfig:
+    """The demo SO-101 described by segments (a yaw arm straight out at its zero pose), not
+    by its URDF: for what needs the old planar-chain model (an exactly straight elbow)."""
+    return so101(extra, **SEGMENTS, **replace)
+
+
 def wide_leader() -> ArmConfig:
     """A leader whose elbow goes further than the follower's (-96.8..96.8): for saturation."""
     # the URDF bounds the description's ranges: a leader with a wider elbow is a segment arm
     # (a leader's geometry plays no part in joint-space teleop)
-    return so101(**{
-        'urdf = "armctl:so101.urdf"\nbase_frame = "mount"\ntip_frame = "gripperframe"':
-            "shoulder_height_mm = 116.6\nsegments_mm = [116, 135, 100]",
-        "min_deg = -96.8\nmax_deg = 96.8": "min_deg = -130\nmax_deg = 130"})
+    return segment_so101(**{"min_deg = -96.8\nmax_deg = 96.8": "min_deg = -130\nmax_deg = 130"})
 
 
 def pair(leader_cfg: ArmConfig | None = None,

@@ -12,7 +12,7 @@ from armctl.arm.core import Arm
 from armctl.arm.follow import _posture
 from armctl.clock import RealClock, VirtualClock
 from armctl.errors import JointLimitError, KinematicsError
-from tests.support.teleop import follower_goals, so101
+from tests.support.teleop import follower_goals, segment_so101, so101
 
 
 def yaw_arm(clock: object | None = None) -> Arm:
@@ -33,7 +33,7 @@ def check_steps(arm: Arm) -> None:
 @pytest.mark.parametrize(
     ("a", "b", "pitch"),
     [((0.20, -0.12, 0.12), (0.20, 0.12, 0.12), None),     # across the front, yaw sweeping
-     ((0.20, -0.12, 0.12), (0.20, 0.12, 0.12), math.radians(65)),  # ... with the tool pitched
+     ((0.20, -0.12, 0.12), (0.20, 0.12, 0.12), math.radians(-45)),  # ... with the tool pitched
      ((0.15, 0.02, 0.20), (0.26, 0.02, 0.08), None),      # out and down
      ((0.13, 0.10, 0.12), (0.12, -0.08, 0.17), None)],    # close to the base
     ids=["across", "across-pitched", "out-down", "near-base"],
@@ -137,10 +137,12 @@ def test_a_joint_resting_a_hair_outside_its_range_is_ramped_back_not_pulled() ->
 def test_a_stream_from_the_straight_arm_keeps_the_side_it_first_took(
     pitch: float | None,
 ) -> None:
-    # the SO-101's zero pose is the arm straight out: an elbow of neither side. In and up,
-    # back to straight, then in and down: the elbow stays on the side the stream first took
-    # (it flipped to the other one on the way down before the posture was fixed there)
-    with yaw_arm() as arm, arm.follow(thread=False) as f:
+    # a segment-described SO-101's zero pose is the arm straight out: an elbow of neither side
+    # (on its URDF no tick is exactly straight). In and up, back to straight, then in and down:
+    # the elbow stays on the side the stream first took (it flipped to the other one on the
+    # way down before the posture was fixed there)
+    arm = Arm.from_config(segment_so101(), clock=VirtualClock())
+    with arm, arm.follow(thread=False) as f:
         tip0 = arm.tip(f.q_cmd)
         assert _posture(arm, f.q_cmd)[0] == 0.0  # straight: the premise
         ks = [*range(40), *range(40, 0, -1)]

@@ -13,7 +13,7 @@ import pytest
 
 from armctl.errors import BusError, CalibrationError, ConfigError
 from armctl.teleop.loop import Teleop, TeleopMap, settings_for
-from tests.support.teleop import Hand, follower_goals, pair, so101, wide_leader
+from tests.support.teleop import Hand, follower_goals, pair, segment_so101, so101, wide_leader
 
 CYCLE = 0.004  # s of virtual time per teleop cycle (a 250 Hz loop)
 
@@ -54,8 +54,9 @@ def check_limits(fa: object, goals: list[tuple[float, np.ndarray]]) -> None:
     cap = fa.config.motion.max_step  # type: ignore[attr-defined]
     vmax = fa.vmax  # type: ignore[attr-defined]
     tick = jm.tick_step()
+    half = 0.5 * tick + 1e-9  # a goal is whole ticks: an edge rounds to the nearest one
     for _, q in goals:
-        assert np.all(q >= jm.lower - 1e-9) and np.all(q <= jm.upper + 1e-9)
+        assert np.all(q >= jm.lower - half) and np.all(q <= jm.upper + half)
     for (t0, q0), (t1, q1) in itertools.pairwise(goals):
         step = np.abs(q1 - q0)
         assert np.all(step <= cap + tick), step
@@ -216,8 +217,9 @@ def test_uncalibrated_configs_are_refused() -> None:
 
 
 def test_mapping_renames_scales_offsets_and_maps_grippers() -> None:
-    leader = so101(**{'name = "wrist_roll"': 'name = "wrist_rotate"',
-                      "open_deg = 80": "open_deg = 90"})
+    # a leader whose joints are named otherwise is not the SO-101's URDF: segments describe it
+    leader = segment_so101(**{'name = "wrist_roll"': 'name = "wrist_rotate"',
+                              "open_deg = 80": "open_deg = 90"})
     follower = so101(
         "[teleop]\nleader_timeout_ms = 250\n"
         "[teleop.joints.wrist_roll]\nleader = \"wrist_rotate\"\nscale = -1.0\n"
@@ -238,7 +240,7 @@ def test_mapping_renames_scales_offsets_and_maps_grippers() -> None:
 
 
 def test_a_follower_joint_without_a_leader_is_refused() -> None:
-    leader = so101(**{'name = "wrist_roll"': 'name = "wrist_rotate"'})
+    leader = segment_so101(**{'name = "wrist_roll"': 'name = "wrist_rotate"'})
     with pytest.raises(ConfigError, match="no leader joint named 'wrist_roll'"):
         settings_for(leader, so101())
     with pytest.raises(ConfigError, match="unknown key"):
