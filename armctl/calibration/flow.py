@@ -38,6 +38,7 @@ from armctl.calibration.unwrap import HomingPlan, RangeTracker, plan_homing
 from armctl.errors import BusError, CalibrationError
 from armctl.interrupts import shielded
 from armctl.plan.joints import degrees_at, span_degrees
+from armctl.plan.model import direction_hint
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
@@ -278,7 +279,8 @@ class Calibration:
         for name, j in self.joints.items():
             assert j.tracker is not None
             start = j.tracker.value
-            hint = DIRECTION_HINTS.get(j.cfg.role, "")
+            # with a URDF, the description's own sign (armctl.plan.model.direction_hint)
+            hint = direction_hint(self.cfg, name) or DIRECTION_HINTS.get(j.cfg.role, "")
             while True:
                 self.op.wait_for_enter(
                     f"Step 2/3: move {name} a little in its positive direction"

@@ -418,6 +418,15 @@ class ChainArm:
         u += st.root_uv[0]
         return elbow, (float(np.sign(u)) if abs(u) > 1e-6 else 0.0)
 
+    def roll_axis_towards_tip(self) -> bool:
+        """Whether the last joint's axis points from the wrist towards the tip (at zero): a
+        positive roll then turns clockwise seen from behind the wrist (the right-hand rule)."""
+        q0 = np.zeros(self.n)
+        pts, dirs = self.chain.axes_at(q0)
+        tip = self.chain.tip_positions(q0)[0]
+        wrist = pts[-2] if self.n >= 2 else pts[-1]
+        return bool(dirs[-1] @ (tip - wrist) > 0)
+
     def tool_pitch(self, angles: Any) -> float:
         """The tool pitch (``ik``'s ``pitch``) of chain angles (n,): the tool direction's angle
         in the arm's plane from the horizontal pointing away from the yaw axis towards the tip,

@@ -202,6 +202,29 @@ def pose_numbers(cfg: ArmConfig, q: Sequence[float] | np.ndarray
     return elbow, pitch
 
 
+def direction_hint(cfg: ArmConfig, name: str) -> str | None:
+    """How joint ``name`` moves when its angle grows, in words, from the arm's URDF (for the
+    calibration's direction step, which must record the description's sign, not a habit); None
+    without a URDF or outside the closed-form structure (the role's generic hint applies)."""
+    if cfg.geometry is None or name not in cfg.geometry.joint_names:
+        return None
+    kin = _chain_model(cfg.geometry)
+    st = kin.structure
+    if st is None:
+        return None
+    i = cfg.geometry.joint_names.index(name)
+    if i == 0:
+        return ("counter-clockwise" if st.s0 > 0 else "clockwise") + " seen from above"
+    if i <= st.k:
+        return ("lifting" if st.signs[i - 1] > 0 else "lowering") + \
+            " the tip when the arm points forward"
+    if i == kin.n - 1 and st.held:
+        toward = kin.roll_axis_towards_tip()
+        return ("clockwise" if toward else "counter-clockwise") + \
+            " seen from behind the wrist, looking towards the tip"
+    return None
+
+
 # ------------------------------------------------------------------------------- the arm
 
 
@@ -309,5 +332,17 @@ class ArmModel:
                        _link_step(self.config))
 
 
-__all__ = ["ArmModel", "Gripper", "Resolution", "build_kinematics", "frame_labels", "joint_map",
-           "joint_of", "kinematic_joint_names", "pose_numbers", "resolution", "workspace_points"]
+__all__ = [
+    "ArmModel",
+    "Gripper",
+    "Resolution",
+    "build_kinematics",
+    "direction_hint",
+    "frame_labels",
+    "joint_map",
+    "joint_of",
+    "kinematic_joint_names",
+    "pose_numbers",
+    "resolution",
+    "workspace_points",
+]
