@@ -89,7 +89,11 @@ def ikpy_planar(lengths: list[float]) -> Any:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer targets")
+    ap.add_argument("--urdf", action="store_true", help="only the URDF chains (SO-101, 6-joint)")
     args = ap.parse_args()
+    if args.urdf:
+        urdf_section(args.quick)
+        return
     n_single = 300 if args.quick else 2000
     n_ikpy = 50 if args.quick else 200
 
@@ -275,6 +279,135 @@ def main() -> None:
                 res["numeric"],
             )
         )
+
+
+    urdf_section(args.quick)
+
+
+def _random_revolute_urdf(n: int, seed: int) -> str:
+    """A 6-joint revolute chain with offsets and tilted axes (no closed form): the numeric case."""
+    rng = np.random.default_rng(seed)
+    out = ['<?xml version="1.0"?>', '<robot name="bench6">', '<link name="l0"/>']
+    for i in range(n):
+        out.append(f'<link name="l{i + 1}"/>')
+        xyz = " ".join(f"{v:.6f}" for v in [*rng.uniform(-0.08, 0.08, 3), 0, 0, 0.06])
+        rpy = " ".join(f"{v:.6f}" for v in rng.uniform(-1.0, 1.0, 3))
+        ax = rng.normal(size=3)
+        ax /= np.linalg.norm(ax)
+        out.append(f'<joint name="j{i}" type="revolute"><origin xyz="{xyz}" rpy="{rpy}"/>'
+                   f'<parent link="l{i}"/><child link="l{i + 1}"/>'
+                   f'<axis xyz="{ax[0]:.6f} {ax[1]:.6f} {ax[2]:.6f}"/>'
+                   '<limit effort="1" velocity="1" lower="-2.5" upper="2.5"/></joint>')
+    out.append(f'<link name="tip"/><joint name="tipj" type="fixed"><origin xyz="0.05 0 0"/>'
+               f'<parent link="l{n}"/><child link="tip"/></joint></robot>')
+    return "\n".join(out)
+
+
+def urdf_section(quick: bool) -> None:
+    """Chains from URDFs: armctl's closed form (SO-101) and numeric solver (6 joints) beside
+    ikpy (which loads URDFs) and a pinocchio CLIK loop (pinocchio has no IK of its own), on the
+    same targets; success is the tip within 1e-9 m by armctl's FK (checked against pinocchio's
+    to 1e-15 m in the tests)."""
+    import tempfile
+    from importlib import resources
+    from pathlib import Path
+
+    from armctl.errors import KinematicsError
+    from armctl.kinematics import urdf
+    from armctl.kinematics.serial import ChainArm
+
+    def safe(fn: Callable[[int], Any]) -> Callable[[int], Any]:
+        def run(i: int) -> Any:
+            try:
+                return fn(i)
+            except KinematicsError:
+                return None  # counted as a failure
+        return run
+
+    count = 200 if quick else 1000
+    rng = np.random.default_rng(SEED)
+    text = resources.files("armctl").joinpath("data/so101.urdf").read_text(encoding="utf-8")
+    so = ChainArm(urdf.parse(text).chain(None, "gripperframe"))
+    lim = so.limits
+    q_true = rng.uniform(lim[:, 0], lim[:, 1], (count, so.n))
+    cur = rng.uniform(lim[:, 0], lim[:, 1], (count, so.n))
+    cur[:, -1] = q_true[:, -1]  # the roll is the present one: a position target does not set it
+    targets = so.fk_batch(q_true)
+    print("\nSO-101 from its URDF (armctl:so101.urdf), jaw tip on random reachable targets,")
+    print("present posture unrelated to the target")
+    print(HEADER)
+    us_c, sols = _median_us(safe(lambda i: so.ik(targets[i], cur[i])), count)
+    print(row("armctl ChainArm closed form", count, _errors(so.fk, sols, targets), us_c))
+    n_num = max(50, count // 5)
+    us_n, sols = _median_us(safe(lambda i: so.ik(targets[i], cur[i], method="numeric")),
+                             n_num, 1)
+    print(row("armctl ChainArm numeric (DLS)", n_num, _errors(so.fk, sols[:n_num],
+                                                              targets[:n_num]), us_n, us_c))
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "so101.urdf"
+        path.write_text(text)
+        try:
+            import ikpy.chain
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                ik_chain = ikpy.chain.Chain.from_urdf_file(str(path), base_elements=["mount"])
+            mask = [lk.name in so.names for lk in ik_chain.links]
+            ik_chain.active_links_mask = np.array(mask)
+
+            def ikpy_solve(i: int) -> np.ndarray:
+                full = np.zeros(len(ik_chain.links))
+                full[np.array(mask)] = cur[i]
+                out = ik_chain.inverse_kinematics(targets[i], initial_position=full)
+                return np.asarray(out)[np.array(mask)]
+
+            n_ik = min(count, 100)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                us_i, sols = _median_us(ikpy_solve, n_ik, 1)
+            print(row("ikpy inverse_kinematics", n_ik, _errors(so.fk, sols, targets[:n_ik]),
+                      us_i, us_c))
+        except ImportError:
+            print("  ikpy: not installed (pip install -e '.[bench]')")
+        try:
+            import pinocchio as pin
+
+            model = pin.buildModelFromUrdf(str(path))
+            data = model.createData()
+            fid = model.getFrameId("gripperframe")
+            idx = [model.idx_qs[model.getJointId(nm)] for nm in so.names]
+
+            def pin_solve(i: int) -> np.ndarray:
+                q = np.zeros(model.nq)
+                q[idx] = cur[i]
+                for _ in range(100):
+                    pin.framesForwardKinematics(model, data, q)
+                    err = targets[i] - data.oMf[fid].translation
+                    if err @ err < TOL * TOL:
+                        break
+                    jac = pin.computeFrameJacobian(model, data, q, fid,
+                                                   pin.LOCAL_WORLD_ALIGNED)[:3]
+                    dq = jac.T @ np.linalg.solve(jac @ jac.T + 1e-12 * np.eye(3), err)
+                    q = np.clip(q + dq, model.lowerPositionLimit, model.upperPositionLimit)
+                return q[idx]
+
+            us_p, sols = _median_us(pin_solve, n_num, 1)
+            print(row("pinocchio CLIK (damped pseudo-inverse)", n_num,
+                      _errors(so.fk, sols, targets[:n_num]), us_p, us_c))
+        except ImportError:
+            print("  pinocchio: not installed (pip install pin)")
+
+    six = ChainArm(urdf.parse(_random_revolute_urdf(6, 7)).chain(None, "tip"))
+    q6 = rng.uniform(-2.4, 2.4, (n_num, 6))
+    t6 = six.fk_batch(q6)
+    c6 = np.clip(q6 + rng.normal(0, 0.6, q6.shape), -2.5, 2.5)
+    print("\n6-joint revolute chain (tilted axes, offsets: no closed form), start 0.6 rad off")
+    print(HEADER)
+    us6, sols = _median_us(safe(lambda i: six.ik(t6[i], c6[i])), n_num, 1)
+    print(row("armctl ChainArm numeric (DLS)", n_num, _errors(six.fk, sols, t6), us6))
+    c6r = rng.uniform(-2.5, 2.5, q6.shape)
+    us6r, sols = _median_us(safe(lambda i: six.ik(t6[i], c6r[i])), n_num, 1)
+    print(row("  ... start unrelated (seeds)", n_num, _errors(six.fk, sols, t6), us6r, us6))
 
 
 if __name__ == "__main__":

@@ -299,6 +299,9 @@ class ChainArm:
             cands.sort(key=lambda t: t[0])
         best: tuple[float, float, tuple[float, ...]] | None = None
         first_err: Exception | None = None
+        dense: list[tuple[float, float, float]] = []
+        tlo, thi = tuple(plo), tuple(phi)
+        p3 = (pref[0], pref[1], pref[2]) if k == 3 else (0.0, 0.0, 0.0)
         for ycost, yaw, u in cands:
             if best is not None and ycost >= best[0]:
                 break
@@ -315,8 +318,11 @@ class ChainArm:
                     first_err = self._pitch_error(st, offs, lengths, u, v, pref, elbow, ppsi,
                                                   pitch, (x, y, z))
             elif k == 3:
-                res = free3.solve_free_scalar_dense(lengths, tuple(plo), tuple(phi), u, v,
-                                                    (pref[0], pref[1], pref[2]), have, elbow)
+                # the coarse pitch search first, for every yaw; the dense one below only where
+                # it found nothing (as YawArm does: most targets never need it)
+                res = free3.solve_free_scalar(lengths, tlo, thi, u, v, p3, have, elbow)
+                if res is None:
+                    dense.append((ycost, yaw, u))
             else:
                 qp = solve2_opt(lengths[0], lengths[1], tuple(plo), tuple(phi), u, v,
                                 (pref[0], pref[1]) if have else None, elbow)
@@ -327,6 +333,13 @@ class ChainArm:
             total = ycost + res[0]
             if best is None or total < best[0]:
                 best = (total, yaw, res[1])
+        for ycost, yaw, u in dense:
+            if best is not None and ycost >= best[0]:
+                continue
+            res = free3.solve_free_scalar(lengths, tlo, thi, u, v, p3, have, elbow,
+                                          free3.DENSE_SAMPLES)
+            if res is not None and (best is None or ycost + res[0] < best[0]):
+                best = (ycost + res[0], yaw, res[1])
         if best is None:
             # the pitch search samples the redundancy: a narrow window of in-limit postures
             # can fall between its samples, so the full chain's numeric solver has the last word
