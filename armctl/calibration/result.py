@@ -131,6 +131,38 @@ def _number(v: float) -> int | float:
     return int(v) if float(v).is_integer() else float(v)
 
 
+def _description_limits(doc: Any, path: Path | None) -> dict[str, tuple[float, float]]:
+    """With ``[geometry] urdf``, each URDF joint's limits (deg): a config range may not go past
+    them (``armctl.config.geometry``)."""
+    geo = doc.get("geometry")
+    urdf = geo.get("urdf") if geo is not None else None
+    if not isinstance(urdf, str):
+        return {}
+    from armctl.config.geometry import urdf_limits
+
+    return urdf_limits(urdf, path)
+
+
+def _within_description(key: str, value: float, lim: tuple[float, float] | None) -> Any:
+    """A recorded end stop, kept inside the description's limit: the model knows the arm only
+    that far. Narrowing the usable range is the safe side; it is written with a comment saying
+    what was recorded, so the calibration's diff and the file both show it."""
+    import tomlkit
+
+    if lim is None:
+        return _number(value)
+    scale = 10 ** _DEG_DECIMALS
+    if key == "min_deg" and value < lim[0]:
+        bound = math.ceil(lim[0] * scale - 1e-6) / scale
+    elif key == "max_deg" and value > lim[1]:
+        bound = math.floor(lim[1] * scale + 1e-6) / scale
+    else:
+        return _number(value)
+    item = tomlkit.item(_number(bound))
+    item.comment(f"recorded {value:g}; the URDF's limit is {bound:g}")
+    return item
+
+
 def apply_to_text(text: str, results: Mapping[str, JointResult], *, all_joints: bool,
                   path: Path | None = None) -> str:
     """``text`` (a config) with the calibrated keys of ``results`` changed and nothing else."""
@@ -143,6 +175,7 @@ def apply_to_text(text: str, results: Mapping[str, JointResult], *, all_joints: 
     joints = doc.get("joints")
     if joints is None:
         raise ConfigError("no [[joints]] in the config", path=str(path) if path else None)
+    limits = _description_limits(doc, path)
     seen: set[str] = set()
     for tbl in joints:
         name = str(tbl.get("name", ""))
@@ -152,8 +185,9 @@ def apply_to_text(text: str, results: Mapping[str, JointResult], *, all_joints: 
         seen.add(name)
         tbl["zero_ticks"] = r.zero_ticks
         tbl["direction"] = r.direction
-        tbl["min_deg"] = _number(r.min_deg)
-        tbl["max_deg"] = _number(r.max_deg)
+        lim = None if str(tbl.get("role", "")) == "gripper" else limits.get(name)
+        for key, value in (("min_deg", r.min_deg), ("max_deg", r.max_deg)):
+            tbl[key] = _within_description(key, value, lim)
         for key in ("open_deg", "closed_deg"):
             v = getattr(r, key)
             if v is not None and key in tbl:

@@ -17,56 +17,67 @@ def ik_cmd(
     y: float = typer.Argument(..., help="Target y, mm (for a yaw arm: sideways)."),
     z: float | None = typer.Option(None, "--z", help="Target height z, mm (yaw arms)."),
     pitch: float | None = typer.Option(None, "--pitch", help="Tool pitch, deg (absolute angle "
-                                       "of the last segment)."),
-    elbow: str = typer.Option("nearest", "--elbow", help="up, down or nearest (to the rest "
-                              "pose, where move-to-xy from a fresh arm would go)."),
+                                       "of the tool)."),
+    elbow: str = typer.Option("nearest", "--elbow", help="up, down or nearest (to the "
+                              "present pose, as move-to-xy chooses)."),
+    from_rest: bool = typer.Option(False, "--from-rest", help="Nearest the rest pose (where "
+                                   "a fresh arm starts) instead of the present pose."),
 ) -> None:
-    """Joint angles (deg) and servo ticks that put the tip at X Y [--z Z] mm. Nothing moves."""
+    """Joint angles (deg) and servo ticks that put the tip at X Y [--z Z] mm: the goal
+    move-to-xy would take from the arm's present pose (read read-only with --port; else the
+    pose a dry run assumes). Nothing moves."""
     import numpy as np
 
     from armctl.choices import ELBOWS
     from armctl.cli.common import load_config, target_mm
-    from armctl.plan.model import (
-        build_kinematics,
-        joint_map,
-        kinematic_joint_names,
-        workspace_problem,
-    )
-    from armctl.plan.planner import name_the_joint
+    from armctl.plan.model import ArmModel, workspace_problem
+    from armctl.plan.planner import Planner
 
     st = state(ctx)
     elbow_choice = choice(elbow, ELBOWS, "--elbow")
     cfg = load_config(st)
-    kin = build_kinematics(cfg)
     target = target_mm(cfg, x, y, z)
     p = np.array(target) / 1000.0
-    from armctl.errors import JointLimitError, UnreachableError
+    from armctl.errors import UnreachableError
 
     if not np.all(np.isfinite(p)):
         raise UnreachableError("target is not a finite number")
-    names = kinematic_joint_names(cfg)
-    # "nearest" is nearest the rest pose, where a fresh arm starts: what move-to-xy would do
-    rest = np.array([cfg.motion.rest_pose.get(n, 0.0) for n in names])
-    try:
-        q = kin.ik(p, rest, pitch=None if pitch is None else math.radians(pitch),
-                   elbow=elbow_choice)
-    except JointLimitError as exc:
-        raise name_the_joint(exc, names) from None
-    jm = joint_map([cfg.joint(n) for n in names])
-    ticks = jm.to_ticks(q)
+    model = ArmModel.from_config(cfg)
+    kin = model.kinematics
+    names = model.chain_names
+    if from_rest:
+        start = np.array([model.rest_pose[n] for n in model.names])
+        source = "the rest pose"
+    else:
+        # where move-to-xy starts: the arm's present pose (read-only), else the dry run's
+        # assumption; its goal is the solution nearest it, in the same posture choice
+        from armctl.arm.connect import dry_run_start
+
+        sp = dry_run_start(cfg, st.port)
+        # the angles of the ticks the arm reports (what move-to-xy reads), not the assumed ones
+        start = model.joints.to_angles([sp.ticks[i] for i in model.ids])
+        source = "the present pose" if sp.source == "port" else f"the {sp.source}"
+    full = Planner(model).solve(p, start, pitch=None if pitch is None else math.radians(pitch),
+                                elbow=elbow_choice)
+    q = model.chain_angles(full)
+    jm = model.joints
+    ticks = jm.to_ticks(full)
     tip = kin.fk(q) * 1000.0
     problem = workspace_problem(cfg, kin, q)
+    idx = [model.names.index(n) for n in names]
     data = {
         "target_mm": target,
-        "joints": {n: {"deg": math.degrees(a), "ticks": int(t)}
-                   for n, a, t in zip(names, q, ticks, strict=True)},
+        "from": source,
+        "joints": {n: {"deg": math.degrees(full[i]), "ticks": int(ticks[i])}
+                   for n, i in zip(names, idx, strict=True)},
         "tip_mm": [round(float(v), 4) for v in tip],
         "in_workspace": problem is None,
         "workspace_problem": problem,
     }
     text = "\n".join(
-        [f"{n:<14} {math.degrees(a):9.3f} deg  {int(t):5d} ticks"
-         for n, a, t in zip(names, q, ticks, strict=True)]
+        [f"from {source}"]
+        + [f"{n:<14} {math.degrees(full[i]):9.3f} deg  {int(ticks[i]):5d} ticks"
+           for n, i in zip(names, idx, strict=True)]
         + [f"tip           ({', '.join(f'{v:.3f}' for v in tip)}) mm"]
         + ([f"OUTSIDE THE WORKSPACE: {problem}; a move there would be refused"]
            if problem else [])

@@ -24,6 +24,7 @@ from armctl.errors import ConfigError
 if TYPE_CHECKING:
     from armctl.config.loader import JointConfig
     from armctl.kinematics.chain import Chain
+    from armctl.kinematics.urdf import Description
 
 #: the prefix of a description shipped with armctl (``armctl/data``): ``urdf = "armctl:so101.urdf"``
 BUILTIN = "armctl:"
@@ -50,6 +51,20 @@ class UrdfGeometry:
 def load_geometry(urdf: str, base_frame: str | None, tip_frame: str,
                   config_path: Path | None, joints: Sequence[JointConfig]) -> UrdfGeometry:
     """Load ``urdf`` (relative to the config file) and check ``joints`` against it."""
+    where = str(config_path) if config_path else None
+    desc, p = _description(urdf, config_path)
+    return _checked(desc, p, base_frame, tip_frame, where, joints)
+
+
+def urdf_limits(urdf: str, config_path: Path | None) -> dict[str, tuple[float, float]]:
+    """Each moving URDF joint's (lower, upper) limit in degrees: for a calibration, which
+    keeps a recorded range inside them (``armctl.calibration.result``)."""
+    desc, _ = _description(urdf, config_path)
+    return {j.name: (math.degrees(j.lower), math.degrees(j.upper))
+            for j in desc.joints.values() if j.kind != "fixed"}
+
+
+def _description(urdf: str, config_path: Path | None) -> tuple[Description, Path]:
     from armctl.kinematics import urdf as urdf_mod
 
     where = str(config_path) if config_path else None
@@ -71,6 +86,11 @@ def load_geometry(urdf: str, base_frame: str | None, tip_frame: str,
         if not p.is_absolute() and config_path is not None:
             p = config_path.parent / p
         desc = urdf_mod.load(p)
+    return desc, p
+
+
+def _checked(desc: Description, p: Path, base_frame: str | None, tip_frame: str,
+             where: str | None, joints: Sequence[JointConfig]) -> UrdfGeometry:
     chain = desc.chain(base_frame, tip_frame)
     in_urdf = {j.name: j for j in desc.joints.values()}
     for jc in joints:
@@ -80,6 +100,8 @@ def load_geometry(urdf: str, base_frame: str | None, tip_frame: str,
                 f"joint {jc.name!r} is not in the URDF {p}", path=where, key="joints",
                 hint="name each [[joints]] entry after its URDF <joint>: "
                      + ", ".join(n for n, j in in_urdf.items() if j.kind != "fixed"))
+        if jc.role == "gripper":
+            continue  # not on the chain; LeRobot's gripper zero is not the URDF's (see docs)
         if uj.kind != "revolute":
             raise ConfigError(f"joint {jc.name!r} is a {uj.kind} joint in the URDF {p}; "
                               "armctl drives revolute joints", path=where, key="joints")
@@ -119,4 +141,5 @@ def derived_numbers(geo: UrdfGeometry, planar: Sequence[str]) -> tuple[tuple[flo
     return segs, float(pts[0][2])
 
 
-__all__ = ["BUILTIN", "LIMIT_SLACK_RAD", "UrdfGeometry", "derived_numbers", "load_geometry"]
+__all__ = ["BUILTIN", "LIMIT_SLACK_RAD", "UrdfGeometry", "derived_numbers", "load_geometry",
+           "urdf_limits"]

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.support.calibration import ROOT
+from tests.support.calibration import ROOT, so101_segments
 
 
 @pytest.fixture
@@ -17,6 +17,13 @@ def so101_file(tmp_path: Path) -> Path:
     p = tmp_path / "so101.toml"
     p.write_text(text)
     return p
+
+
+@pytest.fixture
+def so101_segments_file(so101_file: Path) -> Path:
+    """``so101_file`` with its geometry as segments (``tests.support.calibration``)."""
+    so101_file.write_text(so101_segments(so101_file.read_text()))
+    return so101_file
 
 
 @pytest.fixture

@@ -80,7 +80,8 @@ SO101_LEROBOT = {
 }
 
 
-def test_lerobot_import_round_trip(so101_file: Path, tmp_path: Path) -> None:
+def test_lerobot_import_round_trip(so101_segments_file: Path, tmp_path: Path) -> None:
+    so101_file = so101_segments_file  # the URDF would keep ranges inside its limits
     src = tmp_path / "follower.json"
     src.write_text(json.dumps(SO101_LEROBOT, indent=4))
     # the gripper's open angle must fit the imported range (LeRobot knows no open/closed)
@@ -135,10 +136,11 @@ def test_demo_arm_cannot_be_overwritten(tmp_path: Path) -> None:
     assert r.exit_code == 7 and "--output" in r.output
 
 
-def test_lerobot_import_then_zero_only_records_the_zero_pose(so101_file: Path,
+def test_lerobot_import_then_zero_only_records_the_zero_pose(so101_segments_file: Path,
                                                              tmp_path: Path) -> None:
     """The import keeps the arm marked as needing calibration (LeRobot's zero is mid-range, not
     the zero pose); --zero-only then records the pose and keeps ranges and directions in ticks."""
+    so101_file = so101_segments_file  # segments: LeRobot's zero is not the zero pose there
     from armctl.calibration.flow import Calibration
     from tests.support.calibration import ScriptedOperator, open_sim
 

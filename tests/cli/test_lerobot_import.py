@@ -125,6 +125,11 @@ def test_zero_only_refuses_a_homing_offset_mismatch_that_check_reports(
 
 
 def test_warnings_name_the_command_that_fixes_the_state(so101: Path, follower: Path) -> None:
+    # segments, not the URDF: on the URDF LeRobot's zero is the zero pose (and the import
+    # keeps each range inside the URDF's limits, no longer mid-range)
+    from tests.support.calibration import so101_segments
+
+    so101.write_text(so101_segments(so101.read_text(encoding="utf-8")), encoding="utf-8")
     real = so101.parent / "real.toml"
     # the shipped config (real hardware, needs calibration): a full calibration fixes it
     real.write_text((ROOT / "config" / "so101.toml").read_text(encoding="utf-8"))

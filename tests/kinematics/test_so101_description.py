@@ -189,3 +189,41 @@ def test_a_config_that_disagrees_with_its_urdf_is_one_line_exit_3(tmp_path: Path
     lines = [ln for ln in res.stderr.splitlines() if ln.startswith("armctl: error")]
     assert len(lines) == 1 and words in lines[0], res.stderr
     assert "Traceback" not in res.output
+
+
+def test_ik_previews_the_goal_move_to_xy_takes(tmp_path: Path) -> None:
+    res = run("--json", "--config", str(SO101), "ik", "200", "50", "--z", "100")
+    assert res.exit_code == 0, res.output
+    preview = json.loads(res.stdout)
+    res = run("--json", "--config", str(SO101), "--dry-run", "move-to-xy", "200", "50", "--z",
+              "100")
+    assert res.exit_code == 0, res.output
+    move = json.loads(res.stdout)
+    for name, j in preview["joints"].items():
+        assert j["ticks"] == move["joints"][name]["goal_ticks"], name
+    assert preview["from"] == "the rest pose"  # no port: the pose the dry run assumes
+    res = run("--json", "--config", str(SO101), "ik", "200", "50", "--z", "100", "--from-rest")
+    assert res.exit_code == 0, res.output
+    rest = json.loads(res.stdout)  # nearest the rest pose itself (not its ticks): the old meaning
+    assert rest["tip_mm"] == pytest.approx([200.0, 50.0, 100.0], abs=1e-3)
+    for name, j in rest["joints"].items():
+        assert abs(j["ticks"] - preview["joints"][name]["ticks"]) <= 1, name
+
+
+def test_a_lerobot_import_keeps_each_range_inside_the_urdf_and_says_so(tmp_path: Path) -> None:
+    from tests.cli.test_lerobot_import import FOLLOWER
+
+    cfg = tmp_path / "so101.toml"
+    cfg.write_text(SO101.read_text().replace('backend = "feetech"',
+                                             'backend = "sim"\nfamily = "feetech"', 1))
+    src = tmp_path / "follower.json"
+    src.write_text(json.dumps(FOLLOWER))
+    res = run("--config", str(cfg), "calibrate", "--import-lerobot", str(src), "--yes")
+    assert res.exit_code == 0, res.output
+    loaded = config.load(cfg)
+    lift = loaded.joint("shoulder_lift")
+    mid = (FOLLOWER["shoulder_lift"]["range_min"] + FOLLOWER["shoulder_lift"]["range_max"]) / 2
+    recorded = (FOLLOWER["shoulder_lift"]["range_min"] - mid) * 360 / 4095
+    assert recorded < -100.5  # the premise: LeRobot recorded more than the URDF allows
+    assert math.degrees(lift.min_rad) == pytest.approx(-100.0, abs=0.01)
+    assert "the URDF's limit is -100" in cfg.read_text()  # written where it was narrowed

@@ -73,3 +73,22 @@ def open_sim(path: Path) -> tuple[config.ArmConfig, Any]:
     bus = make_bus(cfg, simulate=True)
     bus.open()
     return cfg, bus
+
+
+#: the SO-101's [geometry] as shipped (its URDF), and as segments: for tests of the calibration's
+#: mechanics in LeRobot's convention, where the URDF's limits (which bound a recorded range)
+#: and its zero (which makes a LeRobot import complete) are not the subject
+SO101_URDF_GEOMETRY = (
+    '[geometry]\n'
+    'urdf = "armctl:so101.urdf"      # shipped with armctl; your own: a path relative to '
+    'this file\n'
+    'base_frame = "mount"            # targets, the floor and the keep-outs are in this frame\n'
+    'tip_frame = "gripperframe"      # the fixed jaw\'s tip: where move-to-xy puts the target'
+)
+SO101_SEGMENTS = "[geometry]\nshoulder_height_mm = 116.6\nsegments_mm = [116, 135, 100]"
+
+
+def so101_segments(text: str) -> str:
+    """An SO-101 config text with its geometry as segments instead of its URDF."""
+    assert SO101_URDF_GEOMETRY in text
+    return text.replace(SO101_URDF_GEOMETRY, SO101_SEGMENTS)
