@@ -50,3 +50,31 @@ def sim_copy(tmp_path: Path, src: Path, *edits: tuple[str, str], append: str = "
     family = "feetech" if 'backend = "feetech"' in text else "dynamixel"
     sim = (f'backend = "{family}"', f'backend = "sim"\nfamily = "{family}"')
     return variant(tmp_path, src, sim, *edits, append=append)
+
+
+def segment_so101(dest: Path | None = None) -> Path:
+    """The SO-101 as armctl described it before its URDF (issue 21): segments in one plane, the
+    zero pose straight out, the rest pose and ranges of that convention. For tests of the
+    workspace's mechanics whose postures and keep-outs were laid out on that model; the URDF's
+    own floor check is tested in tests/kinematics/test_so101_description.py."""
+    import tempfile
+
+    text = SO101.read_text(encoding="utf-8")
+    edits = [
+        ('urdf = "armctl:so101.urdf"      # shipped with armctl; your own: a path relative to '
+         'this file\nbase_frame = "mount"            # targets, the floor and the keep-outs are '
+         'in this frame\ntip_frame = "gripperframe"      # the fixed jaw\'s tip: where '
+         'move-to-xy puts the target',
+         "shoulder_height_mm = 116.6\nsegments_mm = [116, 135, 100]"),
+        ('shoulder_lift = "min", elbow_flex = "max", wrist_flex = "max"',
+         'shoulder_lift = "max", elbow_flex = "min", wrist_flex = "min"'),
+        ("min_deg = -96.8\nmax_deg = 96.8", "min_deg = -97\nmax_deg = 97"),
+        ("min_deg = -157.2\nmax_deg = 162.7", "min_deg = -157\nmax_deg = 157"),
+    ]
+    for old, new in edits:
+        assert old in text, old
+        text = text.replace(old, new)
+    if dest is None:
+        dest = Path(tempfile.mkdtemp(prefix="armctl-so101-segments-")) / "so101.toml"
+    dest.write_text(text, encoding="utf-8")
+    return dest

@@ -20,8 +20,11 @@ from armctl.errors import ConfigError, KinematicsError, WorkspaceError
 from armctl.plan import motion as motion
 from armctl.plan.model import build_kinematics, frame_labels, kinematic_joint_names
 from armctl.plan.workspace import check, violations
-from tests.support.trust import PLANAR2, SO101, error_lines, run, sim_copy, variant, writes
+from tests.support.trust import PLANAR2, error_lines, run, segment_so101, sim_copy, variant, writes
 
+# the postures and keep-outs below were laid out on the segment model of the SO-101; the real
+# arm's (URDF) floor check: tests/kinematics/test_so101_description.py
+SO101 = segment_so101()
 SO = config.load(SO101)
 SO_KIN = build_kinematics(SO)
 
