@@ -261,6 +261,8 @@ class ChainArm:
         lo, hi = self._lo, self._hi
         have = cur is not None
         ref = cur if cur is not None else (0.0,) * n
+        if cur is not None:
+            lo, hi = _with_start(lo, hi, cur)
         # the held joint (the roll) keeps its value, inside its limits
         roll = clamp_free(ref[-1], lo[-1], hi[-1]) if st.held else 0.0
         lengths, beta, offs, d = _virtual(st, roll)
@@ -500,6 +502,20 @@ def _virtual(st: YawPitch, roll: float
     beta = [math.atan2(b, a) for a, b in vecs]
     offs = [beta[0]] + [beta[i] - beta[i - 1] for i in range(1, st.k)]
     return lengths, beta, offs, d
+
+
+#: a present angle this far (rad, about 4 ticks) past a limit still counts as "at" it
+START_SLACK = 0.006
+
+
+def _with_start(lo: tuple[float, ...], hi: tuple[float, ...], cur: tuple[float, ...]
+                ) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The limits widened to include a present angle resting a hair outside them (a rest pose
+    on an end of the usable range reads back rounded to a tick): the joint map's rule, a joint
+    may stay where it rests or move back in, never further out (``plan.joints``)."""
+    nlo = tuple(min(a, c) if a - START_SLACK <= c else a for a, c in zip(lo, cur, strict=True))
+    nhi = tuple(max(b, c) if c <= b + START_SLACK else b for b, c in zip(hi, cur, strict=True))
+    return nlo, nhi
 
 
 def _band(lengths: tuple[float, ...]) -> tuple[float, float]:

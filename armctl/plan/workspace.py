@@ -212,7 +212,7 @@ def check(
     p, lim = int(flat[0]), int(flat[1])
     pos = xyz[k, p]
     label = points.labels[p]
-    where = ", ".join(f"{v * 1000:.1f}" for v in pos)
+    where = ", ".join(_mm(v) for v in pos)
     n = xyz.shape[0]
     when = ""
     t: float | None = None
@@ -227,6 +227,12 @@ def check(
         time=t,
         position=pos.tolist(),
     )
+
+
+def _mm(v: float) -> str:
+    """Millimetres to 0.1, without a "-0.0" for a coordinate a rounding error below zero."""
+    text = f"{v * 1000:.1f}"
+    return "0.0" if text == "-0.0" else text
 
 
 def first_problem(ws: Workspace, points: Points) -> str | None:

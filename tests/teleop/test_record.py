@@ -190,7 +190,7 @@ def test_replay_refuses_a_sample_outside_the_workspace_naming_it() -> None:
     # the hand lowered the arm into the table of an arm with a floor at z = 0
     t = np.arange(0.0, 3.0, 0.02)
     deg = np.zeros((len(t), 6))
-    deg[:, 1] = -60 * np.sin(np.pi * t / 3)
+    deg[:, 1] = 70 * np.sin(np.pi * t / 3)  # on the SO-101's URDF, positive lowers the arm
     with Arm.from_config(so101("[workspace]\nz_min_mm = 0\n"), clock=VirtualClock()) as a:
         below = [i for i, q in enumerate(np.radians(deg)) if a.tip(q)[2] < -1e-6]
         assert below  # the premise, by FK: some samples put the tip under the floor

@@ -17,7 +17,7 @@ from armctl.errors import CalibrationError
 from tests.support.trust import SO101, error_lines, run, sim_copy, writes
 
 MOVING = [
-    ("move-to-xy", "200", "0", "--z", "150"),
+    ("move-to-xy", "200", "0", "--z", "100"),  # a line the real arm makes from its rest
     ("move-joints", "shoulder_pan=10"),
     ("jog", "shoulder_pan", "5"),
     ("home",),
@@ -80,7 +80,7 @@ def test_override_warns_on_every_run_even_reading(uncal: Path) -> None:
 
 
 def test_dry_run_preview_is_not_gated() -> None:
-    res = run("--config", str(SO101), "--dry-run", "move-to-xy", "200", "0", "--z", "150")
+    res = run("--config", str(SO101), "--dry-run", "move-to-xy", "200", "0", "--z", "100")
     assert res.exit_code == 0, res.output
 
 
