@@ -8,12 +8,15 @@ the servo's registers). Joint angles are armctl's own (radians, the config's zer
 planar arm's joints turn about the vertical (it lies on the table, gravity loads nothing), a yaw
 arm's planar joints pitch in the vertical plane (positive raises the tip), roll turns about the
 last segment, and the gripper's moving jaw closes onto a fixed jaw, where an object can sit.
+An arm described by a URDF is built from its chain instead (``_chain_world``): every joint at
+its origin, about its axis, with the URDF's angles, so the physics and the kinematics are one arm.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from armctl.config.loader import ArmConfig, JointConfig
 from armctl.physics.constants import constants_for
@@ -72,9 +75,97 @@ def _link(length: float) -> str:
             f'mass="{mass:.6g}" contype="4" conaffinity="0" rgba="0.9 0.9 0.85 1"/>')
 
 
+def _quat(rot: Any) -> tuple[float, float, float, float]:
+    """A rotation matrix as MuJoCo's (w, x, y, z) quaternion."""
+    import numpy as np
+
+    m = np.asarray(rot, dtype=float)
+    w = math.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2.0
+    x = math.copysign(math.sqrt(max(0.0, 1.0 + m[0, 0] - m[1, 1] - m[2, 2])) / 2.0,
+                      m[2, 1] - m[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1.0 - m[0, 0] + m[1, 1] - m[2, 2])) / 2.0,
+                      m[0, 2] - m[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2.0,
+                      m[1, 0] - m[0, 1])
+    return w, x, y, z
+
+
+def _x_onto(d: Any) -> tuple[float, float, float, float]:
+    """The quaternion turning +x onto the direction ``d``."""
+    import numpy as np
+
+    v = np.asarray(d, dtype=float)
+    v = v / np.linalg.norm(v)
+    axis = np.cross([1.0, 0.0, 0.0], v)
+    s, c = float(np.linalg.norm(axis)), float(v[0])
+    if s < 1e-12:
+        return (1.0, 0.0, 0.0, 0.0) if c > 0 else (0.0, 0.0, 0.0, 1.0)
+    half = math.atan2(s, c) / 2.0
+    a = axis / s * math.sin(half)
+    return math.cos(half), float(a[0]), float(a[1]), float(a[2])
+
+
+def _chain_world(cfg: ArmConfig, opts: SceneOptions) -> list[str]:
+    """The bodies of a URDF-described arm: one per joint of its chain, at the joint's origin,
+    turning about its axis (so MuJoCo's arm and the kinematics are one chain); links are
+    capsules from each joint to the next; the gripper (jaws modelled as for a segment arm)
+    points from the last joint towards the tip frame."""
+    import numpy as np
+
+    assert cfg.geometry is not None
+    chain = cfg.geometry.chain
+    joints = chain.joints
+    grip = cfg.gripper
+    body: list[str] = []
+    close: list[str] = []
+    last_moving = chain.moving[-1] if chain.n else -1
+    for i, j in enumerate(joints):
+        o = j.origin
+        body.append(f'<body name="link_{j.child}" pos="{_f(*o[:3, 3])}" '
+                    f'quat="{_f(*_quat(o[:3, :3]))}">')
+        close.append("</body>")
+        if j.kind != "fixed":
+            jc = cfg.joint(j.name)
+            body.append(_joint(jc, j.axis))
+            body.append(_servo_geom(jc, (0.0, 0.0, 0.0)))
+        if i == last_moving:
+            # the tool: from this joint to the tip frame, through the fixed joints after it
+            tip = np.eye(4)
+            for k in joints[i + 1:]:
+                tip = tip @ k.origin
+            d = tip[:3, 3]
+            length = float(np.linalg.norm(d))
+            if length > 1e-6:
+                body.append(f'<body name="tool" pos="0 0 0" quat="{_f(*_x_onto(d))}">')
+                inner = max(length - JAW_LENGTH, 0.2 * length) if grip is not None else length
+                body.append(_link(inner))
+                if grip is not None:
+                    body.extend(_gripper(grip, inner, opts))
+                if opts.payload_kg > 0:
+                    body.append(f'<geom name="payload" type="sphere" size="0.015" '
+                                f'pos="{length:.6g} 0 0" mass="{opts.payload_kg:.6g}" '
+                                'rgba="0.8 0.2 0.2 1"/>')
+                body.append("</body>")
+            break
+        nxt = joints[i + 1].origin[:3, 3] if i + 1 < len(joints) else None
+        if nxt is not None and float(np.linalg.norm(nxt)) > 1e-3 and j.kind != "fixed":
+            body.append(_link_to(nxt))
+    return body + list(reversed(close))
+
+
+def _link_to(end: Any) -> str:
+    """A link from this body's origin to ``end`` (m, in its frame)."""
+    length = float(math.hypot(*end))
+    return (f'<geom type="capsule" fromto="0 0 0 {_f(*end)}" size="{LINK_RADIUS}" '
+            f'mass="{LINK_KG_PER_M * length:.6g}" contype="4" conaffinity="0" '
+            'rgba="0.9 0.9 0.85 1"/>')
+
+
 def build_mjcf(cfg: ArmConfig, options: SceneOptions | None = None) -> str:
     """The MJCF of ``cfg``'s arm (one actuator per joint, named after it)."""
     opts = options or SceneOptions()
+    if cfg.geometry is not None:
+        return _document(cfg, "\n".join(_chain_world(cfg, opts)), opts)
     planar_axis = (0.0, 0.0, 1.0) if cfg.kind == "planar" else (0.0, -1.0, 0.0)
     chain = [j for j in cfg.joints if j.role == "planar"]
     yaw = next((j for j in cfg.joints if j.role == "yaw"), None)
@@ -112,7 +203,10 @@ def build_mjcf(cfg: ArmConfig, options: SceneOptions | None = None) -> str:
                 body.append(f'<geom name="payload" type="sphere" size="0.015" pos="{off:.6g} 0 0" '
                             f'mass="{opts.payload_kg:.6g}" rgba="0.8 0.2 0.2 1"/>')
         close.append("</body>")
-    world = "\n".join(body + list(reversed(close)))
+    return _document(cfg, "\n".join(body + list(reversed(close))), opts)
+
+
+def _document(cfg: ArmConfig, world: str, opts: SceneOptions) -> str:
     if opts.obstacle is not None:
         x, y, z, hx, hy, hz = opts.obstacle
         world += (f'\n<geom name="obstacle" type="box" pos="{_f(x, y, z)}" size="{_f(hx, hy, hz)}"'

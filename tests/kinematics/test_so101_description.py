@@ -227,3 +227,29 @@ def test_a_lerobot_import_keeps_each_range_inside_the_urdf_and_says_so(tmp_path:
     assert recorded < -100.5  # the premise: LeRobot recorded more than the URDF allows
     assert math.degrees(lift.min_rad) == pytest.approx(-100.0, abs=0.01)
     assert "the URDF's limit is -100" in cfg.read_text()  # written where it was narrowed
+
+
+def test_the_physics_model_is_the_same_chain(model: ArmModel) -> None:
+    """MuJoCo's bodies (``physics.mjcf`` from the URDF chain) are where the kinematics put each
+    joint and the jaw tip, for random postures: the physics and the kinematics are one arm."""
+    mujoco = pytest.importorskip("mujoco")
+    from armctl.physics.mjcf import build_mjcf
+
+    mm = mujoco.MjModel.from_xml_string(build_mjcf(model.config))
+    data = mujoco.MjData(mm)
+    kin = model.kinematics
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for _ in range(100):
+        q = rng.uniform(kin.limits[:, 0], kin.limits[:, 1])
+        for n, v in zip(model.chain_names, q, strict=True):
+            data.qpos[mm.joint(n).qposadr] = v
+        mujoco.mj_kinematics(mm, data)
+        frames = kin.fk(q, all_joints=True)
+        for k, n in enumerate(model.chain_names):
+            worst = max(worst, float(np.abs(data.xpos[mm.joint(n).bodyid] - frames[k + 1]).max()))
+        tool = mm.body("tool").id
+        reach = float(np.linalg.norm(frames[-1] - frames[-2]))
+        tip = data.xpos[tool] + data.xmat[tool].reshape(3, 3) @ np.array([reach, 0.0, 0.0])
+        worst = max(worst, float(np.abs(tip - frames[-1]).max()))
+    assert worst < 1e-6  # the MJCF's 6 significant digits

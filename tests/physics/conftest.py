@@ -11,6 +11,7 @@ from typing import Any
 import pytest
 
 from armctl.physics import INSTALL_HINT, available
+from tests.support.trust import segment_so101
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -30,7 +31,10 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(skip)
 
 ROOT = Path(__file__).resolve().parents[2]
-SO101 = str(ROOT / "config" / "so101.toml")
+# the segment SO-101 these tests' poses and loads were worked out on (zero: stretched out); the
+# URDF arm's MuJoCo model is checked against its kinematics in
+# tests/kinematics/test_so101_description.py
+SO101 = str(segment_so101())
 _REST = re.compile(r"^rest_pose_deg = .*$", re.M)
 
 

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import pytest
 
 from armctl.bus.models import model_by_name
 from tests.physics.conftest import (
+    ROOT,
     SO101,
     deg,
     overload_protection_off,
@@ -224,7 +224,7 @@ def test_a_dynamixel_gripper_grasps_with_goal_pwm_or_goal_current(mode: int, reg
     from armctl.physics.mjcf import SceneOptions, jaw_angle_at_contact
     from armctl.physics.world import attach
 
-    cfg = load(str(Path(SO101).with_name("koch.toml")))
+    cfg = load(str(ROOT / "config" / "koch.toml"))
     with Arm.from_config(cfg, dry_run=True) as arm:
         if mode == 5:
             arm.bus.sim.servo(6).set("operating_mode", 5)

@@ -136,7 +136,8 @@ def test_cli_json_gives_each_joints_peak_with_its_speed() -> None:
                                    "--json", "move-joints", "shoulder_lift=30", "elbow_flex=-30"])
     assert res.exit_code == 0, res.output
     elbow = json.loads(res.stdout)["peak_load"]["elbow_flex"]
-    assert elbow["beyond_stall"] is False and elbow["speed_deg_s"] > 30
+    # (signed: on the URDF the elbow unfolds from its upper stop, towards negative angles)
+    assert elbow["beyond_stall"] is False and abs(elbow["speed_deg_s"]) > 30
     # the need is the torque's share plus what the speed adds
     assert elbow["speed_pct"] > 5
     assert elbow["peak_pct"] > elbow["speed_pct"]

@@ -199,13 +199,12 @@ def test_dynamixel_alarms_set_the_alert_bit_and_follow_shutdown() -> None:
     2.0: the low 7 bits stay the instruction's result, 0); its Shutdown (53) includes input
     voltage, so torque goes off; the XL430s (Shutdown 52) on the same too-low 3 V supply keep
     torque but report it too."""
-    from pathlib import Path
 
     from armctl.arm.core import Arm
     from armctl.config.loader import load
     from armctl.physics.world import attach
 
-    cfg = load(str(Path(SO101).with_name("koch.toml")))
+    cfg = load(str(ROOT / "config" / "koch.toml"))
     with Arm.from_config(cfg, dry_run=True) as arm:
         attach(cfg, arm.bus, supply_v=3.0)
         arm.bus.sim.servo(6).set("torque_enable", 1)
