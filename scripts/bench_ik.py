@@ -290,7 +290,7 @@ def _random_revolute_urdf(n: int, seed: int) -> str:
     out = ['<?xml version="1.0"?>', '<robot name="bench6">', '<link name="l0"/>']
     for i in range(n):
         out.append(f'<link name="l{i + 1}"/>')
-        xyz = " ".join(f"{v:.6f}" for v in [*rng.uniform(-0.08, 0.08, 3), 0, 0, 0.06])
+        xyz = " ".join(f"{v:.6f}" for v in rng.uniform(-0.08, 0.08, 3) + np.array([0.0, 0.0, 0.06]))
         rpy = " ".join(f"{v:.6f}" for v in rng.uniform(-1.0, 1.0, 3))
         ax = rng.normal(size=3)
         ax /= np.linalg.norm(ax)

@@ -138,9 +138,12 @@ class Chain:
         for k_, i in enumerate(self.moving):
             self._qi[i] = k_
         self._child_idx = np.array([i + 1 for i in self.moving], dtype=int)
+        self._moving_idx = np.array(self.moving, dtype=int)
+        self._rev_f = self._revolute.astype(float)
         self._axes = np.array([self.joints[i].axis for i in self.moving]).reshape(self.n, 3)
         self._moving_rev = np.array([self.joints[i].kind == "revolute" for i in self.moving],
                                     dtype=bool)
+        self._all_rev = bool(self._moving_rev.all())
 
     def __repr__(self) -> str:
         return f"Chain({self.base!r} -> {self.tip!r}, joints={list(self.names)})"
@@ -212,6 +215,33 @@ class Chain:
             cols = np.where(self._moving_rev[None, :, None], rev, w)
             jac[:] = cols.transpose(0, 2, 1)
         return tip, jac, frames
+
+    def jacobian1(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``jacobian`` for one posture (n,), without the batch's overhead: (tip (3,), position
+        Jacobian (3, n)). The numeric solver's inner loop."""
+        full = np.zeros(len(self.joints))
+        full[self._moving_idx] = q
+        c = np.cos(full) * self._rev_f
+        sn = np.where(self._revolute, np.sin(full), full)
+        t = self._a + c[:, None, None] * self._b + sn[:, None, None] * self._c
+        acc = np.eye(4)
+        child = []
+        for i in range(len(self.joints)):
+            acc = acc @ t[i]
+            if self._qi[i] >= 0:
+                child.append(acc)
+        tip = acc[:3, 3].copy()
+        if not child:
+            return tip, np.zeros((3, 0))
+        fr = np.array(child)
+        w = (fr[:, :3, :3] @ self._axes[:, :, None])[:, :, 0]  # (n, 3) axes in the base frame
+        r = tip - fr[:, :3, 3]
+        jac = np.array((w[:, 1] * r[:, 2] - w[:, 2] * r[:, 1],
+                        w[:, 2] * r[:, 0] - w[:, 0] * r[:, 2],
+                        w[:, 0] * r[:, 1] - w[:, 1] * r[:, 0]))
+        if not self._all_rev:
+            jac[:, ~self._moving_rev] = w[~self._moving_rev].T
+        return tip, jac
 
     def axes_at(self, q: Any) -> tuple[FloatArray, FloatArray]:
         """For one posture: (points on each moving joint's axis (n, 3), axis directions (n, 3))

@@ -36,15 +36,15 @@ def dls(chain: Chain, lim: FloatArray, target: FloatArray, start: FloatArray,
     """From ``start`` (n,): (angles, final tip error in metres)."""
     lo, hi = lim[:, 0], lim[:, 1]
     q = np.clip(np.asarray(start, dtype=float), lo, hi)
-    tip, jac, _ = chain.jacobian(q[None, :])
-    e = target - tip[0]
+    tip, jac = chain.jacobian1(q)
+    e = target - tip
     err2 = float(e @ e)
     mu = 1.0
     eye = np.eye(3)
     for _ in range(max_iter):
         if err2 <= tol * tol or mu > 1e10:
             break
-        j = jac[0]
+        j = jac
         g = j.T @ e
         frozen = ((q <= lo) & (g < 0.0)) | ((q >= hi) & (g > 0.0))
         if frozen.any():
@@ -57,8 +57,8 @@ def dls(chain: Chain, lim: FloatArray, target: FloatArray, start: FloatArray,
         if big > MAX_STEP:
             dq *= MAX_STEP / big
         qt = np.clip(q + dq, lo, hi)
-        tip_t, jac_t, _ = chain.jacobian(qt[None, :])
-        et = target - tip_t[0]
+        tip_t, jac_t = chain.jacobian1(qt)
+        et = target - tip_t
         err2t = float(et @ et)
         if err2t < err2:
             q, e, err2, jac = qt, et, err2t, jac_t

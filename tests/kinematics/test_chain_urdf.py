@@ -115,3 +115,14 @@ def test_a_missing_or_huge_file_is_refused_without_reading_it(tmp_path: Path) ->
         f.truncate(urdf.MAX_BYTES + 1)
     with pytest.raises(ConfigError, match="more than"):
         urdf.load(big)
+
+
+def test_the_single_posture_jacobian_is_the_batch_one(tmp_path: Path) -> None:
+    rng = np.random.default_rng(21)
+    p = tmp_path / "chain.urdf"
+    p.write_text(urdf_text(random_chain(rng, 7)))
+    chain = urdf.load(p).chain(None, "tip")
+    for q in rng.uniform(-1.0, 1.0, (20, chain.n)):
+        tip, jac, _ = chain.jacobian(q[None, :])
+        tip1, jac1 = chain.jacobian1(q)
+        assert np.abs(tip1 - tip[0]).max() < 1e-15 and np.abs(jac1 - jac[0]).max() < 1e-14
