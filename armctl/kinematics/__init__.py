@@ -1,5 +1,5 @@
-"""Kinematics core: planar chains and yaw-plus-planar 3-D arms, forward and inverse, single and
-batch.
+"""Kinematics core: planar chains, yaw-plus-planar 3-D arms and real serial chains from a URDF
+(``chain``, ``urdf``, ``serial.ChainArm``), forward and inverse, single and batch.
 
 Pure numpy, no I/O. SI units: metres and radians; angles relative (each segment to the one before),
 root to tip. Errors are ``armctl.errors.UnreachableError`` / ``JointLimitError`` (both
@@ -17,9 +17,10 @@ from armctl.kinematics.protocol import ELBOWS, Elbow, KinematicModel
 
 if TYPE_CHECKING:
     from armctl.kinematics.planar import METHODS, PlanarChain
+    from armctl.kinematics.serial import ChainArm
     from armctl.kinematics.yaw import YawArm
 
-__all__ = ["ELBOWS", "METHODS", "Elbow", "KinematicModel", "PlanarChain", "YawArm"]
+__all__ = ["ELBOWS", "METHODS", "ChainArm", "Elbow", "KinematicModel", "PlanarChain", "YawArm"]
 
 def __getattr__(name: str) -> Any:
     """The models, imported (with numpy) on first use."""
@@ -31,4 +32,8 @@ def __getattr__(name: str) -> Any:
         from armctl.kinematics.yaw import YawArm
 
         return YawArm
+    if name == "ChainArm":
+        from armctl.kinematics.serial import ChainArm
+
+        return ChainArm
     raise AttributeError(f"module 'armctl.kinematics' has no attribute {name!r}")

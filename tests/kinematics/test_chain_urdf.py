@@ -126,3 +126,15 @@ def test_the_single_posture_jacobian_is_the_batch_one(tmp_path: Path) -> None:
         tip, jac, _ = chain.jacobian(q[None, :])
         tip1, jac1 = chain.jacobian1(q)
         assert np.abs(tip1 - tip[0]).max() < 1e-15 and np.abs(jac1 - jac[0]).max() < 1e-14
+
+
+def test_the_shipped_so101_description_agrees_with_pinocchio_on_every_frame() -> None:
+    from importlib import resources
+
+    path = resources.files("armctl").joinpath("data/so101.urdf")
+    chain = urdf.parse(path.read_text(encoding="utf-8"), str(path)).chain(None, "gripperframe")
+    ref = PinFK(Path(str(path)))
+    rng = np.random.default_rng(3)
+    qs = rng.uniform(chain.limits[:, 0], chain.limits[:, 1], (100, chain.n))
+    for q, frames in zip(qs, chain.link_positions(qs), strict=True):
+        assert np.abs(frames - ref.frames(chain.names, q, chain.links)).max() < 1e-9

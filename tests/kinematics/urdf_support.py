@@ -86,13 +86,16 @@ class PinFK:
 
     def frame(self, names: tuple[str, ...] | list[str], q: Any, link: str) -> np.ndarray:
         self.pin.framesForwardKinematics(self.model, self.data, self.q_of(names, q))
-        fid = self.model.getFrameId(link)
-        return np.array(self.data.oMf[fid].translation)
+        return np.array(self.data.oMf[self._fid(link)].translation)
+
+    def _fid(self, link: str) -> int:
+        """A link's frame (a joint may share its name: the SO-101's "gripper")."""
+        return int(self.model.getFrameId(link, self.pin.FrameType.BODY))
 
     def frames(self, names: tuple[str, ...] | list[str], q: Any,
                links: tuple[str, ...]) -> np.ndarray:
         self.pin.framesForwardKinematics(self.model, self.data, self.q_of(names, q))
-        return np.array([self.data.oMf[self.model.getFrameId(ln)].translation for ln in links])
+        return np.array([self.data.oMf[self._fid(ln)].translation for ln in links])
 
 
 def random_chain(rng: np.random.Generator, n_moving: int) -> list[tuple[Any, ...]]:
