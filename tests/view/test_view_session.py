@@ -117,14 +117,14 @@ def test_planning_writes_nothing_and_move_runs_the_plan() -> None:
         arm.bus.sim.clear_trace()
         plan = s.plan_joints({"shoulder_pan": math.radians(25)})
         assert plan is not None and "press Move" in s.snapshot().message
-        tip = s.plan_tip([0.2, 0.05, 0.15])
+        tip = s.plan_tip([0.2, 0.05, 0.10])  # a line the real arm makes from its rest
         assert tip is not None and tip.kind == "line"
         assert arm.bus.sim.goal_writes() == [] and torque_writes(arm) == []
         assert s.move()
         s._move_thread.join(10)  # type: ignore[union-attr]
         assert s.snapshot().message.startswith("arrived"), s.snapshot().message
         assert arm.bus.sim.goal_writes()[-1][1] == tip.goal_ticks
-        np.testing.assert_allclose(arm.tip(), [0.2, 0.05, 0.15], atol=2e-3)
+        np.testing.assert_allclose(arm.tip(), [0.2, 0.05, 0.10], atol=2e-3)
         assert s.snapshot().plan is None  # a plan runs once
         assert not s.move() and "nothing is planned" in s.snapshot().message
     finally:
