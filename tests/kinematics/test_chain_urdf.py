@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from armctl.errors import ConfigError
+from armctl.errors import ConfigError, UnreachableError
 from armctl.kinematics import urdf
 from armctl.kinematics.serial import ChainArm
 from tests.kinematics.urdf_support import PinFK, random_chain, urdf_text
@@ -138,3 +138,53 @@ def test_the_shipped_so101_description_agrees_with_pinocchio_on_every_frame() ->
     qs = rng.uniform(chain.limits[:, 0], chain.limits[:, 1], (100, chain.n))
     for q, frames in zip(qs, chain.link_positions(qs), strict=True):
         assert np.abs(frames - ref.frames(chain.names, q, chain.links)).max() < 1e-9
+
+
+def _six(tmp_path: Path, seed: int) -> tuple[ChainArm, PinFK]:
+    """A 6-joint chain with tilted axes, offsets and one prismatic joint: no closed form."""
+    rng = np.random.default_rng(seed)
+    joints = []
+    link = "root"
+    for k in range(6):
+        kind = "prismatic" if k == 3 else "revolute"
+        axis = tuple(rng.normal(size=3))
+        lim = (-0.05, 0.05) if kind == "prismatic" else (-2.5, 2.5)
+        xyz = tuple(rng.uniform(-0.08, 0.08, 3) + np.array([0.0, 0.0, 0.06]))
+        joints.append((f"j{k}", kind, link, f"l{k}", xyz, tuple(rng.uniform(-1, 1, 3)), axis,
+                       lim))
+        link = f"l{k}"
+    joints.append(("tipj", "fixed", link, "tip", (0.05, 0.0, 0.0), (0, 0, 0), None, None))
+    p = tmp_path / f"six{seed}.urdf"
+    p.write_text(urdf_text(joints))
+    return ChainArm(urdf.load(p).chain(None, "tip")), PinFK(p)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_the_numeric_solver_reaches_every_reachable_target_inside_the_limits(
+        tmp_path: Path, seed: int) -> None:
+    arm, ref = _six(tmp_path, seed)
+    assert arm.structure is None  # no closed form: the numeric solver answers
+    rng = np.random.default_rng(seed + 100)
+    lim = arm.limits
+    for _ in range(40):
+        q = rng.uniform(lim[:, 0], lim[:, 1])
+        target = ref.frame(arm.names, q, "tip")
+        cur = rng.uniform(lim[:, 0], lim[:, 1])  # unrelated: the seeds have to find it
+        sol = arm.ik(target, cur)
+        assert np.all(sol >= lim[:, 0]) and np.all(sol <= lim[:, 1])
+        assert np.linalg.norm(ref.frame(arm.names, sol, "tip") - target) < 1e-9
+    # deterministic: the same answer twice
+    assert np.array_equal(arm.ik(target, cur), arm.ik(target, cur))
+    # a target out of reach is one clear error, not a hang
+    with pytest.raises(UnreachableError, match="no posture inside the joint limits"):
+        arm.ik([5.0, 0.0, 0.0], cur)
+
+
+def test_ik_batch_is_ik_per_row_and_flags_the_unreachable(tmp_path: Path) -> None:
+    arm, _ = _six(tmp_path, 1)
+    rng = np.random.default_rng(4)
+    qs = rng.uniform(arm.limits[:, 0], arm.limits[:, 1], (5, arm.n))
+    targets = np.concatenate((arm.fk_batch(qs), [[5.0, 0.0, 0.0]]))
+    out, ok = arm.ik_batch(targets, qs[0])
+    assert ok.tolist() == [True] * 5 + [False] and np.isnan(out[-1]).all()
+    assert np.abs(arm.fk_batch(out[:5]) - targets[:5]).max() < 1e-9
