@@ -350,7 +350,7 @@ class ChainArm:
                                      np.array(ref), held=st.held)
                 if sol is not None:
                     return sol
-            raise self._diagnose(st, cands, v, lengths, x, y, z, first_err)
+            raise self._diagnose(st, cands, v, lengths, x, y, z, first_err, elbow)
         _, yaw, th = best
         out = [yaw]
         for i in range(k):
@@ -388,7 +388,7 @@ class ChainArm:
 
     def _diagnose(self, st: YawPitch, cands: list[tuple[float, float, float]], v: float,
                   lengths: tuple[float, ...], x: float, y: float, z: float,
-                  err: Exception | None) -> Exception:
+                  err: Exception | None, elbow: str = "nearest") -> Exception:
         if err is not None:
             return err
         if not cands:
@@ -402,7 +402,7 @@ class ChainArm:
             return unreachable(dd, inner, outer, "shoulder", (x, y, z))
         # reachable ignoring limits: name the joint a free solve puts out of range
         free = ChainArm(self.chain.with_limits([(-math.inf, math.inf)] * self.n))
-        q = free.ik((x, y, z), None)
+        q = free.ik((x, y, z), None, elbow=elbow)
         bad = [(max(self._lo[i] - q[i], q[i] - self._hi[i]), i) for i in range(self.n)]
         depth, i = max(bad)
         if depth > 0:

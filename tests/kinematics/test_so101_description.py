@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from armctl.config import loader as config
-from armctl.errors import ConfigError, WorkspaceError
+from armctl.errors import ConfigError, JointLimitError, WorkspaceError
 from armctl.kinematics import YawArm
 from armctl.plan.model import ArmModel
 from armctl.plan.planner import Planner
@@ -253,3 +253,32 @@ def test_the_physics_model_is_the_same_chain(model: ArmModel) -> None:
         tip = data.xpos[tool] + data.xmat[tool].reshape(3, 3) @ np.array([reach, 0.0, 0.0])
         worst = max(worst, float(np.abs(tip - frames[-1]).max()))
     assert worst < 1e-6  # the MJCF's 6 significant digits
+
+
+def test_both_elbows_and_both_yaws_are_there_and_nearest_picks_the_near_one(
+        model: ArmModel) -> None:
+    kin = model.kinematics
+    # (the SO-101's shoulder_lift stop leaves elbow-down only for far, low targets)
+    target = np.array([0.30, 0.0, 0.05])
+    up = kin.ik(target, elbow="up")
+    down = kin.ik(target, elbow="down")
+    assert kin.posture_signs(up)[0] == -1.0  # type: ignore[attr-defined]
+    assert kin.posture_signs(down)[0] >= 0.0  # type: ignore[attr-defined]
+    for q in (up, down):
+        assert np.linalg.norm(kin.fk(q) - target) < 1e-9
+    assert np.abs(up - down).max() > 0.2
+    # a posture beyond a stop is refused naming the joint and the angle it would need
+    with pytest.raises(JointLimitError, match=r"joint 1 would be at -138\.6 deg"):
+        kin.ik([0.22, 0.05, 0.12], elbow="down")
+    # nearest: from a posture next to each, that one comes back
+    for q in (up, down):
+        near = kin.ik(target, q + 0.01)
+        assert np.abs(near - q).max() < 0.05
+    # reaching back over the top: a target behind the base, from a posture reaching back
+    leaning_back = np.array([0.0, -1.6, -0.5, 0.0, 0.0])
+    behind = kin.fk(leaning_back)
+    assert behind[0] < -0.2  # the premise: behind the base, over the top
+    back = kin.ik(behind, leaning_back + 0.05)
+    assert np.linalg.norm(kin.fk(back) - behind) < 1e-9
+    assert kin.posture_signs(back)[1] == -1.0  # type: ignore[attr-defined]
+    assert abs(back[0]) < 0.1  # the base still faces forward: the arm reaches back
