@@ -77,8 +77,8 @@ def _description(urdf: str, config_path: Path | None) -> tuple[Description, Path
         res = resources.files("armctl").joinpath(f"data/{name}")
         if "/" in name or "\\" in name or not res.is_file():
             raise ConfigError(f"no description {name!r} ships with armctl", path=where,
-                              key="geometry.urdf", hint="armctl ships: armctl:so101.urdf, "
-                              "armctl:koch.urdf; or give a path to your own URDF")
+                              key="geometry.urdf",
+                              hint="armctl ships armctl:so101.urdf; or give your URDF's path")
         desc = urdf_mod.parse(res.read_text(encoding="utf-8"), urdf)
         p = Path(urdf)
     else:

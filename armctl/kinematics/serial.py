@@ -25,9 +25,7 @@ first joint after the pitch joints (the wrist roll axis), or the line to the tip
 
 from __future__ import annotations
 
-import itertools
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -49,112 +47,11 @@ from armctl.kinematics._common import (
 )
 from armctl.kinematics.chain import Chain
 from armctl.kinematics.two_link import check_elbow, solve2_opt
+from armctl.kinematics.yawpitch import YawPitch, band, structure_of, virtual_chain
 
 BoolArray = NDArray[np.bool_]
-PARALLEL_TOL = 1e-4  # rad: axes this close to the structure still take the closed form (polished)
-EXACT_TOL = 1e-12  # rad: closer than this, no polish is needed
 BACK_PENALTY = 1e9  # with no current posture, prefer facing the target
 AXIS_TOL = 1e-12  # m
-
-
-@dataclass(frozen=True)
-class YawPitch:
-    """The closed-form structure's numbers (metres, radians), at yaw 0 and pitch 0."""
-
-    k: int  # pitch joints (joints 1..k)
-    s0: float  # +1: a positive yaw turns anticlockwise seen from above
-    axis_xy: tuple[float, float]  # where the yaw axis meets z = 0
-    phi_u0: float  # the arm plane's forward direction (atan2) at yaw 0
-    signs: tuple[float, ...]  # per pitch joint: +1 if positive lifts forward towards up
-    root_uv: tuple[float, float]  # the first pitch axis in the plane (forward, height)
-    links: tuple[tuple[float, float], ...]  # k - 1 fixed link vectors (u, v) between axes
-    # the tip relative to the last pitch axis as (1, cos r, sin r) coefficients: rows u, v, lateral
-    tip_coef: FloatArray
-    held: int  # joints after the pitch joints (held at their current values)
-    tool_angle: float  # the tool direction's angle in the plane at zero (rad)
-    exact: bool  # within EXACT_TOL of the structure (no polish)
-
-
-def _structure(ch: Chain) -> YawPitch | None:
-    """The closed-form numbers of ``ch``, or None if it is not a yaw-then-pitch arm."""
-    if ch.n < 3 or any(ch.joints[i].kind != "revolute" for i in ch.moving[:1]):
-        return None
-    q0 = np.zeros(ch.n)
-    pts, dirs = ch.axes_at(q0)
-    z = np.array([0.0, 0.0, 1.0])
-    dev = float(np.linalg.norm(np.cross(dirs[0], z)))
-    if dev > PARALLEL_TOL:
-        return None
-    s0 = 1.0 if dirs[0] @ z > 0 else -1.0
-    w1 = dirs[1]
-    if ch.joints[ch.moving[1]].kind != "revolute" or abs(float(w1 @ z)) > PARALLEL_TOL:
-        return None
-    devs = [dev, abs(float(w1 @ z))]
-    k = 0
-    for i in range(1, ch.n):
-        j = ch.joints[ch.moving[i]]
-        par = float(np.linalg.norm(np.cross(dirs[i], w1)))
-        if j.kind != "revolute" or par > PARALLEL_TOL:
-            break
-        devs.append(par)
-        k += 1
-    if k not in (2, 3):
-        return None
-    held = ch.n - 1 - k
-    if held > 1:
-        return None  # two held joints: the tip is no longer (1, cos, sin)-linear; numeric
-    axis_xy = (float(pts[0, 0]), float(pts[0, 1]))
-    origin = np.array([axis_xy[0], axis_xy[1], 0.0])
-    tip0 = ch.tip_positions(q0)[0]
-    eu = np.cross(z, w1)
-    eu[2] = 0.0
-    eu /= np.linalg.norm(eu)
-    if (tip0 - origin) @ eu < 0:
-        eu = -eu
-    el = np.cross(z, eu)
-    signs = tuple(1.0 if float(np.cross(dirs[i], eu) @ z) > 0 else -1.0 for i in range(1, 1 + k))
-
-    def uvl(p: FloatArray) -> tuple[float, float, float]:
-        r = p - origin
-        return float(r @ eu), float(r @ z), float(r @ el)
-
-    axes_uv = [uvl(pts[i])[:2] for i in range(1, 1 + k)]
-    links = tuple((b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(axes_uv))
-    last = axes_uv[-1]
-    # the tip for held joint r = 0, pi/2, pi: p(r) = c0 + c1 cos r + c2 sin r
-    coef = np.zeros((3, 3))
-    if held:
-        samples = []
-        for r in (0.0, math.pi / 2, math.pi):
-            q = q0.copy()
-            q[-1] = r
-            samples.append(uvl(ch.tip_positions(q)[0]))
-        p0, p1, p2 = (np.array(s) for s in samples)
-        c0 = (p0 + p2) / 2.0
-        coef[:, 0] = c0
-        coef[:, 1] = p0 - c0
-        coef[:, 2] = p1 - c0
-        # the roll moves the tip in a circle (held joint revolute) or on a line (prismatic)
-        if ch.joints[ch.moving[-1]].kind == "prismatic":
-            return None
-    else:
-        coef[:, 0] = uvl(tip0)
-    coef[0, 0] -= last[0]
-    coef[1, 0] -= last[1]
-    if held:
-        wr = dirs[-1]
-        tu, tv = float(wr @ eu), float(wr @ z)
-        tipu, tipv = coef[0, 0], coef[1, 0]
-        if tu * tipu + tv * tipv < 0:
-            tu, tv = -tu, -tv
-        if math.hypot(tu, tv) < 0.5:
-            return None  # the roll axis is not in the arm's plane
-        tool = math.atan2(tv, tu)
-    else:
-        tool = math.atan2(coef[1, 0], coef[0, 0])
-    phi_u0 = math.atan2(float(eu[1]), float(eu[0]))
-    return YawPitch(k, s0, axis_xy, phi_u0, signs, axes_uv[0], links, coef, held, tool,
-                    max(devs) < EXACT_TOL)
 
 
 class ChainArm:
@@ -168,7 +65,7 @@ class ChainArm:
         self.limits: FloatArray = self.chain.limits.copy()
         self._lo = tuple(float(v) for v in self.limits[:, 0])
         self._hi = tuple(float(v) for v in self.limits[:, 1])
-        self.structure = _structure(self.chain)
+        self.structure = structure_of(self.chain)
         # the frames reported: the base, each moving joint's, the tip
         self.frame_index = (0, *(i + 1 for i in self.chain.moving), len(self.chain.joints))
         self.frame_labels = ("base", *self.names, "tip")
@@ -265,7 +162,7 @@ class ChainArm:
             lo, hi = _with_start(lo, hi, cur)
         # the held joint (the roll) keeps its value, inside its limits
         roll = clamp_free(ref[-1], lo[-1], hi[-1]) if st.held else 0.0
-        lengths, beta, offs, d = _virtual(st, roll)
+        lengths, beta, offs, d = virtual_chain(st, roll)
         plo: list[float] = []
         phi: list[float] = []
         for i in range(k):
@@ -279,7 +176,7 @@ class ChainArm:
         xa, ya = x - st.axis_xy[0], y - st.axis_xy[1]
         rho = math.hypot(xa, ya)
         v = z - st.root_uv[1]
-        inner, outer = _band(lengths)
+        inner, outer = band(lengths)
         tol = 1e-12 * sum(lengths)
         cands: list[tuple[float, float, float]] = []  # (yaw cost, yaw, planar u)
         if rho < abs(d) - 1e-9:
@@ -395,7 +292,7 @@ class ChainArm:
             return limit_error(0, 0.0, self._lo[0], self._hi[0],
                                "neither facing the target nor reaching back over the top: the "
                                "yaw range allows neither yaw;")
-        inner, outer = _band(lengths)
+        inner, outer = band(lengths)
         dists = [math.hypot(u, v) for _, _, u in cands]
         if all(dd > outer for dd in dists) or all(dd < inner for dd in dists):
             dd = min(dists, key=lambda t: abs(t - (inner + outer) / 2))
@@ -423,7 +320,7 @@ class ChainArm:
         if st is None:
             return 0.0, 0.0
         q = as_angles_tuple(angles, self.n)
-        lengths, _, offs, _ = _virtual(st, q[-1] if st.held else 0.0)
+        lengths, _, offs, _ = virtual_chain(st, q[-1] if st.held else 0.0)
         th = [offs[i] + st.signs[i] * q[1 + i] for i in range(st.k)]
         elbow = 0.0 if abs(th[1]) < 1e-9 else float(np.sign(th[1]))
         acc, u = 0.0, 0.0
@@ -450,7 +347,7 @@ class ChainArm:
         if st is None:
             return math.nan
         q = as_angles_tuple(angles, self.n)
-        lengths, beta, offs, _ = _virtual(st, q[-1] if st.held else 0.0)
+        lengths, beta, offs, _ = virtual_chain(st, q[-1] if st.held else 0.0)
         acc, u = 0.0, st.root_uv[0]
         for i in range(st.k):
             acc += offs[i] + st.signs[i] * q[1 + i]
@@ -487,23 +384,6 @@ class ChainArm:
         return self.ik(target, seed, elbow=elbow, pitch=pitch)
 
 
-def _virtual(st: YawPitch, roll: float
-             ) -> tuple[tuple[float, ...], list[float], list[float], float]:
-    """The planar chain the pitch joints make at wrist roll ``roll``: (lengths, each link's
-    angle at zero, each joint's angle offset (planar = offset + sign * URDF), the tip's lateral
-    offset ``d``)."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    c = st.tip_coef
-    tu = float(c[0, 0] + c[0, 1] * cr + c[0, 2] * sr)
-    tv = float(c[1, 0] + c[1, 1] * cr + c[1, 2] * sr)
-    d = float(c[2, 0] + c[2, 1] * cr + c[2, 2] * sr)
-    vecs = (*st.links, (tu, tv))
-    lengths = tuple(math.hypot(a, b) for a, b in vecs)
-    beta = [math.atan2(b, a) for a, b in vecs]
-    offs = [beta[0]] + [beta[i] - beta[i - 1] for i in range(1, st.k)]
-    return lengths, beta, offs, d
-
-
 #: a present angle this far (rad, about 4 ticks) past a limit still counts as "at" it
 START_SLACK = 0.006
 
@@ -516,12 +396,6 @@ def _with_start(lo: tuple[float, ...], hi: tuple[float, ...], cur: tuple[float, 
     nlo = tuple(min(a, c) if a - START_SLACK <= c else a for a, c in zip(lo, cur, strict=True))
     nhi = tuple(max(b, c) if c <= b + START_SLACK else b for b, c in zip(hi, cur, strict=True))
     return nlo, nhi
-
-
-def _band(lengths: tuple[float, ...]) -> tuple[float, float]:
-    outer = sum(lengths)
-    longest = max(lengths)
-    return max(0.0, 2 * longest - outer), outer
 
 
 def _pitched(lengths: tuple[float, ...], lo: list[float], hi: list[float], u: float, v: float,
@@ -540,4 +414,4 @@ def _pitched(lengths: tuple[float, ...], lo: list[float], hi: list[float], u: fl
     return (sum((a - b) ** 2 for a, b in zip(qt, r, strict=True)), qt), None
 
 
-__all__ = ["ChainArm", "YawPitch"]
+__all__ = ["ChainArm"]
