@@ -66,12 +66,24 @@ class ChainArm:
         self._lo = tuple(float(v) for v in self.limits[:, 0])
         self._hi = tuple(float(v) for v in self.limits[:, 1])
         self.structure = structure_of(self.chain)
+        self._virtual_last: tuple[float, tuple[tuple[float, ...], list[float], list[float],
+                                               float]] | None = None
         # the frames reported: the base, each moving joint's, the tip
         self.frame_index = (0, *(i + 1 for i in self.chain.moving), len(self.chain.joints))
         self.frame_labels = ("base", *self.names, "tip")
         span = float(np.linalg.norm(np.diff(self.chain.link_positions(np.zeros(self.n))[0],
                                             axis=0), axis=1).sum())
         self.span = span  # the chain's length along its links (m)
+
+    def _virtual(self, st: YawPitch, roll: float
+                 ) -> tuple[tuple[float, ...], list[float], list[float], float]:
+        """``virtual_chain`` at ``roll``, the last one kept: a stream rarely changes the roll."""
+        last = self._virtual_last
+        if last is not None and last[0] == roll:
+            return last[1]
+        out = virtual_chain(st, roll)
+        self._virtual_last = (roll, out)
+        return out
 
     def __repr__(self) -> str:
         return f"ChainArm({self.chain!r}, closed_form={self.structure is not None})"
@@ -162,7 +174,7 @@ class ChainArm:
             lo, hi = _with_start(lo, hi, cur)
         # the held joint (the roll) keeps its value, inside its limits
         roll = clamp_free(ref[-1], lo[-1], hi[-1]) if st.held else 0.0
-        lengths, beta, offs, d = virtual_chain(st, roll)
+        lengths, beta, offs, d = self._virtual(st, roll)
         plo: list[float] = []
         phi: list[float] = []
         for i in range(k):
@@ -320,7 +332,7 @@ class ChainArm:
         if st is None:
             return 0.0, 0.0
         q = as_angles_tuple(angles, self.n)
-        lengths, _, offs, _ = virtual_chain(st, q[-1] if st.held else 0.0)
+        lengths, _, offs, _ = self._virtual(st, q[-1] if st.held else 0.0)
         th = [offs[i] + st.signs[i] * q[1 + i] for i in range(st.k)]
         elbow = 0.0 if abs(th[1]) < 1e-9 else float(np.sign(th[1]))
         acc, u = 0.0, 0.0
@@ -347,7 +359,7 @@ class ChainArm:
         if st is None:
             return math.nan
         q = as_angles_tuple(angles, self.n)
-        lengths, beta, offs, _ = virtual_chain(st, q[-1] if st.held else 0.0)
+        lengths, beta, offs, _ = self._virtual(st, q[-1] if st.held else 0.0)
         acc, u = 0.0, st.root_uv[0]
         for i in range(st.k):
             acc += offs[i] + st.signs[i] * q[1 + i]
