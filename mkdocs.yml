@@ -29,6 +29,7 @@ nav:
   - Teleoperation and recording: teleop-and-recording.md
   - LeRobot datasets: datasets.md
   - Safety: safety.md
+  - Geometry: geometry.md
   - Config reference: config-reference.md
   - Physics: physics.md
   - Live view: live-view.md
