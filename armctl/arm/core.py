@@ -462,6 +462,17 @@ class Arm:
         release(self)
         return self.execute(plan)
 
+    def set_torque(self, on: bool) -> None:
+        """Every joint's torque on, holding exactly where it is (a servo would drive to its
+        old goal register otherwise; one resting well outside its range is refused), or off:
+        limp, all servos or none (``armctl torque`` on a configured arm; a served arm's
+        ``torque`` command)."""
+        if on:
+            self.bus.engage(self.joints.hold_ticks(self.read_vector()))
+            return
+        with shielded(discard=self._interrupted):
+            self.bus.set_torque(self.joints.ids, False)
+
     def hold(self, seconds: float) -> None:
         """Hold the present goals for ``seconds`` while the watch reads the servos' health (and
         acts on it: see armctl.arm.watch)."""

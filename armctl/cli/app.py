@@ -83,6 +83,17 @@ class ArmctlGroup(TyperGroup):
       with ``--json`` a JSON object on stdout as well.
     """
 
+    def get_command(self, ctx: ClickContext, cmd_name: str) -> Any:
+        """With ``--remote NAME``, the command's variant for a served arm
+        (``armctl.cli.commands_remote``)."""
+        if ctx.params.get("remote"):
+            from armctl.cli.commands_remote import remote_command
+
+            cmd = remote_command(cmd_name)
+            if cmd is not None:
+                return cmd
+        return super().get_command(ctx, cmd_name)
+
     def parse_args(self, ctx: ClickContext, args: list[str]) -> list[str]:
         return super().parse_args(ctx, self._hoist(ctx, list(args)))
 
@@ -206,6 +217,8 @@ class State:
     trace: bool = False
     physics: bool = False
     allow_uncalibrated: bool = False
+    remote: str | None = None  # --remote NAME: a served arm (armctl.cli.commands_remote)
+    zenoh_config: Path | None = None
 
 
 def _version(value: bool) -> None:
@@ -245,11 +258,18 @@ def _global(
         False, "--allow-uncalibrated", help="Move an arm whose config says needs_calibration = "
         "true (its angles may not be what the config says: for people who know what they do)."
     ),
+    remote: str | None = typer.Option(
+        None, "--remote", help="Run the command against the arm served under this name "
+        "(armctl serve; needs armctl[remote]; docs/remote.md)."),
+    zenoh_config: Path | None = typer.Option(
+        None, "--zenoh-config", help="Zenoh config file (JSON5) for serve, list and --remote: "
+        "TLS, authentication, routers."),
     version: bool = typer.Option(False, "--version", help="Print armctl's version and exit.",
                                  is_eager=True, callback=_version),
 ) -> None:
     ctx.obj = State(config=config, port=port, dry_run=dry_run, json=json_out, trace=trace,
-                    physics=physics, allow_uncalibrated=allow_uncalibrated)
+                    physics=physics, allow_uncalibrated=allow_uncalibrated, remote=remote,
+                    zenoh_config=zenoh_config)
     if allow_uncalibrated:
         typer.echo("armctl: warning: --allow-uncalibrated: an arm marked as needing calibration "
                    "will move; its joint angles may not be what the config says", err=True)

@@ -8,6 +8,7 @@ from armctl.cli import (  # noqa: F401  (each module registers its commands)
     commands_calibrate,
     commands_doctor,
     commands_kinematics,
+    commands_remote,
     commands_replay,
     commands_servo,
     commands_teleop,

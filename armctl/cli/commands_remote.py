@@ -1,0 +1,373 @@
+"""Arms on the network: ``armctl serve``, ``armctl list``, and the everyday commands run with
+``armctl --remote NAME`` against a served arm (docs/remote.md).
+
+``--remote`` swaps the command for its variant here (``ArmctlGroup.get_command``): the same
+arguments and options, sent to the server, which plans and checks it with the very same Arm. A
+command without a remote variant is refused with --remote, before anything is sent.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+from typing import TYPE_CHECKING, Any
+
+import typer
+
+from armctl import bounds
+from armctl.cli.app import NUMERIC_ARGS, State, app, choice, emit, positive, state, user_errors
+from armctl.cli.checks import bounded
+
+if TYPE_CHECKING:
+    from armctl.remote.client import RemoteArm
+
+
+# ---------------------------------------------------------------------------- serve, list
+
+_HOLD_S = bounds.Bound("s", 0.005, 5.0)
+_LEASE_S = bounds.Bound("s", 0.05, 600.0)
+_WAIT_S = bounds.Bound("s", 0.05, 30.0)
+
+
+def default_name(cfg_name: str) -> str:
+    """``HOST/ARM``: the host's name and the config's, as Zenoh key segments."""
+    def seg(s: str) -> str:
+        out = "".join(c if c.isalnum() or c in "-_." else "-" for c in s).strip("-")
+        return out or "arm"
+
+    return f"{seg(socket.gethostname())}/{seg(cfg_name)}"
+
+
+@app.command("serve")
+@user_errors
+def serve(
+    ctx: typer.Context,
+    name: str | None = typer.Option(None, "--name", help="The key it is served under, e.g. "
+                                    "lab/arm1 (default: HOST/ARM, from the host and the config)."),
+    listen: list[str] | None = typer.Option(None, "--listen", help="Zenoh endpoint to listen "
+                                            "on (repeatable; default tcp/127.0.0.1:7447, or "
+                                            "the --zenoh-config's). Off the loopback only "
+                                            "with TLS/auth in --zenoh-config."),
+    hold_after: float = typer.Option(0.1, "--hold-after", help="Hold the arm when its "
+                                     "controlling client is silent this long during a move "
+                                     "or a stream, s.", callback=bounded("--hold-after", _HOLD_S)),
+    lease: float = typer.Option(2.0, "--lease", help="A control lease not renewed for this "
+                                "long ends (others may take control), s.",
+                                callback=bounded("--lease", _LEASE_S)),
+) -> None:
+    """Serve the arm on the network (Zenoh): its state, and its commands through the same
+    checks as here. Ctrl-C stops serving; the arm holds, then its exit policy applies."""
+    st = state(ctx)
+    from armctl.cli.common import make_arm
+    from armctl.clock import RealClock
+    from armctl.remote import protocol as p
+    from armctl.remote.net import DEFAULT_ENDPOINT, check_endpoint, open_session
+    from armctl.remote.server import ArmServer
+
+    for ep in listen or []:
+        check_endpoint(ep, "--listen")
+    eps = list(listen or ([] if st.zenoh_config else [DEFAULT_ENDPOINT]))
+    arm = make_arm(st, clock=RealClock())  # served moves run in real time, also simulated
+    key = p.check_name(name or default_name(arm.config.name))
+    session = open_session(listen=eps, config_file=st.zenoh_config, serving=True)
+    try:
+        with arm:
+            server = ArmServer(arm, session, key, hold_after=hold_after, lease_ttl=lease)
+            typer.echo(f"armctl serve: {key} on {', '.join(eps) or 'the Zenoh config'}",
+                       err=True)
+            try:
+                server.serve()
+            finally:
+                server.close()
+    finally:
+        session.close()
+
+
+def _connect(st: State, name: str) -> RemoteArm:
+    from armctl.remote import connect
+
+    return connect(name, zenoh_config=st.zenoh_config)
+
+
+@app.command("list")
+@user_errors
+def list_arms(
+    ctx: typer.Context,
+    pattern: str = typer.Argument("**", help="Names to look for (a Zenoh key expression, "
+                                  "e.g. 'lab/*')."),
+    timeout: float = typer.Option(1.0, "--timeout", help="How long to wait for answers, s.",
+                                  callback=bounded("--timeout", _WAIT_S)),
+) -> None:
+    """The arms served on the network (reachable from here), with their state."""
+    st = state(ctx)
+    from armctl.remote import protocol as p
+    from armctl.remote.net import endpoints_from_env, open_session
+
+    session = open_session(connect=None if st.zenoh_config else endpoints_from_env(),
+                           config_file=st.zenoh_config)
+    rows: list[dict[str, Any]] = []
+    try:
+        live = session.liveliness().get(f"{pattern}/alive", timeout=timeout)
+        names = sorted({str(r.ok.key_expr)[: -len("/alive")] for r in live if r.ok is not None})
+        for n in names:
+            row: dict[str, Any] = {"name": n}
+            for r in session.get(p.key(n, "info"), timeout=timeout):
+                if r.ok is not None:
+                    with_info = p.decode_json(bytes(r.ok.payload.to_bytes()), "info")
+                    info = with_info.get("result") or {}
+                    row.update(arm=info.get("arm"), kind=info.get("kind"),
+                               simulated=info.get("simulated"))
+            rows.append(row)
+    finally:
+        session.close()
+    emit(st, rows, lambda: "\n".join(
+        f"{r['name']:<28} {r.get('arm') or '?':<14} {r.get('kind') or '':<8}"
+        f"{' simulated' if r.get('simulated') else ''}" for r in rows) or "no served arms found")
+
+
+@app.command("stop")
+@user_errors
+def stop_local(ctx: typer.Context) -> None:
+    """Stop a served arm (with --remote NAME): its move or stream ends, holding."""
+    from armctl.errors import UsageError
+
+    raise UsageError("stop acts on a served arm", hint="armctl --remote NAME stop")
+
+
+# ---------------------------------------------------------------------------- --remote NAME
+
+remote_app = typer.Typer(rich_markup_mode=None, add_completion=False)
+
+
+def _report(st: State, result: dict[str, Any], what: str) -> None:
+    tip = result.get("final_tip_mm") or []
+    head = "arrived" if result.get("arrived") else "stopped"
+    sim = " (simulated)" if result.get("simulated") else ""
+    emit(st, result, f"{head}: tip at ({', '.join(f'{v:.1f}' for v in tip)}) mm{sim} [{what}]")
+
+
+def _plan_text(result: dict[str, Any]) -> str:
+    tip = result.get("tip_mm") or []
+    lines = [f"plan: {result.get('path')} path, {result.get('steps')} steps, "
+             f"{result.get('duration_s', 0):.2f} s; tip -> "
+             f"({', '.join(f'{v:.1f}' for v in tip)}) mm"]
+    for n, j in (result.get("joints") or {}).items():
+        lines.append(f"  {n:<14} {j['start_deg']:8.2f} -> {j['goal_deg']:8.2f} deg   "
+                     f"goal {j['goal_ticks']:5d} ticks (id {j['servo_id']})")
+    lines.extend(f"  note: {n}" for n in result.get("notes") or [])
+    return "\n".join(lines)
+
+
+def _move(st: State, arm: RemoteArm, op: str, **fields: Any) -> None:
+    """Plan on the server (printed), then move: the plan is checked before anything moves."""
+    plan = arm.command(op, plan_only=True, **fields)
+    typer.echo(_plan_text(plan.get("plan", plan)), err=st.json)
+    _report(st, arm.command(op, **fields), arm.name)
+
+
+@remote_app.command("move-to-xy", context_settings=NUMERIC_ARGS)
+@user_errors
+def r_move_to_xy(
+    ctx: typer.Context,
+    x: float = typer.Argument(..., help="Target x, mm."),
+    y: float = typer.Argument(..., help="Target y, mm."),
+    z: float | None = typer.Option(None, "--z", help="Target z (height), mm, for yaw arms."),
+    pitch: float | None = typer.Option(None, "--pitch", help="Tool pitch, deg (absolute)."),
+    elbow: str = typer.Option("nearest", "--elbow", help="up, down or nearest."),
+    speed: float | None = typer.Option(None, "--speed", help="Top tip speed, mm/s.",
+                                       callback=bounded("--speed", bounds.TIP_SPEED_MM_S)),
+    duration: float | None = typer.Option(None, "--duration", help="Move duration, s.",
+                                          callback=bounded("--duration", bounds.DURATION_S)),
+    path: str = typer.Option("line", "--path", help="line (straight tip line) or joint."),
+) -> None:
+    """Move the served arm's tip to X Y (mm)."""
+    st = state(ctx)
+    from armctl.choices import ELBOWS, PATHS
+    from armctl.errors import UsageError
+
+    elbow_c, path_c = choice(elbow, ELBOWS, "--elbow"), choice(path, PATHS, "--path")
+    positive(speed, "--speed", "mm/s")
+    positive(duration, "--duration", "seconds")
+    with _connect(st, _name(st)) as arm:
+        yaw = arm.info.get("kind") == "yaw"
+        if yaw and z is None:
+            raise UsageError(f"{arm.name} is a 3-D (yaw) arm: the target needs a height",
+                             hint="give --z HEIGHT in mm (above the base)")
+        if not yaw and z is not None:
+            raise UsageError(f"{arm.name} is a planar arm: --z does not apply",
+                             hint="give x y only")
+        target = [x, y, z] if z is not None else [x, y]
+        _move(st, arm, "move_to", target=[v / 1000.0 for v in target],
+              pitch=None if pitch is None else math.radians(pitch), elbow=elbow_c, path=path_c,
+              speed=None if speed is None else speed / 1000.0, duration=duration)
+
+
+@remote_app.command("move-joints", context_settings=NUMERIC_ARGS)
+@user_errors
+def r_move_joints(
+    ctx: typer.Context,
+    assignments: list[str] = typer.Argument(..., metavar="JOINT=DEG..."),
+    duration: float | None = typer.Option(None, "--duration", help="Move duration, s.",
+                                          callback=bounded("--duration", bounds.DURATION_S)),
+) -> None:
+    """Move the served arm's joints to absolute angles (deg)."""
+    st = state(ctx)
+    from armctl.errors import UsageError
+
+    positive(duration, "--duration", "seconds")
+    targets: dict[str, float] = {}
+    for item in assignments:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep or not name.strip():
+                raise ValueError
+            targets[name.strip()] = math.radians(float(value))
+        except ValueError:
+            raise UsageError(f"{item!r} is not JOINT=DEGREES",
+                             hint="write e.g. shoulder=30 elbow=-45") from None
+    with _connect(st, _name(st)) as arm:
+        _move(st, arm, "move_joints", targets=targets, duration=duration)
+
+
+@remote_app.command("jog", context_settings=NUMERIC_ARGS)
+@user_errors
+def r_jog(
+    ctx: typer.Context,
+    joint: str = typer.Argument(..., help="Joint name."),
+    delta: float = typer.Argument(..., help="Degrees to turn it by."),
+) -> None:
+    """Turn one joint of the served arm by DELTA degrees."""
+    st = state(ctx)
+    with _connect(st, _name(st)) as arm:
+        _move(st, arm, "jog", joint=joint, delta=math.radians(delta))
+
+
+@remote_app.command("home")
+@user_errors
+def r_home(ctx: typer.Context) -> None:
+    """Move the served arm to its rest pose."""
+    st = state(ctx)
+    with _connect(st, _name(st)) as arm:
+        _move(st, arm, "home")
+
+
+@remote_app.command("gripper", context_settings=NUMERIC_ARGS)
+@user_errors
+def r_gripper(
+    ctx: typer.Context,
+    how: str = typer.Argument(..., help="open, close, or an opening in percent (0..100)."),
+    force: float | None = typer.Option(None, "--force", help="close: the holding force, %."),
+) -> None:
+    """Open, set or close (grasp) the served arm's gripper."""
+    st = state(ctx)
+    from armctl.errors import UsageError
+
+    word = {"open": 1.0, "close": 0.0, "closed": 0.0}
+    try:
+        frac = word[how] if how in word else float(how.rstrip("%")) / 100.0
+    except ValueError:
+        raise UsageError(f"gripper takes open, close or a percentage, not {how!r}",
+                         hint="e.g. armctl gripper open, or armctl gripper 40") from None
+    if not 0.0 <= frac <= 1.0:
+        raise UsageError(f"a gripper opening is 0..100 %, not {how}", hint="0 is closed")
+    with _connect(st, _name(st)) as arm:
+        if how in ("close", "closed"):
+            r = arm.grasp(force)
+            emit(st, r, f"grasp: {r.get('grasp')}")
+            return
+        if force is not None:
+            raise UsageError("--force applies to `gripper close` only")
+        _report(st, arm.gripper(frac), arm.name)
+
+
+@remote_app.command("torque")
+@user_errors
+def r_torque(
+    ctx: typer.Context,
+    switch: str = typer.Argument(..., metavar="on|off", help="on: hold position; off: limp."),
+) -> None:
+    """Switch all of the served arm's joints on (holding where they are) or off (limp)."""
+    st = state(ctx)
+    from armctl.errors import UsageError
+
+    if switch not in ("on", "off"):
+        raise UsageError(f"torque takes on or off, not {switch!r}")
+    with _connect(st, _name(st)) as arm:
+        emit(st, arm.set_torque(switch == "on"), f"torque {switch}: {arm.name}")
+
+
+@remote_app.command("stop")
+@user_errors
+def r_stop(ctx: typer.Context) -> None:
+    """Stop the served arm (always accepted): its move or stream ends at the next step,
+    holding; queued commands are cancelled."""
+    st = state(ctx)
+    with _connect(st, _name(st)) as arm:
+        r = arm.stop()
+        emit(st, r, f"stopped {arm.name} ({r.get('cancelled', 0)} queued commands cancelled)")
+
+
+def _status(ctx: typer.Context) -> None:
+    st = state(ctx)
+    with _connect(st, _name(st)) as arm:
+        s = arm.state()
+        joints = {n: round(math.degrees(v), 3) for n, v in arm.read_joints().items()}
+        tip = [round(v * 1000, 3) for v in arm.read_pose()]
+        holder = s.get("holder")
+        data = {"name": arm.name, "arm": arm.info.get("arm"), "joints_deg": joints,
+                "tip_mm": tip, "holder": holder, "health": s.get("health"),
+                "moving": s.get("moving"), "stream": s.get("stream"),
+                "age_s": round(arm.server_now() - float(s["read_t"]), 4),
+                "clock_offset_s": arm.offset, "rtt_s": arm.rtt}
+        lines = [f"  {n:<14} {v:8.2f} deg" for n, v in joints.items()]
+        lines.append(f"tip at ({', '.join(f'{v:.1f}' for v in tip)}) mm")
+        lines.append("control: " + (f"{holder['client']} (epoch {holder['epoch']})"
+                                    if isinstance(holder, dict) else "free"))
+        health = s.get("health") or {}
+        lines.append("health: " + ("ok" if health.get("ok") else str(health.get("error"))))
+        emit(st, data, "\n".join(lines))
+
+
+@remote_app.command("status")
+@user_errors
+def r_status(ctx: typer.Context) -> None:
+    """The served arm's state: joints, tip, who controls it, health."""
+    _status(ctx)
+
+
+@remote_app.command("pose")
+@user_errors
+def r_pose(ctx: typer.Context) -> None:
+    """Where the served arm is (as status)."""
+    _status(ctx)
+
+
+def _name(st: State) -> str:
+    assert st.remote is not None
+    return st.remote
+
+
+_LOCAL_TOO = ("list", "serve")
+
+
+def remote_command(name: str) -> Any:
+    """The ``--remote`` variant of command ``name``, a refusal for one without (None: the
+    command runs as it is: ``list``)."""
+    if name in _LOCAL_TOO:
+        return None
+    group = typer.main.get_command(remote_app)
+    cmds: dict[str, Any] = getattr(group, "commands", {})
+    if name in cmds:
+        return cmds[name]
+
+    @user_errors
+    def refuse() -> None:
+        from armctl.errors import UsageError
+
+        raise UsageError(f"{name} does not run against a served arm (--remote)",
+                         hint=f"--remote runs {', '.join(sorted(cmds))}")
+
+    from typer.core import TyperCommand
+
+    settings = {"ignore_unknown_options": True, "allow_extra_args": True}
+    return TyperCommand(name, callback=refuse, context_settings=settings)

@@ -1,0 +1,543 @@
+"""``armctl serve``: one arm on the network, through the very same ``Arm`` as the command line.
+
+Why this shape: the server is only a door. Every command it takes is an ``Arm`` method (plan,
+``execute``, ``follow``, ``gripper``, ...), so the ranges, the workspace, the speed limits, the
+per-step cap and the calibration gate are the ones the CLI applies, and nothing reaches the bus
+by another road. The arm is driven by one loop, in the calling (main) thread: it runs the
+queued commands one at a time, steps a streamed target at the control rate, and publishes the
+state every control period. Zenoh's threads and two small receiver threads only decode, check
+and queue; they never touch the bus. Ctrl-C and SIGTERM therefore land where they do in the CLI:
+a move holds, the loop ends, the arm's exit policy applies.
+
+Fail-safe: the arm moves only while its controlling client is heard (a command, a target or a
+heartbeat under its lease). During a move or a stream, a holder silent for ``hold_after``
+(default 0.1 s) stops it at the next control step, holding where it is; the lease then ends, so
+a client that comes back (unfrozen, reconnected) must acquire control again and its old commands
+are refused by epoch and sequence number: nothing is replayed. A client whose Zenoh liveliness
+token vanishes (its process died and its connection closed) is treated as silent at once.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import queue
+import sys
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+from armctl.errors import ArmError, MoveInterrupted, UsageError, rephrased
+from armctl.remote import protocol as p
+from armctl.remote.lease import Lease
+
+if TYPE_CHECKING:
+    from armctl.arm.core import Arm, Plan
+    from armctl.arm.follow import Follow
+
+log = logging.getLogger(__name__)
+
+DEFAULT_HOLD_AFTER = 0.1  # s, as teleop's leader timeout
+DEFAULT_LEASE_TTL = 2.0  # s
+QUEUE_DEPTH = 8
+
+
+class RemoteStop(KeyboardInterrupt):
+    """Raised from the move's step hook to stop it: ``Arm.execute`` holds on it, as on Ctrl-C."""
+
+
+def _now_ms(t: float) -> float:
+    return round(t, 6)
+
+
+class ArmServer:
+    """Serve ``arm`` (opened) on ``session`` under ``name``. ``serve()`` runs the arm's loop."""
+
+    def __init__(self, arm: Arm, session: Any, name: str, *,
+                 hold_after: float = DEFAULT_HOLD_AFTER, lease_ttl: float = DEFAULT_LEASE_TTL,
+                 clock: Callable[[], float] = time.monotonic,
+                 say: Callable[[str], None] | None = None) -> None:
+        if not (0.005 <= hold_after <= 5.0):
+            raise UsageError(f"--hold-after must be 0.005..5 s, not {hold_after}")
+        if not (hold_after < lease_ttl <= 600):
+            raise UsageError(f"--lease must be more than --hold-after and at most 600 s, "
+                             f"not {lease_ttl}")
+        self.arm = arm
+        self.session = session
+        self.name = p.check_name(name)
+        self.hold_after = float(hold_after)
+        self.clock = clock  # the server's clock: state times, silence (injectable for tests)
+        self.lease = Lease(lease_ttl, clock=clock, name=name)
+        self.period = float(arm.dt)
+        self.say = say or (lambda m: print(f"armctl serve: {name}: {m}", file=sys.stderr,
+                                           flush=True))
+        self._jobs: queue.Queue[tuple[Any, p.CmdMsg]] = queue.Queue(QUEUE_DEPTH)
+        self._lock = threading.Lock()
+        self._closing = threading.Event()
+        self._stops = 0  # stop requests so far: a move or stream ends when this changes
+        self._target: p.Target | None = None
+        # (client, epoch, seq) of the newest target taken, and of the newest command
+        self._target_seq: tuple[str, int, int] = ("", -1, -1)
+        self._last_cmd: tuple[str, int, int] = ("", -1, -1)
+        self._follow: Follow | None = None
+        self._follow_owner: tuple[str, int] = ("", -1)
+        self._follow_stops = 0
+        self._stream: dict[str, Any] | None = None  # the stream, as the state says it
+        self._moving: dict[str, Any] | None = None
+        self._goals: dict[int, int] = {}
+        self._q: list[float] | None = None
+        self._read_t = 0.0
+        self._health: dict[str, Any] = {"ok": True, "error": None}
+        self._state_seq = 0
+        self._last_pub = -math.inf
+        self.holds: list[dict[str, Any]] = []  # every fail-safe hold: why, how long silent
+        self.refused = 0  # payloads refused by the schema or the size bound
+        self._threads: list[threading.Thread] = []
+        self._declare()
+
+    # ------------------------------------------------------------------ zenoh
+    def _declare(self) -> None:
+        s, n = self.session, self.name
+        self._pub = s.declare_publisher(p.key(n, "state"))
+        self._q_info = s.declare_queryable(p.key(n, "info"))
+        self._q_ctl = s.declare_queryable(p.key(n, "ctl"))
+        self._q_cmd = s.declare_queryable(p.key(n, "cmd"))
+        self._sub = s.declare_subscriber(p.key(n, "target"), self._on_target)
+        live = s.liveliness()
+        self._clients = live.declare_subscriber(p.key(n, "clients/*"), self._on_client)
+        self._token = live.declare_token(p.key(n, "alive"))
+        for target, what in ((self._serve_info, "info"), (self._serve_ctl, "ctl"),
+                             (self._receive_cmds, "cmd")):
+            t = threading.Thread(target=target, name=f"armctl-serve-{what}", daemon=True)
+            t.start()
+            self._threads.append(t)
+
+    def close(self) -> None:
+        self._closing.set()
+        for ent in (self._token, self._clients, self._sub, self._q_cmd, self._q_ctl,
+                    self._q_info, self._pub):
+            with contextlib.suppress(Exception):
+                ent.undeclare()
+        for t in self._threads:
+            t.join(timeout=1.0)
+
+    def _reply(self, query: Any, data: dict[str, Any]) -> None:
+        data.setdefault("t", self.clock())
+        try:
+            payload = p.encode(data)
+        except Exception as exc:  # a bug: say it, and still answer
+            self.say(f"internal error: reply not encodable: {exc}")
+            payload = p.encode({"ok": False, "t": self.clock(), "error": p.error_info(
+                p.RemoteError(f"{self.name}: internal server error: {exc}"))})
+        with contextlib.suppress(Exception):  # the client may be gone: nothing to tell it
+            query.reply(query.key_expr, payload)
+        with contextlib.suppress(Exception):
+            query.drop()
+
+    def _reply_error(self, query: Any, exc: ArmError) -> None:
+        self._reply(query, {"ok": False, "error": p.error_info(exc)})
+
+    @staticmethod
+    def _payload(query: Any) -> bytes:
+        return b"" if query.payload is None else bytes(query.payload.to_bytes())
+
+    # ------------------------------------------------------------------ receivers
+    def _serve_info(self) -> None:
+        while not self._closing.is_set():
+            try:
+                query = self._q_info.recv()
+            except Exception:  # the queryable was undeclared
+                return
+            self._reply(query, {"ok": True, "result": self.info()})
+
+    def info(self) -> dict[str, Any]:
+        arm, cfg = self.arm, self.arm.config
+        grip = cfg.gripper
+        return {
+            "protocol": p.PROTOCOL, "name": self.name, "arm": cfg.name, "kind": cfg.kind,
+            "names": list(arm.names), "dims": arm.dims, "simulated": arm.simulated,
+            "needs_calibration": cfg.needs_calibration,
+            "ranges_deg": {n: [math.degrees(lo), math.degrees(hi)] for n, lo, hi in
+                           zip(arm.names, arm.joints.lower, arm.joints.upper, strict=True)},
+            "control_hz": 1.0 / self.period, "hold_after_s": self.hold_after,
+            "lease_ttl_s": self.lease.ttl, "gripper": None if grip is None else grip.name,
+        }
+
+    def _serve_ctl(self) -> None:
+        while not self._closing.is_set():
+            try:
+                query = self._q_ctl.recv()
+            except Exception:
+                return
+            try:
+                msg = p.decode_ctl(self._payload(query))
+                self._reply(query, {"ok": True, "result": self._ctl(msg)})
+            except ArmError as exc:
+                if isinstance(exc, p.ProtocolError):
+                    self.refused += 1
+                self._reply_error(query, exc)
+
+    def _ctl(self, msg: p.CtlMsg) -> dict[str, Any]:
+        if isinstance(msg, p.TimeQuery):
+            return {"server_time": self.clock()}
+        if isinstance(msg, p.Stop):
+            with self._lock:
+                self._stops += 1
+            cancelled = 0
+            while True:  # commands queued before the stop never run
+                try:
+                    query, _ = self._jobs.get_nowait()
+                except queue.Empty:
+                    break
+                cancelled += 1
+                self._reply_error(query, MoveInterrupted(
+                    f"{self.name}: cancelled by a stop from {msg.client} before it ran",
+                    hint=""))
+            self.say(f"stop from {msg.client}")
+            return {"stopped": True, "cancelled": cancelled}
+        if isinstance(msg, p.Acquire):
+            h = self.lease.acquire(msg.client)
+            return {"epoch": h.epoch, "ttl_s": self.lease.ttl, "hold_after_s": self.hold_after}
+        if isinstance(msg, p.Renew):
+            h = self.lease.heard(msg.client, msg.epoch)
+            return {"epoch": h.epoch}
+        assert isinstance(msg, p.Release)
+        self.lease.release(msg.client, msg.epoch)
+        return {"released": True}
+
+    def _receive_cmds(self) -> None:
+        while not self._closing.is_set():
+            try:
+                query = self._q_cmd.recv()
+            except Exception:
+                return
+            try:
+                msg = p.decode_cmd(self._payload(query))
+            except ArmError as exc:
+                self.refused += 1
+                self._reply_error(query, exc)
+                continue
+            try:
+                self._jobs.put_nowait((query, msg))
+            except queue.Full:
+                self._reply_error(query, p.ControlHeldError(
+                    f"{self.name} is busy: {QUEUE_DEPTH} commands are queued",
+                    hint="wait for them to finish"))
+
+    def _on_target(self, sample: Any) -> None:
+        """A streamed target or a heartbeat (Zenoh's thread: decode, check, store; no bus)."""
+        try:
+            msg = p.decode_target(bytes(sample.payload.to_bytes()))
+            self.lease.heard(msg.client, msg.epoch)
+        except ArmError:
+            self.refused += 1
+            return
+        if msg.kind == "beat":
+            return
+        with self._lock:
+            c, e, s = self._target_seq
+            if (c, e) == (msg.client, msg.epoch) and msg.seq <= s:
+                return  # late or replayed: never taken
+            self._target_seq = (msg.client, msg.epoch, msg.seq)
+            self._target = msg
+
+    def _on_client(self, sample: Any) -> None:
+        import zenoh
+
+        if sample.kind != zenoh.SampleKind.DELETE:
+            return
+        client = str(sample.key_expr).rsplit("/", 1)[-1]
+        h = self.lease.holder()
+        if h is not None and h.client == client:
+            self.lease.end(f"{client} disappeared from the network")
+            self.say(f"{client} disappeared: its lease ended")
+
+    # ------------------------------------------------------------------ the arm's loop
+    def serve(self, until: Callable[[], bool] | None = None) -> None:
+        """Run the arm's loop until ``until()`` is true, ``close()`` or Ctrl-C."""
+        self.say(f"serving {self.arm.config.name} ({'simulated' if self.arm.simulated else 'real'}"
+                 f"), hold after {self.hold_after * 1000:.0f} ms of silence")
+        next_t = self.clock()
+        while not self._closing.is_set() and not (until is not None and until()):
+            if self._follow is None:
+                try:
+                    job = self._jobs.get(timeout=max(0.0, next_t - self.clock()))
+                except queue.Empty:
+                    job = None
+                if job is not None:
+                    self._run_job(*job)
+                    next_t = self.clock()
+                    continue
+            self._cycle()
+            next_t += self.period
+            now = self.clock()
+            if self._follow is not None:
+                with contextlib.suppress(queue.Empty):  # a command during a stream
+                    self._run_job(*self._jobs.get_nowait())
+                time.sleep(max(0.0, next_t - self.clock()))
+            if next_t < now - self.period:  # late (a slow read): no burst to catch up
+                next_t = now
+
+    def _cycle(self) -> None:
+        f = self._follow
+        try:
+            if f is not None:
+                self._feed(f)
+            if self._follow is not None:
+                self._follow.step()
+                self._goals = dict(self._follow.last_goals)
+            self._read()
+            self._health = {"ok": True, "error": None}
+        except ArmError as exc:
+            self._health = {"ok": False, "error": str(exc)}
+            if self._follow is not None:
+                self._end_follow(f"the stream stopped: {exc}")
+            time.sleep(self.period)  # a bus that fails is retried at the control rate
+        self.publish()
+
+    def _read(self) -> None:
+        q = self.arm.read_vector()
+        self._read_t = self.clock()
+        self._q = [float(v) for v in q]
+
+    def _feed(self, f: Follow) -> None:
+        client, epoch = self._follow_owner
+        silent = self.lease.silent_for(client, epoch)
+        if self._stops != self._follow_stops:
+            self._end_follow("stopped by a stop request")
+            return
+        if silent > self.hold_after:
+            self._fail_safe(client, silent, "the stream")
+            return
+        with self._lock:
+            tgt, self._target = self._target, None
+        if tgt is None or (tgt.client, tgt.epoch) != (client, epoch):
+            return
+        assert self._stream is not None
+        try:
+            if tgt.kind == "tip":
+                f.set_tip(tgt.tip, None if tgt.pitch is None else float(tgt.pitch))
+            elif tgt.vector:
+                import numpy as np
+
+                f.set_vector(np.asarray(tgt.vector, float))
+            else:
+                f.set_joints(tgt.joints)
+            self._stream.update(seq=tgt.seq, error=None)
+        except (ArmError, ValueError, IndexError) as exc:
+            err = exc if isinstance(exc, ArmError) else p.ProtocolError(str(exc))
+            self._stream.update(seq=tgt.seq, error=p.error_info(err))
+        if f.saturate:
+            self._stream["held"] = [str(h) for h in f.held]
+            self._stream["workspace_hold"] = f.workspace_hold
+
+    def _fail_safe(self, client: str, silent: float, what: str) -> None:
+        why = (f"{client} silent for {silent:.3f} s (limit {self.hold_after:.3f} s)"
+               if math.isfinite(silent) else f"the lease of {client} ended"
+               f" ({self.lease.ended or 'released'})")
+        self.holds.append({"t": self.clock(), "silent_s": silent, "what": what})
+        self.lease.end(f"{client} went silent during {what}")
+        if self._follow is not None:
+            self._end_follow(f"held: {why}")
+        self.say(f"{what} held: {why}")
+
+    def _end_follow(self, why: str) -> None:
+        f, self._follow = self._follow, None
+        if f is not None:
+            f.hold()  # the servos keep their last goal: the arm holds where it is
+            f.close()
+        if self._stream is not None:
+            self._stream.update(active=False, ended=why)
+
+    def publish(self) -> None:
+        now = self.clock()
+        h = self.lease.holder()
+        tip = None
+        if self._q is not None:
+            with contextlib.suppress(ArmError):
+                tip = [float(v) for v in self.arm.tip(self._q_array())]
+        self._state_seq += 1
+        state = {
+            "name": self.name, "seq": self._state_seq, "t": now, "read_t": self._read_t,
+            "joints": (None if self._q is None
+                       else dict(zip(self.arm.names, self._q, strict=True))),
+            "tip": tip, "goals": {str(k): v for k, v in self._goals.items()},
+            "moving": self._moving, "stream": self._stream, "health": self._health,
+            "holder": None if h is None else {"client": h.client, "epoch": h.epoch,
+                                              "for_s": now - h.since,
+                                              "silent_s": now - h.heard},
+            "lease_ended": self.lease.ended, "holds": len(self.holds),
+        }
+        with contextlib.suppress(Exception):
+            self._pub.put(p.encode(state))
+        self._last_pub = now
+
+    def _q_array(self) -> Any:
+        import numpy as np
+
+        return np.asarray(self._q, float)
+
+    # ------------------------------------------------------------------ commands
+    def _run_job(self, query: Any, msg: p.CmdMsg) -> None:
+        try:
+            if isinstance(msg, p.CONTROLLED):
+                self.lease.check(msg.client, msg.epoch)
+                c, e, s = self._last_cmd
+                if (c, e) == (msg.client, msg.epoch) and msg.seq <= s:
+                    raise p.LeaseLostError(f"{self.name}: command {msg.seq} arrived after "
+                                           f"command {s}: refused (never replayed)")
+                self._last_cmd = (msg.client, msg.epoch, msg.seq)
+            result = self._command(msg)
+            self._reply(query, {"ok": True, "result": result})
+        except ArmError as exc:
+            self._reply_error(query, exc)
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM on the server: tell the client, then stop
+            self._reply_error(query, MoveInterrupted(f"{self.name}: the server is stopping",
+                                                     hint=""))
+            raise
+        except Exception as exc:  # a bug: the client gets a line, the server keeps serving
+            self.say("internal error:\n" + traceback.format_exc())
+            self._reply_error(query, p.RemoteError(f"{self.name}: internal server error: "
+                                                   f"{type(exc).__name__}: {exc}"))
+
+    def _command(self, msg: p.CmdMsg) -> dict[str, Any]:
+        arm = self.arm
+        if isinstance(msg, p.Read):
+            self._read()
+            return {"joints": dict(zip(arm.names, self._q or [], strict=True)),
+                    "tip": [float(v) for v in arm.tip(self._q_array())],
+                    "read_t": self._read_t}
+        if isinstance(msg, p.FollowStart):
+            return self._follow_start(msg)
+        if isinstance(msg, p.FollowEnd):
+            if self._follow is not None and self._follow_owner == (msg.client, msg.epoch):
+                self._end_follow("ended by its client")
+            return {"ended": True}
+        if self._follow is not None:
+            raise UsageError(f"{self.name} is following a stream: end it before other moves",
+                             hint="leave the follow() block, or stop")
+        if isinstance(msg, p.Torque):
+            arm.set_torque(msg.on)
+            return {"torque": msg.on}
+        arm.require_calibrated()  # before planning, as the CLI does; nothing written
+        if isinstance(msg, p.Grasp):
+            import dataclasses
+
+            return {"grasp": dataclasses.asdict(arm.grasp(msg.force))}
+        if isinstance(msg, p.Gripper):
+            plan = arm.plan_gripper(msg.fraction)
+            from armctl.arm.grasp import release
+
+            release(arm)
+            return self._execute(plan, msg)
+        plan = self._plan(msg)
+        if getattr(msg, "plan_only", False):
+            return {"plan": self._plan_data(plan)}
+        return self._execute(plan, msg)
+
+    def _plan(self, msg: p.CmdMsg) -> Plan:
+        arm = self.arm
+        if isinstance(msg, p.MoveTo):
+            return arm.plan_move_to(msg.target, pitch=msg.pitch, elbow=msg.elbow,
+                                    path=msg.path, speed=msg.speed, duration=msg.duration)
+        if isinstance(msg, p.MoveJoints):
+            for n in msg.targets:
+                arm.joints.index(n)
+            return arm.plan_move_joints(msg.targets, duration=msg.duration)
+        if isinstance(msg, p.Jog):
+            arm.joints.index(msg.joint)
+            return arm.plan_jog(msg.joint, msg.delta)
+        assert isinstance(msg, p.Home)
+        return arm.plan_home()
+
+    def _plan_data(self, plan: Plan) -> dict[str, Any]:
+        """What the CLI prints of a plan (``cli.common.plan_report`` says it the same way)."""
+        arm = self.arm
+        data: dict[str, Any] = {
+            "arm": arm.config.name, "simulated": arm.simulated, "path": plan.kind,
+            "duration_s": round(float(plan.path.duration), 4), "steps": plan.path.steps - 1,
+            "joints": {n: {"start_deg": round(math.degrees(a0), 3),
+                           "goal_deg": round(math.degrees(a), 3), "goal_ticks": int(t),
+                           "servo_id": sid}
+                       for n, a0, a, t, sid in zip(plan.names, plan.start, plan.goal,
+                                                   plan.ticks[-1], plan.ids, strict=True)},
+            "tip_mm": [round(float(v) * 1000, 3) for v in arm.tip(plan.goal)],
+            "notes": list(plan.notes),
+        }
+        if plan.target is not None:
+            data["target_mm"] = [round(float(v) * 1000, 3) for v in plan.target]
+        return data
+
+    def _execute(self, plan: Plan, msg: p.CmdMsg) -> dict[str, Any]:
+        """``Arm.execute`` with a step hook that publishes the state and stops the move (the
+        arm holding, as on Ctrl-C) on a stop request or a silent controller."""
+        arm = self.arm
+        stops = self._stops
+        why: list[str] = []
+        total = max(plan.path.steps - 1, 1)
+        self._moving = {"kind": plan.kind, "steps": total, "step": 0,
+                        "duration_s": float(plan.path.duration), "client": msg.client,
+                        "goal": dict(zip(arm.names, [float(v) for v in plan.goal],
+                                         strict=True))}
+        ids = list(plan.ids)
+
+        def on_step(k: int, q: Any) -> None:
+            assert self._moving is not None
+            self._moving["step"] = k
+            self._goals = {sid: int(t) for sid, t in zip(ids, plan.ticks[k], strict=True)}
+            if self._stops != stops:
+                why.append("stopped by a stop request")
+                raise RemoteStop()
+            silent = self.lease.silent_for(msg.client, msg.epoch)
+            if silent > self.hold_after:
+                why.append(f"{msg.client} went silent for {silent:.3f} s (limit "
+                           f"{self.hold_after:.3f} s)" if math.isfinite(silent)
+                           else f"the lease of {msg.client} ended")
+                self.holds.append({"t": self.clock(), "silent_s": silent, "what": "a move"})
+                self.lease.end(f"{msg.client} went silent during a move")
+                raise RemoteStop()
+            with contextlib.suppress(ArmError):
+                self._read()
+            self.publish()
+
+        data = self._plan_data(plan)
+        arm.on_step = on_step
+        try:
+            result = arm.execute(plan)
+        except MoveInterrupted as exc:
+            if not why:
+                raise  # a signal on the server itself
+            self.say(f"move held: {why[0]}")
+            raise rephrased(exc, f"{why[0]}: {exc.message}") from None
+        finally:
+            arm.on_step = None
+            self._moving = None
+            with contextlib.suppress(ArmError):
+                self._read()
+            self.publish()
+        final_tip = arm.tip(result.final)
+        data.update(arrived=result.arrived, sent=result.steps_sent,
+                    final_deg={n: round(math.degrees(v), 3)
+                               for n, v in zip(arm.names, result.final, strict=True)},
+                    final_tip_mm=[round(v * 1000, 3) for v in final_tip])
+        return data
+
+    def _follow_start(self, msg: p.FollowStart) -> dict[str, Any]:
+        if self._follow is not None:
+            if self._follow_owner == (msg.client, msg.epoch):
+                return {"following": True}
+            raise p.ControlHeldError(f"{self.name} already follows another stream")
+        f = self.arm.follow(thread=False, saturate=msg.saturate)
+        f.start()
+        self._follow = f
+        self._follow_owner = (msg.client, msg.epoch)
+        self._follow_stops = self._stops
+        with self._lock:
+            self._target = None
+        self._stream = {"active": True, "client": msg.client, "epoch": msg.epoch, "seq": -1,
+                        "error": None, "ended": None}
+        self._goals = dict(f.last_goals)
+        return {"following": True, "hz": 1.0 / self.period, "hold_after_s": self.hold_after}
