@@ -80,6 +80,7 @@ class RemoteArm:
         self.client = client_id()
         self._seq = itertools.count(1)
         self.epoch = 0
+        self._granted_t = math.inf  # when the server granted the lease (its clock)
         self._lock = threading.Lock()
         self._state: dict[str, Any] | None = None
         self._state_at = -math.inf  # local monotonic time the newest state arrived
@@ -125,7 +126,8 @@ class RemoteArm:
             self._state = st
             self._state_at = time.monotonic()
             h = st.get("holder")
-            if self.epoch and (not isinstance(h, dict) or h.get("client") != self.client
+            newer = isinstance(st.get("t"), float) and st["t"] > self._granted_t
+            if self.epoch and newer and (not isinstance(h, dict) or h.get("client") != self.client
                                or h.get("epoch") != self.epoch):
                 self.epoch = 0  # our lease ended on the server: never act as if we held it
             self._state_cv.notify_all()
@@ -145,22 +147,25 @@ class RemoteArm:
         if self._gone:
             raise p.RemoteError(self._gone)
         t0 = time.monotonic()
-        handler = self.session.get(p.key(self.name, leaf), payload=p.encode(msg),
-                                   timeout=timeout)
-        reply = None
-        while reply is None:
-            try:
-                reply = handler.try_recv()
-            except self._zenoh.ZError:  # finished without a reply
-                break
-            if reply is None:
-                if self._gone:
-                    raise p.RemoteError(f"{self._gone}, during {msg.get('op')}")
-                quiet = time.monotonic() - max(self._state_at, t0)
-                if quiet > STATE_SILENCE:
-                    raise p.RemoteError(f"{self.name}: the server stopped answering during "
-                                        f"{msg.get('op')} (no state for {quiet:.1f} s)")
-                time.sleep(0.001)
+        got: list[Any] = []
+        done = threading.Event()
+
+        def on_reply(r: Any) -> None:
+            got.append(r)
+            done.set()
+
+        self.session.get(p.key(self.name, leaf), self._zenoh.handlers.Callback(
+            on_reply, done.set), payload=p.encode(msg), timeout=timeout)
+        # wait for the reply (or the query's end), watching the server meanwhile: a move may
+        # take minutes, a server that died or froze must not
+        while not done.wait(0.05):
+            if self._gone:
+                raise p.RemoteError(f"{self._gone}, during {msg.get('op')}")
+            quiet = time.monotonic() - max(self._state_at, t0)
+            if quiet > STATE_SILENCE:
+                raise p.RemoteError(f"{self.name}: the server stopped answering during "
+                                    f"{msg.get('op')} (no state for {quiet:.1f} s)")
+        reply = got[0] if got else None
         if reply is None or reply.ok is None:
             raise p.RemoteError(f"{self.name}: no reply to {msg.get('op')} within "
                                 f"{timeout:.1f} s (at {self.where or '?'})")
@@ -219,6 +224,7 @@ class RemoteArm:
     def acquire(self) -> int:
         """Take control (the lease): one client at a time; others get ``ControlHeldError``."""
         r = self._call("ctl", {"op": "acquire", "client": self.client})
+        self._granted_t = p.finite(r.get("granted_t"), "acquire reply")
         self.epoch = int(r["epoch"])
         self._start_beat()
         return self.epoch

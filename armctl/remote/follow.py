@@ -70,7 +70,7 @@ class RemoteFollow:
             if not stream.get("active", False):
                 raise MotionError(f"{self.arm.name}: the stream ended: {stream.get('ended')}",
                                   hint="start a new follow() once the cause is gone")
-            err, seq = stream.get("error"), stream.get("seq")
+            err, seq = stream.get("error"), stream.get("error_seq")
             if err and isinstance(seq, int) and seq > self._reported:
                 self._reported = seq
                 raise p.error_from(err, self.arm.name)

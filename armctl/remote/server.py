@@ -95,25 +95,21 @@ class ArmServer:
         self._last_pub = -math.inf
         self.holds: list[dict[str, Any]] = []  # every fail-safe hold: why, how long silent
         self.refused = 0  # payloads refused by the schema or the size bound
-        self._threads: list[threading.Thread] = []
         self._declare()
 
     # ------------------------------------------------------------------ zenoh
     def _declare(self) -> None:
         s, n = self.session, self.name
         self._pub = s.declare_publisher(p.key(n, "state"))
-        self._q_info = s.declare_queryable(p.key(n, "info"))
-        self._q_ctl = s.declare_queryable(p.key(n, "ctl"))
-        self._q_cmd = s.declare_queryable(p.key(n, "cmd"))
+        # callbacks, on Zenoh's threads: info and ctl are answered there at once (no bus); a
+        # command is decoded, checked and queued for the arm's loop
+        self._q_info = s.declare_queryable(p.key(n, "info"), self._serve_info)
+        self._q_ctl = s.declare_queryable(p.key(n, "ctl"), self._serve_ctl)
+        self._q_cmd = s.declare_queryable(p.key(n, "cmd"), self._receive_cmd)
         self._sub = s.declare_subscriber(p.key(n, "target"), self._on_target)
         live = s.liveliness()
         self._clients = live.declare_subscriber(p.key(n, "clients/*"), self._on_client)
         self._token = live.declare_token(p.key(n, "alive"))
-        for target, what in ((self._serve_info, "info"), (self._serve_ctl, "ctl"),
-                             (self._receive_cmds, "cmd")):
-            t = threading.Thread(target=target, name=f"armctl-serve-{what}", daemon=True)
-            t.start()
-            self._threads.append(t)
 
     def close(self) -> None:
         self._closing.set()
@@ -121,8 +117,6 @@ class ArmServer:
                     self._q_info, self._pub):
             with contextlib.suppress(Exception):
                 ent.undeclare()
-        for t in self._threads:
-            t.join(timeout=1.0)
 
     def _reply(self, query: Any, data: dict[str, Any]) -> None:
         data.setdefault("t", self.clock())
@@ -145,13 +139,8 @@ class ArmServer:
         return b"" if query.payload is None else bytes(query.payload.to_bytes())
 
     # ------------------------------------------------------------------ receivers
-    def _serve_info(self) -> None:
-        while not self._closing.is_set():
-            try:
-                query = self._q_info.recv()
-            except Exception:  # the queryable was undeclared
-                return
-            self._reply(query, {"ok": True, "result": self.info()})
+    def _serve_info(self, query: Any) -> None:
+        self._reply(query, {"ok": True, "result": self.info()})
 
     def info(self) -> dict[str, Any]:
         arm, cfg = self.arm, self.arm.config
@@ -166,19 +155,14 @@ class ArmServer:
             "lease_ttl_s": self.lease.ttl, "gripper": None if grip is None else grip.name,
         }
 
-    def _serve_ctl(self) -> None:
-        while not self._closing.is_set():
-            try:
-                query = self._q_ctl.recv()
-            except Exception:
-                return
-            try:
-                msg = p.decode_ctl(self._payload(query))
-                self._reply(query, {"ok": True, "result": self._ctl(msg)})
-            except ArmError as exc:
-                if isinstance(exc, p.ProtocolError):
-                    self.refused += 1
-                self._reply_error(query, exc)
+    def _serve_ctl(self, query: Any) -> None:
+        try:
+            msg = p.decode_ctl(self._payload(query))
+            self._reply(query, {"ok": True, "result": self._ctl(msg)})
+        except ArmError as exc:
+            if isinstance(exc, p.ProtocolError):
+                self.refused += 1
+            self._reply_error(query, exc)
 
     def _ctl(self, msg: p.CtlMsg) -> dict[str, Any]:
         if isinstance(msg, p.TimeQuery):
@@ -200,7 +184,8 @@ class ArmServer:
             return {"stopped": True, "cancelled": cancelled}
         if isinstance(msg, p.Acquire):
             h = self.lease.acquire(msg.client)
-            return {"epoch": h.epoch, "ttl_s": self.lease.ttl, "hold_after_s": self.hold_after}
+            return {"epoch": h.epoch, "ttl_s": self.lease.ttl, "hold_after_s": self.hold_after,
+                    "granted_t": h.heard}
         if isinstance(msg, p.Renew):
             h = self.lease.heard(msg.client, msg.epoch)
             return {"epoch": h.epoch}
@@ -208,24 +193,19 @@ class ArmServer:
         self.lease.release(msg.client, msg.epoch)
         return {"released": True}
 
-    def _receive_cmds(self) -> None:
-        while not self._closing.is_set():
-            try:
-                query = self._q_cmd.recv()
-            except Exception:
-                return
-            try:
-                msg = p.decode_cmd(self._payload(query))
-            except ArmError as exc:
-                self.refused += 1
-                self._reply_error(query, exc)
-                continue
-            try:
-                self._jobs.put_nowait((query, msg))
-            except queue.Full:
-                self._reply_error(query, p.ControlHeldError(
-                    f"{self.name} is busy: {QUEUE_DEPTH} commands are queued",
-                    hint="wait for them to finish"))
+    def _receive_cmd(self, query: Any) -> None:
+        try:
+            msg = p.decode_cmd(self._payload(query))
+        except ArmError as exc:
+            self.refused += 1
+            self._reply_error(query, exc)
+            return
+        try:
+            self._jobs.put_nowait((query, msg))
+        except queue.Full:
+            self._reply_error(query, p.ControlHeldError(
+                f"{self.name} is busy: {QUEUE_DEPTH} commands are queued",
+                hint="wait for them to finish"))
 
     def _on_target(self, sample: Any) -> None:
         """A streamed target or a heartbeat (Zenoh's thread: decode, check, store; no bus)."""
@@ -326,10 +306,10 @@ class ArmServer:
                 f.set_vector(np.asarray(tgt.vector, float))
             else:
                 f.set_joints(tgt.joints)
-            self._stream.update(seq=tgt.seq, error=None)
-        except (ArmError, ValueError, IndexError) as exc:
+            self._stream.update(seq=tgt.seq)
+        except (ArmError, ValueError, IndexError) as exc:  # the latest refusal stays said
             err = exc if isinstance(exc, ArmError) else p.ProtocolError(str(exc))
-            self._stream.update(seq=tgt.seq, error=p.error_info(err))
+            self._stream.update(seq=tgt.seq, error=p.error_info(err), error_seq=tgt.seq)
         if f.saturate:
             self._stream["held"] = [str(h) for h in f.held]
             self._stream["workspace_hold"] = f.workspace_hold
@@ -538,6 +518,6 @@ class ArmServer:
         with self._lock:
             self._target = None
         self._stream = {"active": True, "client": msg.client, "epoch": msg.epoch, "seq": -1,
-                        "error": None, "ended": None}
+                        "error": None, "error_seq": -1, "ended": None}
         self._goals = dict(f.last_goals)
         return {"following": True, "hz": 1.0 / self.period, "hold_after_s": self.hold_after}
