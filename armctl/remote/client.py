@@ -19,6 +19,7 @@ What the client adds for the network:
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import itertools
 import math
@@ -32,7 +33,7 @@ from types import TracebackType
 from typing import Any
 
 from armctl.remote import protocol as p
-from armctl.remote.net import endpoints_from_env, open_session, zenoh_module
+from armctl.remote.net import direct, endpoints_from_env, open_session, zenoh_module
 
 #: a state older than this (s, at the server's clock) is not acted on
 DEFAULT_MAX_STATE_AGE = 0.5
@@ -80,6 +81,7 @@ class RemoteArm:
         self.client = client_id()
         self._seq = itertools.count(1)
         self.epoch = 0
+        self._closed = False
         self._granted_t = math.inf  # when the server granted the lease (its clock)
         self._lock = threading.Lock()
         self._state: dict[str, Any] | None = None
@@ -95,8 +97,9 @@ class RemoteArm:
         self._zenoh = zenoh
         live = session.liveliness()
         self._token = live.declare_token(p.key(name, f"clients/{self.client}"))
-        self._alive = live.declare_subscriber(p.key(name, "alive"), self._on_alive, history=True)
-        self._sub = session.declare_subscriber(p.key(name, "state"), self._on_state)
+        self._alive = live.declare_subscriber(p.key(name, "alive"), direct(self._on_alive),
+                                              history=True)
+        self._sub = session.declare_subscriber(p.key(name, "state"), direct(self._on_state))
         self._pub = session.declare_publisher(p.key(name, "target"),
                                               congestion_control=zenoh.CongestionControl.DROP,
                                               express=True)
@@ -107,6 +110,9 @@ class RemoteArm:
         self.names: tuple[str, ...] = tuple(str(n) for n in self.info.get("names", []))
         self.hold_after = p.finite(self.info.get("hold_after_s"), "info")
         self.sync_clock()
+        # a Zenoh session with Python callbacks keeps the interpreter from exiting until it is
+        # closed: a script that never closes its client must still end
+        atexit.register(self.close)
 
     # ------------------------------------------------------------------ plumbing
     def _on_alive(self, sample: Any) -> None:
@@ -154,8 +160,8 @@ class RemoteArm:
             got.append(r)
             done.set()
 
-        self.session.get(p.key(self.name, leaf), self._zenoh.handlers.Callback(
-            on_reply, done.set), payload=p.encode(msg), timeout=timeout)
+        self.session.get(p.key(self.name, leaf), direct(on_reply, done.set),
+                         payload=p.encode(msg), timeout=timeout)
         # wait for the reply (or the query's end), watching the server meanwhile: a move may
         # take minutes, a server that died or froze must not
         while not done.wait(0.05):
@@ -352,6 +358,10 @@ class RemoteArm:
 
     # ------------------------------------------------------------------ lifecycle
     def close(self) -> None:
+        atexit.unregister(self.close)
+        if self._closed:
+            return
+        self._closed = True
         self.release()
         if self._beat is not None:
             self._beat.join(timeout=1.0)

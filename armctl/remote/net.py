@@ -39,6 +39,13 @@ def zenoh_module() -> Any:
     return zenoh
 
 
+def direct(callback: Any, drop: Any = None) -> Any:
+    """A Zenoh callback run on Zenoh's own thread (``indirect=False``): no Python thread of its
+    own, which would keep the interpreter from exiting until the session is closed. Every
+    callback of armctl's is short: decode, check, store or reply."""
+    return zenoh_module().handlers.Callback(callback, drop, indirect=False)
+
+
 def endpoints_from_env() -> list[str]:
     raw = os.environ.get(CONNECT_ENV, "").strip()
     eps = [e.strip() for e in raw.split(",") if e.strip()] if raw else [DEFAULT_ENDPOINT]

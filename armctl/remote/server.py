@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any
 from armctl.errors import ArmError, MoveInterrupted, UsageError, rephrased
 from armctl.remote import protocol as p
 from armctl.remote.lease import Lease
+from armctl.remote.net import direct
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm, Plan
@@ -103,12 +104,12 @@ class ArmServer:
         self._pub = s.declare_publisher(p.key(n, "state"))
         # callbacks, on Zenoh's threads: info and ctl are answered there at once (no bus); a
         # command is decoded, checked and queued for the arm's loop
-        self._q_info = s.declare_queryable(p.key(n, "info"), self._serve_info)
-        self._q_ctl = s.declare_queryable(p.key(n, "ctl"), self._serve_ctl)
-        self._q_cmd = s.declare_queryable(p.key(n, "cmd"), self._receive_cmd)
-        self._sub = s.declare_subscriber(p.key(n, "target"), self._on_target)
+        self._q_info = s.declare_queryable(p.key(n, "info"), direct(self._serve_info))
+        self._q_ctl = s.declare_queryable(p.key(n, "ctl"), direct(self._serve_ctl))
+        self._q_cmd = s.declare_queryable(p.key(n, "cmd"), direct(self._receive_cmd))
+        self._sub = s.declare_subscriber(p.key(n, "target"), direct(self._on_target))
         live = s.liveliness()
-        self._clients = live.declare_subscriber(p.key(n, "clients/*"), self._on_client)
+        self._clients = live.declare_subscriber(p.key(n, "clients/*"), direct(self._on_client))
         self._token = live.declare_token(p.key(n, "alive"))
 
     def close(self) -> None:
