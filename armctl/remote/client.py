@@ -215,7 +215,7 @@ class RemoteArm:
         best = (math.inf, 0.0)
         for _ in range(samples):
             t0 = time.monotonic()
-            r = self._call("ctl", {"op": "time", "client": self.client}, timeout=2.0)
+            r = self._call("time", {"op": "time", "client": self.client}, timeout=2.0)
             t1 = time.monotonic()
             ts = p.finite(r.get("server_time"), "time reply")
             if t1 - t0 < best[0]:
@@ -274,7 +274,7 @@ class RemoteArm:
     def stop(self) -> dict[str, Any]:
         """Stop whatever the arm does (any client may, with or without control): a move or a
         stream ends at its next control step, holding; queued commands are cancelled."""
-        return self._call("ctl", {"op": "stop", "client": self.client}, timeout=5.0)
+        return self._call("stop", {"op": "stop", "client": self.client}, timeout=5.0)
 
     # ------------------------------------------------------------------ reading
     def state(self, max_age: float | None = None) -> dict[str, Any]:

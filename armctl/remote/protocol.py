@@ -12,8 +12,10 @@ Key expressions under the arm's name (``lab/arm1``):
 
 * ``NAME/state``  published at the control rate (``State``);
 * ``NAME/info``   queryable: the arm's description (names, ranges, limits, rates);
-* ``NAME/ctl``    queryable, answered at once, never queued behind a move: lease (acquire,
-  renew, release), stop (always accepted), time (for the clock-offset estimate);
+* ``NAME/ctl``    queryable, answered at once, never queued behind a move: the lease
+  (acquire, renew, release);
+* ``NAME/stop``   queryable, answered at once: stop (always accepted, lease or not);
+* ``NAME/time``   queryable: the server's clock (for the client's clock-offset estimate);
 * ``NAME/cmd``    queryable, executed one at a time by the arm's loop: read, plan/move (joints or
   tip), jog, home, gripper, torque, follow start/end;
 * ``NAME/target`` subscriber: the streamed targets of a follow, and the holder's heartbeats;

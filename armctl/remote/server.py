@@ -106,6 +106,12 @@ class ArmServer:
         # command is decoded, checked and queued for the arm's loop
         self._q_info = s.declare_queryable(p.key(n, "info"), direct(self._serve_info))
         self._q_ctl = s.declare_queryable(p.key(n, "ctl"), direct(self._serve_ctl))
+        # stop and time on keys of their own, so that Zenoh's access control can give a
+        # read-only client stop and the clock without control (docs/remote.md)
+        self._q_stop = s.declare_queryable(p.key(n, "stop"), direct(
+            lambda q: self._serve_ctl(q, only=p.Stop)))
+        self._q_time = s.declare_queryable(p.key(n, "time"), direct(
+            lambda q: self._serve_ctl(q, only=p.TimeQuery)))
         self._q_cmd = s.declare_queryable(p.key(n, "cmd"), direct(self._receive_cmd))
         self._sub = s.declare_subscriber(p.key(n, "target"), direct(self._on_target))
         live = s.liveliness()
@@ -115,7 +121,7 @@ class ArmServer:
     def close(self) -> None:
         self._closing.set()
         for ent in (self._token, self._clients, self._sub, self._q_cmd, self._q_ctl,
-                    self._q_info, self._pub):
+                    self._q_stop, self._q_time, self._q_info, self._pub):
             with contextlib.suppress(Exception):
                 ent.undeclare()
 
@@ -156,9 +162,11 @@ class ArmServer:
             "lease_ttl_s": self.lease.ttl, "gripper": None if grip is None else grip.name,
         }
 
-    def _serve_ctl(self, query: Any) -> None:
+    def _serve_ctl(self, query: Any, only: type | None = None) -> None:
         try:
             msg = p.decode_ctl(self._payload(query))
+            if only is not None and not isinstance(msg, only):
+                raise p.ProtocolError(f"{query.key_expr} takes {only.__name__} messages only")
             self._reply(query, {"ok": True, "result": self._ctl(msg)})
         except ArmError as exc:
             if isinstance(exc, p.ProtocolError):
