@@ -371,3 +371,56 @@ def remote_command(name: str) -> Any:
 
     settings = {"ignore_unknown_options": True, "allow_extra_args": True}
     return TyperCommand(name, callback=refuse, context_settings=settings)
+
+
+# ---------------------------------------------------------------------------- teleop
+
+
+def teleop_remote(st: State, leader_remote: str | None, follower_remote: str | None, *,
+                  leader: Any, follower: Any, leader_port: str | None,
+                  follower_port: str | None, hz: float | None, seconds: float | None,
+                  dry_run: bool, leader_timeout_ms: float | None) -> None:
+    """``armctl teleop --leader-remote A --follower-remote B`` (either side may be local:
+    ``--leader``/``--follower`` configs): ``armctl.remote.teleop``."""
+    import contextlib
+
+    from armctl.arm.connect import resolve_config
+    from armctl.arm.core import Arm
+    from armctl.clock import RealClock
+    from armctl.errors import UsageError
+    from armctl.remote import teleop as rt
+    from armctl.teleop.mapping import check_calibrated, settings_for
+
+    lcfg = resolve_config(leader) if leader is not None else None
+    fcfg = resolve_config(follower) if follower is not None else None
+    for role, cfg, remote in (("leader", lcfg, leader_remote), ("follower", fcfg, follower_remote)):
+        if cfg is None and remote is None:
+            raise UsageError(f"teleop needs the {role}: --{role}-remote NAME or --{role} "
+                             "CONFIG")
+        if cfg is not None and remote is None and not dry_run:
+            check_calibrated(cfg, role)  # before any port is opened
+    timeout = (leader_timeout_ms / 1000.0 if leader_timeout_ms is not None else
+               settings_for(lcfg, fcfg).leader_timeout if lcfg and fcfg else 0.1)
+    with contextlib.ExitStack() as stack:
+        def side(remote: str | None, cfg: Any, port: str | None) -> Any:
+            if remote is not None:
+                return stack.enter_context(_connect(st, remote))
+            arm = Arm.from_config(cfg, port=port, dry_run=dry_run, clock=RealClock())
+            return stack.enter_context(arm)
+
+        la = side(leader_remote, lcfg, leader_port)
+        fa = side(follower_remote, fcfg, follower_port)
+        mapping = rt.Mapping(tuple(la.names), tuple(fa.names), lcfg, fcfg)
+        lead = rt.LeaderSide(la, timeout)
+        lead.start()
+        rate = hz or (fa.info.get("control_hz") if follower_remote else
+                      fa.config.motion.control_hz) or 50.0
+        follow = stack.enter_context(fa.follow(saturate=True))
+        who = f"{leader_remote or la.config.name} -> {follower_remote or fa.config.name}"
+        typer.echo(f"armctl: teleop {who} at {rate:.0f} Hz; leader timeout "
+                   f"{timeout * 1000:.0f} ms; Ctrl-C stops (the follower holds)", err=True)
+        s = rt.run(lead, follow, mapping, hz=float(rate), seconds=seconds)
+    emit(st, {"cycles": s.cycles, "sent": s.sent, "stale": s.stale, "held": s.held},
+         f"teleop: {s.sent} targets sent in {s.cycles} cycles; {s.stale} without a fresh "
+         "leader reading (the follower kept its target)")
+

@@ -310,9 +310,21 @@ def teleop(
     dry_run: bool = _DRY,
     leader_timeout_ms: float | None = _TIMEOUT,
     threads: bool = _THREADS,
+    leader_remote: str | None = typer.Option(None, "--leader-remote", help="The leader is the "
+                                             "arm served under this name (armctl serve)."),
+    follower_remote: str | None = typer.Option(None, "--follower-remote", help="The follower "
+                                               "is the arm served under this name."),
 ) -> None:
     """The follower arm mirrors the leader arm (moved by hand), joint by joint, within the
     follower's limits; held at a range edge where the leader goes beyond it."""
+    if leader_remote or follower_remote:  # across processes or hosts: docs/remote.md
+        from armctl.cli.commands_remote import teleop_remote
+
+        teleop_remote(state(ctx), leader_remote, follower_remote, leader=leader,
+                      follower=follower, leader_port=leader_port, follower_port=follower_port,
+                      hz=hz, seconds=seconds, dry_run=dry_run,
+                      leader_timeout_ms=leader_timeout_ms)
+        return
     _session(state(ctx), leader, follower, leader_port, follower_port, hz, seconds, dry_run,
              leader_timeout_ms, None, threads)
 

@@ -92,7 +92,7 @@ def test_serving_off_the_loopback_needs_authentication(listen: str, tmp_path: Pa
     assert r.returncode == 2 and "without authentication" in r.stderr
     # a Zenoh config without TLS client certificates or user/password is refused too
     cfg = tmp_path / "zenoh.json5"
-    cfg.write_text('{ mode: "peer", listen: { endpoints: ["%s"] } }' % ep)
+    cfg.write_text('{ mode: "peer", listen: { endpoints: ["' + ep + '"] } }')
     r = armctl("--config", str(SO101), "--dry-run", "--zenoh-config", str(cfg), "serve",
                endpoint=ep, timeout=60)
     assert r.returncode == 3 and "refusing to serve off the loopback" in r.stderr
