@@ -342,6 +342,50 @@ def r_pose(ctx: typer.Context) -> None:
     _status(ctx)
 
 
+@remote_app.command("view")
+@user_errors
+def r_view(
+    ctx: typer.Context,
+    host: str = typer.Option("127.0.0.1", "--host", help="Address the page listens on."),
+    http_port: int = typer.Option(8080, "--http-port", help="TCP port of the page."),
+    no_browser: bool = typer.Option(False, "--no-browser", help="Only print the URL."),
+) -> None:
+    """Draw the served arm live in the browser, read-only (Stop stops it). --config: the
+    served arm's config, for the drawing."""
+    st = state(ctx)
+    from armctl.arm.connect import assumed_start
+    from armctl.arm.core import Arm
+    from armctl.cli.common import load_config
+    from armctl.clock import RealClock
+    from armctl.errors import ConfigError
+    from armctl.view import require_viser, start_following
+    from armctl.view.remote_source import RemoteFollower
+
+    if not 0 <= http_port <= 65535:
+        raise ConfigError(f"--http-port must be 0..65535, not {http_port}")
+    require_viser()
+    cfg = load_config(st)
+    # the drawing's arm: never opened, no port read (the served arm's process owns its port)
+    arm = Arm.from_config(cfg, dry_run=True, start=assumed_start(cfg), clock=RealClock())
+    remote = _connect(st, _name(st))
+    follower = RemoteFollower(remote, arm)
+    # the Follower face, duck-typed (armctl.view.remote_source says which of it)
+    session, server = start_following(arm, follower, host=host,  # type: ignore[arg-type]
+                                      port=http_port)
+    try:
+        typer.echo(f"armctl: view of {remote.name} at {server.url} (read-only; Ctrl-C to stop)")
+        if not no_browser:
+            import webbrowser
+
+            webbrowser.open(server.url)
+        import threading
+
+        threading.Event().wait()
+    finally:
+        server.close()
+        session.close()
+
+
 def _name(st: State) -> str:
     assert st.remote is not None
     return st.remote

@@ -56,6 +56,12 @@ class Served:
         wire = self.arm.bus.sim
         return tuple(int(wire.servos[sid].peek("goal_position")) for sid in self.arm.joints.ids)
 
+    def present_angles(self) -> Any:
+        """Where the emulated horns are (read off the emulator, not through the served bus)."""
+        wire = self.arm.bus.sim
+        return self.arm.joints.to_angles([int(wire.servos[sid].peek("present_position"))
+                                          for sid in self.arm.joints.ids])
+
     def goal_angles(self) -> Any:
         return self.arm.joints.to_angles(list(self.goal_ticks()))
 
