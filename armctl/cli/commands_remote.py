@@ -8,6 +8,7 @@ command without a remote variant is refused with --remote, before anything is se
 
 from __future__ import annotations
 
+import contextlib
 import math
 import socket
 from typing import TYPE_CHECKING, Any
@@ -101,12 +102,20 @@ def list_arms(
     """The arms served on the network (reachable from here), with their state."""
     st = state(ctx)
     from armctl.remote import protocol as p
-    from armctl.remote.net import endpoints_from_env, open_session
+    from armctl.remote.net import direct, endpoints_from_env, open_session
 
     session = open_session(connect=None if st.zenoh_config else endpoints_from_env(),
                            config_file=st.zenoh_config)
     rows: list[dict[str, Any]] = []
+    states: dict[str, dict[str, Any]] = {}
+
+    def on_state(sample: Any) -> None:  # the newest state of each arm, while we look
+        with contextlib.suppress(p.ProtocolError):
+            states[str(sample.key_expr)[: -len("/state")]] = p.decode_json(
+                bytes(sample.payload.to_bytes()), "state")
+
     try:
+        sub = session.declare_subscriber(f"{pattern}/state", direct(on_state))
         live = session.liveliness().get(f"{pattern}/alive", timeout=timeout)
         names = sorted({str(r.ok.key_expr)[: -len("/alive")] for r in live if r.ok is not None})
         for n in names:
@@ -118,11 +127,26 @@ def list_arms(
                     row.update(arm=info.get("arm"), kind=info.get("kind"),
                                simulated=info.get("simulated"))
             rows.append(row)
+        sub.undeclare()
     finally:
         session.close()
-    emit(st, rows, lambda: "\n".join(
-        f"{r['name']:<28} {r.get('arm') or '?':<14} {r.get('kind') or '':<8}"
-        f"{' simulated' if r.get('simulated') else ''}" for r in rows) or "no served arms found")
+    for row in rows:
+        s = states.get(row["name"]) or {}
+        holder = s.get("holder")
+        tip = s.get("tip")
+        row.update(tip_mm=[round(float(v) * 1000, 1) for v in tip] if isinstance(tip, list)
+                   else None, controlled_by=holder.get("client") if isinstance(holder, dict)
+                   else None, moving=bool(s.get("moving")),
+                   healthy=(s.get("health") or {}).get("ok"))
+
+    def line(r: dict[str, Any]) -> str:
+        tip = "" if r["tip_mm"] is None else f" tip ({', '.join(map(str, r['tip_mm']))}) mm"
+        who = f" controlled by {r['controlled_by']}" if r["controlled_by"] else " free"
+        return (f"{r['name']:<24} {r.get('arm') or '?':<10} {r.get('kind') or '':<7}"
+                f"{' simulated' if r.get('simulated') else ''}{tip}{who}"
+                f"{' moving' if r['moving'] else ''}")
+
+    emit(st, rows, lambda: "\n".join(line(r) for r in rows) or "no served arms found")
 
 
 @app.command("stop")

@@ -76,7 +76,10 @@ def test_jog_gripper_torque_stop_home(served_cli: str) -> None:
 def test_list_shows_the_served_arm(served_cli: str) -> None:
     r = armctl("--json", "list", endpoint=served_cli)
     assert r.returncode == 0, r.stderr
-    assert [a["name"] for a in json.loads(r.stdout)] == ["lab/arm1"]
+    rows = json.loads(r.stdout)
+    assert [a["name"] for a in rows] == ["lab/arm1"]
+    assert rows[0]["arm"] == "so101" and rows[0]["simulated"] is True
+    assert rows[0]["controlled_by"] is None and len(rows[0]["tip_mm"]) == 3
 
 
 def test_no_server_is_a_clear_error() -> None:
@@ -96,3 +99,45 @@ def test_serving_off_the_loopback_needs_authentication(listen: str, tmp_path: Pa
     r = armctl("--config", str(SO101), "--dry-run", "--zenoh-config", str(cfg), "serve",
                endpoint=ep, timeout=60)
     assert r.returncode == 3 and "refusing to serve off the loopback" in r.stderr
+
+
+def test_a_client_without_credentials_is_refused(tmp_path: Path) -> None:
+    """Zenoh's user/password authentication, configured by --zenoh-config (on loopback here:
+    no certificates needed to show it): the client with the password drives the arm, one
+    without (or with a wrong one) reaches nothing."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    users = tmp_path / "users.txt"
+    users.write_text("operator:s3cret\n")
+    server_cfg = tmp_path / "server.json5"
+    server_cfg.write_text(json.dumps({
+        "mode": "peer", "scouting": {"multicast": {"enabled": False}},
+        "listen": {"endpoints": [ep]},
+        "transport": {"auth": {"usrpwd": {"user": "arm", "password": "arm-pw",
+                                          "dictionary_file": str(users)}}}}))
+
+    def client_cfg(user: str, password: str) -> Path:
+        p = tmp_path / f"client-{user}-{password}.json5"
+        p.write_text(json.dumps({
+            "mode": "peer", "scouting": {"multicast": {"enabled": False}},
+            "listen": {"endpoints": []}, "connect": {"endpoints": [ep]},
+            "transport": {"auth": {"usrpwd": {"user": user, "password": password}}}}))
+        return p
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "armctl", "--config", str(SO101), "--dry-run", "--zenoh-config",
+         str(server_cfg), "serve", "--name", "lab/arm1"], env=env(ep), text=True, cwd=ROOT,
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        assert proc.stderr is not None
+        for line in proc.stderr:
+            if "serving" in line:
+                break
+        ok = armctl("--zenoh-config", str(client_cfg("operator", "s3cret")), "--remote",
+                    "lab/arm1", "jog", "shoulder_pan", "5", endpoint=ep)
+        assert ok.returncode == 0, ok.stderr
+        for args in (("--zenoh-config", str(client_cfg("operator", "wrong"))), ()):
+            r = armctl(*args, "--remote", "lab/arm1", "jog", "shoulder_pan", "5", endpoint=ep)
+            assert r.returncode == 6 and "no served arm answers" in r.stderr, r.stderr
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
