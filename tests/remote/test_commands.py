@@ -17,6 +17,7 @@ from armctl.errors import (
     CalibrationError,
     JointLimitError,
     KinematicsError,
+    MotionError,
     MoveInterrupted,
     UnreachableError,
     WorkspaceError,
@@ -261,3 +262,26 @@ def test_malformed_and_oversized_payloads_are_refused(serve_arm: Any) -> None:
         # and the server keeps serving
         arm.move_joints({"shoulder_pan": 0.1}, duration=1.0)
     assert served.goal_ticks() != before
+
+
+def test_stop_ends_a_stream_and_it_stays_ended(serve_arm: Any) -> None:
+    served = serve_arm()
+    with client(served) as a, client(served) as b:
+        lo = np.radians([a.info["ranges_deg"][n][0] for n in a.names]) + 0.01
+        hi = np.radians([a.info["ranges_deg"][n][1] for n in a.names]) - 0.01
+        q = np.clip(a.read_vector(), lo, hi)
+        with a.follow() as f:
+            q[0] = math.radians(40)
+            f.set_vector(q)
+            while served.goal_angles()[0] < math.radians(5):
+                time.sleep(0.01)
+            b.stop()
+            time.sleep(0.3)
+            held = served.goal_ticks()
+            assert served.goal_angles()[0] < math.radians(38)
+            with pytest.raises(MotionError, match="stream ended"):
+                for _ in range(50):
+                    f.set_vector(q)
+                    time.sleep(0.02)
+            time.sleep(0.3)
+            assert served.goal_ticks() == held

@@ -36,7 +36,7 @@ def _wait(cond: Any, timeout: float = 5.0) -> None:
 
 def test_the_view_draws_a_served_arm_and_says_when_it_is_gone(serve_arm: Any) -> None:
     served = serve_arm()
-    session, remote = _session(served)
+    session, _remote = _session(served)
     try:
         session.poll_once()
         snap = session.snapshot()
@@ -66,7 +66,7 @@ def test_the_view_draws_a_served_arm_and_says_when_it_is_gone(serve_arm: Any) ->
 
 def test_the_views_stop_stops_the_served_arm(serve_arm: Any) -> None:
     served = serve_arm()
-    session, remote = _session(served)
+    session, _remote = _session(served)
     errors: list[BaseException] = []
     try:
         with connect(served.name, endpoints=[served.endpoint]) as driver:
