@@ -116,6 +116,11 @@ class RemoteArm:
 
     # ------------------------------------------------------------------ plumbing
     def _on_alive(self, sample: Any) -> None:
+        if sample.kind != self._zenoh.SampleKind.DELETE:
+            # back (the connection restored): reachable again; the lease it held did not
+            # survive (the server ended it when this client vanished), so nothing resumes
+            self._gone = None
+            return
         if sample.kind == self._zenoh.SampleKind.DELETE:
             self._gone = f"{self.name}: the served arm went away (its server stopped or the " \
                 "network to it was cut)"

@@ -8,6 +8,7 @@ loaded 2-core machine; the measured figures are printed (``pytest -s``)."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import signal
 import subprocess
@@ -18,6 +19,7 @@ from typing import Any
 
 import pytest
 
+from armctl.errors import ArmError
 from armctl.remote import connect
 from armctl.remote import protocol as p
 from tests.remote.conftest import SO101, env, free_port, python
@@ -28,6 +30,7 @@ SLACK = 0.15  # a control period, the sampler's, and a busy machine's scheduling
 STREAM = """
 import math, time
 import numpy as np
+from armctl.errors import ArmError
 from armctl.remote import connect
 arm = connect("lab/arm1")
 lo = np.radians([arm.info["ranges_deg"][n][0] for n in arm.names]) + 0.01
@@ -47,6 +50,7 @@ with arm.follow() as f:
 
 MOVE = """
 import math
+from armctl.errors import ArmError
 from armctl.remote import connect
 arm = connect("lab/arm1")
 print("moving", flush=True)
@@ -197,3 +201,60 @@ def test_a_frozen_server_state_is_not_acted_on() -> None:
         server.send_signal(signal.SIGCONT)
         server.kill()
         server.wait()
+
+
+def test_a_cut_connection_holds_and_a_restored_one_replays_nothing(serve_arm: Any) -> None:
+    """The client reaches the arm through a relay; cutting it mid-stream closes the
+    connection (the server's side notices the client's liveliness token vanish, or its
+    silence): the arm holds. Restored, Zenoh reconnects by itself; the stream stays over, the
+    old lease is refused, and a fresh command acquires a new one."""
+    from tests.remote.relay import Relay
+
+    served = serve_arm(hold_after=HOLD)
+    relay = Relay(int(served.endpoint.rsplit(":", 1)[1]))
+    try:
+        with connect("lab/arm1", endpoints=[f"tcp/127.0.0.1:{relay.port}"]) as arm:
+            import numpy as np
+
+            lo = np.radians([arm.info["ranges_deg"][n][0] for n in arm.names]) + 0.01
+            hi = np.radians([arm.info["ranges_deg"][n][1] for n in arm.names]) - 0.01
+            q = np.clip(arm.read_vector(), lo, hi)
+            old_epoch = 0
+            with arm.follow() as f:
+                old_epoch = arm.epoch
+                t0 = time.monotonic()
+                stop = threading.Event()
+
+                def stream() -> None:
+                    while not stop.is_set():
+                        q[0] = math.radians(40 * math.sin(time.monotonic() - t0))
+                        with contextlib.suppress(ArmError):
+                            f.set_vector(q)
+                        time.sleep(0.01)
+
+                t = threading.Thread(target=stream, daemon=True)
+                t.start()
+                _moving(served)
+                t_cut = time.monotonic()
+                relay.cut()
+                took = _held_after(served, t_cut)
+                print(f"\ncut: last goal {took * 1000:.0f} ms after the cut")
+                assert took <= HOLD + SLACK
+                held = served.goal_ticks()
+                relay.restore()
+                deadline = time.monotonic() + 20
+                while arm.gone is not None or time.monotonic() - t_cut < 1.0:
+                    assert time.monotonic() < deadline, "zenoh did not reconnect"
+                    time.sleep(0.05)
+                time.sleep(0.5)
+                stop.set()
+                t.join()
+                assert served.goal_ticks() == held  # nothing the stream sent was taken
+                with pytest.raises(ArmError):
+                    f.set_vector(q)
+            assert old_epoch and served.server.lease.epoch == old_epoch  # none granted since
+            arm.move_joints({"shoulder_pan": 0.1}, duration=1.0)  # a new lease, fresh
+            assert arm.epoch > old_epoch
+            assert served.goal_angles()[0] == pytest.approx(0.1, abs=0.005)
+    finally:
+        relay.close()
