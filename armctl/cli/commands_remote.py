@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import math
 import socket
+import time
 from typing import TYPE_CHECKING, Any
 
 import typer
@@ -127,6 +128,9 @@ def list_arms(
                     row.update(arm=info.get("arm"), kind=info.get("kind"),
                                simulated=info.get("simulated"))
             rows.append(row)
+        deadline = time.monotonic() + timeout  # a state of each, published at its control rate
+        while any(n not in states for n in names) and time.monotonic() < deadline:
+            time.sleep(0.01)
         sub.undeclare()
     finally:
         session.close()

@@ -37,6 +37,7 @@ class RemoteFollower:
         self.remote = remote
         self.arm = arm
         self.port = remote.name
+        remote.state()  # a first fresh state, or a RemoteError saying why there is none
 
     def exists(self) -> bool:
         return self.remote.gone is None

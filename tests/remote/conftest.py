@@ -85,8 +85,9 @@ def serve_arm(tmp_path: Path) -> Iterator[Any]:
         session = open_session(listen=[ep], serving=True)
         arm.open()
         # hold_after: these tests are not about the bound (test_faults.py is), and a loaded
-        # 2-core machine can pause a thread for 100 ms
-        kw.setdefault("hold_after", 0.5)
+        # 2-core machine can pause a thread for well over 100 ms
+        kw.setdefault("hold_after", 2.0)
+        kw.setdefault("lease_ttl", 5.0)
         server = ArmServer(arm, session, name, say=lambda m: None, **kw)
         served = Served(arm, server, ep, name)
         stop = threading.Event()
