@@ -96,6 +96,9 @@ class ArmServer:
         self._last_pub = -math.inf
         self.holds: list[dict[str, Any]] = []  # every fail-safe hold: why, how long silent
         self.refused = 0  # payloads refused by the schema or the size bound
+        self._pub_lock = threading.Lock()
+        self._keepalive = threading.Thread(target=self._keep_publishing, daemon=True,
+                                           name="armctl-serve-keepalive")
         self._declare()
 
     # ------------------------------------------------------------------ zenoh
@@ -117,6 +120,16 @@ class ArmServer:
         live = s.liveliness()
         self._clients = live.declare_subscriber(p.key(n, "clients/*"), direct(self._on_client))
         self._token = live.declare_token(p.key(n, "alive"))
+        self._keepalive.start()
+
+    def _keep_publishing(self) -> None:
+        """While the arm's loop is in a long call with no step (a move's arrival wait, a
+        grasp), the state still goes out, with its old read time: the server is alive (clients
+        wait on), the reading is as old as it says (clients do not act on it)."""
+        quiet = max(4 * self.period, 0.1)
+        while not self._closing.wait(quiet / 2):
+            if self.clock() - self._last_pub > quiet:
+                self.publish()
 
     def close(self) -> None:
         self._closing.set()
@@ -289,8 +302,9 @@ class ArmServer:
 
     def _read(self) -> None:
         q = self.arm.read_vector()
-        self._read_t = self.clock()
-        self._q = [float(v) for v in q]
+        t = self.clock()
+        self._q = [float(v) for v in q]  # before its time: a state never looks newer than it is
+        self._read_t = t
 
     def _feed(self, f: Follow) -> None:
         client, epoch = self._follow_owner
@@ -342,6 +356,10 @@ class ArmServer:
             self._stream.update(active=False, ended=why)
 
     def publish(self) -> None:
+        with self._pub_lock:
+            self._publish()
+
+    def _publish(self) -> None:
         now = self.clock()
         h = self.lease.holder()
         tip = None
@@ -527,6 +545,7 @@ class ArmServer:
         with self._lock:
             self._target = None
         self._stream = {"active": True, "client": msg.client, "epoch": msg.epoch, "seq": -1,
-                        "error": None, "error_seq": -1, "ended": None}
+                        "error": None, "error_seq": -1, "ended": None, "held": [],
+                        "workspace_hold": None}
         self._goals = dict(f.last_goals)
         return {"following": True, "hz": 1.0 / self.period, "hold_after_s": self.hold_after}
