@@ -62,9 +62,10 @@ class LeaderSide:
         from armctl.remote.client import RemoteArm
 
         if isinstance(self.arm, RemoteArm):
-            try:
-                st = self.arm.state(max_age=self.timeout)
-            except p.StaleStateError:
+            if self.arm.gone:
+                raise p.RemoteError(self.arm.gone)
+            st = self.arm.latest_state  # never waited for: the loop goes on at its rate
+            if st is None or self.arm.server_now() - float(st["read_t"]) > self.timeout:
                 return None
             joints = st.get("joints")
             if not isinstance(joints, dict):

@@ -66,3 +66,34 @@ def test_a_served_follower_tracks_a_served_leader(serve_arm: Any) -> None:
     finally:
         proc.kill()
         proc.wait()
+
+
+def test_a_leader_that_goes_away_leaves_the_follower_holding(serve_arm: Any) -> None:
+    leader = serve_arm(name="lab/leader")
+    follower = serve_arm(name="lab/arm1")
+    e = env(f"{leader.endpoint},{follower.endpoint}")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "armctl", "teleop", "--leader-remote", "lab/leader",
+         "--follower-remote", "lab/arm1", "--seconds", "20"], env=e, cwd=ROOT, text=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        assert proc.stderr is not None
+        assert "teleop lab/leader -> lab/arm1" in proc.stderr.readline()
+        for _ in range(10):
+            _hand(leader, "shoulder_pan", 1.0)
+            time.sleep(0.05)
+        want = _leader_angle(leader, "shoulder_pan")
+        deadline = time.monotonic() + 5
+        while abs(follower.goal_angles()[0] - want) > math.radians(1.0):
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        leader.server.close()  # the leader's server goes away
+        _, err = proc.communicate(timeout=20)
+        assert proc.returncode == 6 and "lab/leader" in err, err
+        held = follower.goal_ticks()
+        time.sleep(0.5)
+        assert follower.goal_ticks() == held
+        assert follower.server.lease.holder() is None  # the teleop released (or lost) it
+    finally:
+        proc.kill()
+        proc.wait()
