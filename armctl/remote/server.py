@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 from armctl.errors import ArmError, MoveInterrupted, UsageError, rephrased
 from armctl.remote import protocol as p
+from armctl.remote import report
 from armctl.remote.lease import Lease
 from armctl.remote.net import direct
 
@@ -163,17 +164,8 @@ class ArmServer:
         self._reply(query, {"ok": True, "result": self.info()})
 
     def info(self) -> dict[str, Any]:
-        arm, cfg = self.arm, self.arm.config
-        grip = cfg.gripper
-        return {
-            "protocol": p.PROTOCOL, "name": self.name, "arm": cfg.name, "kind": cfg.kind,
-            "names": list(arm.names), "dims": arm.dims, "simulated": arm.simulated,
-            "needs_calibration": cfg.needs_calibration,
-            "ranges_deg": {n: [math.degrees(lo), math.degrees(hi)] for n, lo, hi in
-                           zip(arm.names, arm.joints.lower, arm.joints.upper, strict=True)},
-            "control_hz": 1.0 / self.period, "hold_after_s": self.hold_after,
-            "lease_ttl_s": self.lease.ttl, "gripper": None if grip is None else grip.name,
-        }
+        return report.info(self.arm, self.name, hold_after=self.hold_after,
+                           lease_ttl=self.lease.ttl, period=self.period)
 
     def _serve_ctl(self, query: Any, only: type | None = None) -> None:
         try:
@@ -461,22 +453,7 @@ class ArmServer:
         return arm.plan_home()
 
     def _plan_data(self, plan: Plan) -> dict[str, Any]:
-        """What the CLI prints of a plan (``cli.common.plan_report`` says it the same way)."""
-        arm = self.arm
-        data: dict[str, Any] = {
-            "arm": arm.config.name, "simulated": arm.simulated, "path": plan.kind,
-            "duration_s": round(float(plan.path.duration), 4), "steps": plan.path.steps - 1,
-            "joints": {n: {"start_deg": round(math.degrees(a0), 3),
-                           "goal_deg": round(math.degrees(a), 3), "goal_ticks": int(t),
-                           "servo_id": sid}
-                       for n, a0, a, t, sid in zip(plan.names, plan.start, plan.goal,
-                                                   plan.ticks[-1], plan.ids, strict=True)},
-            "tip_mm": [round(float(v) * 1000, 3) for v in arm.tip(plan.goal)],
-            "notes": list(plan.notes),
-        }
-        if plan.target is not None:
-            data["target_mm"] = [round(float(v) * 1000, 3) for v in plan.target]
-        return data
+        return report.plan_data(self.arm, plan)
 
     def _execute(self, plan: Plan, msg: p.CmdMsg) -> dict[str, Any]:
         """``Arm.execute`` with a step hook that publishes the state and stops the move (the
