@@ -10,20 +10,23 @@ Per N it reports:
   clock offset estimated by ``RemoteArm.sync_clock``; on one host it is ~0), p50 / p99;
 * the server process's CPU per arm (``/proc/PID/stat``, user + system) idle-serving and while
   every arm follows a stream, in percent of one core;
-* the streamed-target rate: targets this client puts per second per arm, and the targets each
-  server applies per second (distinct stream sequence numbers in its states: at most its control
-  rate, 50 Hz, by design), beside a local ``Follow`` stepped on the same simulated bus as fast as
-  it goes (what local teleop's follower side costs).
+* the streamed-target rate: targets this client puts per second per arm, the streams the
+  fail-safe held (a server too starved to hear its client within ``hold_after``, 1 s here),
+  and the targets each server applies per second (distinct stream sequence numbers in its
+  states: at most its control rate, 50 Hz, by design), beside a local ``Follow`` stepped on
+  the same simulated bus as fast as it goes (what local teleop's follower side costs).
 
-    python scripts/bench_remote.py [--arms 1 4 16] [--seconds 3]
+    python scripts/bench_remote.py [--arms 1 4 16] [--seconds 3] [--processes]
 
 The servers are one process with one Zenoh session and one thread per arm's loop (``ArmServer.
-serve``), as one host serving a row of arms would run them; each arm has its own simulated bus.
+serve``), each arm with its own simulated bus; with ``--processes``, one process per arm (as
+``armctl serve`` runs), each with its own session.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import socket
 import statistics
@@ -39,8 +42,8 @@ sys.path.insert(0, str(ROOT))
 SO101 = ROOT / "config" / "so101.toml"
 
 
-def serve(n: int, endpoint: str) -> None:
-    """The server process: N arms under bench/arm0..N-1, until stdin closes."""
+def serve(n: int, endpoint: str, first: int = 0) -> None:
+    """The server process: N arms under bench/armFIRST.., until stdin closes."""
     from armctl.arm.core import Arm
     from armctl.clock import RealClock
     from armctl.remote.net import open_session
@@ -52,7 +55,7 @@ def serve(n: int, endpoint: str) -> None:
     for k in range(n):
         arm = Arm.from_config(SO101, dry_run=True, clock=RealClock())
         arm.open()
-        srv = ArmServer(arm, session, f"bench/arm{k}", say=lambda m: None, hold_after=1.0)
+        srv = ArmServer(arm, session, f"bench/arm{first + k}", say=lambda m: None, hold_after=1.0)
         servers.append(srv)
         t = threading.Thread(target=srv.serve, kwargs={"until": stop.is_set}, daemon=True)
         t.start()
@@ -97,21 +100,30 @@ def local_follow_rate(seconds: float) -> float:
         return n / (time.perf_counter() - t0)
 
 
-def bench(n: int, seconds: float) -> dict[str, Any]:
+def bench(n: int, seconds: float, processes: bool = False) -> dict[str, Any]:
     import numpy as np
 
+    from armctl.errors import ArmError
     from armctl.remote import connect
     from armctl.remote import protocol as p
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    ep = f"tcp/127.0.0.1:{port}"
-    server = subprocess.Popen([sys.executable, __file__, "--serve", str(n), ep],
-                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-    assert server.stdout is not None and server.stdin is not None
-    assert server.stdout.readline().strip() == "ready"
-    arms = [connect(f"bench/arm{k}", endpoints=[ep]) for k in range(n)]
+    servers: list[subprocess.Popen[str]] = []
+    eps: list[str] = []
+    for k in range(n if processes else 1):
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        ep = f"tcp/127.0.0.1:{port}"
+        # one process serving all N, or (--processes) one process per arm
+        args = ["--serve", "1", ep, "--first", str(k)] if processes else ["--serve", str(n), ep]
+        servers.append(subprocess.Popen([sys.executable, __file__, *args],
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True))
+        eps.append(ep)
+    for server in servers:
+        assert server.stdout is not None
+        assert server.stdout.readline().strip() == "ready"
+    arms = [connect(f"bench/arm{k}", endpoints=[eps[k] if processes else eps[0]])
+            for k in range(n)]
     out: dict[str, Any] = {"arms": n}
     try:
         ctl, cmd = [], []
@@ -132,11 +144,13 @@ def bench(n: int, seconds: float) -> dict[str, Any]:
 
         from armctl.remote.net import direct
 
-        sub = arms[0].session.declare_subscriber("bench/*/state", direct(on_state))
-        c0 = cpu_s(server.pid)
+        subs = [a.session.declare_subscriber(p.key(a.name, "state"), direct(on_state))
+                for a in arms]  # each on its own session (with --processes, its own server)
+        c0 = sum(cpu_s(sv.pid) for sv in servers)
         time.sleep(seconds)
-        idle = (cpu_s(server.pid) - c0) / seconds / n * 100
-        sub.undeclare()
+        idle = (sum(cpu_s(sv.pid) for sv in servers) - c0) / seconds / n * 100
+        for sub in subs:
+            sub.undeclare()
         out["state_latency_ms"] = (pct(lat, 0.5) * 1e3, pct(lat, 0.99) * 1e3)
         out["states_per_s_per_arm"] = len(lat) / seconds / n
         out["cpu_idle_pct_per_arm"] = idle
@@ -149,12 +163,19 @@ def bench(n: int, seconds: float) -> dict[str, Any]:
         hi = np.radians([info["ranges_deg"][nm][1] for nm in arms[0].names]) - 0.01
         q = np.clip(arms[0].read_vector(), lo, hi)
         seqs: list[set[int]] = [set() for _ in arms]
+        lost: dict[int, str] = {}
         sent = 0
-        c0, t0 = cpu_s(server.pid), time.monotonic()
+        c0, t0 = sum(cpu_s(sv.pid) for sv in servers), time.monotonic()
         while time.monotonic() - t0 < seconds:
             q[0] = 0.5 * np.sin(time.monotonic() - t0)
             for k, f in enumerate(follows):
-                f.set_vector(q)
+                if k in lost:
+                    continue
+                try:
+                    f.set_vector(q)
+                except ArmError as exc:  # the fail-safe: the server held it (starved, silent)
+                    lost[k] = exc.message
+                    continue
                 st = arms[k].latest_state or {}
                 seq = (st.get("stream") or {}).get("seq")
                 if isinstance(seq, int) and seq >= 0:
@@ -162,16 +183,21 @@ def bench(n: int, seconds: float) -> dict[str, Any]:
             sent += 1
             time.sleep(0.01)
         took = time.monotonic() - t0
-        out["cpu_stream_pct_per_arm"] = (cpu_s(server.pid) - c0) / took / n * 100
+        out["cpu_stream_pct_per_arm"] = (sum(cpu_s(sv.pid) for sv in servers) - c0) / took \
+            / n * 100
         out["targets_put_per_s_per_arm"] = sent / took
         out["targets_applied_per_s_per_arm"] = statistics.mean(len(s) for s in seqs) / took
+        out["streams_held"] = len(lost)
         for f in follows:
-            f.close()
+            with contextlib.suppress(ArmError):
+                f.close()
     finally:
         for a in arms:
             a.close()
-        server.stdin.close()
-        server.wait(timeout=30)
+        for server in servers:
+            assert server.stdin is not None
+            server.stdin.close()
+            server.wait(timeout=30)
     return out
 
 
@@ -179,23 +205,27 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--arms", type=int, nargs="+", default=[1, 4, 16])
     ap.add_argument("--seconds", type=float, default=3.0)
+    ap.add_argument("--processes", action="store_true",
+                    help="one server process per arm (default: one process serving all)")
     ap.add_argument("--serve", nargs=2, metavar=("N", "ENDPOINT"), help=argparse.SUPPRESS)
+    ap.add_argument("--first", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.serve:
-        serve(int(args.serve[0]), args.serve[1])
+        serve(int(args.serve[0]), args.serve[1], args.first)
         return
     print(f"local Follow.step on the simulated bus: {local_follow_rate(args.seconds):.0f} "
           "steps/s (one arm, this process)")
     print(f"{'arms':>4} {'ctl rtt ms':>13} {'cmd rtt ms':>13} {'state lat ms':>13} "
-          f"{'states/s':>8} {'cpu%/arm idle':>13} {'stream':>7} {'put/s':>6} {'applied/s':>9}")
+          f"{'states/s':>8} {'cpu%/arm idle':>13} {'stream':>7} {'put/s':>6} {'applied/s':>9} "
+          f"{'held':>4}")
     for n in args.arms:
-        r = bench(n, args.seconds)
+        r = bench(n, args.seconds, args.processes)
         print(f"{n:>4} {r['ctl_rtt_ms'][0]:6.2f}/{r['ctl_rtt_ms'][1]:6.2f} "
               f"{r['cmd_rtt_ms'][0]:6.2f}/{r['cmd_rtt_ms'][1]:6.2f} "
               f"{r['state_latency_ms'][0]:6.2f}/{r['state_latency_ms'][1]:6.2f} "
               f"{r['states_per_s_per_arm']:8.1f} {r['cpu_idle_pct_per_arm']:13.1f} "
               f"{r['cpu_stream_pct_per_arm']:7.1f} {r['targets_put_per_s_per_arm']:6.0f} "
-              f"{r['targets_applied_per_s_per_arm']:9.1f}", flush=True)
+              f"{r['targets_applied_per_s_per_arm']:9.1f} {r['streams_held']:4d}", flush=True)
 
 
 if __name__ == "__main__":

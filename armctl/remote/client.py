@@ -110,8 +110,7 @@ class RemoteArm:
         self.names: tuple[str, ...] = tuple(str(n) for n in self.info.get("names", []))
         self.hold_after = p.finite(self.info.get("hold_after_s"), "info")
         self.sync_clock()
-        # a Zenoh session with Python callbacks keeps the interpreter from exiting until it is
-        # closed: a script that never closes its client must still end
+        # a script that never closes its client still releases control and its session at exit
         atexit.register(self.close)
 
     # ------------------------------------------------------------------ plumbing
@@ -121,11 +120,10 @@ class RemoteArm:
             # survive (the server ended it when this client vanished), so nothing resumes
             self._gone = None
             return
-        if sample.kind == self._zenoh.SampleKind.DELETE:
-            self._gone = f"{self.name}: the served arm went away (its server stopped or the " \
-                "network to it was cut)"
-            with self._state_cv:
-                self._state_cv.notify_all()
+        self._gone = f"{self.name}: the served arm went away (its server stopped or the " \
+            "network to it was cut)"
+        with self._state_cv:
+            self._state_cv.notify_all()
 
     def _on_state(self, sample: Any) -> None:
         try:
@@ -261,20 +259,17 @@ class RemoteArm:
         while not self._beat_stop.wait(period):
             if not self.epoch:
                 continue
-            with self._lock:
-                seq = next(self._seq)
             msg = dict(self._target or {"kind": "beat"})
-            msg.update(client=self.client, epoch=self.epoch, seq=seq)
-            with contextlib.suppress(Exception):
+            with self._lock, contextlib.suppress(Exception):  # sent in sequence order
+                msg.update(client=self.client, epoch=self.epoch, seq=next(self._seq))
                 self._pub.put(p.encode(msg))
 
     def put_target(self, fields: dict[str, Any]) -> None:
         """Stream a target (the follow's); the heartbeat re-sends the newest one."""
-        with self._lock:
-            seq = next(self._seq)
-        msg = {**fields, "client": self.client, "epoch": self.epoch, "seq": seq}
         self._target = fields
-        self._pub.put(p.encode(msg))
+        with self._lock:  # sent in sequence order (the heartbeat sends too)
+            msg = {**fields, "client": self.client, "epoch": self.epoch, "seq": next(self._seq)}
+            self._pub.put(p.encode(msg))
 
     def stop(self) -> dict[str, Any]:
         """Stop whatever the arm does (any client may, with or without control): a move or a

@@ -81,7 +81,7 @@ class ArmServer:
         self._closing = threading.Event()
         self._stops = 0  # stop requests so far: a move or stream ends when this changes
         self._target: p.Target | None = None
-        # (client, epoch, seq) of the newest target taken, and of the newest command
+        # (client, epoch, seq) of the newest target or heartbeat taken, and of the newest command
         self._target_seq: tuple[str, int, int] = ("", -1, -1)
         self._last_cmd: tuple[str, int, int] = ("", -1, -1)
         self._follow: Follow | None = None
@@ -225,18 +225,21 @@ class ArmServer:
         """A streamed target or a heartbeat (Zenoh's thread: decode, check, store; no bus)."""
         try:
             msg = p.decode_target(bytes(sample.payload.to_bytes()))
-            self.lease.heard(msg.client, msg.epoch)
         except ArmError:
             self.refused += 1
-            return
-        if msg.kind == "beat":
             return
         with self._lock:
             c, e, s = self._target_seq
             if (c, e) == (msg.client, msg.epoch) and msg.seq <= s:
-                return  # late or replayed: never taken
+                return  # late or replayed: neither taken nor counted as the client heard
+            try:
+                self.lease.heard(msg.client, msg.epoch)
+            except ArmError:  # not the holder's, or of an ended lease
+                self.refused += 1
+                return
             self._target_seq = (msg.client, msg.epoch, msg.seq)
-            self._target = msg
+            if msg.kind != "beat":
+                self._target = msg
 
     def _on_client(self, sample: Any) -> None:
         import zenoh
