@@ -6,6 +6,7 @@ range edge as local teleop does."""
 from __future__ import annotations
 
 import math
+import signal
 import subprocess
 import sys
 import time
@@ -38,7 +39,7 @@ def test_a_served_follower_tracks_a_served_leader(serve_arm: Any) -> None:
     e = env(f"{leader.endpoint},{follower.endpoint}")
     proc = subprocess.Popen(
         [sys.executable, "-m", "armctl", "teleop", "--leader-remote", "lab/leader",
-         "--follower-remote", "lab/arm1", "--seconds", "8"], env=e, cwd=ROOT, text=True,
+         "--follower-remote", "lab/arm1", "--seconds", "25"], env=e, cwd=ROOT, text=True,
         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         assert proc.stderr is not None
@@ -57,12 +58,19 @@ def test_a_served_follower_tracks_a_served_leader(serve_arm: Any) -> None:
         # beyond the follower's range: held at its edge, never past it
         hi = float(follower.arm.joints.upper[0])
         _hand(leader, "shoulder_pan", math.degrees(hi - want) + 15)
-        time.sleep(2.0)
+        deadline = time.monotonic() + 15  # ~90 deg at <= 60 deg/s, on a loaded machine
+        while abs(follower.goal_angles()[0] - hi) > math.radians(0.5):
+            assert time.monotonic() < deadline, (follower.goal_angles()[0], hi)
+            assert follower.goal_angles()[0] <= hi + 1e-9
+            time.sleep(0.05)
+        time.sleep(0.5)
         assert follower.goal_angles()[0] == pytest.approx(hi, abs=math.radians(0.5))
-        assert follower.goal_angles()[0] <= hi + 1e-9
-        out, err = proc.communicate(timeout=30)
-        assert proc.returncode == 0, err
-        assert "targets sent" in out
+        proc.send_signal(signal.SIGINT)  # Ctrl-C: teleop stops, the follower holds
+        _, err = proc.communicate(timeout=30)
+        assert proc.returncode == 130 and "interrupted" in err, err
+        held = follower.goal_ticks()
+        time.sleep(0.5)
+        assert follower.goal_ticks() == held
     finally:
         proc.kill()
         proc.wait()
