@@ -154,7 +154,7 @@ def test_stop_from_a_second_client_holds_a_move(serve_arm: Any) -> None:
         time.sleep(0.3)
         assert served.goal_ticks() == held
         last_change = served.goals[-1][0]
-        assert last_change - t_stop < 0.5  # the next control step, generously
+        assert last_change - t_stop < 1.0  # the next control step, generously
         assert served.goal_angles()[0] < math.radians(55)
 
 

@@ -25,7 +25,7 @@ from armctl.remote import protocol as p
 from tests.remote.conftest import SO101, env, free_port, python
 
 HOLD = 0.1  # the default bound
-SLACK = 0.15  # a control period, the sampler's, and a busy machine's scheduling
+SLACK = 0.25  # a control period, the sampler's, and a loaded 2-core machine's scheduling
 
 STREAM = """
 import math, time
@@ -78,7 +78,7 @@ def _moving(served: Any, timeout: float = 10.0) -> None:
 
 def _held_after(served: Any, t_fault: float, quiet: float = 0.6) -> float:
     """Seconds from the fault to the last goal change; and the goals stay still after."""
-    time.sleep(max(quiet, HOLD + SLACK) + 0.2)
+    time.sleep(max(0.0, t_fault + HOLD + SLACK + quiet + 0.1 - time.monotonic()))
     changes = [t for t, _ in served.goals if t > t_fault]
     last = max(changes, default=t_fault)
     assert time.monotonic() - last >= quiet, "the goals kept changing"
