@@ -88,6 +88,19 @@ def serve(
 def _connect(st: State, name: str) -> RemoteArm:
     from armctl.remote import connect
 
+    if st.remote is not None:  # the options of a local arm mean nothing for a served one
+        local = [o for o, on in (("--dry-run", st.dry_run), ("--port", st.port is not None),
+                                 ("--physics", st.physics), ("--trace", st.trace),
+                                 ("--allow-uncalibrated", st.allow_uncalibrated)) if on]
+        if local:
+            from armctl.errors import UsageError
+
+            raise UsageError(
+                f"{', '.join(local)} do{'es' if len(local) == 1 else ''} not apply with "
+                f"--remote: the served arm is {name}, as its server was started",
+                hint="a dry run of a served arm is its server's: armctl --dry-run serve ...; "
+                "to see a plan first, the served commands print it before moving")
+
     return connect(name, zenoh_config=st.zenoh_config)
 
 

@@ -55,6 +55,8 @@ def test_move_to_xy_moves_the_served_arm(served_cli: str) -> None:
     (("jog", "nope", "10"), 2, "nope"),
     (("calibrate",), 2, "does not run against a served arm"),
     (("gripper", "half"), 2, "gripper takes"),
+    (("--dry-run", "move-to-xy", "200", "50", "--z", "100"), 2, "--dry-run does not apply"),
+    (("--port", "/dev/ttyUSB0", "jog", "shoulder_pan", "5"), 2, "--port does not apply"),
 ])
 def test_refusals_exit_with_the_readme_codes(served_cli: str, args: tuple[str, ...], code: int,
                                              words: str) -> None:
