@@ -142,14 +142,24 @@ class RemoteArm:
             self._state_cv.notify_all()
 
     def _get_info(self, timeout: float) -> dict[str, Any]:
-        replies = list(self.session.get(p.key(self.name, "info"), timeout=timeout))
-        for r in replies:
+        """The served arm's description; refused if more than one server answers as this name
+        (two hosts serving "lab/arm1" by mistake: a command would move both arms)."""
+        infos: list[dict[str, Any]] = []
+        # every reply, not consolidated into one: two servers must show as two
+        for r in self.session.get(p.key(self.name, "info"), timeout=timeout,
+                                  consolidation=self._zenoh.ConsolidationMode.NONE):
             if r.ok is not None:
                 data = p.decode_json(bytes(r.ok.payload.to_bytes()), "info reply")
                 if data.get("ok") and isinstance(data.get("result"), dict):
-                    result: dict[str, Any] = data["result"]
-                    return result
-        raise p.RemoteError(f"no served arm answers as {self.name} (at {self.where or '?'})")
+                    infos.append(data["result"])
+        if len(infos) > 1:
+            raise p.RemoteError(f"{len(infos)} servers answer as {self.name}: refusing to drive "
+                                "any of them (a command would reach them all)",
+                                hint="serve each arm under a name of its own (--name)")
+        if not infos:
+            raise p.RemoteError(f"no served arm answers as {self.name} "
+                                f"(at {self.where or '?'})")
+        return infos[0]
 
     def _call(self, leaf: str, msg: dict[str, Any], timeout: float = 10.0) -> dict[str, Any]:
         """One query; its reply's result, or the error it carries, raised as its own type."""
@@ -164,7 +174,8 @@ class RemoteArm:
             done.set()
 
         self.session.get(p.key(self.name, leaf), direct(on_reply, done.set),
-                         payload=p.encode(msg), timeout=timeout)
+                         payload=p.encode(msg), timeout=timeout,
+                         consolidation=self._zenoh.ConsolidationMode.NONE)
         # wait for the reply (or the query's end), watching the server meanwhile: a move may
         # take minutes, a server that died or froze must not
         while not done.wait(0.05):

@@ -105,6 +105,12 @@ class ArmServer:
     # ------------------------------------------------------------------ zenoh
     def _declare(self) -> None:
         s, n = self.session, self.name
+        # one server per name: a second one would take the same commands (the clients refuse
+        # a name two servers answer to; this says it where it is started, as far as it sees)
+        for r in s.liveliness().get(p.key(n, "alive"), timeout=0.3):
+            if r.ok is not None:
+                raise UsageError(f"{n} is already served on the network",
+                                 hint="serve this arm under another --name")
         self._pub = s.declare_publisher(p.key(n, "state"))
         # callbacks, on Zenoh's threads: info and ctl are answered there at once (no bus); a
         # command is decoded, checked and queued for the arm's loop

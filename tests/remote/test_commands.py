@@ -285,3 +285,29 @@ def test_stop_ends_a_stream_and_it_stays_ended(serve_arm: Any) -> None:
                     time.sleep(0.02)
             time.sleep(0.3)
             assert served.goal_ticks() == held
+
+
+def test_two_servers_under_one_name_are_refused(serve_arm: Any) -> None:
+    """Two arms served as lab/arm1 by mistake (each on its own endpoint, so neither saw the
+    other): a client that reaches both refuses to drive either: a command would move both."""
+    a = serve_arm()
+    b = serve_arm()
+    before = (a.goal_ticks(), b.goal_ticks())
+    with pytest.raises(p.RemoteError, match="2 servers answer as lab/arm1"):
+        connect("lab/arm1", endpoints=[a.endpoint, b.endpoint])
+    assert (a.goal_ticks(), b.goal_ticks()) == before
+
+
+def test_a_second_server_it_can_see_is_refused(serve_arm: Any) -> None:
+    from armctl.errors import UsageError
+    from armctl.remote.net import open_session
+    from armctl.remote.server import ArmServer
+
+    served = serve_arm()
+    session = open_session(connect=[served.endpoint])
+    try:
+        time.sleep(0.2)
+        with pytest.raises(UsageError, match="already served"):
+            ArmServer(served.arm, session, served.name)
+    finally:
+        session.close()
