@@ -311,3 +311,18 @@ def test_a_second_server_it_can_see_is_refused(serve_arm: Any) -> None:
             ArmServer(served.arm, session, served.name)
     finally:
         session.close()
+
+
+def test_torque_off_and_on_holding_where_it_is(serve_arm: Any) -> None:
+    served = serve_arm()
+    wire = served.arm.bus.sim
+    ids = served.arm.joints.ids
+    with client(served) as arm:
+        arm.set_torque(False)
+        assert not any(wire.servos[sid].torque_on for sid in ids)
+        wire.servos[ids[0]].turn_by_hand(200)  # moved by hand while limp
+        arm.set_torque(True)
+        assert all(wire.servos[sid].torque_on for sid in ids)
+        # it holds where it was put, not where its old goal was
+        present = served.present_angles()
+        assert np.allclose(served.goal_angles(), present, atol=math.radians(0.5))
