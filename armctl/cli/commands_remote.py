@@ -60,6 +60,9 @@ def serve(
     """Serve the arm on the network (Zenoh): its state, and its commands through the same
     checks as here. Ctrl-C stops serving; the arm holds, then its exit policy applies."""
     st = state(ctx)
+    from armctl.remote import require_remote
+
+    require_remote()  # before the arm is made: a missing extra changes nothing
     from armctl.cli.common import make_arm
     from armctl.clock import RealClock
     from armctl.remote import protocol as p
@@ -86,7 +89,9 @@ def serve(
 
 
 def _connect(st: State, name: str) -> RemoteArm:
-    from armctl.remote import connect
+    from armctl.remote import connect, require_remote
+
+    require_remote()
 
     if st.remote is not None:  # the options of a local arm mean nothing for a served one
         local = [o for o, on in (("--dry-run", st.dry_run), ("--port", st.port is not None),
@@ -115,6 +120,9 @@ def list_arms(
 ) -> None:
     """The arms served on the network (reachable from here), with their state."""
     st = state(ctx)
+    from armctl.remote import require_remote
+
+    require_remote()
     from armctl.remote import protocol as p
     from armctl.remote.net import direct, endpoints_from_env, open_session
 

@@ -9,11 +9,26 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from armctl.remote.client import RemoteArm
 
-__all__ = ["connect"]
+__all__ = ["connect", "require_remote"]
+
+INSTALL_HINT = "pip install 'armctl[remote]'"
+
+
+def require_remote() -> None:
+    """eclipse-zenoh and msgspec, or a one-line error saying how to install them (before
+    anything is opened: a missing extra changes nothing on the bus)."""
+    for module, package in (("zenoh", "eclipse-zenoh"), ("msgspec", "msgspec")):
+        try:
+            __import__(module)
+        except ImportError:
+            from armctl.errors import ArmError
+
+            raise ArmError(f"arms on the network need {package}", hint=INSTALL_HINT) from None
 
 
 def connect(name: str, **kwargs: Any) -> RemoteArm:
     """The arm served as ``name`` (``armctl.remote.client.connect``)."""
+    require_remote()
     from armctl.remote.client import connect as _connect
 
     return _connect(name, **kwargs)

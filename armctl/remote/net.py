@@ -24,18 +24,15 @@ from armctl.errors import ConfigError, UsageError
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 CONNECT_ENV = "ARMCTL_ZENOH_CONNECT"
-INSTALL_HINT = "install the remote extra: pip install 'armctl[remote]'"
 
 
 def zenoh_module() -> Any:
     """``import zenoh``, or a one-line error saying how to install it."""
-    try:
-        import zenoh
-    except ImportError:
-        from armctl.remote.protocol import RemoteError
+    from armctl.remote import require_remote
 
-        raise RemoteError("the remote arm features need eclipse-zenoh",
-                          hint=INSTALL_HINT) from None
+    require_remote()
+    import zenoh
+
     return zenoh
 
 
