@@ -32,6 +32,7 @@ nav:
   - Geometry: geometry.md
   - Config reference: config-reference.md
   - Physics: physics.md
+  - Arms on the network: remote.md
   - Live view: live-view.md
   - Security: security.md
   - Architecture: architecture.md

@@ -27,6 +27,7 @@ def _app() -> typer.Typer:
         commands_doctor,
         commands_init,
         commands_kinematics,
+        commands_remote,
         commands_replay,
         commands_servo,
         commands_teleop,
