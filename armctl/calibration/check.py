@@ -123,10 +123,9 @@ def calibrate_command(cfg: ArmConfig, port: str | None = None) -> str:
     where = f"armctl --config {cfg.path}" if cfg.path is not None else "armctl"
     if cfg.bus.backend != "sim" and not cfg.bus.port:  # as printed, it must find the arm
         where += f" --port {port or 'DEVICE'}"
-    imported = bool(cfg.joints) and all(
-        j.homing_offset is not None and abs(math.degrees(j.min_rad + j.max_rad)) <= 0.2
-        for j in cfg.joints)
-    if cfg.needs_calibration and imported:
+    # imported: every joint has its homing offset and the arm still needs calibrating (a range
+    # wider than a URDF's limits is narrowed on import, so its middle is no test of an import)
+    if cfg.needs_calibration and ranges_known(cfg):
         return f"{where} calibrate --zero-only"
     return f"{where} calibrate"
 
