@@ -17,12 +17,11 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 from armctl.errors import ConfigError
 
 if TYPE_CHECKING:
-    from armctl.config.loader import JointConfig
     from armctl.kinematics.chain import Chain
     from armctl.kinematics.urdf import Description
 
@@ -31,6 +30,21 @@ BUILTIN = "armctl:"
 
 #: rounding allowed between a config range (degrees, as written) and a URDF limit (radians)
 LIMIT_SLACK_RAD = math.radians(0.01)
+
+
+class ConfigJoint(Protocol):
+    """What the URDF check needs of a ``[[joints]]`` entry (a ``config.loader.JointConfig``):
+    its name, role and recorded range. A Protocol, so the loader, which calls this module, is
+    not imported by it."""
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def role(self) -> str: ...
+    @property
+    def min_rad(self) -> float: ...
+    @property
+    def max_rad(self) -> float: ...
 
 
 @dataclass(frozen=True)
@@ -49,7 +63,7 @@ class UrdfGeometry:
 
 
 def load_geometry(urdf: str, base_frame: str | None, tip_frame: str,
-                  config_path: Path | None, joints: Sequence[JointConfig]) -> UrdfGeometry:
+                  config_path: Path | None, joints: Sequence[ConfigJoint]) -> UrdfGeometry:
     """Load ``urdf`` (relative to the config file) and check ``joints`` against it."""
     where = str(config_path) if config_path else None
     desc, p = _description(urdf, config_path)
@@ -90,7 +104,7 @@ def _description(urdf: str, config_path: Path | None) -> tuple[Description, Path
 
 
 def _checked(desc: Description, p: Path, base_frame: str | None, tip_frame: str,
-             where: str | None, joints: Sequence[JointConfig]) -> UrdfGeometry:
+             where: str | None, joints: Sequence[ConfigJoint]) -> UrdfGeometry:
     chain = desc.chain(base_frame, tip_frame)
     in_urdf = {j.name: j for j in desc.joints.values()}
     for jc in joints:

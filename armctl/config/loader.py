@@ -539,8 +539,7 @@ def _parse_joint(t: Reader | None, i: int, root: Reader, bus: BusConfig,
     role = one_of(role_text, ROLES)
     if role is None:
         raise t.err("role", f"unknown role {role_text!r}", hint=f"use one of {ROLES}")
-    from armctl.plan.joints import ticks_at, ticks_per_rad
-    from armctl.plan.model import resolution
+    from armctl.plan.joints import resolution, ticks_at, ticks_per_rad
 
     encoder = resolution(model.name)  # the encoder's range (the resolution may be overridden)
     zero = t.get("zero_ticks", int)

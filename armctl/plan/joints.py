@@ -28,6 +28,25 @@ from armctl.errors import JointLimitError, UsageError
 _EPS = 1e-9
 
 
+@dataclass(frozen=True)
+class Resolution:
+    """A servo's position numbers as a joint uses them."""
+
+    ticks_per_turn: float  # the config's override, else the model's
+    tick_min: int  # the encoder's range (the servo model's)
+    tick_max: int
+
+
+def resolution(model_name: str, ticks_per_turn: float | None = None) -> Resolution:
+    """The resolution of a joint on servo model ``model_name`` (``ticks_per_turn``: the config's
+    override, None for the model's own). Config parsing calls this before any ``JointMap``
+    exists, to check a range in ticks."""
+    from armctl.bus.models import model_by_name  # tables only; no SDK import
+
+    m = model_by_name(model_name)
+    return Resolution(float(ticks_per_turn or m.ticks_per_turn), m.position_min, m.position_max)
+
+
 #: a float, or a numpy array of them (every argument of one call the same kind)
 Num = TypeVar("Num", float, np.ndarray)
 

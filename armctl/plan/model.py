@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from armctl.errors import ConfigError
-from armctl.plan.joints import Joint, JointMap
+from armctl.plan.joints import Joint, JointMap, Resolution, resolution
 
 if TYPE_CHECKING:
     from armctl.choices import ArmKind
@@ -33,25 +33,6 @@ if TYPE_CHECKING:
 
 
 # ------------------------------------------------------------------------------- one joint
-
-
-@dataclass(frozen=True)
-class Resolution:
-    """A servo's position numbers as a joint uses them."""
-
-    ticks_per_turn: float  # the config's override, else the model's
-    tick_min: int  # the encoder's range (the servo model's)
-    tick_max: int
-
-
-def resolution(model_name: str, ticks_per_turn: float | None = None) -> Resolution:
-    """The resolution of a joint on servo model ``model_name`` (``ticks_per_turn``: the config's
-    override, None for the model's own). Config parsing calls this before any ``JointMap``
-    exists, to check a range in ticks."""
-    from armctl.bus.models import model_by_name  # tables only; no SDK import
-
-    m = model_by_name(model_name)
-    return Resolution(float(ticks_per_turn or m.ticks_per_turn), m.position_min, m.position_max)
 
 
 def joint_of(jc: JointConfig) -> Joint:
