@@ -95,7 +95,7 @@ def record_dataset(st: State, root: Path, *, leader: Path | None, follower: Path
     teleop = leader is not None or follower is not None or (dry and st.config is None)
     pair = None
     if teleop:  # the arms are made here (their configs checked), their ports opened later
-        from armctl.cli.commands_teleop import open_pair
+        from armctl.cli.pairs import open_pair
 
         pair = open_pair(st, leader, follower, leader_port, follower_port, dry)
         cfg = pair[1].config
@@ -193,7 +193,7 @@ def _teleop(st: State, writer: Any, um: Any, cfg: ArmConfig, settings: Any, cams
 
     import numpy as np
 
-    from armctl.cli.commands_teleop import StatusLine, enter_arm
+    from armctl.cli.pairs import StatusLine, enter_arm
     from armctl.record.session import KeyReader, Session, cameras_running
     from armctl.teleop.loop import ScriptedHand, Teleop
 
@@ -342,7 +342,7 @@ def replay_dataset(st: State, root: Path, episode: int, speed: float, plot: Path
     if meta.get("calibration") not in (None, _calibration(cfg)):
         typer.echo("armctl: note: the dataset was recorded with another calibration of the "
                    "arm; its values are mapped through this one, as LeRobot would", err=True)
-    from armctl.cli.commands_replay import play
+    from armctl.cli.playback import play
 
     play(st, rec, f"episode {episode} of {root}", speed, plot)
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -16,14 +15,14 @@ import typer
 from armctl.bounds import CONTROL_HZ, Bound
 from armctl.cli.app import State, app, emit, state, user_errors
 from armctl.cli.checks import bounded, output_file
+from armctl.cli.pairs import StatusLine, enter_arm, open_pair
 from armctl.errors import ArmError
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
     from armctl.config.loader import ArmConfig
-    from armctl.errors import BusError
     from armctl.record.recorder import Recorder
-    from armctl.teleop.loop import Status, Summary
+    from armctl.teleop.loop import Summary
 
 #: how long a session may be asked to last (--seconds): a week is beyond any session
 SESSION_S = Bound("s", 0.0, 7 * 24 * 3600.0, positive=True)
@@ -63,142 +62,6 @@ _TIMEOUT = typer.Option(None, "--leader-timeout-ms", help="Hold the follower aft
                         callback=bounded("--leader-timeout-ms", LEADER_TIMEOUT_MS))
 
 
-def _demo() -> ArmConfig:
-    from importlib import resources
-
-    from armctl.config import loader as config
-
-    text = resources.files("armctl").joinpath("data/demo-so101.toml").read_text(encoding="utf-8")
-    return config.loads(text)
-
-
-def _configs(st: State, leader: Path | None, follower: Path | None,
-             dry: bool) -> tuple[ArmConfig, ArmConfig]:
-    from armctl.arm.connect import resolve_config
-    from armctl.errors import ConfigError
-
-    if st.port:
-        raise ConfigError("--port is ambiguous with two arms",
-                          hint="use --leader-port and --follower-port")
-    if leader is None and follower is None and dry:
-        typer.echo("armctl: teleop dry run with the built-in simulated SO-101 as leader and "
-                   "follower; pass --leader/--follower for your arms", err=True)
-        return _demo(), _demo()
-    if leader is None or follower is None:
-        raise ConfigError("teleop needs both --leader LEADER.toml and --follower FOLLOWER.toml",
-                          hint="or add --dry-run to see it on the simulated bus")
-    out = []
-    for option, path in (("--leader", leader), ("--follower", follower)):
-        try:
-            out.append(resolve_config(path))
-        except ConfigError as exc:  # the option that named the file, not --config
-            exc.hint = exc.hint.replace("--config", option)
-            raise
-    return out[0], out[1]
-
-
-def _open_pair(st: State, leader: Path | None, follower: Path | None, leader_port: str | None,
-               follower_port: str | None, dry: bool) -> tuple[Arm, Arm]:
-    from armctl.cli.common import announce
-    from armctl.clock import RealClock
-    from armctl.teleop.loop import check_calibrated, settings_for
-
-    lcfg, fcfg = _configs(st, leader, follower, dry)
-    check_calibrated(lcfg, "leader")  # before any port is opened
-    check_calibrated(fcfg, "follower")
-    settings_for(lcfg, fcfg)  # the [teleop] table (margin, scales, map) too: a config error
-    sub = State(config=None, dry_run=dry, json=st.json, trace=st.trace)
-    announce(lcfg, sub)
-    announce(fcfg, sub)
-    roles = (("leader", lcfg, leader_port), ("follower", fcfg, follower_port))
-    for role, cfg, port in roles:  # both, before either port is opened
-        if not (dry or cfg.bus.backend == "sim" or port or cfg.bus.port):
-            from armctl.bus.discovery import no_port_error
-
-            raise no_port_error(
-                f"no serial port configured for the {role} arm {cfg.name!r}",
-                option=f"--{role}-port",
-                extra="set bus.port in its config, or add --dry-run to simulate")
-    clock = RealClock()  # one time base for both arms, the real one (also in a dry run)
-    # the ports are opened by ``_enter`` (the leader's closed again if the follower's fails)
-    la, fa = (_open_one(st, role, cfg, port, dry, clock) for role, cfg, port in roles)
-    return la, fa
-
-
-def _open_one(st: State, role: str, cfg: ArmConfig, port: str | None, dry: bool,
-              clock: Any) -> Arm:
-    from armctl.arm.connect import trace_printer
-    from armctl.arm.core import Arm
-    from armctl.errors import BusError
-
-    trace = trace_printer(cfg) if st.trace else None
-    start = None
-    if dry and cfg.bus.backend != "sim":
-        # with a port, the real arm's pose is read (read-only) and the simulation starts there
-        from armctl.arm.connect import dry_run_start
-
-        try:
-            start = dry_run_start(cfg, port, trace=trace)
-        except BusError as exc:
-            raise _for_role(exc, role) from None
-        said = start.describe().replace("--port", f"--{role}-port")
-        typer.echo(f"armctl: {role} {cfg.name}: dry run: {said}", err=True)
-    return Arm.from_config(cfg, port=port, dry_run=dry, clock=clock, trace=trace, start=start)
-
-
-def _for_role(exc: BusError, role: str) -> BusError:
-    """A port error of one of the two arms: which arm, and the option that names its port."""
-    from armctl.errors import rephrased
-
-    err = rephrased(exc, f"the {role} arm: {exc.message}")
-    err.hint = exc.hint.replace("--port", f"--{role}-port")
-    return err
-
-
-def _enter(stack: contextlib.ExitStack[Any], role: str, arm: Arm) -> None:
-    """Open one arm of the pair (closed again by ``stack``), its port errors said for it."""
-    from armctl.errors import BusError
-
-    try:
-        stack.enter_context(arm)
-    except BusError as exc:
-        raise _for_role(exc, role) from None
-
-
-class _StatusLine:
-    """One line, rewritten in place on a terminal (stderr); nothing on a pipe."""
-
-    def __init__(self) -> None:
-        self.tty = sys.stderr.isatty()
-        self.shown = False
-
-    def __call__(self, s: Status) -> None:
-        if not self.tty:
-            return
-        if s.leader_silent_ms is not None:
-            extra = f" | HOLDING: leader silent {s.leader_silent_ms:.0f} ms"
-        elif s.workspace is not None:
-            extra = f" | HELD at the workspace edge: {s.workspace}"
-        elif s.held:
-            extra = " | " + "; ".join(h.short() for h in s.held)
-        else:
-            extra = ""
-        import shutil
-
-        width = shutil.get_terminal_size((100, 20)).columns
-        # what is held comes before the latency: on a narrow terminal the latency is cut first
-        line = (f"teleop {s.rate_hz:5.0f} Hz{extra} | leader->follower p50 "
-                f"{s.latency_p50_ms:.2f} ms p99 {s.latency_p99_ms:.2f} ms")
-        sys.stderr.write("\r" + line[: width - 1].ljust(width - 1))
-        sys.stderr.flush()
-        self.shown = True
-
-    def end(self) -> None:
-        if self.shown:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
-
-
 def _summary(st: State, s: Summary, extra: dict[str, Any] | None = None) -> None:
     data: dict[str, Any] = {
         "cycles": s.cycles, "seconds": round(s.seconds, 3), "rate_hz": round(s.rate_hz, 1),
@@ -233,7 +96,7 @@ def _session(
     from armctl.record.take import LEADER_PREFIX, columns
 
     dry = dry or st.dry_run
-    la, fa = _open_pair(st, leader, follower, leader_port, follower_port, dry)
+    la, fa = open_pair(st, leader, follower, leader_port, follower_port, dry)
     rec: Recorder | None = None
     if out is not None:
         # the file's checks (name free, not locked, creatable, writable) before either port
@@ -252,10 +115,10 @@ def _run_session(st: State, la: Arm, fa: Arm, seconds: float | None, dry: bool,
                  rec: Recorder | None) -> None:
     from armctl.teleop.loop import ScriptedHand, Teleop
 
-    line = _StatusLine()
+    line = StatusLine()
     with contextlib.ExitStack() as stack:
-        _enter(stack, "leader", la)
-        _enter(stack, "follower", fa)
+        enter_arm(stack, "leader", la)
+        enter_arm(stack, "follower", fa)
         hook = ScriptedHand(la) if dry else None
         if dry and fa.bus.sim is not None:
             fa.bus.sim.record_trace = False  # an endless dry run must not grow a trace
@@ -514,6 +377,3 @@ def _record_arm(st: State, cfg: ArmConfig, rec: Recorder, names: list[str], rate
 
 
 # for ``armctl.cli.commands_dataset`` (``record DATASET_DIR`` opens the arms the same way)
-open_pair = _open_pair
-enter_arm = _enter
-StatusLine = _StatusLine

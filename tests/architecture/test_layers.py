@@ -41,10 +41,7 @@ MAY_IMPORT["cli"] |= set(MAY_IMPORT) - {"cli", "__main__"}
 KNOWN_BREACHES: set[tuple[str, str]] = {("armctl.plan.model", "armctl.config.loader"),
                                          ("armctl.plan.model", "armctl.config.geometry")}
 KNOWN_CIRCLES: set[frozenset[str]] = {
-    frozenset({"armctl.config.geometry", "armctl.config.loader", "armctl.plan.model"}),
     frozenset({"armctl.arm.core", "armctl.arm.follow", "armctl.arm.grasp", "armctl.arm.watch"}),
-    frozenset({"armctl.cli.commands_dataset", "armctl.cli.commands_replay",
-               "armctl.cli.commands_teleop"}),
 }
 
 

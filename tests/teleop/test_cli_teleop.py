@@ -193,7 +193,7 @@ def test_replay_of_a_bad_sample_refuses_naming_it(tmp_path: Path) -> None:
 def test_status_line_shows_rate_latency_and_held_joints(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from armctl.cli.commands_teleop import _StatusLine
+    from armctl.cli.pairs import StatusLine as _StatusLine
 
     monkeypatch.setenv("COLUMNS", "160")
     from armctl.arm.follow import Held
