@@ -23,6 +23,7 @@ from armctl.calibration import lerobot_export
 from armctl.calibration.result import apply_to_text
 from armctl.cli.main import app
 from armctl.config import loader as config
+from armctl.config.geometry import urdf_limits
 from armctl.errors import ArmError, ConfigError
 from armctl.record import units
 from tests.record.lerobot_formulas import lr_normalize, lr_unnormalize
@@ -71,39 +72,114 @@ def so101_text() -> str:
     return text.replace('backend = "feetech"', 'backend = "sim"\nfamily = "feetech"')
 
 
+#: the shipped SO-101's URDF limits (deg), which a calibration keeps a range inside
+LIMITS = urdf_limits("armctl:so101.urdf", None)
+TICKS_PER_DEG = 4096 / 360
+
+
+def half_width_ticks(name: str) -> int:
+    """The widest half-range (ticks either side of the middle, which is where an import puts
+    the zero) inside the joint's URDF limits; the gripper is not narrowed (LeRobot's gripper
+    zero is not the URDF's), so it gets a servo-sized bound instead."""
+    if name == "gripper":
+        return 1690
+    lo, hi = LIMITS[name]
+    return math.floor(min(-lo, hi) * TICKS_PER_DEG)
+
+
 @st.composite
-def lerobot_files(draw: Any) -> dict[str, dict[str, int]]:
-    """LeRobot calibrations of an SO-101: each range about its middle, wide enough for the
-    shipped config's rest pose and gripper angles after import."""
+def lerobot_files(draw: Any, *, wide: str | None = None) -> dict[str, dict[str, int]]:
+    """LeRobot calibrations of an SO-101 as a real arm records them: each range about its
+    middle, between 70 % of the URDF's travel and the most that fits inside its limits (so
+    armctl keeps it as it is: the zero an import puts at the middle is half a tick off for an
+    odd width, hence the one tick kept clear), wide enough for the shipped config's rest pose.
+    ``wide``: that joint's range reaches past its URDF limit instead (LeRobot records what the
+    servo reached, which can be past the description's limit), so the import narrows it."""
     out = {}
     for k, name in enumerate(units.LEROBOT_ARM_MOTORS):
-        mid = draw(st.integers(1700, 2400))
-        lo = mid - draw(st.integers(1300, 1690))
-        hi = mid + draw(st.integers(1300, 1690))
+        half = half_width_ticks(name)
+        width = draw(st.integers(int(1.4 * half), 2 * half - 2))
+        if name == wide:
+            width = draw(st.integers(2 * half + 4, 2 * half + 300))
+        # the middle near the servo's, the whole range on its encoder (0..4095)
+        lo = draw(st.integers(max(1700, width // 2), min(2400, 4095 - width + width // 2))
+                  ) - width // 2
         out[name] = {"id": k + 1, "drive_mode": draw(st.integers(0, 1)),
                      "homing_offset": draw(st.integers(-2047, 2047)),
-                     "range_min": lo, "range_max": hi}
+                     "range_min": lo, "range_max": lo + width}
     return out
 
 
-def imported(data: dict[str, dict[str, int]]) -> config.ArmConfig:
+def imported_text(data: dict[str, dict[str, int]]) -> str:
+    """The shipped config's text after ``calibrate --import-lerobot`` of ``data``."""
     text = so101_text().replace("open_deg = 80", "open_deg = 60")
     cfg = config.loads(text)
     results, _ = lerobot_import.to_results(cfg, lerobot_import.parse(data))
-    new = apply_to_text(text, results, all_joints=True)
-    return config.loads(new)
+    return apply_to_text(text, results, all_joints=True)
+
+
+def imported(data: dict[str, dict[str, int]]) -> config.ArmConfig:
+    return config.loads(imported_text(data))
+
+
+NARROWED = "the URDF's limit is"  # the comment a narrowed end stop carries (calibration.result)
 
 
 @given(data=lerobot_files())
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 def test_import_then_export_is_byte_stable(data: dict[str, dict[str, int]]) -> None:
+    """Every calibration armctl keeps as it is (each range inside the URDF's limits) exports
+    to the very bytes LeRobot wrote."""
     text = json.dumps(data, indent=4)  # as LeRobot's draccus.dump(..., indent=4) writes it
     try:
-        cfg = imported(json.loads(text))
+        new = imported_text(json.loads(text))
+        cfg = config.loads(new)
     except ArmError:
         assume(False)  # a range the shipped config's other values do not fit
         raise
+    assert NARROWED not in new  # kept as it is: nothing narrowed
     assert lerobot_export.to_json(cfg) == text
+
+
+@given(data=st.sampled_from(units.LEROBOT_ARM_MOTORS[:5]).flatmap(
+    lambda name: st.tuples(st.just(name), lerobot_files(wide=name))))
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_a_range_past_the_urdf_limits_is_narrowed_says_so_and_exports_what_is_driven(
+        data: tuple[str, dict[str, dict[str, int]]]) -> None:
+    """A LeRobot range wider than the description's limits is narrowed on import, with a
+    comment in the config naming what was recorded; the export is then the narrowed range
+    (what armctl drives), not the recorded one, and the other joints' bytes are unchanged."""
+    import tomllib
+
+    wide, lr = data
+    try:
+        new = imported_text(lr)
+        cfg = config.loads(new)
+    except ArmError:
+        assume(False)
+        raise
+    table = next(t for t in tomllib.loads(new)["joints"] if t["name"] == wide)
+    lines = [ln for ln in new.splitlines() if NARROWED in ln]
+    assert lines and all(ln.split("=")[0].strip() in ("min_deg", "max_deg") for ln in lines)
+    assert any(f"the URDF's limit is {table['min_deg']:g}" in ln or
+               f"the URDF's limit is {table['max_deg']:g}" in ln for ln in lines)
+    lim_lo, lim_hi = LIMITS[wide]
+    assert lim_lo <= table["min_deg"] and table["max_deg"] <= lim_hi
+    out = json.loads(lerobot_export.to_json(cfg))
+    for name in units.LEROBOT_ARM_MOTORS:
+        if name != wide:
+            assert out[name] == lr[name], name
+    # the narrowed joint: the ticks of the config's own end stops, from its zero and direction
+    # (not armctl's code), inside what LeRobot recorded and narrower than it
+    per_deg = table["direction"] * TICKS_PER_DEG
+    ends = sorted(round(table["zero_ticks"] + d * per_deg)
+                  for d in (table["min_deg"], table["max_deg"]))
+    got = out[wide]
+    assert [got["range_min"], got["range_max"]] == ends
+    assert lr[wide]["range_min"] <= got["range_min"] < got["range_max"] <= lr[wide]["range_max"]
+    assert got["range_max"] - got["range_min"] < lr[wide]["range_max"] - lr[wide]["range_min"]
+    assert {k: got[k] for k in ("id", "drive_mode", "homing_offset")} == \
+        {k: lr[wide][k] for k in ("id", "drive_mode", "homing_offset")}
 
 
 @given(data=lerobot_files(), mode=st.sampled_from(units.UNITS), seed=st.integers(0, 2**32 - 1))
@@ -136,8 +212,12 @@ def test_an_arms_angles_in_lerobots_units(data: dict[str, dict[str, int]], mode:
 
 
 def test_a_robot_type_with_other_joints_is_refused() -> None:
-    text = so101_text().replace('name = "wrist_roll"', 'name = "x"').replace(
-        "wrist_roll = 0", "x = 0")
+    # the Koch config: its geometry is segments, so a joint may be renamed (the SO-101's URDF
+    # names its joints, and the loader refuses a config joint the URDF lacks)
+    text = (ROOT / "config" / "koch.toml").read_text().replace(
+        'backend = "dynamixel"', 'backend = "sim"\nfamily = "dynamixel"')
+    text = text.replace('name = "wrist_roll"', 'name = "x"').replace("wrist_roll = 0", "x = 0")
+    assert 'name = "x"' in text and "x = 0" in text
     cfg = config.loads(text)
     with pytest.raises(ConfigError, match=r"--robot-type koch_follower: the arm has no joint "
                        r"'wrist_roll' \(LeRobot's koch_follower has shoulder_pan, "):
