@@ -25,6 +25,26 @@ class ReplayPlan:
     slowed: bool  # some part had to be slowed down to stay within the limits
 
 
+def onto_range_within_half_a_tick(arm: Arm, angles: np.ndarray) -> np.ndarray:
+    """``angles`` (samples, joints) with each value that lies outside the usable range by at
+    most half a tick moved onto the range's edge; every other value as it is.
+
+    A goal inside the range is sent as the nearest tick (``Joints.to_ticks`` rounds), and
+    that tick can read back up to half a tick past the edge: ``home`` puts an SO-101's
+    elbow_flex at ``max`` = 95.8 deg as tick 3138, which reads 95.8008 deg. A recording that
+    starts at the rest pose would otherwise be refused for a pose armctl itself commanded. The
+    edge is sent as the tick the sample was read as (or, at a rounding tie, the one inside
+    it), so no goal goes past the recorded pose: this is no clamp (a sample further out is
+    still refused, naming it)."""
+    jm = arm.joints
+    half = jm.tick_step() / 2
+    a = np.asarray(angles, dtype=float)
+    below = (a < jm.lower) & (a >= jm.lower - half)
+    above = (a > jm.upper) & (a <= jm.upper + half)
+    out: np.ndarray = np.where(below, jm.lower, np.where(above, jm.upper, a))
+    return out
+
+
 def _check_samples(arm: Arm, rec: Recording, angles: np.ndarray) -> None:
     jm = arm.joints
     bad = (angles < jm.lower - 1e-9) | (angles > jm.upper + 1e-9)
@@ -205,7 +225,7 @@ def plan_replay(arm: Arm, rec: Recording, speed: float = 1.0,
         raise MotionError(f"--speed must be a factor from 0.05 to 10, not {speed}",
                           hint="1 plays at the recorded pace, 0.5 at half")
     rec.check_replayable(arm.names)
-    angles = rec.for_joints(arm.names)
+    angles = onto_range_within_half_a_tick(arm, rec.for_joints(arm.names))
     _check_samples(arm, rec, angles)
     _check_workspace(arm, rec, angles)
     # the per-step cap is a limit like the speed: a recording is slowed to keep within it too

@@ -291,22 +291,47 @@ def so101_config(tmp_path: Path) -> Path:
     return p
 
 
-def test_replay_of_an_episode_maps_back_through_the_same_formulas(tmp_path: Path) -> None:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
+def record_rest_episode(tmp_path: Path) -> tuple[Path, Path]:
+    """A one-second dry-run episode of the shipped SO-101 in LeRobot's degrees: the config and
+    the dataset. The dry run starts at the rest pose, where elbow_flex = "max" = 95.8 deg is
+    the goal tick 3138, which reads 95.8008 deg: past the usable range by under half a tick."""
     cfg_path = so101_config(tmp_path)
     root = tmp_path / "ds"
     r = runner.invoke(app, ["--config", str(cfg_path), "record", str(root), "--dry-run",
                             "--episode-s", "1", "--robot-type", "so101_follower",
                             "--units", "degrees"])
     assert r.exit_code == 0, r.output
+    return cfg_path, root
+
+
+def edit_action(root: Path, frame: int, joint: int, change: Any) -> None:
+    """Rewrite one action value of episode 0's parquet file: ``change(old) -> new``."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    p = next((root / "data").glob("*/*.parquet"))
+    t = pq.read_table(p)
+    action = np.asarray(t.column("action").combine_chunks().flatten().to_numpy()).reshape(-1, 6)
+    action = action.copy()
+    action[frame, joint] = change(float(action[frame, joint]))
+    col = pa.FixedSizeListArray.from_arrays(pa.array(action.reshape(-1)), 6)
+    pq.write_table(t.set_column(t.column_names.index("action"), "action",
+                                col.cast(t.schema.field("action").type)), p)
+
+
+def test_replay_of_an_episode_maps_back_through_the_same_formulas(tmp_path: Path) -> None:
+    from armctl.plan.model import joint_map
+
+    cfg_path, root = record_rest_episode(tmp_path)
     read = check(root)
     cfg = config.load(cfg_path)
     um = unit_map(cfg, "so101_follower", "degrees")
-    from armctl.plan.model import joint_map
-
-    want = np.degrees(joint_map(cfg.joints).to_angles(um.to_ticks(read.data["action"][-1:])))[0]
+    jm = joint_map(cfg.joints)
+    first = jm.to_angles(um.to_ticks(read.data["action"][:1]))[0]
+    past = first - jm.upper
+    # the case a replay must take: a pose armctl commanded, read back a hair past the edge
+    assert ((past > 0) & (past <= jm.tick_step() / 2)).any(), np.degrees(past)
+    want = np.degrees(jm.to_angles(um.to_ticks(read.data["action"][-1:])))[0]
     r = runner.invoke(app, ["--json", "--config", str(cfg_path), "replay", str(root),
                             "--episode", "0"])
     assert r.exit_code == 0, r.output
@@ -315,20 +340,28 @@ def test_replay_of_an_episode_maps_back_through_the_same_formulas(tmp_path: Path
     got = np.array([data["final_deg"][j.name] for j in cfg.joints])
     assert np.abs(got - want).max() < 0.1, (got, want)
     # a value outside LeRobot's bounds is refused, not clipped; nothing moves
-    p = next((root / "data").glob("*/*.parquet"))
-    t = pq.read_table(p)
-    action = np.asarray(t.column("action").combine_chunks().flatten().to_numpy()).reshape(-1, 6)
-    action = action.copy()
-    action[3, 5] = 100.5  # the gripper is RANGE_0_100
-    col = pa.FixedSizeListArray.from_arrays(pa.array(action.reshape(-1)), 6)
-    pq.write_table(t.set_column(t.column_names.index("action"), "action",
-                                col.cast(t.schema.field("action").type)), p)
+    edit_action(root, 3, 5, lambda v: 100.5)  # the gripper is RANGE_0_100
     r = runner.invoke(app, ["--config", str(cfg_path), "replay", str(root), "--episode", "0"])
     assert r.exit_code == 3, r.output
     assert "gripper.pos is 100.5 at frame 3, outside 0..100" in r.output
     assert "Traceback" not in r.output
 
 
+def test_a_replayed_sample_past_the_range_by_more_than_half_a_tick_is_refused(
+        tmp_path: Path) -> None:
+    """The half tick a replay lets pass is the rounding of a goal to a tick, no more: the rest
+    pose's elbow_flex two ticks further out (LeRobot's degrees: 360/4095 a tick) is refused,
+    naming the sample, exit code 4, as any sample out of range."""
+    cfg_path, root = record_rest_episode(tmp_path)
+    edit_action(root, 0, 2, lambda v: v + 2 * 360 / 4095)
+    r = runner.invoke(app, ["--config", str(cfg_path), "replay", str(root), "--episode", "0"])
+    assert r.exit_code == 4, r.output
+    assert "sample 1 (t = 0.000 s): joint 'elbow_flex' at 96" in r.output
+    assert "outside its range -95.8..95.8 deg; nothing was sent" in r.output
+    assert "Traceback" not in r.output
+
+
+# ---------------------------------------------------------------------------- cameras
 def test_cameras_lists_devices_or_says_there_are_none() -> None:
     r = runner.invoke(app, ["--json", "cameras"])
     assert r.exit_code == 0, r.output
