@@ -60,13 +60,15 @@ class PlanarChain:
         self.lengths: FloatArray = parse_lengths(lengths)
         self.n: int = int(self.lengths.shape[0])
         self.limits: FloatArray = parse_limits(limits, self.n)
-        self._lo = tuple(float(v) for v in self.limits[:, 0])
-        self._hi = tuple(float(v) for v in self.limits[:, 1])
-        self._l = tuple(float(v) for v in self.lengths)
+        # plain-float copies for the scalar solvers, public for the arms built on this chain
+        # (``YawArm`` solves its pitch plane with them)
+        self.lo = tuple(float(v) for v in self.limits[:, 0])
+        self.hi = tuple(float(v) for v in self.limits[:, 1])
+        self.lens = tuple(float(v) for v in self.lengths)
         total = float(self.lengths.sum())
         self._outer = total
         self._inner = max(0.0, 2.0 * float(self.lengths.max()) - total)
-        self._tol = REACH_RTOL * total
+        self.reach_tol = REACH_RTOL * total
         self._seeds: FloatArray | None = None
 
     def __repr__(self) -> str:
@@ -86,7 +88,7 @@ class PlanarChain:
         """Raise JointLimitError naming the first joint outside its range (angles as given)."""
         q = as_angles(angles, self.n)
         for j in range(self.n):
-            lo, hi = self._lo[j], self._hi[j]
+            lo, hi = self.lo[j], self.hi[j]
             if not lo <= q[j] <= hi:
                 raise limit_error(j, float(q[j]), lo, hi, "the posture")
 
@@ -96,7 +98,7 @@ class PlanarChain:
         phi = 0.0
         x = y = 0.0
         pts = [(0.0, 0.0)]
-        for li, qi in zip(self._l, q.tolist(), strict=True):
+        for li, qi in zip(self.lens, q.tolist(), strict=True):
             phi += qi
             x += li * math.cos(phi)
             y += li * math.sin(phi)
@@ -133,7 +135,7 @@ class PlanarChain:
 
     # --- inverse kinematics --------------------------------------------------------------------
 
-    def _method(self, method: str | None, pitch: Any) -> str:
+    def pick_method(self, method: str | None, pitch: Any) -> str:
         if method is not None and method not in METHODS:
             raise KinematicsError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
         n = self.n
@@ -168,7 +170,7 @@ class PlanarChain:
         if not (math.isfinite(x) and math.isfinite(y)):
             raise not_finite((x, y))
         r = math.hypot(x, y)
-        if r > self._outer + self._tol or r < self._inner - self._tol:
+        if r > self._outer + self.reach_tol or r < self._inner - self.reach_tol:
             raise unreachable(r, self._inner, self._outer, "root", (x, y))
 
     def ik(
@@ -193,13 +195,13 @@ class PlanarChain:
         x, y = as_point(target, 2)
         check_elbow(elbow)
         self._band_check(x, y)
-        m = self._method(method, pitch)
+        m = self.pick_method(method, pitch)
         if self.n == 2 and m == "exact":
             ref: tuple[float, float] | None = None
             if current is not None:
                 c = as_angles(current, 2, "current")
                 ref = (float(c[0]), float(c[1]))
-            q1, q2 = solve2_scalar(self._l[0], self._l[1], self._lo, self._hi, x, y, ref, elbow)
+            q1, q2 = solve2_scalar(self.lens[0], self.lens[1], self.lo, self.hi, x, y, ref, elbow)
             return np.array((q1, q2))
         if self.n == 3 and m == "exact":
             have = current is not None
@@ -207,7 +209,7 @@ class PlanarChain:
             if have:
                 c3 = as_angles(current, 3, "current")
                 r3 = (float(c3[0]), float(c3[1]), float(c3[2]))
-            res = free3.solve_free_scalar_dense(self._l, self._lo, self._hi, x, y, r3, have, elbow)
+            res = free3.solve_free_scalar_dense(self.lens, self.lo, self.hi, x, y, r3, have, elbow)
             if res is not None:
                 return np.array(res[1])
             # else the batch path below: the same two searches, then DLS (and a diagnosis)
@@ -216,11 +218,11 @@ class PlanarChain:
         psi = None if pitch is None else np.array([float(pitch)])
         if psi is not None and not math.isfinite(psi[0]):
             raise KinematicsError(f"pitch must be finite (radians), got {pitch}")
-        q, ok = self._solve_rows(pts, cur, elbow, psi, m)
+        q, ok = self.solve_rows(pts, cur, elbow, psi, m)
         if ok[0]:
             row: FloatArray = q[0]
             return row
-        raise self._diagnose(pts, cur, elbow, psi, m)
+        raise self.diagnose(pts, cur, elbow, psi, m)
 
     def ik_track(
         self, target: Any, seed: Any, *, elbow: str = "nearest", pitch: float | None = None
@@ -250,21 +252,22 @@ class PlanarChain:
         pts = as_batch(targets, 2)
         nb = pts.shape[0]
         check_elbow(elbow)
-        m = self._method(method, pitch)
+        m = self.pick_method(method, pitch)
         cur = as_batch_current(current, nb, self.n)
         psi = None
         if pitch is not None:
             psi = np.broadcast_to(np.asarray(pitch, dtype=np.float64), (nb,)).copy()
-        return self._solve_rows(pts, cur, elbow, psi, m)
+        return self.solve_rows(pts, cur, elbow, psi, m)
 
     def _band_rows(self, pts: FloatArray) -> BoolArray:
         x, y = pts[:, 0], pts[:, 1]
         with np.errstate(invalid="ignore"):
             r = np.sqrt(x * x + y * y)
-            band: BoolArray = (r <= self._outer + self._tol) & (r >= self._inner - self._tol)
+            tol = self.reach_tol
+            band: BoolArray = (r <= self._outer + tol) & (r >= self._inner - tol)
         return band
 
-    def _solve_rows(
+    def solve_rows(
         self,
         pts: FloatArray,
         cur: FloatArray | None,
@@ -289,7 +292,7 @@ class PlanarChain:
             return out, ok
         if not band.all():
             idx = np.nonzero(band)[0]
-            sub_q, sub_ok = self._solve_rows(
+            sub_q, sub_ok = self.solve_rows(
                 pts[idx],
                 None if cur is None else cur[idx],
                 elbow,
@@ -304,12 +307,12 @@ class PlanarChain:
         ref = np.zeros((nb, n)) if cur is None else cur
         if n == 1:
             q = np.arctan2(pts[:, 1], pts[:, 0])
-            w, good = wrap_vec(q, ref[:, 0], self._lo[0], self._hi[0])
+            w, good = wrap_vec(q, ref[:, 0], self.lo[0], self.hi[0])
             out[good, 0] = w[good]
             return out, good
         if m == "exact" and n == 2:
             return solve2_vec(
-                self._l[0], self._l[1], self.limits, pts[:, 0], pts[:, 1], cur, elbow, band
+                self.lens[0], self.lens[1], self.limits, pts[:, 0], pts[:, 1], cur, elbow, band
             )
         if m == "pitch":
             assert psi is not None
@@ -338,7 +341,7 @@ class PlanarChain:
         ok = np.ones(q.shape[0], dtype=np.bool_)
         out = np.empty_like(q)
         for j in range(self.n):
-            out[:, j], okj = wrap_vec(q[:, j], ref[:, j], self._lo[j], self._hi[j])
+            out[:, j], okj = wrap_vec(q[:, j], ref[:, j], self.lo[j], self.hi[j])
             ok &= okj
         out[~ok] = np.nan
         return out, ok
@@ -366,7 +369,7 @@ class PlanarChain:
         wrist = pts - ll * np.stack((np.cos(psi), np.sin(psi)), axis=1)
         sub = PlanarChain(self.lengths[:-1], self.limits[:-1])
         sub._seeds = None
-        q_sub, ok = sub._solve_rows(
+        q_sub, ok = sub.solve_rows(
             wrist,
             None if cur is None else cur[:, :-1],
             elbow,
@@ -375,7 +378,7 @@ class PlanarChain:
         )
         last = psi - q_sub.sum(axis=1)
         ref_last = np.zeros(pts.shape[0]) if cur is None else cur[:, -1]
-        w, okl = wrap_vec(last, ref_last, self._lo[-1], self._hi[-1])
+        w, okl = wrap_vec(last, ref_last, self.lo[-1], self.hi[-1])
         ok = ok & okl
         out = np.concatenate((q_sub, w[:, None]), axis=1)
         out[~ok] = np.nan
@@ -383,7 +386,7 @@ class PlanarChain:
 
     # --- diagnosis of a blocked target ---------------------------------------------------------
 
-    def _diagnose(
+    def diagnose(
         self,
         pts: FloatArray,
         cur: FloatArray | None,
@@ -401,11 +404,12 @@ class PlanarChain:
             ref = np.zeros((1, self.n)) if cur is None else cur
             for e in ("up", "down"):
                 if elbow in ("nearest", e):
-                    q, ok = free._solve_rows(pts, ref, e, psi, "pitch")
+                    q, ok = free.solve_rows(pts, ref, e, psi, "pitch")
                     if ok[0]:
                         cands.append(q[0])
         elif m in ("exact", "blend") and self.n == 3:
-            arc = free3.arcs(self._l[0], self._l[1], self._l[2], float(pts[0, 0]), float(pts[0, 1]))
+            l1, l2, l3 = self.lens[:3]
+            arc = free3.arcs(l1, l2, l3, float(pts[0, 0]), float(pts[0, 1]))
             thp, alpha, beta = (0.0, 0.0, math.pi) if arc is None else arc
             d = np.linspace(alpha, beta, 181)
             grid = np.concatenate((thp + d, thp - d))[None, :]
@@ -454,4 +458,4 @@ class PlanarChain:
                 best = (v, j, a)
         assert best is not None
         _, j, a = best
-        return limit_error(j + offset, a, self._lo[j], self._hi[j], "every posture that reaches it")
+        return limit_error(j + offset, a, self.lo[j], self.hi[j], "every posture that reaches it")

@@ -149,7 +149,7 @@ class YawArm:
             raise not_finite((x, y, z))
         inner, outer = self._inner, self._outer
         dist = math.hypot(math.hypot(x, y), z - self.shoulder_height)
-        tol = self.planar._tol
+        tol = self.planar.reach_tol
         if dist > outer + tol or dist < inner - tol:
             raise unreachable(dist, inner, outer, "shoulder", (x, y, z))
         if pitch is not None and not math.isfinite(float(pitch)):
@@ -193,7 +193,7 @@ class YawArm:
         rho = math.hypot(x, y)
         if rho < 1e-6:
             return None  # on the yaw axis: any yaw; the full solver decides
-        l1, l2, l3 = self.planar._l[0], self.planar._l[1], self.planar._l[2]
+        l1, l2, l3 = self.planar.lens[0], self.planar.lens[1], self.planar.lens[2]
         a, b, c = seed[1], seed[2], seed[3]
         # the seed's reach: forward (u > 0) or back over the top (u < 0); keep it
         su = (l1 * math.cos(a) + l2 * math.cos(a + b) + l3 * math.cos(a + b + c))
@@ -230,7 +230,7 @@ class YawArm:
             c += ju3 * w1 + jv3 * w2
         else:
             return None
-        lo, hi = self.planar._lo, self.planar._hi
+        lo, hi = self.planar.lo, self.planar.hi
         if not (lo[0] <= a <= hi[0] and lo[1] <= b <= hi[1] and lo[2] <= c <= hi[2]):
             return None
         if (elbow == "up" and b > 0.0) or (elbow == "down" and b < 0.0):
@@ -280,7 +280,7 @@ class YawArm:
         best: tuple[float, ...] | None = None
         if npl == 3:
             p3 = (pref[0], pref[1], pref[2])
-            lo, hi, ll = pl._lo, pl._hi, pl._l
+            lo, hi, ll = pl.lo, pl.hi, pl.lens
             dense: list[tuple[float, float, float]] = []
             for cand in cands:
                 ycost, yaw, u = cand
@@ -311,7 +311,7 @@ class YawArm:
             for ycost, yaw, u in cands:
                 if ycost >= best_total:
                     break
-                qp = solve2_opt(pl._l[0], pl._l[1], pl._lo, pl._hi, u, v, p2, elbow)
+                qp = solve2_opt(pl.lens[0], pl.lens[1], pl.lo, pl.hi, u, v, p2, elbow)
                 if qp is None:
                     continue
                 total = ycost + ((qp[0] - pref[0]) ** 2 + (qp[1] - pref[1]) ** 2)
@@ -372,14 +372,14 @@ class YawArm:
         v = np.concatenate((z, z)) - self.shoulder_height
         pref = None if cur is None else np.concatenate((cur[:, 1 : 1 + npl],) * 2)
         ppsi = None if psi is None else np.concatenate((psi, math.pi - psi))
-        m = self.planar._method(method, ppsi)
+        m = self.planar.pick_method(method, ppsi)
         uv = np.stack((u, v), axis=1)
-        qp, okp = self.planar._solve_rows(uv, pref, elbow, ppsi, m, fallback=False)
+        qp, okp = self.planar.solve_rows(uv, pref, elbow, ppsi, m, fallback=False)
         # rows where no yaw worked get the planar solver's slow last resort, for both yaws
         none = ~((okd & okp[:nb]) | (okb & okp[nb:])) & (okd | okb)
         if none.any():
             both = np.concatenate((none, none))
-            q2, ok2 = self.planar._solve_rows(
+            q2, ok2 = self.planar.solve_rows(
                 uv[both],
                 None if pref is None else pref[both],
                 elbow,
@@ -443,7 +443,7 @@ class YawArm:
             rows = [0, 1]
         err: Exception | None = None
         for r in rows:
-            e = self.planar._diagnose(
+            e = self.planar.diagnose(
                 planar[r : r + 1],
                 pcur,
                 elbow,

@@ -61,10 +61,7 @@ class SharedBus:
         twin = _OtherHost(family=wire.family,
                           protocol=wire.protocol if wire.family == "dynamixel" else None,
                           clock=wire.clock, baudrate=wire.baudrate, port="armctl-view-share")
-        # the same servo objects under the same lock: two hosts, one set of servos, one packet
-        # at a time (SimWire has no public way to add a second host; these two are its state)
-        twin.servos = wire.servos
-        twin._lock = wire._lock
+        wire.attach_host(twin)  # one set of servos, one packet at a time
         twin.record_trace = False  # a long session must not grow a trace nobody reads
         self.wire = twin
         self._server: PtyServer = PtyServer(twin)

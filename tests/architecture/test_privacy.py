@@ -21,12 +21,7 @@ from tests.architecture.imports import modules
 STDLIB_PUBLIC = {"_getframe", "_exit", "_replace", "_asdict", "_fields", "_make",
                  "_field_defaults", "_value_", "_name_", "_missing_", "_generate_next_value_"}
 # Known accesses being removed in this wave (issue 20): (module, attribute). Only shrinks.
-KNOWN: set[tuple[str, str]] = {
-    ("armctl.kinematics.yaw", "_tol"), ("armctl.kinematics.yaw", "_l"),
-    ("armctl.kinematics.yaw", "_lo"), ("armctl.kinematics.yaw", "_hi"),
-    ("armctl.kinematics.yaw", "_method"),
-    ("armctl.view.share", "_lock"),
-}
+KNOWN: set[tuple[str, str]] = set()
 
 
 def _defined_here(tree: ast.AST) -> set[str]:

@@ -34,8 +34,8 @@ def test_generating_posture_passes_the_shoulder_test_and_lies_in_the_searched_ar
     if (elbow == "up" and q2 > 0.0) or (elbow == "down" and q2 < 0.0):
         elbow = "nearest"  # the generating posture must be one the option allows
     x, y = (float(v) for v in chain.fk(q0))
-    l1, l2, l3 = chain._l
-    consts = free3._consts(chain._l, chain._lo, chain._hi, elbow)
+    l1, l2, l3 = chain.lens
+    consts = free3._consts(chain.lens, chain.lo, chain.hi, elbow)
     assert consts is not None  # the elbow's limits do allow q0's elbow
     k1, _, _, cw_lo, cw_hi, _, sh = consts
     arc = free3.arcs(l1, l2, l3, x, y)
@@ -56,13 +56,13 @@ def test_shoulder_test_rules_out_the_back_reaching_yaw_of_an_so101():
     lim = [(-2.0, 2.0), (-1.8, 1.8), (-1.7, 1.7), (-1.8, 1.8)]
     arm = YawArm([0.116, 0.135, 0.061], 0.12, lim)
     pl = arm.planar
-    consts = free3._consts(pl._l, pl._lo, pl._hi, "nearest")
+    consts = free3._consts(pl.lens, pl.lo, pl.hi, "nearest")
     assert consts is not None
     sh = consts[6]
     assert sh is not None
     u, v = 0.24, 0.0  # the target ahead of the shoulder, then the same point behind it
-    assert free3._shoulder_can(sh, pl._l[0], u, v, math.atan2(v, u))
-    assert not free3._shoulder_can(sh, pl._l[0], -u, v, math.atan2(v, -u))
+    assert free3._shoulder_can(sh, pl.lens[0], u, v, math.atan2(v, u))
+    assert not free3._shoulder_can(sh, pl.lens[0], -u, v, math.atan2(v, -u))
     # and, by brute force, no pitch reaches (-u, v) within the limits
     pitches = np.linspace(-math.pi, math.pi, 20001)[None, :]
     from armctl.kinematics.three_link import eval_pitch

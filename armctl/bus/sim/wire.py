@@ -96,6 +96,13 @@ class SimWire:
         for servo_id, model in (servos or {}).items():
             self.add_servo(servo_id, model)
 
+    def attach_host(self, other: SimWire) -> None:
+        """Make ``other`` a second host on this wire's servos: the same servo objects under the
+        same lock, so two hosts (a command and the live view's share) see one set of servos and
+        exchange one packet at a time."""
+        other.servos = self.servos
+        other._lock = self._lock
+
     @property
     def lock(self) -> threading.RLock:
         """The wire's lock: held by whatever changes servos from another thread (the scripted
