@@ -49,7 +49,7 @@ from armctl.errors import ArmError, JointLimitError, UnreachableError, Workspace
 from armctl.plan.guard import WorkspaceGuard
 
 if TYPE_CHECKING:
-    from armctl.arm.core import Arm
+    from armctl.arm.face import Controlled
     from armctl.choices import Elbow
 
 #: how far inside the usable range (the recorded stops less ``motion.range_margin_deg``) a
@@ -111,7 +111,7 @@ class Follow:
 
     def __init__(
         self,
-        arm: Arm,
+        arm: Controlled,
         *,
         thread: bool = True,
         saturate: bool = False,
@@ -554,7 +554,7 @@ class Follow:
                                            "(an intermediate target) or choose another")
 
 
-def _posture(arm: Arm, q: np.ndarray) -> tuple[float, float]:
+def _posture(arm: Controlled, q: np.ndarray) -> tuple[float, float]:
     """(elbow sign, reach sign) of a full joint vector: the elbow joint's side, and whether the
     planar chain reaches forward (+1) or back over the base (-1) for a yaw arm (0: planar)."""
     planar = list(arm.model.planar_idx)

@@ -41,7 +41,7 @@ from armctl.errors import (
 )
 
 if TYPE_CHECKING:
-    from armctl.arm.core import Arm
+    from armctl.arm.face import Controlled
     from armctl.bus.base import Bus
     from armctl.bus.models import ModelTable
 
@@ -121,7 +121,7 @@ def set_force(bus: Bus, model: ModelTable, servo_id: int, name: str, fraction: f
     return value
 
 
-def release(arm: Arm) -> None:
+def release(arm: Controlled) -> None:
     """Give the gripper its full force back (before it opens)."""
     g = arm.config.gripper
     if g is None:
@@ -148,7 +148,7 @@ def _reachable_speed(model: ModelTable, name: str, fraction: float) -> float:
     return 0.5 * fraction * float(rpm) * 2 * math.pi / 60
 
 
-def close_speed(arm: Arm, name: str, force_pct: float) -> float:
+def close_speed(arm: Controlled, name: str, force_pct: float) -> float:
     """The speed (rad/s) the jaw closes at: the config's ``[gripper] speed_deg_s``, at most what
     the force allows (``_reachable_speed``)."""
     g = arm.config.gripper
@@ -158,7 +158,7 @@ def close_speed(arm: Arm, name: str, force_pct: float) -> float:
                _reachable_speed(model, name, force_pct / 100.0))
 
 
-def close_time(arm: Arm, name: str, force_pct: float) -> float:
+def close_time(arm: Controlled, name: str, force_pct: float) -> float:
     """How long (s) closing the gripper's whole travel (open to closed) takes at
     ``close_speed``."""
     g = arm.config.gripper
@@ -166,7 +166,7 @@ def close_time(arm: Arm, name: str, force_pct: float) -> float:
     return abs(g.open_rad - g.closed_rad) / close_speed(arm, name, force_pct)
 
 
-def min_force(arm: Arm, name: str) -> float:
+def min_force(arm: Controlled, name: str) -> float:
     """The least force (percent) a grasp on this arm accepts: ``MIN_FORCE_PCT``, or more if the
     speed that force allows would not close the whole travel within ``MAX_CLOSE_S``."""
     g = arm.config.gripper
@@ -177,7 +177,7 @@ def min_force(arm: Arm, name: str) -> float:
     return max(MIN_FORCE_PCT, math.ceil(need * 10) / 10)
 
 
-def check_grasp(arm: Arm, name: str, force: float, given: bool) -> None:
+def check_grasp(arm: Controlled, name: str, force: float, given: bool) -> None:
     """Refuse (before anything is written) a grasp that could not close in time: a force below
     ``min_force``, or a configured closing speed too slow for the gripper's travel."""
     g = arm.config.gripper
@@ -216,7 +216,7 @@ def check_force(force: float) -> float:
     return float(force)
 
 
-def grasp(arm: Arm, force_pct: float | None = None) -> GraspResult:
+def grasp(arm: Controlled, force_pct: float | None = None) -> GraspResult:
     g = arm.config.gripper
     if g is None:
         raise ConfigError(f"arm {arm.config.name!r} has no gripper joint")
@@ -323,7 +323,7 @@ def grasp(arm: Arm, force_pct: float | None = None) -> GraspResult:
     )
 
 
-def _vector(arm: Arm, index: int, angle: float) -> list[float]:
+def _vector(arm: Controlled, index: int, angle: float) -> list[float]:
     """A joint vector that is ``angle`` at ``index`` and, elsewhere, inside every range (only
     the gripper's element is used; the others only have to pass the range check)."""
     out = [0.5 * (lo + hi) for lo, hi in zip(arm.joints.lower, arm.joints.upper, strict=True)]

@@ -40,9 +40,7 @@ MAY_IMPORT["cli"] |= set(MAY_IMPORT) - {"cli", "__main__"}
 # can only shrink. Empty means the rule holds everywhere.
 KNOWN_BREACHES: set[tuple[str, str]] = {("armctl.plan.model", "armctl.config.loader"),
                                          ("armctl.plan.model", "armctl.config.geometry")}
-KNOWN_CIRCLES: set[frozenset[str]] = {
-    frozenset({"armctl.arm.core", "armctl.arm.follow", "armctl.arm.grasp", "armctl.arm.watch"}),
-}
+KNOWN_CIRCLES: set[frozenset[str]] = set()
 
 
 def test_every_room_is_in_the_table() -> None:
