@@ -9,7 +9,8 @@ the wire's bytes by the config (``joint_map``), put through the kinematic model'
 planner's checked points (``workspace_points``), and measured against the workspace. Where a
 goal would have been outside, the stream holds, counts it and says why.
 
-The pair in ``@example`` is one the code before the fix took 8.2 mm below the floor.
+The pair in ``@example`` is one the code before the fix took 8.6 mm below the floor (on the
+SO-101's URDF geometry; measured with the stream's guard switched off).
 """
 
 from __future__ import annotations
@@ -86,9 +87,17 @@ def inside_pose(q: tuple[float, ...]) -> np.ndarray:
     return a
 
 
-# the code before the fix: 8.2 mm below the floor between these two (degrees)
-UNSAFE_A = tuple(math.radians(v) for v in (65.7, 11.6, -39.4, -15.9, 97.4, 58.2))
-UNSAFE_B = tuple(math.radians(v) for v in (97.4, -25.1, 9.8, 17.1, 106.7, 8.0))
+# the code before the fix: 8.6 mm below the floor between these two (degrees), both poses
+# clearly inside (27.6 and 17.3 mm); found by FK on the URDF geometry (pose pairs whose
+# joint-space ramp dips through the floor and not into the base column) and measured on the
+# wire with ``WorkspaceGuard.for_model`` returning None. (The segment model's pair, (65.7, 11.6,
+# -39.4, -15.9, 97.4, 58.2) -> (97.4, -25.1, 9.8, 17.1, 106.7, 8.0), does not dip on the URDF.)
+UNSAFE_A = tuple(math.radians(v) for v in (51.9, -6.3, 57.1, -6.0, -17.1, 84.6))
+UNSAFE_B = tuple(math.radians(v) for v in (76.5, 2.1, 54.5, 65.2, 62.4, 59.7))
+# jog --cartesian's start: the jaw tip 18 mm above the table, 387 mm out; 50 mm steps in toward
+# the base at that height ramp the joints through a 3 mm dip below the floor on the fourth step
+# (found by FK on the URDF geometry; the segment model's UNSAFE_A was such a start there)
+JOG_START = tuple(math.radians(v) for v in (-4.4, 60.4, -25.3, -1.7, 75.5, 28.9))
 
 
 
@@ -224,7 +233,7 @@ jog_keys = st.text(alphabet="xXyYzZpP[]", max_size=14)
 
 
 @given(joint_pose, jog_keys)
-@example(UNSAFE_A, "[[zzzzpppzzz")
+@example(JOG_START, "[[zzzzpppzzz")
 @search(50)
 def test_jog_cartesian_never_writes_a_goal_outside_the_workspace(
     qa: tuple[float, ...], keys: str
@@ -251,7 +260,7 @@ def test_jog_cartesian_stops_at_the_edge_says_so_and_steps_on_from_there() -> No
     from armctl.cli.jog_cartesian import jog_cartesian
 
     with Arm.from_config(CFG, clock=VirtualClock()) as arm:
-        place(arm, np.array(UNSAFE_A))
+        place(arm, np.array(JOG_START))
         arm.bus.sim.clear_trace()
         err, out = io.StringIO(), io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
@@ -280,7 +289,7 @@ def test_the_cli_dry_run_never_writes_a_goal_outside_the_workspace(
     from tests.support.teleop import demo_text
 
     # the dry run switches its wires' traces off (an endless run must not grow one): kept on
-    # here, for 8 s, so that every goal can be judged
+    # here, for 12 s, so that every goal can be judged
     monkeypatch.setattr(SimWire, "record_trace", property(lambda self: True,
                                                           lambda self, value: None),
                         raising=False)
@@ -289,8 +298,11 @@ def test_the_cli_dry_run_never_writes_a_goal_outside_the_workspace(
     lead.write_text(demo_text())
     foll = tmp_path / "follower.toml"
     foll.write_text(demo_text() + "\n" + real_workspace() + "\n")
+    # the hand's sweep (``teleop.hand.ScriptedHand``) first takes the URDF arm's follower past
+    # the floor 9.0-10.2 s after it starts (42.8 mm deep at 9.7 s: its poses by FK); the
+    # segment model's follower got there within 8 s. 12 s: the whole dip and some to spare
     res = CliRunner().invoke(app, ["--json", "teleop", "--leader", str(lead), "--follower",
-                                   str(foll), "--dry-run", "--seconds", "8"])
+                                   str(foll), "--dry-run", "--seconds", "12"])
     assert res.exit_code == 0, res.output
     goals = max((b.sim.goal_writes() for b in captured_buses), key=len)  # the follower's
     assert len(goals) > 100

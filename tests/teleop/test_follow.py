@@ -100,12 +100,15 @@ def test_the_background_thread_follows_at_any_rate() -> None:
 
 
 def test_a_target_outside_the_workspace_is_refused() -> None:
-    arm = Arm.from_config(so101("[workspace]\nz_min_mm = 50\n"), clock=VirtualClock())
+    # the floor at the table (z = 0): on the URDF the base frame is on the table, and a floor
+    # above a frame that never moves is refused at load, so the refused target is under the
+    # table (reachable: the tip goes there by IK, only the workspace refuses it)
+    arm = Arm.from_config(so101("[workspace]\nz_min_mm = 0\n"), clock=VirtualClock())
     with arm, arm.follow(thread=False) as f:
         f.set_tip([0.2, 0.0, 0.10])
         before = f.target.copy()
         with pytest.raises(WorkspaceError, match=r"at the stream's target, .* below the floor"):
-            f.set_tip([0.2, 0.0, 0.02])
+            f.set_tip([0.2, 0.0, -0.03])
         assert np.array_equal(f.target, before)
 
 

@@ -14,15 +14,18 @@ from armctl.teleop.loop import Teleop
 from tests.support.teleop import Hand, follower_goals, pair, so101
 
 CYCLE = 0.004
-Z_MIN = 0.09  # m
+# m: the table the base stands on (the shipped config's floor). On the URDF the base frame is
+# on the table, and a floor above a frame that never moves is refused at load
+# (``config.loader._check_workspace``), so the floor cannot be raised to meet the dip
+Z_MIN = 0.0
 
 
 def dip(t: float) -> np.ndarray:
     """The hand lowers the arm (on the SO-101's URDF, shoulder_lift positive lowers the tip:
-    from the zero pose's 259 mm, 35 degrees take the jaw tip to about 55 mm) and raises it
-    again."""
+    from the zero pose's 259 mm, 45 degrees take the jaw tip to the table, 55 degrees to about
+    52 mm below it, the tip the lowest checked point all the way) and raises it again."""
     q = np.zeros(6)
-    q[1] = math.radians(35.0) * math.sin(math.pi * min(t, 4.0) / 4.0)
+    q[1] = math.radians(55.0) * math.sin(math.pi * min(t, 4.0) / 4.0)
     q[5] = math.radians(40)
     return q
 
