@@ -95,8 +95,9 @@ def inside_pose(q: tuple[float, ...]) -> np.ndarray:
 UNSAFE_A = tuple(math.radians(v) for v in (51.9, -6.3, 57.1, -6.0, -17.1, 84.6))
 UNSAFE_B = tuple(math.radians(v) for v in (76.5, 2.1, 54.5, 65.2, 62.4, 59.7))
 # jog --cartesian's start: the jaw tip 18 mm above the table, 387 mm out; 50 mm steps in toward
-# the base at that height ramp the joints through a 3 mm dip below the floor on the fourth step
-# (found by FK on the URDF geometry; the segment model's UNSAFE_A was such a start there)
+# the base at that height: the fourth (tip 187 mm out) ramps the joints through a dip below the
+# floor (10.9 mm on the wire with the guard off; held 0.2 mm above it with the guard). Found by
+# FK on the URDF geometry; the segment model's UNSAFE_A was such a start there
 JOG_START = tuple(math.radians(v) for v in (-4.4, 60.4, -25.3, -1.7, 75.5, 28.9))
 
 
