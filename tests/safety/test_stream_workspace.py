@@ -182,8 +182,16 @@ def test_the_unsafe_pair_is_held_counted_and_said() -> None:
     assert "below the floor" in said and "at the stream's next goal" in said
 
 
+# found by the search below: held on the way there and, from the hold, on the way back (rad)
+BACK_HELD_A = (-1.4055058307830115, 0.0, 1.557506629017347, 1.0859670705372564,
+               1.187988367205853, -0.14028733390391102)
+BACK_HELD_B = (-1.3768266648421297, 0.9465972755572454, -1.6545721308906243, 1.612395978849128,
+               1.0434509634917566, 0.0)
+
+
 @given(joint_pose, joint_pose)
 @example(UNSAFE_A, UNSAFE_B)
+@example(BACK_HELD_A, BACK_HELD_B)
 @search(60)
 def test_follow_never_writes_a_goal_outside_the_workspace(
     qa: tuple[float, ...], qb: tuple[float, ...]
@@ -210,9 +218,19 @@ def test_follow_never_writes_a_goal_outside_the_workspace(
                 assert "holds at its last goal inside" in refused.message
                 assert f.settled and np.array_equal(f.target, f.q_cmd)  # target dropped
                 assert f.workspace_hold == refused.message
-                f.set_vector(a)  # a new target: the stream goes on (back the way it came)
-                f.wait(timeout=30.0)
-                assert f.workspace_hold is None
+                held_goals = len(follower_goals(arm))
+                f.set_vector(a)  # a new target: the stream goes on, back toward the start
+                try:
+                    f.wait(timeout=30.0)
+                    assert f.workspace_hold is None
+                except WorkspaceError as back:
+                    # the way back is not the way there: each joint ramps on its own, so the
+                    # way back from the hold is another joint path, and on the URDF arm it may
+                    # graze the base column too (found by this search: 5 goals back, then held
+                    # 0.1 mm outside the column). Then it is held and said again, after moving
+                    assert "holds at its last goal inside" in back.message
+                    assert f.workspace_hold == back.message
+                assert len(follower_goals(arm)) > held_goals  # it went on from the hold
                 assert wire_depth(arm)[0] <= SLACK
 
 
