@@ -9,7 +9,8 @@ the wire's bytes by the config (``joint_map``), put through the kinematic model'
 planner's checked points (``workspace_points``), and measured against the workspace. Where a
 goal would have been outside, the stream holds, counts it and says why.
 
-The pair in ``@example`` is one the code before the fix took 8.2 mm below the floor.
+The pair in ``@example`` is one the code before the fix took 8.6 mm below the floor (on the
+SO-101's URDF geometry; measured with the stream's guard switched off).
 """
 
 from __future__ import annotations
@@ -86,9 +87,18 @@ def inside_pose(q: tuple[float, ...]) -> np.ndarray:
     return a
 
 
-# the code before the fix: 8.2 mm below the floor between these two (degrees)
-UNSAFE_A = tuple(math.radians(v) for v in (65.7, 11.6, -39.4, -15.9, 97.4, 58.2))
-UNSAFE_B = tuple(math.radians(v) for v in (97.4, -25.1, 9.8, 17.1, 106.7, 8.0))
+# the code before the fix: 8.6 mm below the floor between these two (degrees), both poses
+# clearly inside (27.6 and 17.3 mm); found by FK on the URDF geometry (pose pairs whose
+# joint-space ramp dips through the floor and not into the base column) and measured on the
+# wire with ``WorkspaceGuard.for_model`` returning None. (The segment model's pair, (65.7, 11.6,
+# -39.4, -15.9, 97.4, 58.2) -> (97.4, -25.1, 9.8, 17.1, 106.7, 8.0), does not dip on the URDF.)
+UNSAFE_A = tuple(math.radians(v) for v in (51.9, -6.3, 57.1, -6.0, -17.1, 84.6))
+UNSAFE_B = tuple(math.radians(v) for v in (76.5, 2.1, 54.5, 65.2, 62.4, 59.7))
+# jog --cartesian's start: the jaw tip 18 mm above the table, 387 mm out; 50 mm steps in toward
+# the base at that height: the fourth (tip 187 mm out) ramps the joints through a dip below the
+# floor (10.9 mm on the wire with the guard off; held 0.2 mm above it with the guard). Found by
+# FK on the URDF geometry; the segment model's UNSAFE_A was such a start there
+JOG_START = tuple(math.radians(v) for v in (-4.4, 60.4, -25.3, -1.7, 75.5, 28.9))
 
 
 
@@ -172,8 +182,16 @@ def test_the_unsafe_pair_is_held_counted_and_said() -> None:
     assert "below the floor" in said and "at the stream's next goal" in said
 
 
+# found by the search below: held on the way there and, from the hold, on the way back (rad)
+BACK_HELD_A = (-1.4055058307830115, 0.0, 1.557506629017347, 1.0859670705372564,
+               1.187988367205853, -0.14028733390391102)
+BACK_HELD_B = (-1.3768266648421297, 0.9465972755572454, -1.6545721308906243, 1.612395978849128,
+               1.0434509634917566, 0.0)
+
+
 @given(joint_pose, joint_pose)
 @example(UNSAFE_A, UNSAFE_B)
+@example(BACK_HELD_A, BACK_HELD_B)
 @search(60)
 def test_follow_never_writes_a_goal_outside_the_workspace(
     qa: tuple[float, ...], qb: tuple[float, ...]
@@ -200,9 +218,19 @@ def test_follow_never_writes_a_goal_outside_the_workspace(
                 assert "holds at its last goal inside" in refused.message
                 assert f.settled and np.array_equal(f.target, f.q_cmd)  # target dropped
                 assert f.workspace_hold == refused.message
-                f.set_vector(a)  # a new target: the stream goes on (back the way it came)
-                f.wait(timeout=30.0)
-                assert f.workspace_hold is None
+                held_goals = len(follower_goals(arm))
+                f.set_vector(a)  # a new target: the stream goes on, back toward the start
+                try:
+                    f.wait(timeout=30.0)
+                    assert f.workspace_hold is None
+                except WorkspaceError as back:
+                    # the way back is not the way there: each joint ramps on its own, so the
+                    # way back from the hold is another joint path, and on the URDF arm it may
+                    # graze the base column too (found by this search: 5 goals back, then held
+                    # 0.1 mm outside the column). Then it is held and said again, after moving
+                    assert "holds at its last goal inside" in back.message
+                    assert f.workspace_hold == back.message
+                assert len(follower_goals(arm)) > held_goals  # it went on from the hold
                 assert wire_depth(arm)[0] <= SLACK
 
 
@@ -224,7 +252,7 @@ jog_keys = st.text(alphabet="xXyYzZpP[]", max_size=14)
 
 
 @given(joint_pose, jog_keys)
-@example(UNSAFE_A, "[[zzzzpppzzz")
+@example(JOG_START, "[[zzzzpppzzz")
 @search(50)
 def test_jog_cartesian_never_writes_a_goal_outside_the_workspace(
     qa: tuple[float, ...], keys: str
@@ -251,7 +279,7 @@ def test_jog_cartesian_stops_at_the_edge_says_so_and_steps_on_from_there() -> No
     from armctl.cli.jog_cartesian import jog_cartesian
 
     with Arm.from_config(CFG, clock=VirtualClock()) as arm:
-        place(arm, np.array(UNSAFE_A))
+        place(arm, np.array(JOG_START))
         arm.bus.sim.clear_trace()
         err, out = io.StringIO(), io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
@@ -280,7 +308,7 @@ def test_the_cli_dry_run_never_writes_a_goal_outside_the_workspace(
     from tests.support.teleop import demo_text
 
     # the dry run switches its wires' traces off (an endless run must not grow one): kept on
-    # here, for 8 s, so that every goal can be judged
+    # here, for 12 s, so that every goal can be judged
     monkeypatch.setattr(SimWire, "record_trace", property(lambda self: True,
                                                           lambda self, value: None),
                         raising=False)
@@ -289,8 +317,11 @@ def test_the_cli_dry_run_never_writes_a_goal_outside_the_workspace(
     lead.write_text(demo_text())
     foll = tmp_path / "follower.toml"
     foll.write_text(demo_text() + "\n" + real_workspace() + "\n")
+    # the hand's sweep (``teleop.hand.ScriptedHand``) first takes the URDF arm's follower past
+    # the floor 9.0-10.2 s after it starts (42.8 mm deep at 9.7 s: its poses by FK); the
+    # segment model's follower got there within 8 s. 12 s: the whole dip and some to spare
     res = CliRunner().invoke(app, ["--json", "teleop", "--leader", str(lead), "--follower",
-                                   str(foll), "--dry-run", "--seconds", "8"])
+                                   str(foll), "--dry-run", "--seconds", "12"])
     assert res.exit_code == 0, res.output
     goals = max((b.sim.goal_writes() for b in captured_buses), key=len)  # the follower's
     assert len(goals) > 100
