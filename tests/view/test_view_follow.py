@@ -111,8 +111,11 @@ def test_a_still_arm_is_shown_at_the_servos_pose_with_their_health(rig: Rig) -> 
     try:
         view_arm, session, server = _follow(rig)
         try:
-            wait_for(lambda: session.snapshot().stale is None and session.snapshot().servos,
-                     what="a live reading")
+            # a live reading with its torque states (status reads torque on its own schedule:
+            # on a loaded machine the first reading can come before it)
+            wait_for(lambda: session.snapshot().stale is None and session.snapshot().servos
+                     and all(s.torque is not None for s in session.snapshot().servos),
+                     what="a live reading with torque states")
             snap = session.snapshot()
             assert snap.following == f"following armctl status pid {owner.pid}, read-only"
             assert snap.q is not None
