@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from armctl.errors import ArmError, ConfigError
+from armctl.errors import ConfigError, StorageError
 from armctl.record.arrow import pyarrow
 from armctl.record.dataset_read import Existing, differs
 from armctl.record.stats import aggregate, feature_stats, flat_stats, plain
@@ -68,9 +68,10 @@ DEFAULT_TASK = "teleoperated with armctl"
 STATE, ACTION = "observation.state", "action"
 
 
-class DatasetWriteError(ArmError):
-    """The dataset's files cannot be written (a full disk, a device error): exit 1, not a
-    config error; the finished episodes are kept."""
+class DatasetWriteError(StorageError):
+    """The dataset's files cannot be written (a full disk, a device error): a ``StorageError``
+    (exit 8, as for every file armctl cannot write), not a config error; the finished episodes
+    are kept."""
 
 
 def write_failed(exc: OSError, root: Path, committed: int) -> DatasetWriteError:

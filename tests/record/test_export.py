@@ -214,7 +214,7 @@ def test_a_full_disk_keeps_the_finished_episodes(arm: Path, tmp_path: Path) -> N
     p = subprocess.run([sys.executable, "-c", code, "armctl", "--config", str(arm),
                         "export-lerobot", str(tmp_path / "b.csv"), str(out)],
                        capture_output=True, text=True, timeout=120, env=env)
-    assert p.returncode == 1, p.stderr  # not a config error (issue 19)
+    assert p.returncode == 8, p.stderr  # StorageError (row 8), not a config error (issue 19)
     assert "cannot write the dataset" in p.stderr and "Traceback" not in p.stderr
     after = check(out)
     assert after.info == before.info

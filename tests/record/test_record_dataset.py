@@ -439,7 +439,7 @@ def test_a_full_disk_mid_recording_keeps_the_finished_episodes(tmp_path: Path) -
                         "--robot-type", "so101_follower", "--episodes", "2", "--episode-s", "3",
                         "--reset-s", "0.2", "--camera", "front=sim:320x240@30"],
                        capture_output=True, text=True, timeout=180, env=env)
-    assert p.returncode == 1, p.stderr
+    assert p.returncode == 8, p.stderr  # StorageError, the README's row 8
     errors = [ln for ln in p.stderr.splitlines() if ln.startswith("armctl: error")]
     assert len(errors) == 1 and "cannot be written" in errors[0], p.stderr
     assert "Traceback" not in p.stderr
