@@ -33,23 +33,11 @@ if TYPE_CHECKING:
 
 
 def lerobot_calibration(cfg: ArmConfig) -> dict[str, dict[str, int]]:
-    """The arm's calibration, motor name -> LeRobot's ``MotorCalibration`` fields."""
-    from armctl.bus.models import model_by_name
-    from armctl.calibration.result import result_from_config
-    from armctl.plan.model import joint_of
+    """The arm's calibration, motor name -> LeRobot's ``MotorCalibration`` fields: the very
+    mapping the import is checked against (``calibration.lerobot.export``)."""
+    from armctl.calibration.lerobot import export
 
-    out: dict[str, dict[str, int]] = {}
-    for j in cfg.joints:
-        model = model_by_name(j.model)
-        r = result_from_config(j, joint_of(j))
-        out[j.name] = {
-            "id": j.servo_id,
-            "drive_mode": 1 if (model.vendor == "feetech" and j.direction < 0) else 0,
-            "homing_offset": j.homing_offset or 0,
-            "range_min": r.lo_ticks,
-            "range_max": r.hi_ticks,
-        }
-    return out
+    return export(cfg)
 
 
 def to_json(cfg: ArmConfig) -> str:
