@@ -10,7 +10,7 @@ grasp may touch.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Protocol
 
 if TYPE_CHECKING:
@@ -61,6 +61,9 @@ class Controlled(Protocol):
     def watch(self) -> Watching: ...
 
     grasp_hold: dict[int, int] | None
+    #: called once a control step of a move or a grasp (step number, the joint goals): a
+    #: hook that raises ``KeyboardInterrupt`` stops it there, holding, as Ctrl-C does
+    on_step: Callable[[int, np.ndarray], None] | None
 
     def chain_angles(self, q: np.ndarray) -> np.ndarray: ...
     def solve(self, target: Sequence[float] | np.ndarray, current: np.ndarray | None = None,

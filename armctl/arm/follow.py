@@ -137,6 +137,7 @@ class Follow:
         self._tol = (0.5 * jm.tick_step()).tolist()
         self._q_list: list[float] = [0.0] * len(self.names)
         self.last_goals: dict[int, int] = {}  # the goals of the last step, servo id -> ticks
+        self.present: dict[int, int] | None = None  # the last step's read-back (``step``)
         self._t: list[float] = [0.0] * len(self.names)  # the target, as floats (the hot path)
         self._lo_m, self._hi_m = self.lo.tolist(), self.hi.tolist()
         self._held: list[tuple[int, float]] = []  # (joint index, angle asked) while saturated
@@ -397,9 +398,16 @@ class Follow:
 
         Then, as in a planned move (``Arm.execute``), the servos are read back (a servo that
         stopped answering stops the stream here) and watched (``armctl.arm.watch``: a stall, the
-        torque check every few steps, or a health read, at most one periodic read a step)."""
+        torque check every few steps, or a health read, at most one periodic read a step).
+
+        The read-back is kept as ``present`` (servo id -> ticks, read in this step): a caller
+        that reports where the arm is (``armctl serve``'s state) takes it from there instead of
+        reading the servos a second time in the same control period."""
+        self.present = None  # never a reading of an earlier step
         goals = self.advance(self.arm.clock.now() if now is None else now)
-        self.arm.watch.cycle(goals, self.arm.bus.read_positions(self.ids))
+        present = self.arm.bus.read_positions(self.ids)
+        self.present = present
+        self.arm.watch.cycle(goals, present)
         return self.q_cmd
 
     def advance(self, t: float) -> dict[int, int]:

@@ -22,6 +22,12 @@ must close the gripper's whole travel within ``MAX_CLOSE_S`` at the speed it all
 least ``MIN_FORCE_PCT`` (``min_force`` says how much that is for an arm; less is refused before
 anything is written); and the loop stops at a deadline from the travel and that speed
 (``close_time``), whatever the servo does.
+
+A grasp stops like a move (issue 24): the arm's ``on_step`` hook is called once a control step,
+after the jaw's read-back and before the next goal, and a ``KeyboardInterrupt`` from it (a
+served arm's Stop, ``armctl.remote.server.RemoteStop``), as from Ctrl-C, ends the close there:
+the jaw's goal becomes where it was just read (it holds, neither lunging on to the old goal nor
+closing further), no later goal is written, and the grasp raises ``MoveInterrupted``.
 """
 
 from __future__ import annotations
@@ -39,6 +45,7 @@ from armctl.errors import (
     UnsupportedError,
     UsageError,
 )
+from armctl.interrupts import shielded
 
 if TYPE_CHECKING:
     from armctl.arm.face import Controlled
@@ -265,6 +272,8 @@ def grasp(arm: Controlled, force_pct: float | None = None) -> GraspResult:
             return 100.0 * abs(value) / constants_for(model).stall_current
         return abs(value)
 
+    standing = np.array(q, float)  # the goals the other joints hold: where they were read
+    step = 0
     try:
         finish_by: float | None = None
         while True:
@@ -282,6 +291,10 @@ def grasp(arm: Controlled, force_pct: float | None = None) -> GraspResult:
             previous = present
             touching = (load is not None and load >= threshold and stopped) or lag >= lag_limit
             hits = hits + 1 if touching else 0
+            step += 1
+            if arm.on_step is not None:  # a stop lands here: after the read, before a goal
+                standing[gi] = goal
+                arm.on_step(step, standing)
             if hits >= CONTACT_CYCLES:
                 contact = present
                 break
@@ -299,7 +312,8 @@ def grasp(arm: Controlled, force_pct: float | None = None) -> GraspResult:
                     hint="check the gripper for a jam; `armctl gripper open` releases it")
     except KeyboardInterrupt:
         arm.mark_interrupted()
-        bus.write_goals({sid: ticks(present)})
+        with shielded():  # a second Ctrl-C (or a SIGTERM) must not skip the hold
+            bus.write_goals({sid: ticks(present)})
         raise MoveInterrupted(
             f"grasp interrupted; the gripper is holding at {math.degrees(present):.1f} deg "
             f"with {force:g} % force", hint="") from None

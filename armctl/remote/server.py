@@ -292,7 +292,13 @@ class ArmServer:
             if self._follow is not None:
                 self._follow.step()
                 self._goals = dict(self._follow.last_goals)
-            self._read()
+                # the step read the servos back already (or raised): its reading is the state,
+                # not a second read in the same control period
+                present = self._follow.present
+                assert present is not None
+                self._take(self.arm.joints.angles_from_dict(present))
+            else:
+                self._read()
             self._health = {"ok": True, "error": None}
         except ArmError as exc:
             self._health = {"ok": False, "error": str(exc)}
@@ -302,7 +308,11 @@ class ArmServer:
         self.publish()
 
     def _read(self) -> None:
-        q = self.arm.read_vector()
+        self._take(self.arm.read_vector())
+
+    def _take(self, q: Any) -> None:
+        """A reading just made (``read_vector``, or a stream step's read-back) becomes the
+        state's joints, with the time it was taken."""
         t = self.clock()
         self._q = [float(v) for v in q]  # before its time: a state never looks newer than it is
         self._read_t = t
@@ -432,9 +442,7 @@ class ArmServer:
             return {"torque": msg.on}
         arm.require_calibrated()  # before planning, as the CLI does; nothing written
         if isinstance(msg, p.Grasp):
-            import dataclasses
-
-            return {"grasp": dataclasses.asdict(arm.grasp(msg.force))}
+            return self._grasp(msg)
         if isinstance(msg, p.Gripper):
             plan = arm.plan_gripper(msg.fraction)
             from armctl.arm.grasp import release
@@ -468,8 +476,8 @@ class ArmServer:
         """``Arm.execute`` with a step hook that publishes the state and stops the move (the
         arm holding, as on Ctrl-C) on a stop request or a silent controller."""
         arm = self.arm
-        stops = self._stops
         why: list[str] = []
+        check = self._stop_check(msg, why, "a move")
         total = max(plan.path.steps - 1, 1)
         self._moving = {"kind": plan.kind, "steps": total, "step": 0,
                         "duration_s": float(plan.path.duration), "client": msg.client,
@@ -481,17 +489,7 @@ class ArmServer:
             assert self._moving is not None
             self._moving["step"] = k
             self._goals = {sid: int(t) for sid, t in zip(ids, plan.ticks[k], strict=True)}
-            if self._stops != stops:
-                why.append("stopped by a stop request")
-                raise RemoteStop()
-            silent = self.lease.silent_for(msg.client, msg.epoch)
-            if silent > self.hold_after:
-                why.append(f"{msg.client} went silent for {silent:.3f} s (limit "
-                           f"{self.hold_after:.3f} s)" if math.isfinite(silent)
-                           else f"the lease of {msg.client} ended")
-                self.holds.append({"t": self.clock(), "silent_s": silent, "what": "a move"})
-                self.lease.end(f"{msg.client} went silent during a move")
-                raise RemoteStop()
+            check()
             with contextlib.suppress(ArmError):
                 self._read()
             self.publish()
@@ -517,6 +515,63 @@ class ArmServer:
                                for n, v in zip(arm.names, result.final, strict=True)},
                     final_tip_mm=[round(v * 1000, 3) for v in final_tip])
         return data
+
+    def _stop_check(self, msg: p.CmdMsg, why: list[str], what: str) -> Callable[[], None]:
+        """For the step hook of a move or a grasp: raise ``RemoteStop`` (the arm holds, as on
+        Ctrl-C) on a stop request since the command began, or when its client has been silent
+        for longer than ``hold_after`` (its lease then ends); ``why`` gets the reason."""
+        stops = self._stops
+
+        def check() -> None:
+            if self._stops != stops:
+                why.append("stopped by a stop request")
+                raise RemoteStop()
+            silent = self.lease.silent_for(msg.client, msg.epoch)
+            if silent > self.hold_after:
+                why.append(f"{msg.client} went silent for {silent:.3f} s (limit "
+                           f"{self.hold_after:.3f} s)" if math.isfinite(silent)
+                           else f"the lease of {msg.client} ended")
+                self.holds.append({"t": self.clock(), "silent_s": silent, "what": what})
+                self.lease.end(f"{msg.client} went silent during {what}")
+                raise RemoteStop()
+
+        return check
+
+    def _grasp(self, msg: p.Grasp) -> dict[str, Any]:
+        """``Arm.grasp`` with the same step hook as a move: a stop request (from any client)
+        or a silent controller ends the close at the next control step, the jaw holding where
+        it was read (``armctl.arm.grasp``); the state goes out every step."""
+        import dataclasses
+
+        arm = self.arm
+        why: list[str] = []
+        check = self._stop_check(msg, why, "a grasp")
+        g = arm.config.gripper
+        gi = None if g is None else arm.names.index(g.name)
+
+        def on_step(k: int, q: Any) -> None:
+            if g is not None and gi is not None:
+                with contextlib.suppress(ArmError):
+                    tick = int(arm.joints.to_ticks(q)[gi])
+                    self._goals = {**self._goals, g.servo_id: tick}
+            check()
+            with contextlib.suppress(ArmError):
+                self._read()
+            self.publish()
+
+        arm.on_step = on_step
+        try:
+            return {"grasp": dataclasses.asdict(arm.grasp(msg.force))}
+        except MoveInterrupted as exc:
+            if not why:
+                raise  # a signal on the server itself
+            self.say(f"grasp held: {why[0]}")
+            raise rephrased(exc, f"{why[0]}: {exc.message}") from None
+        finally:
+            arm.on_step = None
+            with contextlib.suppress(ArmError):
+                self._read()
+            self.publish()
 
     def _follow_start(self, msg: p.FollowStart) -> dict[str, Any]:
         if self._follow is not None:
