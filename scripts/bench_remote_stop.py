@@ -30,7 +30,6 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -39,7 +38,7 @@ SO101 = ROOT / "config" / "so101.toml"
 
 def pct(xs: list[float], q: float) -> float:
     s = sorted(xs)
-    return s[min(len(s) - 1, int(round(q * (len(s) - 1))))]
+    return s[min(len(s) - 1, round(q * (len(s) - 1)))]
 
 
 def main() -> None:
@@ -123,7 +122,7 @@ def main() -> None:
             present = model.register("present_position").address
             ids = tuple(arm.joints.ids)
             with a.follow() as f:
-                follow = server._follow  # noqa: SLF001 - a measurement of the server's loop
+                follow = server._follow  # the server's own Follow: what it wrote
                 assert follow is not None
                 wire.clear_trace()
                 s0 = follow.steps_written

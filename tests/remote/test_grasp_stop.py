@@ -9,6 +9,7 @@ by ``scripts/bench_grasp_stop.py``, not asserted here beyond "within a second"."
 
 from __future__ import annotations
 
+import itertools
 import math
 import threading
 import time
@@ -82,7 +83,7 @@ def test_stop_from_a_second_client_holds_a_grasp_short_of_contact(serve_arm: Any
     # the close was on its way: goals toward closed, one per control step
     assert len(before) > 10
     closing = 1 if closed_tick > open_tick else -1
-    assert all(closing * (y - x) >= 0 for x, y in zip(before, before[1:], strict=False))
+    assert all(closing * (y - x) >= 0 for x, y in itertools.pairwise(before))
     # after the stop: the steps already under way, then the hold, and nothing after the hold
     # (a grasp step is one control period, 20 ms; a loaded machine is given a second)
     assert after, "no hold goal was written"
