@@ -47,6 +47,28 @@ DEFAULT_LEASE_TTL = 2.0  # s
 QUEUE_DEPTH = 8
 
 
+#: Zenoh's own log, for a served arm: the TLS and QUIC links' warnings (each refused handshake:
+#: "peer sent no certificates", "invalid peer certificate: UnknownIssuer"), errors otherwise;
+#: ``RUST_LOG`` replaces it (docs/security.md)
+ZENOH_LOG = "error,zenoh_link_tls=warn,zenoh_link_quic=warn"
+_zenoh_log_started = False
+
+
+def start_zenoh_log() -> None:
+    """Let Zenoh log what only it sees: a client refused during the TLS handshake (without a
+    certificate, or with one no configured CA signed) never reaches armctl, so without this
+    line a refused client leaves no trace on the server. Once per process; Zenoh writes the
+    lines to standard output, one per refusal."""
+    global _zenoh_log_started
+    if _zenoh_log_started:
+        return
+    _zenoh_log_started = True
+    with contextlib.suppress(Exception):  # already set up by the program embedding armctl
+        import zenoh
+
+        zenoh.init_log_from_env_or(ZENOH_LOG)
+
+
 class RemoteStop(KeyboardInterrupt):
     """Raised from the move's step hook to stop it: ``Arm.execute`` holds on it, as on Ctrl-C."""
 
@@ -100,6 +122,7 @@ class ArmServer:
         self._pub_lock = threading.Lock()
         self._keepalive = threading.Thread(target=self._keep_publishing, daemon=True,
                                            name="armctl-serve-keepalive")
+        start_zenoh_log()
         self._declare()
 
     # ------------------------------------------------------------------ zenoh
