@@ -207,12 +207,14 @@ def test_follow_streams_within_limits_and_refuses_out_of_range(serve_arm: Any) -
         assert served.goal_angles()[0] == pytest.approx(math.radians(30), abs=math.radians(0.5))
 
 
-def test_clock_offset_is_estimated(serve_arm: Any) -> None:
-    """A server whose clock is 1000 s ahead (another host): the client's estimate finds it,
-    within half the round trip, and its states are then fresh, not 1000 s in the future."""
-    served = serve_arm(clock=lambda: time.monotonic() + 1000.0)
+@pytest.mark.parametrize("offset", [1000.0, -1000.0])
+def test_clock_offset_is_estimated(serve_arm: Any, offset: float) -> None:
+    """A server whose clock is 1000 s ahead or behind (another host): the client's estimate
+    finds it, within half the round trip, and its states are then fresh, neither 1000 s in the
+    future nor 1000 s old."""
+    served = serve_arm(clock=lambda: time.monotonic() + offset)
     with client(served) as arm:
-        assert abs(arm.offset - 1000.0) <= arm.rtt / 2 + 1e-3
+        assert abs(arm.offset - offset) <= arm.rtt / 2 + 1e-3
         assert arm.read_joints()
         age = arm.server_now() - arm.state()["read_t"]
         assert -0.05 < age < 0.5
@@ -262,6 +264,30 @@ def test_malformed_and_oversized_payloads_are_refused(serve_arm: Any) -> None:
         # and the server keeps serving
         arm.move_joints({"shoulder_pan": 0.1}, duration=1.0)
     assert served.goal_ticks() != before
+
+
+def test_stop_and_time_keys_take_only_their_own_messages(serve_arm: Any) -> None:
+    """``NAME/stop`` and ``NAME/time`` are open to read-only clients (docs/remote.md): junk, and
+    any other message (a lease taken through them), is refused there, and the server serves on."""
+    served = serve_arm()
+    before = served.goal_ticks()
+    with client(served) as arm:
+        other = [b'{"op": "acquire", "client": "x"}', b'{"op": "release", "client": "x", '
+                 b'"epoch": 1}']
+        for leaf, own in (("stop", b'{"op": "time", "client": "x"}'),
+                          ("time", b'{"op": "stop", "client": "x"}')):
+            for payload in [*MALFORMED, *other, own]:
+                replies = list(arm.session.get(p.key(served.name, leaf), payload=payload,
+                                               timeout=5))
+                assert len(replies) == 1
+                data = p.decode_json(bytes(replies[0].ok.payload.to_bytes()), "reply")
+                assert data["ok"] is False and data["error"]["type"] == "ProtocolError", \
+                    (leaf, payload[:40], data)
+        assert served.server.lease.holder() is None  # no lease was taken through them
+        assert served.goal_ticks() == before
+        assert arm.stop()["stopped"] is True
+        arm.move_joints({"shoulder_pan": 0.1}, duration=0.5)
+    assert served.goal_angles()[0] == pytest.approx(0.1, abs=0.005)
 
 
 def test_stop_ends_a_stream_and_it_stays_ended(serve_arm: Any) -> None:

@@ -137,10 +137,10 @@ def test_client_certificates_let_in_only_the_cas_clients(tls_served: Any, tmp_pa
         # a certificate the server's CA never signed
         "another CA's certificate": (zenoh_config(pki, listen=[], connect=[ep], cert="rogue"),
                                      "invalid peer certificate: UnknownIssuer"),
-        # another CA's certificate and trusting only that CA (the server is a stranger to it)
-        "another CA altogether": (zenoh_config(pki, listen=[], connect=[ep], cert="rogue",
-                                               ca="other-ca"),
-                                  "received fatal alert: UnknownCA"),
+        # a good certificate, but trusting only another CA: the client refuses the server
+        "a client trusting another CA": (zenoh_config(pki, listen=[], connect=[ep],
+                                                      cert="client", ca="other-ca"),
+                                         "received fatal alert: UnknownCA"),
     }
     for what, (cfg, line) in refused.items():
         path = write(tmp_path / f"{what.replace(' ', '-')}.json5", cfg)
