@@ -25,7 +25,7 @@ anything is written); and the loop stops at a deadline from the travel and that 
 
 A grasp stops like a move (issue 24): the arm's ``on_step`` hook is called once a control step,
 after the jaw's read-back and before the next goal, and a ``KeyboardInterrupt`` from it (a
-served arm's Stop, ``armctl.remote.server.RemoteStop``), as from Ctrl-C, ends the close there:
+served arm's Stop, ``armctl.remote.commands.RemoteStop``), as from Ctrl-C, ends the close there:
 the jaw's goal becomes where it was just read (it holds, neither lunging on to the old goal nor
 closing further), no later goal is written, and the grasp raises ``MoveInterrupted``.
 """
