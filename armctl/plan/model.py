@@ -4,7 +4,9 @@ An ``ArmConfig`` is what the file says (millimetres, degrees, model names); an `
 planning, moving and simulating need: per joint the resolved servo resolution, zero, direction and
 range in radians and ticks (a ``JointMap``), the speed and acceleration limits, the control
 period, the kinematic chain (which joints, in which order, which frames), the kinematic model and
-the workspace. It is built once (``ArmModel.from_config``) and never changes.
+the workspace. It is built once (``ArmModel.from_config``) and never changes. This module reads
+the description through ``armctl.plan.spec`` (``ArmSpec`` and friends, Protocols of exactly what
+it reads), because the config room sits above plan and may not be named from here.
 
 This is the one place that reads a servo model's table to resolve a joint's position numbers
 (``resolution``: the config's ``ticks_per_turn`` or the model's, and the encoder's range); the
@@ -22,11 +24,10 @@ import numpy as np
 
 from armctl.errors import ConfigError
 from armctl.plan.joints import Joint, JointMap, Resolution, resolution
+from armctl.plan.spec import ArmSpec, GeometrySpec, JointSpec, MotionSpec
 
 if TYPE_CHECKING:
     from armctl.choices import ArmKind
-    from armctl.config.geometry import UrdfGeometry
-    from armctl.config.loader import ArmConfig, JointConfig, MotionConfig
     from armctl.kinematics.protocol import KinematicModel
     from armctl.kinematics.serial import ChainArm
     from armctl.plan.workspace import Points, Workspace
@@ -35,7 +36,7 @@ if TYPE_CHECKING:
 # ------------------------------------------------------------------------------- one joint
 
 
-def joint_of(jc: JointConfig) -> Joint:
+def joint_of(jc: JointSpec) -> Joint:
     """One config joint, resolved: the numbers ``armctl.plan.joints`` converts with."""
     r = resolution(jc.model, jc.ticks_per_turn)
     return Joint(
@@ -53,7 +54,7 @@ def joint_of(jc: JointConfig) -> Joint:
     )
 
 
-def joint_map(joints: Sequence[JointConfig]) -> JointMap:
+def joint_map(joints: Sequence[JointSpec]) -> JointMap:
     """The ``JointMap`` of some config joints (all of an arm's: ``ArmModel.joints``)."""
     return JointMap([joint_of(jc) for jc in joints])
 
@@ -61,7 +62,7 @@ def joint_map(joints: Sequence[JointConfig]) -> JointMap:
 # ------------------------------------------------------------------------------- the chain
 
 
-def kinematic_joint_names(cfg: ArmConfig) -> tuple[str, ...]:
+def kinematic_joint_names(cfg: ArmSpec) -> tuple[str, ...]:
     """The joints that place the tip, in kinematic order: yaw, the planar chain, wrist roll;
     with a URDF, the moving joints from its base frame to its tip frame."""
     if cfg.geometry is not None:
@@ -72,7 +73,7 @@ def kinematic_joint_names(cfg: ArmConfig) -> tuple[str, ...]:
     return tuple(yaw + planar + roll)
 
 
-def frame_labels(cfg: ArmConfig) -> tuple[tuple[str, ...], int]:
+def frame_labels(cfg: ArmSpec) -> tuple[tuple[str, ...], int]:
     """Names of the chain's frames (``fk_frames_batch`` order) and the index of the first that
     moves: a yaw arm's base and shoulder, a planar arm's root joint, never move. With a URDF:
     the base frame, each moving joint's frame, the tip; the base and the first joint's frame
@@ -95,19 +96,19 @@ def _points(kin: KinematicModel, chain_q: np.ndarray, labels: tuple[str, ...], f
     return chain_points(frames, labels, first, step)
 
 
-def _link_step(cfg: ArmConfig) -> float:
+def _link_step(cfg: ArmSpec) -> float:
     from armctl.plan.workspace import DEFAULT_LINK_STEP
 
     return cfg.workspace.link_step if cfg.workspace is not None else DEFAULT_LINK_STEP
 
 
-def workspace_points(cfg: ArmConfig, kin: KinematicModel, chain_q: np.ndarray) -> Points:
+def workspace_points(cfg: ArmSpec, kin: KinematicModel, chain_q: np.ndarray) -> Points:
     """The workspace's checked points (``armctl.workspace.Points``) for chain postures (N, n)."""
     labels, first = frame_labels(cfg)
     return _points(kin, chain_q, labels, first, _link_step(cfg))
 
 
-def workspace_problem(cfg: ArmConfig, kin: KinematicModel, chain_q: np.ndarray) -> str | None:
+def workspace_problem(cfg: ArmSpec, kin: KinematicModel, chain_q: np.ndarray) -> str | None:
     """What a move to chain posture ``chain_q`` would be refused for by the workspace, or None
     (for ``ik``, ``fk`` and ``pose``, which report it instead of refusing)."""
     from armctl.plan.workspace import first_problem
@@ -117,7 +118,7 @@ def workspace_problem(cfg: ArmConfig, kin: KinematicModel, chain_q: np.ndarray) 
     return first_problem(cfg.workspace, workspace_points(cfg, kin, chain_q))
 
 
-def build_kinematics(cfg: ArmConfig) -> KinematicModel:
+def build_kinematics(cfg: ArmSpec) -> KinematicModel:
     """The kinematic model of ``cfg`` (a ``ChainArm`` from its URDF, else a ``PlanarChain`` or a
     ``YawArm`` from its segments), limits included.
 
@@ -158,13 +159,13 @@ def build_kinematics(cfg: ArmConfig) -> KinematicModel:
 
 
 @functools.lru_cache(maxsize=8)
-def _chain_model(geo: UrdfGeometry) -> ChainArm:
+def _chain_model(geo: GeometrySpec) -> ChainArm:
     from armctl.kinematics.serial import ChainArm
 
     return ChainArm(geo.chain)
 
 
-def pose_numbers(cfg: ArmConfig, q: Sequence[float] | np.ndarray
+def pose_numbers(cfg: ArmSpec, q: Sequence[float] | np.ndarray
                  ) -> tuple[float | None, float | None]:
     """(elbow sign, tool pitch in rad) of a full joint vector ``q``, in the convention of
     ``--elbow`` (negative is "up") and ``--pitch``; None where the arm has none. A segment arm's
@@ -183,7 +184,7 @@ def pose_numbers(cfg: ArmConfig, q: Sequence[float] | np.ndarray
     return elbow, pitch
 
 
-def direction_hint(cfg: ArmConfig, name: str) -> str | None:
+def direction_hint(cfg: ArmSpec, name: str) -> str | None:
     """How joint ``name`` moves when its angle grows, in words, from the arm's URDF (for the
     calibration's direction step, which must record the description's sign, not a habit); None
     without a URDF or outside the closed-form structure (the role's generic hint applies)."""
@@ -230,7 +231,7 @@ class ArmModel:
     them, and they are shared, not copied, by ``Planner`` and ``Arm``.
     """
 
-    config: ArmConfig
+    config: ArmSpec
     joints: JointMap  # every joint, in config order: the radians <-> ticks converter
     vmax: np.ndarray  # rad/s per joint: its own limit, else the arm's default
     amax: np.ndarray  # rad/s^2 per joint
@@ -245,7 +246,7 @@ class ArmModel:
     gripper: Gripper | None
 
     @classmethod
-    def from_config(cls, cfg: ArmConfig) -> ArmModel:
+    def from_config(cls, cfg: ArmSpec) -> ArmModel:
         joints = joint_map(cfg.joints)
         names = joints.names
         m = cfg.motion
@@ -289,7 +290,7 @@ class ArmModel:
         return 3 if self.config.kind == "yaw" else 2
 
     @property
-    def motion(self) -> MotionConfig:
+    def motion(self) -> MotionSpec:
         return self.config.motion
 
     @property

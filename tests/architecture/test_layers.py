@@ -38,8 +38,7 @@ MAY_IMPORT["cli"] |= set(MAY_IMPORT) - {"cli", "__main__"}
 
 # Known breaches being removed in this wave (issue 20); each entry must still exist, so the list
 # can only shrink. Empty means the rule holds everywhere.
-KNOWN_BREACHES: set[tuple[str, str]] = {("armctl.plan.model", "armctl.config.loader"),
-                                         ("armctl.plan.model", "armctl.config.geometry")}
+KNOWN_BREACHES: set[tuple[str, str]] = set()
 KNOWN_CIRCLES: set[frozenset[str]] = set()
 
 
