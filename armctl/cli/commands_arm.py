@@ -13,7 +13,6 @@ from typing import TYPE_CHECKING
 
 import typer
 
-from armctl import bounds
 from armctl.cli.app import (
     NUMERIC_ARGS,
     State,
@@ -24,7 +23,21 @@ from armctl.cli.app import (
     state,
     user_errors,
 )
-from armctl.cli.checks import bounded, plot_file
+from armctl.cli.checks import plot_file
+from armctl.cli.move_options import (
+    ASSIGNMENTS_ARG,
+    DURATION_OPTION,
+    ELBOW_OPTION,
+    HOW_ARG,
+    PATH_OPTION,
+    PITCH_OPTION,
+    SPEED_OPTION,
+    X_ARG,
+    Y_ARG,
+    Z_OPTION,
+    parse_assignments,
+    parse_opening,
+)
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm, MoveResult, Plan
@@ -93,23 +106,18 @@ def _off_the_plan(arm: Arm, plan: Plan, result: MoveResult) -> tuple[float, str]
                   "its goal (it holds a torque only with a position error)")
 
 
-DURATION_OPTION = typer.Option(None, "--duration", help="Move duration, s.",
-                               callback=bounded("--duration", bounds.DURATION_S))
-
-
 @app.command("move-to-xy", context_settings=NUMERIC_ARGS)
 @user_errors
 def move_to_xy(
     ctx: typer.Context,
-    x: float = typer.Argument(..., help="Target x, mm."),
-    y: float = typer.Argument(..., help="Target y, mm."),
-    z: float | None = typer.Option(None, "--z", help="Target z (height), mm, for yaw arms."),
-    pitch: float | None = typer.Option(None, "--pitch", help="Tool pitch, deg (absolute)."),
-    elbow: str = typer.Option("nearest", "--elbow", help="up, down or nearest."),
-    speed: float | None = typer.Option(None, "--speed", help="Top tip speed, mm/s.",
-                                       callback=bounded("--speed", bounds.TIP_SPEED_MM_S)),
+    x: float = X_ARG,
+    y: float = Y_ARG,
+    z: float | None = Z_OPTION,
+    pitch: float | None = PITCH_OPTION,
+    elbow: str = ELBOW_OPTION,
+    speed: float | None = SPEED_OPTION,
     duration: float | None = DURATION_OPTION,
-    path: str = typer.Option("line", "--path", help="line (straight tip line) or joint."),
+    path: str = PATH_OPTION,
     plot: Path | None = typer.Option(None, "--plot", help="Draw the pose and path to this "
                                      "PNG file (needs matplotlib: pip install -e '.[plot]').",
                                      callback=plot_file),
@@ -211,7 +219,7 @@ def home(
 @user_errors
 def gripper(
     ctx: typer.Context,
-    how: str = typer.Argument(..., help="open, close, or an opening in percent (0..100)."),
+    how: str = HOW_ARG,
     force: float | None = typer.Option(None, "--force", help="close: the holding force, percent "
                                        "of the servo's stall torque (default: the config's "
                                        "[gripper] force_pct)."),
@@ -222,19 +230,7 @@ def gripper(
     from armctl.cli.common import make_arm
     from armctl.errors import ConfigError, UsageError
 
-    word: dict[str, float] = {"open": 1.0, "close": 0.0, "closed": 0.0}
-    if how in word:
-        frac = word[how]
-    else:
-        try:
-            frac = float(how.rstrip("%")) / 100.0
-        except ValueError:
-            raise UsageError(f"gripper takes open, close or a percentage, not {how!r}",
-                             hint="e.g. armctl gripper open, or armctl gripper 40") from None
-        if not 0.0 <= frac <= 1.0:
-            raise UsageError(f"a gripper opening is 0..100 %, not {how}",
-                             hint="0 is closed, 100 is open")
-    grasping = how in ("close", "closed")
+    frac, grasping = parse_opening(how)
     if force is not None and not grasping:
         raise UsageError("--force applies to `gripper close` only",
                          hint="opening always releases the force limit")
@@ -292,32 +288,15 @@ def pose(ctx: typer.Context) -> None:
 @user_errors
 def move_joints(
     ctx: typer.Context,
-    assignments: list[str] = typer.Argument(..., metavar="JOINT=DEG...",
-                                            help="Target angles in degrees, e.g. shoulder=30 "
-                                            "elbow=-45; joints not named stay where they are."),
+    assignments: list[str] = ASSIGNMENTS_ARG,
     duration: float | None = DURATION_OPTION,
     plot: Path | None = typer.Option(None, "--plot", help="Draw the move to this PNG file.",
                                      callback=plot_file),
 ) -> None:
     """Move joints to absolute angles (deg) together, in joint space, within their limits."""
-    from armctl.errors import UsageError
-
     st = state(ctx)
     positive(duration, "--duration", "seconds")
-    targets: dict[str, float] = {}
-    for item in assignments:
-        name, sep, value = item.partition("=")
-        name = name.strip()
-        try:
-            if not sep or not name:
-                raise ValueError
-            angle = math.radians(float(value))
-        except ValueError:
-            raise UsageError(f"{item!r} is not JOINT=DEGREES",
-                             hint="write e.g. shoulder=30 elbow=-45") from None
-        if name.strip() in targets:
-            raise UsageError(f"joint {name.strip()!r} is given twice", hint="give each joint once")
-        targets[name.strip()] = angle
+    targets = parse_assignments(assignments)
     from armctl.cli.common import make_arm
 
     with make_arm(st) as arm:

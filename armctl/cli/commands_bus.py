@@ -13,11 +13,10 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from armctl.cli.app import app, emit, state, user_errors
-from armctl.cli.common import (
-    BACKEND_OPTION,
-    BAUD_OPTION,
-    PORT_OPTION,
-    PROTOCOL_OPTION,
+from armctl.cli.bus_tool import (
+    NO_BUS_OPTIONS,
+    BusToolOptions,
+    bus_tool_options,
     open_tool_bus,
 )
 
@@ -96,12 +95,10 @@ class ScanProgress:
 
 @app.command("scan")
 @user_errors
+@bus_tool_options
 def scan(
     ctx: typer.Context,
-    backend: str | None = BACKEND_OPTION,
-    protocol: float | None = PROTOCOL_OPTION,
-    port: str | None = PORT_OPTION,
-    baudrate: int | None = BAUD_OPTION,
+    tool: BusToolOptions = NO_BUS_OPTIONS,
     ids: str | None = _IDS,
     all_baudrates: bool = typer.Option(False, "--all-baudrates", help="Try every speed the "
                                        "servos can be set to (when the bus speed is unknown)."),
@@ -109,7 +106,7 @@ def scan(
     """List the servos that answer: id, model, and (with --all-baudrates) the speed they use."""
     st = state(ctx)
     wanted = parse_ids(ids) if ids else list(range(0, 253))
-    bus, names = open_tool_bus(st, backend, protocol, port, baudrate)
+    bus, names = open_tool_bus(st, tool)
     found: list[dict[str, Any]] = []
     progress = ScanProgress(sys.stderr) if sys.stderr.isatty() else None
     with bus:
@@ -164,12 +161,10 @@ def _fmt(value: float | None, spec: str, unit: str) -> str:
 
 @app.command("status")
 @user_errors
+@bus_tool_options
 def status(
     ctx: typer.Context,
-    backend: str | None = BACKEND_OPTION,
-    protocol: float | None = PROTOCOL_OPTION,
-    port: str | None = PORT_OPTION,
-    baudrate: int | None = BAUD_OPTION,
+    tool: BusToolOptions = NO_BUS_OPTIONS,
     ids: str | None = _IDS,
     watch: bool = typer.Option(False, "--watch", "-w", help="A live table, read again every "
                                "--interval seconds until Ctrl-C."),
@@ -193,7 +188,7 @@ def status(
         raise UsageError(f"--count must be 0 (no end) or more, not {count}")
     if (count or interval != 0.5) and not watch:
         raise UsageError("--interval and --count apply to --watch only", hint="add --watch")
-    bus, names = open_tool_bus(st, backend, protocol, port, baudrate)
+    bus, names = open_tool_bus(st, tool)
     if st.physics:  # before the port opens: refused unless the bus is simulated
         from armctl.arm.connect import resolve_config
         from armctl.physics.world import attach_configured
@@ -285,15 +280,13 @@ def _watch_table(st: State, bus: Bus, targets: list[int], names: dict[int, str],
 
 @app.command("torque")
 @user_errors
+@bus_tool_options
 def torque(
     ctx: typer.Context,
     switch: str = typer.Argument(..., metavar="on|off", help="on: hold position; off: limp."),
     joints: list[str] | None = typer.Argument(None, metavar="[JOINT...]",
                                               help="Joint names or servo ids (default: all)."),
-    backend: str | None = BACKEND_OPTION,
-    protocol: float | None = PROTOCOL_OPTION,
-    port: str | None = PORT_OPTION,
-    baudrate: int | None = BAUD_OPTION,
+    tool: BusToolOptions = NO_BUS_OPTIONS,
 ) -> None:
     """Switch torque on or off for some or all joints (off: support the arm first!)."""
     from armctl.errors import UsageError
@@ -303,7 +296,7 @@ def torque(
     if word not in ("on", "off"):
         raise UsageError(f"torque takes on or off, not {switch!r}",
                          hint="e.g. armctl torque off elbow")
-    bus, names = open_tool_bus(st, backend, protocol, port, baudrate)
+    bus, names = open_tool_bus(st, tool)
     by_name = {name: sid for sid, name in names.items()}
     targets: list[int] = []
     for j in joints or []:
@@ -320,7 +313,7 @@ def torque(
         raise UsageError("no servos to switch", hint="name the servo ids: armctl torque off 1 2")
     with bus:
         if word == "on":
-            bus.engage(_hold_goals(st, bus, targets, backend is None))
+            bus.engage(_hold_goals(st, bus, targets, not tool.without_config))
         else:
             bus.set_torque(targets, False)
     done = [{"id": sid, "joint": names.get(sid), "torque": word == "on"} for sid in targets]

@@ -29,6 +29,20 @@ from armctl.cli.app import (
     user_errors,
 )
 from armctl.cli.checks import bounded
+from armctl.cli.move_options import (
+    ASSIGNMENTS_ARG,
+    DURATION_OPTION,
+    ELBOW_OPTION,
+    HOW_ARG,
+    PATH_OPTION,
+    PITCH_OPTION,
+    SPEED_OPTION,
+    X_ARG,
+    Y_ARG,
+    Z_OPTION,
+    parse_assignments,
+    parse_opening,
+)
 
 if TYPE_CHECKING:
     from armctl.remote.client import RemoteArm
@@ -228,16 +242,14 @@ def _move(st: State, arm: RemoteArm, op: str, **fields: Any) -> None:
 @user_errors
 def r_move_to_xy(
     ctx: typer.Context,
-    x: float = typer.Argument(..., help="Target x, mm."),
-    y: float = typer.Argument(..., help="Target y, mm."),
-    z: float | None = typer.Option(None, "--z", help="Target z (height), mm, for yaw arms."),
-    pitch: float | None = typer.Option(None, "--pitch", help="Tool pitch, deg (absolute)."),
-    elbow: str = typer.Option("nearest", "--elbow", help="up, down or nearest."),
-    speed: float | None = typer.Option(None, "--speed", help="Top tip speed, mm/s.",
-                                       callback=bounded("--speed", bounds.TIP_SPEED_MM_S)),
-    duration: float | None = typer.Option(None, "--duration", help="Move duration, s.",
-                                          callback=bounded("--duration", bounds.DURATION_S)),
-    path: str = typer.Option("line", "--path", help="line (straight tip line) or joint."),
+    x: float = X_ARG,
+    y: float = Y_ARG,
+    z: float | None = Z_OPTION,
+    pitch: float | None = PITCH_OPTION,
+    elbow: str = ELBOW_OPTION,
+    speed: float | None = SPEED_OPTION,
+    duration: float | None = DURATION_OPTION,
+    path: str = PATH_OPTION,
 ) -> None:
     """Move the served arm's tip to X Y (mm)."""
     st = state(ctx)
@@ -265,25 +277,13 @@ def r_move_to_xy(
 @user_errors
 def r_move_joints(
     ctx: typer.Context,
-    assignments: list[str] = typer.Argument(..., metavar="JOINT=DEG..."),
-    duration: float | None = typer.Option(None, "--duration", help="Move duration, s.",
-                                          callback=bounded("--duration", bounds.DURATION_S)),
+    assignments: list[str] = ASSIGNMENTS_ARG,
+    duration: float | None = DURATION_OPTION,
 ) -> None:
     """Move the served arm's joints to absolute angles (deg)."""
     st = state(ctx)
-    from armctl.errors import UsageError
-
     positive(duration, "--duration", "seconds")
-    targets: dict[str, float] = {}
-    for item in assignments:
-        name, sep, value = item.partition("=")
-        try:
-            if not sep or not name.strip():
-                raise ValueError
-            targets[name.strip()] = math.radians(float(value))
-        except ValueError:
-            raise UsageError(f"{item!r} is not JOINT=DEGREES",
-                             hint="write e.g. shoulder=30 elbow=-45") from None
+    targets = parse_assignments(assignments)
     with _connect(st, _name(st)) as arm:
         _move(st, arm, "move_joints", targets=targets, duration=duration)
 
@@ -314,23 +314,16 @@ def r_home(ctx: typer.Context) -> None:
 @user_errors
 def r_gripper(
     ctx: typer.Context,
-    how: str = typer.Argument(..., help="open, close, or an opening in percent (0..100)."),
+    how: str = HOW_ARG,
     force: float | None = typer.Option(None, "--force", help="close: the holding force, %."),
 ) -> None:
     """Open, set or close (grasp) the served arm's gripper."""
     st = state(ctx)
     from armctl.errors import UsageError
 
-    word = {"open": 1.0, "close": 0.0, "closed": 0.0}
-    try:
-        frac = word[how] if how in word else float(how.rstrip("%")) / 100.0
-    except ValueError:
-        raise UsageError(f"gripper takes open, close or a percentage, not {how!r}",
-                         hint="e.g. armctl gripper open, or armctl gripper 40") from None
-    if not 0.0 <= frac <= 1.0:
-        raise UsageError(f"a gripper opening is 0..100 %, not {how}", hint="0 is closed")
+    frac, grasping = parse_opening(how)
     with _connect(st, _name(st)) as arm:
-        if how in ("close", "closed"):
+        if grasping:
             r = arm.grasp(force)
             emit(st, r, f"grasp: {r.get('grasp')}")
             return

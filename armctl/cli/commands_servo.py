@@ -11,11 +11,10 @@ import sys
 import typer
 
 from armctl.cli.app import app, known_joints, state, user_errors
-from armctl.cli.common import (
-    BACKEND_OPTION,
-    BAUD_OPTION,
-    PORT_OPTION,
-    PROTOCOL_OPTION,
+from armctl.cli.bus_tool import (
+    NO_BUS_OPTIONS,
+    BusToolOptions,
+    bus_tool_options,
     open_tool_bus,
 )
 
@@ -31,14 +30,12 @@ def _confirm(question: str, yes: bool) -> None:
 
 @app.command("set-id")
 @user_errors
+@bus_tool_options
 def set_id_cmd(
     ctx: typer.Context,
     old: int = typer.Argument(..., help="The servo's present id (new servos: 1)."),
     new: int = typer.Argument(..., help="The id to give it (0..252)."),
-    backend: str | None = BACKEND_OPTION,
-    protocol: float | None = PROTOCOL_OPTION,
-    port: str | None = PORT_OPTION,
-    baudrate: int | None = BAUD_OPTION,
+    tool: BusToolOptions = NO_BUS_OPTIONS,
     yes: bool = _YES,
 ) -> None:
     """Give the servo at id OLD the id NEW (EEPROM; torque is switched off first)."""
@@ -50,7 +47,7 @@ def set_id_cmd(
             raise UsageError(f"the {what} id {sid} is outside 0..252",
                              hint="servo ids are 0 to 252")
     st = state(ctx)
-    bus, _ = open_tool_bus(st, backend, protocol, port, baudrate)
+    bus, _ = open_tool_bus(st, tool)
     with bus:
         model = bus.model_of(old)
         _confirm(f"Write id {new} into the EEPROM of servo {old} ({model.name})? "
@@ -61,21 +58,19 @@ def set_id_cmd(
 
 @app.command("set-baud")
 @user_errors
+@bus_tool_options
 def set_baud_cmd(
     ctx: typer.Context,
     servo_id: int = typer.Argument(..., help="The servo's id."),
     bps: int = typer.Argument(..., help="The new speed, bit/s (e.g. 1000000)."),
-    backend: str | None = BACKEND_OPTION,
-    protocol: float | None = PROTOCOL_OPTION,
-    port: str | None = PORT_OPTION,
-    baudrate: int | None = BAUD_OPTION,
+    tool: BusToolOptions = NO_BUS_OPTIONS,
     yes: bool = _YES,
 ) -> None:
     """Set the servo's bus speed to BPS (EEPROM; verified at the new speed)."""
     from armctl.doctor.servo_setup import set_baudrate
 
     st = state(ctx)
-    bus, _ = open_tool_bus(st, backend, protocol, port, baudrate)
+    bus, _ = open_tool_bus(st, tool)
     with bus:
         model = bus.model_of(servo_id)
         _confirm(f"Set servo {servo_id} ({model.name}) to {bps} bps (EEPROM)?", yes)

@@ -11,87 +11,14 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
-from armctl import bounds
-from armctl.bus.defaults import DEFAULT_BAUDRATE, DYNAMIXEL_PROTOCOL
 from armctl.cli.app import State
-from armctl.cli.checks import bounded, protocol
 
 if TYPE_CHECKING:
     import numpy as np
 
     from armctl.arm.core import Arm, Plan
-    from armctl.bus.base import Bus
     from armctl.clock import Clock
     from armctl.config.loader import ArmConfig
-
-
-# Options of the bus tools (scan, status, torque, set-id, set-baud) for a bus no config describes.
-BACKEND_OPTION = typer.Option(None, "--backend", help="dynamixel or feetech: use the options "
-                              "below instead of a config (no config needed).")
-PROTOCOL_OPTION = typer.Option(None, "--protocol", help="Dynamixel protocol, 1.0 or 2.0 "
-                               f"(default {DYNAMIXEL_PROTOCOL}).", callback=protocol)
-PORT_OPTION = typer.Option(None, "--port", "-p", help="Serial device (overrides the config's).")
-BAUD_OPTION = typer.Option(None, "--baudrate", "-b", help="Bus speed in bit/s (default: the "
-                           f"config's, or {DEFAULT_BAUDRATE}).",
-                           callback=bounded("--baudrate", bounds.BAUDRATE))
-
-
-def open_tool_bus(st: State, backend: str | None, protocol: float | None, port: str | None,
-                  baudrate: int | None) -> tuple[Bus, dict[int, str]]:
-    """The (unopened) bus of a bus tool (scan, status, torque, set-id, set-baud) and id ->
-    joint name, announcing a simulated arm.
-
-    Explicit ``--backend`` means "no config": the options describe the bus. Otherwise the config
-    (or the demo arm) does, with ``--port`` / ``--baudrate`` overriding it.
-    """
-    from armctl.arm.connect import make_bus, trace_printer
-
-    port = port or st.port
-    if backend is not None:
-        return _bus_without_config(st, backend, protocol, port, baudrate), {}
-    cfg = load_config(st)
-    announce(cfg, st)
-    if baudrate is not None:
-        import dataclasses
-
-        cfg = dataclasses.replace(cfg, bus=dataclasses.replace(cfg.bus, baudrate=baudrate))
-    bus = make_bus(cfg, port=port, simulate=st.dry_run,
-                   trace=trace_printer(cfg) if st.trace else None)
-    return bus, {j.servo_id: j.name for j in cfg.joints}
-
-
-def _bus_without_config(st: State, backend: str, protocol: float | None, port: str | None,
-                        baudrate: int | None) -> Bus:
-    """``--backend``: the bus the options describe, every default from ``BusSettings``. A dry
-    run has nothing to simulate without a config, so it gets the real port, read-only (scan
-    works; set-id and the like are refused before a byte is sent)."""
-    from armctl.arm.connect import trace_printer_for
-    from armctl.bus import FAMILIES
-    from armctl.bus.defaults import DEFAULT_BAUDRATE
-    from armctl.bus.settings import BusSettings, build_bus
-    from armctl.errors import UsageError
-
-    if backend == "sim":
-        raise UsageError(
-            "--backend sim needs servos to emulate",
-            hint="use --config FILE with a config, or run without --backend for the demo arm",
-        )
-    if backend not in FAMILIES:
-        raise UsageError(f"--backend: {backend!r} is not one of {', '.join(FAMILIES)}",
-                         hint=f"give --backend {' or --backend '.join(FAMILIES)}")
-    if not port:
-        from armctl.bus.discovery import no_port_error
-
-        raise no_port_error("no serial port given")
-    settings = BusSettings(backend, backend, port, baudrate or DEFAULT_BAUDRATE, protocol)
-    bus = build_bus(settings)
-    if st.trace:
-        bus.tap = trace_printer_for(backend, protocol)
-    if st.dry_run:
-        from armctl.bus.readonly import ReadOnlyBus
-
-        return ReadOnlyBus(bus)
-    return bus
 
 
 def load_config(st: State) -> ArmConfig:
