@@ -268,6 +268,17 @@ class StorageError(ArmError):
 
 
 class CalibrationError(ArmError):
-    """Calibration could not be completed or verified."""
+    """Calibration could not be completed or verified, or an arm not calibrated was refused
+    (``armctl.calibration.gate``).
+
+    ``override``: the name of the switch that would let the refused action through (the
+    gate's ``"allow_uncalibrated"``), or None if nothing may; a front end adds its own spelling
+    of it (the CLI's ``--allow-uncalibrated``) to the message it prints."""
 
     exit_code = 7
+    override: str | None = None  # also for one built without __init__ (a remote reply)
+
+    def __init__(self, message: str, *, hint: str | None = None,
+                 override: str | None = None) -> None:
+        self.override = override
+        super().__init__(message, hint=hint)

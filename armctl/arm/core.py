@@ -26,10 +26,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from armctl.arm.watch import TORQUE_CHECK_EVERY, Watch, WatchStop  # noqa: F401 (re-exported)
+from armctl.calibration.gate import require_calibrated
 from armctl.errors import (
     ArmError,
     BusError,
-    CalibrationError,
     MotionError,
     MoveInterrupted,
     rephrased,
@@ -272,21 +272,15 @@ class Arm:
 
     # ------------------------------------------------------------------ executing
     def require_calibrated(self) -> None:
-        """The calibration gate: refuse to move an arm whose config says it needs calibrating.
+        """The calibration gate (``armctl.calibration.gate``): refuse to move an arm whose config
+        says it needs calibrating.
 
         Its zero ticks, directions and ranges are nominal, so every angle (and every range
         check built on them) may be wrong: a move could go anywhere. A dry run (nothing real
         moves) and an explicit ``allow_uncalibrated`` pass; reading never needs this.
         """
-        cfg = self.config
-        if not cfg.needs_calibration or self.allow_uncalibrated or self.preview:
-            return
-        where = f" --config {cfg.path}" if cfg.path else ""
-        raise CalibrationError(
-            f"{cfg.name} is not calibrated (needs_calibration = true): refusing to move it",
-            hint=f"calibrate it first: armctl{where} calibrate "
-            "(or --allow-uncalibrated, if you know what you do)",
-        )
+        require_calibrated(self.config, "refusing to move it",
+                           allowed=self.allow_uncalibrated or self.preview)
 
     def execute(self, plan: Plan, *, wait: bool = True) -> MoveResult:
         """Stream a checked plan. Starts only if the arm is still where the plan starts."""

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from armctl.calibration.gate import calibrate_command, ranges_known  # re-exported (__all__)
 from armctl.errors import BusError, UnknownModelError
 
 if TYPE_CHECKING:
@@ -93,41 +94,6 @@ def check(cfg: ArmConfig, bus: Bus) -> list[JointCheck]:
             c.problems.append(f"reads {c.angle_deg:.{d}f} deg ({c.ticks} ticks), outside its "
                               f"recorded range {lo:.{d}f}..{hi:.{d}f} deg")
     return out
-
-
-def ranges_known(cfg: ArmConfig) -> bool:
-    """Whether ``cfg``'s joint ranges are this arm's: recorded by a calibration (the arm is not
-    marked as needing one) or imported (every joint carries the homing offset a calibration or
-    ``--import-lerobot`` writes; the packaged templates carry none). ``--zero-only`` keeps the
-    ranges, so only over known ones may it clear ``needs_calibration``: a nominal config's
-    placeholder ranges would otherwise pass the calibration gate."""
-    if not cfg.needs_calibration:
-        return True
-    return bool(cfg.joints) and all(j.homing_offset is not None for j in cfg.joints)
-
-
-def calibrate_command(cfg: ArmConfig, port: str | None = None) -> str:
-    """The command that calibrates ``cfg`` from the state it is in, for warnings to name.
-
-    A LeRobot import leaves every joint with a homing offset and its zero in the middle of its
-    range (LeRobot's convention), and the arm marked as needing calibration: what it lacks is the
-    zero pose, which ``calibrate --zero-only`` records. Anything else needs ``calibrate``.
-    """
-    if cfg.path is not None:
-        from armctl.config import locate
-
-        if locate.is_packaged(cfg.path):  # calibrate refuses to save into the templates
-            kind = next((k for k, t in locate.TEMPLATES.items() if t.file == cfg.path.name),
-                        "so101-follower")
-            return f"armctl init {kind} NAME, then armctl --config NAME calibrate"
-    where = f"armctl --config {cfg.path}" if cfg.path is not None else "armctl"
-    if cfg.bus.backend != "sim" and not cfg.bus.port:  # as printed, it must find the arm
-        where += f" --port {port or 'DEVICE'}"
-    # imported: every joint has its homing offset and the arm still needs calibrating (a range
-    # wider than a URDF's limits is narrowed on import, so its middle is no test of an import)
-    if cfg.needs_calibration and ranges_known(cfg):
-        return f"{where} calibrate --zero-only"
-    return f"{where} calibrate"
 
 
 def report(checks: list[JointCheck]) -> str:

@@ -185,7 +185,7 @@ class Calibration:
         """``--zero-only`` keeps the config's ranges: over placeholder (nominal) ranges it
         would record a zero and clear the calibration gate with ranges no one measured.
         Refused before anything is read or switched (``check.ranges_known``)."""
-        from armctl.calibration.check import ranges_known
+        from armctl.calibration.gate import ranges_known
 
         if self.zero_only and not ranges_known(self.cfg):
             raise CalibrationError(
@@ -430,7 +430,7 @@ class Calibration:
         self._step = "save"
         results = self._results()
         path = self.output
-        from armctl.calibration.check import ranges_known
+        from armctl.calibration.gate import ranges_known
 
         # only a run that recorded every joint's range, or kept known ones, clears the gate
         clears = self.all_joints and (not self.zero_only or ranges_known(self.cfg))

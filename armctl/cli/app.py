@@ -29,6 +29,21 @@ except ImportError:  # pragma: no cover - older typer, on click itself
     from click import exceptions as click_exc  # type: ignore
     from click.core import Context as ClickContext  # type: ignore
 
+#: the library's switches an error may name (``CalibrationError.override``), as the command
+#: line spells them: the library says what is wrong in its own words, the CLI adds its option
+SWITCHES = {"allow_uncalibrated": "--allow-uncalibrated"}
+
+
+def in_cli_words(exc: ArmError) -> str:
+    """The one line of ``exc`` as the CLI says it: the library's message and hint, and the
+    option that would let it through where the error names one."""
+    text = str(exc)
+    option = SWITCHES.get(str(getattr(exc, "override", None)))
+    if option is not None:
+        text += f" (or {option}, if you know what you do)"
+    return text
+
+
 def report_error(message: str, code: int, as_json: bool) -> None:
     """The one place an error reaches the user: one line on stderr and, with ``--json``, the
     same as an object on stdout (``{"error": ..., "exit_code": ...}``) for the program
@@ -166,7 +181,7 @@ class ArmctlGroup(TyperGroup):
             report_error(exc.format_message(), exc.exit_code, _wants_json(argv))
             code = exc.exit_code
         except ArmError as exc:  # raised while parsing (an option's callback), not in a command
-            report_error(str(exc), exc.exit_code, _wants_json(argv))
+            report_error(in_cli_words(exc), exc.exit_code, _wants_json(argv))
             code = exc.exit_code
         except typer.Abort:  # Ctrl-C or end of input at a yes/no prompt: declined
             typer.echo("", err=True)  # the prompt's line is still open
@@ -308,7 +323,7 @@ def user_errors(fn: F) -> F:
         except ArmError as exc:
             interrupts.stopping()
             with shielded(), contextlib.suppress(OSError):  # OSError: the terminal is gone
-                report_error(str(exc), exc.exit_code, as_json)
+                report_error(in_cli_words(exc), exc.exit_code, as_json)
             raise typer.Exit(exc.exit_code) from None
         except KeyboardInterrupt as exc:
             interrupts.stopping()

@@ -90,11 +90,10 @@ def calibrate(
         return
     if export_lerobot is not None:  # reads the config only: no bus, no question
         from armctl.calibration import lerobot_export
+        from armctl.calibration.gate import require_calibrated
 
-        if cfg.needs_calibration and not st.allow_uncalibrated:
-            raise CalibrationError(
-                f"{cfg.name} is not calibrated (needs_calibration = true): LeRobot would get "
-                "its nominal values", hint="calibrate it first (or --allow-uncalibrated)")
+        require_calibrated(cfg, "LeRobot would get its nominal values",
+                           allowed=st.allow_uncalibrated, port=st.port)
         written = lerobot_export.write(cfg, export_lerobot)
         emit(st, {"output": str(written), "motors": list(lerobot_export.lerobot_calibration(cfg))},
              f"wrote LeRobot's calibration of {cfg.name} to {written}")
@@ -197,10 +196,9 @@ def _check(cfg: ArmConfig, st: State) -> None:
     with bus:
         checks = check(cfg, bus)
     bad = [c for c in checks if not c.ok]
-    from armctl.calibration.check import calibrate_command, ranges_known
+    from armctl.calibration.gate import needs_calibrating, ranges_known, require_calibrated
 
-    uncalibrated = cfg.needs_calibration
-    next_command = calibrate_command(cfg, st.port)
+    uncalibrated = needs_calibrating(cfg)
 
     def text() -> str:
         out = report(checks)
@@ -214,11 +212,10 @@ def _check(cfg: ArmConfig, st: State) -> None:
 
     emit(st, {"arm": cfg.name, "ok": not bad and not uncalibrated, "calibrated": not uncalibrated,
               "joints": [c.as_dict() for c in checks]}, text)
-    if uncalibrated:
-        raise CalibrationError(
-            f"{cfg.name} is not calibrated (needs_calibration = true in its config)",
-            hint=f"calibrate it: {next_command}",
-        )
+    # the check passes only on a calibrated arm, --allow-uncalibrated or not (what is missing:
+    # the report above)
+    require_calibrated(cfg, "the check passes on a calibrated arm only", overridable=False,
+                       port=st.port)
     if bad:
         # a servo whose offset changed, or a reading outside the range: the ranges in ticks no
         # longer apply, so only a full calibration fixes it (never --zero-only)
@@ -262,7 +259,7 @@ def _import(cfg: ArmConfig, src: Path, source_text: str, target: Path, yes: bool
                           hint="nothing was saved; the config is as it was") from None
     say(f"Saved {target}" + (f" (previous version: {backup})" if backup else ""))
     pose = cfg.zero_pose or "every joint at 0 degrees"
-    from armctl.calibration.check import calibrate_command
+    from armctl.calibration.gate import calibrate_command
     from armctl.config import loader
 
     saved_cfg = loader.load(target)
@@ -305,7 +302,7 @@ def _compare_offsets(cfg: ArmConfig, results: dict[str, JointResult], st: State,
     if not differ:
         say(f"  homing offsets: all {len(same)} match the servos ({', '.join(same)})")
         return
-    from armctl.calibration.check import calibrate_command
+    from armctl.calibration.gate import calibrate_command
 
     raise CalibrationError(
         f"the file's homing offsets do not match the servos for {len(differ)} joint(s): "

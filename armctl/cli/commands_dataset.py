@@ -125,12 +125,10 @@ def record_dataset(st: State, root: Path, *, leader: Path | None, follower: Path
 
 
 def _check_hand_calibrated(st: State, cfg: ArmConfig, dry: bool) -> None:
-    if cfg.needs_calibration and not (dry or st.allow_uncalibrated):
-        from armctl.errors import CalibrationError
+    from armctl.calibration.gate import require_calibrated
 
-        raise CalibrationError(f"{cfg.name} is not calibrated (needs_calibration = true): its "
-                               "values would be recorded wrong",
-                               hint="calibrate it first: armctl calibrate")
+    require_calibrated(cfg, "its values would be recorded wrong",
+                       allowed=dry or st.allow_uncalibrated, port=st.port)
 
 
 class Pose:

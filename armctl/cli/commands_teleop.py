@@ -294,6 +294,7 @@ def record(
 
 def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | None,
                     dry: bool, overwrite: bool = False) -> None:
+    from armctl.calibration.gate import require_calibrated
     from armctl.cli.common import load_config
     from armctl.errors import ConfigError
     from armctl.plan.model import joint_map
@@ -303,16 +304,10 @@ def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | No
     if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
         raise ConfigError(f"--seconds must be a positive number, not {seconds}")
     cfg = load_config(st)
-    if cfg.needs_calibration and not (dry or st.allow_uncalibrated):
-        # the angles recorded would be nominal ones, which no calibrated arm can replay; and
-        # the torque goes off: refused before the port is opened
-        from armctl.errors import CalibrationError
-
-        where = f" --config {cfg.path}" if cfg.path else ""
-        raise CalibrationError(
-            f"{cfg.name} is not calibrated (needs_calibration = true): its angles would be "
-            "recorded wrong", hint=f"calibrate it first: armctl{where} calibrate "
-            "(or --allow-uncalibrated, if you know what you do)")
+    # the angles recorded would be nominal ones, which no calibrated arm can replay; and the
+    # torque goes off: refused before the port is opened
+    require_calibrated(cfg, "its angles would be recorded wrong",
+                       allowed=dry or st.allow_uncalibrated, port=st.port)
     rate = cfg.motion.control_hz if hz is None else hz
     if not (math.isfinite(rate) and 0 < rate <= 1000):
         raise ConfigError(f"--hz must be a rate from 1 to 1000, not {rate}")

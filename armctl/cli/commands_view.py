@@ -86,7 +86,9 @@ def view(
                     how = (f"point a copy of the config with backend = "
                            f"\"{arm.config.bus.family}\" at it: armctl --config COPY --port {path}")
                 else:
-                    gate = " --allow-uncalibrated" if arm.config.needs_calibration else ""
+                    from armctl.calibration.gate import needs_calibrating
+
+                    gate = " --allow-uncalibrated" if needs_calibrating(arm.config) else ""
                     how = f"e.g. armctl --config {st.config} --port {path}{gate} home"
                 typer.echo(f"armctl: shared bus at {path}; {how}")
             typer.echo("armctl: Ctrl-C to stop serving (the arm holds where it is)")

@@ -39,8 +39,9 @@ def announce(cfg: ArmConfig, st: State) -> None:
         why = "--dry-run" if st.dry_run else "backend = sim"
         typer.echo(f"armctl: {cfg.name}: SIMULATED bus ({why}); nothing is written to hardware",
                    err=True)
-    if cfg.needs_calibration and not (st.dry_run or cfg.bus.backend == "sim"):
-        from armctl.calibration.check import calibrate_command
+    from armctl.calibration.gate import calibrate_command, needs_calibrating
+
+    if needs_calibrating(cfg) and not (st.dry_run or cfg.bus.backend == "sim"):
 
         typer.echo(
             f"armctl: warning: {cfg.name} is marked as needing calibration "

@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from armctl.arm.follow import DEFAULT_MARGIN
-from armctl.errors import CalibrationError, ConfigError
+from armctl.calibration.gate import require_calibrated
+from armctl.errors import ConfigError
 
 if TYPE_CHECKING:
     from armctl.config.loader import ArmConfig, JointConfig
@@ -26,14 +27,10 @@ DEFAULT_LEADER_TIMEOUT = 0.100  # s
 
 
 def check_calibrated(cfg: ArmConfig, role: str) -> None:
-    """Teleop refuses an arm marked as needing calibration (leader or follower alike)."""
-    if cfg.needs_calibration:
-        where = f" ({cfg.path})" if cfg.path else ""
-        raise CalibrationError(
-            f"the {role} arm {cfg.name!r}{where} is marked as needing calibration; teleop "
-            "mirrors calibrated angles only",
-            hint=f"run armctl --config {cfg.path or 'FILE'} calibrate first",
-        )
+    """Teleop refuses an arm marked as needing calibration (leader or follower alike, dry run
+    or not, with no override): the calibration gate, in teleop's words."""
+    require_calibrated(cfg, "teleop mirrors calibrated angles only", role=role,
+                       overridable=False)
 
 
 # ------------------------------------------------------------------------------------- mapping

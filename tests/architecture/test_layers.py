@@ -25,7 +25,8 @@ MAY_IMPORT: dict[str, set[str]] = {
     "calibration": _CORE | {"bus", "plan", "config"},
     "arm": _CORE | {"bus", "plan", "config", "physics", "calibration"},
     "doctor": _CORE | {"bus", "plan", "config", "calibration", "arm"},
-    "teleop": _CORE | {"bus", "plan", "config", "arm"},
+    # calibration: teleop refuses an uncalibrated arm through the one gate (calibration.gate)
+    "teleop": _CORE | {"bus", "plan", "config", "calibration", "arm"},
     # physics: the simulated camera renders the MuJoCo world of the arm it records
     "record": _CORE | {"bus", "plan", "config", "calibration", "physics", "arm"},
     "remote": _CORE | {"bus", "plan", "config", "physics", "calibration", "arm", "teleop"},
