@@ -101,6 +101,20 @@ MAX_MOVE_S = Bound("s", 1.0, 3600.0)
 #: how long to wait for arrival after the last step (motion.arrival_timeout_s)
 TIMEOUT_S = Bound("s", 0.01, 600.0)
 
+# --- teleoperation ---------------------------------------------------------------------------
+#: how long a teleop or recording session may be asked to last (--seconds, ``Teleop.run``):
+#: a week is beyond any session
+SESSION_S = Bound("s", 0.0, 7 * 24 * 3600.0, positive=True)
+#: the leader's silence before the follower holds (teleop.leader_timeout_ms,
+#: --leader-timeout-ms, ``Teleop(leader_timeout=...)`` in seconds)
+LEADER_TIMEOUT_MS = Bound("ms", 1.0, 10_000.0)
+#: how far inside its usable range a saturated follower joint stops (teleop.margin_deg)
+TELEOP_MARGIN_DEG = Bound("deg", 0.0, 20.0)
+#: a follower joint's scale of its leader joint's angle (teleop.joints.NAME.scale)
+TELEOP_SCALE = Bound("", -10.0, 10.0)
+#: an offset added to it (teleop.joints.NAME.offset_deg)
+TELEOP_OFFSET_DEG = Bound("deg", -360.0, 360.0)
+
 # --- servos and buses ------------------------------------------------------------------------
 #: encoder ticks per turn (ticks_per_turn)
 TICKS_PER_TURN = Bound("ticks", 16.0, float(2**24))
@@ -123,6 +137,7 @@ __all__ = [
     "JOINT_ACCEL_DEG_S2",
     "JOINT_SPEED_DEG_S",
     "LATENCY_MS",
+    "LEADER_TIMEOUT_MS",
     "MAX_MOVE_S",
     "OFFSET_MM",
     "RADIUS_MM",
@@ -130,7 +145,11 @@ __all__ = [
     "RETRIES",
     "SEGMENT_MM",
     "SERVO_ID",
+    "SESSION_S",
     "STEP_DEG",
+    "TELEOP_MARGIN_DEG",
+    "TELEOP_OFFSET_DEG",
+    "TELEOP_SCALE",
     "TICKS_PER_TURN",
     "TIMEOUT_S",
     "TIP_SPEED_MM_S",

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
-from armctl.bounds import CONTROL_HZ, Bound
+from armctl.bounds import CONTROL_HZ, LEADER_TIMEOUT_MS, SESSION_S
 from armctl.cli.app import State, app, emit, state, user_errors
 from armctl.cli.checks import bounded, output_file
 from armctl.cli.pairs import StatusLine, enter_arm, open_pair
@@ -24,10 +24,6 @@ if TYPE_CHECKING:
     from armctl.record.recorder import Recorder
     from armctl.teleop.loop import Summary
 
-#: how long a session may be asked to last (--seconds): a week is beyond any session
-SESSION_S = Bound("s", 0.0, 7 * 24 * 3600.0, positive=True)
-#: the leader's silence before the follower holds (--leader-timeout-ms); as teleop_map checks
-LEADER_TIMEOUT_MS = Bound("ms", 1.0, 10_000.0)
 
 
 def _recording_file(value: Path) -> Path:
@@ -301,16 +297,18 @@ def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | No
     from armctl.record.recorder import Recorder
     from armctl.record.take import columns
 
-    if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
-        raise ConfigError(f"--seconds must be a positive number, not {seconds}")
+    problem = None if seconds is None else SESSION_S.problem(seconds)
+    if problem:  # as --seconds' own check: for a caller that did not parse a command line
+        raise ConfigError(f"--seconds {problem}")
     cfg = load_config(st)
     # the angles recorded would be nominal ones, which no calibrated arm can replay; and the
     # torque goes off: refused before the port is opened
     require_calibrated(cfg, "its angles would be recorded wrong",
                        allowed=dry or st.allow_uncalibrated, port=st.port)
     rate = cfg.motion.control_hz if hz is None else hz
-    if not (math.isfinite(rate) and 0 < rate <= 1000):
-        raise ConfigError(f"--hz must be a rate from 1 to 1000, not {rate}")
+    problem = CONTROL_HZ.problem(rate)  # the config's rate was checked against it on load
+    if problem:
+        raise ConfigError(f"--hz {problem}")
     # the file, last of the checks and before the port is opened: the torque goes off only
     # once it is known that the recording can be written (a name in /proc, a name taken, a
     # full disk are refused with the arm untouched)

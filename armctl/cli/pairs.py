@@ -13,7 +13,6 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
-from armctl.bounds import Bound
 from armctl.cli.app import State
 
 if TYPE_CHECKING:
@@ -22,10 +21,6 @@ if TYPE_CHECKING:
     from armctl.errors import BusError
     from armctl.teleop.loop import Status
 
-#: how long a session may be asked to last (--seconds): a week is beyond any session
-SESSION_S = Bound("s", 0.0, 7 * 24 * 3600.0, positive=True)
-#: the leader's silence before the follower holds (--leader-timeout-ms); as teleop_map checks
-LEADER_TIMEOUT_MS = Bound("ms", 1.0, 10_000.0)
 
 
 def _demo() -> ArmConfig:

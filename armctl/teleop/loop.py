@@ -50,8 +50,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from armctl import bounds
 from armctl.arm.follow import Follow
-from armctl.errors import ArmError, BusError, ConfigError
+from armctl.errors import ArmError, BusError, UsageError
 from armctl.teleop.hand import ScriptedHand
 from armctl.teleop.mapping import (
     DEFAULT_LEADER_TIMEOUT,
@@ -234,12 +235,16 @@ class Teleop:
     ) -> None:
         check_calibrated(leader.config, "leader")
         check_calibrated(follower.config, "follower")
-        if hz is not None and not (math.isfinite(hz) and 0 < hz <= 1000):
-            raise ConfigError(f"--hz must be a rate from 1 to 1000, not {hz}")
+        # the API's own checks, in its words and with the bounds the CLI's options use (which
+        # refuse the same values while the command line is parsed, naming --hz and the like)
+        problem = None if hz is None else bounds.CONTROL_HZ.problem(hz)
+        if problem:
+            raise UsageError(f"the follower goal rate (hz) {problem}")
         self.settings = settings_for(leader.config, follower.config)
         if leader_timeout is not None:
-            if not (math.isfinite(leader_timeout) and 0.001 <= leader_timeout <= 10):
-                raise ConfigError("the leader timeout must be from 1 ms to 10 s")
+            problem = bounds.LEADER_TIMEOUT_MS.problem(leader_timeout * 1000.0)
+            if problem:
+                raise UsageError(f"the leader timeout {problem}")
             self.settings = TeleopSettings(self.settings.links, leader_timeout,
                                            self.settings.margin)
         from armctl.teleop.spring import spring_fraction
@@ -325,8 +330,9 @@ class Teleop:
     def run(self, seconds: float | None = None, stop: threading.Event | None = None) -> Summary:
         """Prepare, then follow until ``seconds`` have passed, ``stop`` is set or Ctrl-C (which
         propagates after the follower has been left holding its last goal)."""
-        if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
-            raise ConfigError(f"--seconds must be a positive number, not {seconds}")
+        problem = None if seconds is None else bounds.SESSION_S.problem(seconds)
+        if problem:
+            raise UsageError(f"the session's length (seconds) {problem}")
         try:
             self.prepare()
             clock = self.follower.clock

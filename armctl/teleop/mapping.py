@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from armctl import bounds
 from armctl.arm.follow import DEFAULT_MARGIN
 from armctl.calibration.gate import require_calibrated
 from armctl.errors import ConfigError
@@ -181,18 +182,21 @@ def settings_for(leader: ArmConfig, follower: ArmConfig) -> TeleopSettings:
             raise ConfigError("unknown key", path=where, key=f"teleop.{key}",
                               hint=f"known keys here: {', '.join(sorted(known))}")
 
-    def number(key: str, value: Any, lo: float, hi: float) -> float:
+    def number(key: str, value: Any, bound: bounds.Bound) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                or not math.isfinite(value) or not lo <= value <= hi:
-            raise ConfigError(f"must be a number from {lo:g} to {hi:g}", path=where, key=key)
+                or not math.isfinite(value) or not bound.lo <= value <= bound.hi:
+            raise ConfigError(f"must be a number from {bound.lo:g} to {bound.hi:g}", path=where,
+                              key=key)
         return float(value)
 
     timeout = DEFAULT_LEADER_TIMEOUT
     if "leader_timeout_ms" in table:
-        timeout = number("teleop.leader_timeout_ms", table["leader_timeout_ms"], 1, 10_000) / 1e3
+        timeout = number("teleop.leader_timeout_ms", table["leader_timeout_ms"],
+                         bounds.LEADER_TIMEOUT_MS) / 1e3
     margin = DEFAULT_MARGIN
     if "margin_deg" in table:
-        margin = math.radians(number("teleop.margin_deg", table["margin_deg"], 0, 20))
+        margin = math.radians(number("teleop.margin_deg", table["margin_deg"],
+                                     bounds.TELEOP_MARGIN_DEG))
         check_margin(follower, margin, where)
     joints = table.get("joints", {})
     if not isinstance(joints, Mapping):
@@ -223,11 +227,11 @@ def settings_for(leader: ArmConfig, follower: ArmConfig) -> TeleopSettings:
                 f"[{key}] leader = \"NAME\"",
             )
         lj = leader.joint(src)
-        scale = number(f"{key}.scale", entry.get("scale", 1.0), -10, 10)
+        scale = number(f"{key}.scale", entry.get("scale", 1.0), bounds.TELEOP_SCALE)
         if "scale" in entry and scale != 0.0:
             check_scale(lj, fj.name, scale, where, f"{key}.scale")
         offset = math.radians(number(f"{key}.offset_deg", entry.get("offset_deg", 0.0),
-                                     -360, 360))
+                                     bounds.TELEOP_OFFSET_DEG))
         grip = None
         if fj.role == "gripper" and lj.role == "gripper" and "scale" not in entry \
                 and "offset_deg" not in entry:
