@@ -115,6 +115,12 @@ TELEOP_SCALE = Bound("", -10.0, 10.0)
 #: an offset added to it (teleop.joints.NAME.offset_deg)
 TELEOP_OFFSET_DEG = Bound("deg", -360.0, 360.0)
 
+# --- recordings and datasets -----------------------------------------------------------------
+#: a LeRobot dataset's frame rate (--fps; its info.json holds an integer)
+DATASET_FPS = Bound("fps", 1, 1000, integer=True)
+#: replay's pace factor (--speed; 1 is the recorded pace)
+REPLAY_SPEED = Bound("", 0.05, 10.0)
+
 # --- servos and buses ------------------------------------------------------------------------
 #: encoder ticks per turn (ticks_per_turn)
 TICKS_PER_TURN = Bound("ticks", 16.0, float(2**24))
@@ -132,6 +138,7 @@ __all__ = [
     "ANGLE_DEG",
     "BAUDRATE",
     "CONTROL_HZ",
+    "DATASET_FPS",
     "DURATION_S",
     "JOG_STEP_DEG",
     "JOINT_ACCEL_DEG_S2",
@@ -142,6 +149,7 @@ __all__ = [
     "OFFSET_MM",
     "RADIUS_MM",
     "RANGE_MARGIN_DEG",
+    "REPLAY_SPEED",
     "RETRIES",
     "SEGMENT_MM",
     "SERVO_ID",

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
+from armctl.bounds import DATASET_FPS
 from armctl.cli.app import State, app, emit, state, user_errors
 from armctl.errors import ArmError, UsageError
 
@@ -65,8 +66,9 @@ def refuse_dataset_options(ctx: typer.Context) -> None:
 def _settings(episodes: int, episode_s: float, reset_s: float, task: str, fps: int) -> Any:
     from armctl.record.session import SessionSettings
 
-    if isinstance(fps, bool) or not 1 <= fps <= 1000:
-        raise UsageError(f"--fps must be a whole number from 1 to 1000, not {fps}")
+    problem = DATASET_FPS.problem(fps)
+    if problem:
+        raise UsageError(f"--fps {problem}")
     s = SessionSettings(episodes, episode_s, reset_s, task, fps)
     try:
         s.check()

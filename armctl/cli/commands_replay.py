@@ -9,15 +9,14 @@ from pathlib import Path
 
 import typer
 
-from armctl.bounds import Bound
+from armctl.bounds import DATASET_FPS, REPLAY_SPEED
 from armctl.cli.app import app, emit, state, user_errors
 from armctl.cli.checks import bounded, plot_file
 from armctl.cli.playback import play
 
-#: replay's pace factor (--speed), as ``record.replay.plan_replay`` checks it
-SPEED_FACTOR = Bound("", 0.05, 10.0)
-#: a LeRobot dataset's frame rate (--fps), as ``lerobot_export`` checks it
-FPS = Bound("fps", 1, 1000, integer=True)
+#: replay's pace factor (--speed) and a dataset's frame rate (--fps), as the library checks them
+SPEED_FACTOR = REPLAY_SPEED
+FPS = DATASET_FPS
 
 
 @app.command("replay")

@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from armctl import bounds
 from armctl.errors import ConfigError, StorageError
 from armctl.record.arrow import pyarrow
 from armctl.record.dataset_read import Existing, differs
@@ -186,8 +187,9 @@ class DatasetWriter:
     files are made before they are renamed in (a hidden sibling of ``root``, same filesystem)."""
 
     def __init__(self, root: str | Path, spec: DatasetSpec) -> None:
-        if not (1 <= spec.fps <= 1000):
-            raise ConfigError(f"--fps must be a whole number from 1 to 1000, not {spec.fps}")
+        problem = bounds.DATASET_FPS.problem(spec.fps)  # as the CLI's --fps checks it first
+        if problem:
+            raise ConfigError(f"the dataset's frame rate (fps) {problem}")
         self.root = Path(os.path.expanduser(str(root)))
         _check_place(self.root)
         self.spec = spec

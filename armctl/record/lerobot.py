@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from armctl import bounds
 from armctl.errors import ConfigError
 from armctl.record.dataset import (
     MAX_EPISODE_S,
@@ -131,8 +132,9 @@ def export(recordings: Sequence[str | Path], outdir: str | Path, *, cfg: ArmConf
     first episode is written; returns a summary."""
     from armctl.record.units import unit_map
 
-    if isinstance(fps, bool) or not (isinstance(fps, int) and 1 <= fps <= 1000):
-        raise ConfigError(f"--fps must be a whole number from 1 to 1000, not {fps}",
+    problem = bounds.DATASET_FPS.problem(fps)  # as the CLI's --fps checks it first
+    if problem:
+        raise ConfigError(f"the dataset's frame rate (fps) {problem}",
                           hint="LeRobot's info.json holds an integer fps")
     if not task.strip():
         raise ConfigError("--task must not be empty", hint="describe what was done, in words")

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from armctl import bounds
 from armctl.errors import JointLimitError, MotionError, WorkspaceError
 from armctl.plan import motion as motion
 from armctl.record.take import Recording, number
@@ -221,8 +222,9 @@ def plan_replay(arm: Arm, rec: Recording, speed: float = 1.0,
                 start: np.ndarray | None = None) -> ReplayPlan:
     """The approach from the present pose to the first sample, and the re-timed recording, both
     checked (ranges, workspace, step cap) before anything is sent."""
-    if not (math.isfinite(speed) and 0.05 <= speed <= 10.0):
-        raise MotionError(f"--speed must be a factor from 0.05 to 10, not {speed}",
+    problem = bounds.REPLAY_SPEED.problem(speed)  # as the CLI's --speed checks it first
+    if problem:
+        raise MotionError(f"the replay's pace factor (speed) {problem}",
                           hint="1 plays at the recorded pace, 0.5 at half")
     rec.check_replayable(arm.names)
     angles = onto_range_within_half_a_tick(arm, rec.for_joints(arm.names))

@@ -27,6 +27,8 @@ _PINNED = "a test asserts on this wording"
 _NOT_OURS = "owned by another room's work in this wave (issue 20): a follow-up"
 _HINT = ("a hint naming the command to run (what to do is an armctl command line); not an "
          "option of the library call that raised")
+_RECORD = ("record/ (the brief's \"if quick\"): its checks still name the CLI's options; "
+           "not done in this wave")
 _LATER = ("the arm and calibration rooms' hints still name the CLI's option; a library caller "
           "passes the parameter instead: to be said in library words, the CLI mapping it")
 ALLOWED: dict[str, dict[str, str]] = {
@@ -45,16 +47,16 @@ ALLOWED: dict[str, dict[str, str]] = {
     "armctl.physics.world": {"--dry-run": _NOT_OURS, "--physics": _NOT_OURS},
     "armctl.plan.motion": {"--duration": _NOT_OURS, "--path": _NOT_OURS},
     "armctl.record.camera": {"--camera": _NOT_OURS, "--upgrade": _HINT},
-    "armctl.record.dataset": {"--fps": _NOT_OURS, "--task": _NOT_OURS,
-                              "--episode-s": _NOT_OURS, "--units": _NOT_OURS},
-    "armctl.record.dataset_read": {"--episode": _NOT_OURS},
-    "armctl.record.lerobot": {"--fps": _NOT_OURS, "--task": _NOT_OURS, "--config": _HINT},
-    "armctl.record.recorder": {"--overwrite": _NOT_OURS},
-    "armctl.record.replay": {"--speed": _NOT_OURS},
-    "armctl.record.session": {"--episodes": _NOT_OURS, "--episode-s": _NOT_OURS,
-                              "--reset-s": _NOT_OURS, "--task": _NOT_OURS},
+    "armctl.record.dataset": {"--task": _RECORD, "--episode-s": _RECORD, "--units": _RECORD},
+    "armctl.record.dataset_read": {"--episode": _RECORD},
+    "armctl.record.lerobot": {"--task": _RECORD, "--config": _HINT},
+    "armctl.record.recorder": {"--overwrite": _RECORD},
+    "armctl.record.replay": {"--speed": _RECORD},
+    # the CLI reports SessionSettings.check()'s own message: it relies on these spellings
+    "armctl.record.session": {"--episodes": _RECORD, "--episode-s": _RECORD,
+                              "--reset-s": _RECORD, "--task": _RECORD},
     # tests/record/test_units.py pins "--robot-type koch_follower: the arm has no joint"
-    "armctl.record.units": {"--robot-type": _PINNED, "--units": _NOT_OURS},
+    "armctl.record.units": {"--robot-type": _PINNED, "--units": _RECORD},
     "armctl.remote.client": {"--name": _NOT_OURS},
     "armctl.remote.net": {"--zenoh-config": _NOT_OURS, "--listen": _NOT_OURS},
     "armctl.remote.server": {"--hold-after": _NOT_OURS, "--lease": _NOT_OURS,
