@@ -25,7 +25,8 @@ MAY_IMPORT: dict[str, set[str]] = {
     "calibration": _CORE | {"bus", "plan", "config"},
     "arm": _CORE | {"bus", "plan", "config", "physics", "calibration"},
     "doctor": _CORE | {"bus", "plan", "config", "calibration", "arm"},
-    "teleop": _CORE | {"bus", "plan", "config", "arm"},
+    # calibration: teleop refuses an uncalibrated arm through the one gate (calibration.gate)
+    "teleop": _CORE | {"bus", "plan", "config", "calibration", "arm"},
     # physics: the simulated camera renders the MuJoCo world of the arm it records
     "record": _CORE | {"bus", "plan", "config", "calibration", "physics", "arm"},
     "remote": _CORE | {"bus", "plan", "config", "physics", "calibration", "arm", "teleop"},
@@ -38,8 +39,7 @@ MAY_IMPORT["cli"] |= set(MAY_IMPORT) - {"cli", "__main__"}
 
 # Known breaches being removed in this wave (issue 20); each entry must still exist, so the list
 # can only shrink. Empty means the rule holds everywhere.
-KNOWN_BREACHES: set[tuple[str, str]] = {("armctl.plan.model", "armctl.config.loader"),
-                                         ("armctl.plan.model", "armctl.config.geometry")}
+KNOWN_BREACHES: set[tuple[str, str]] = set()
 KNOWN_CIRCLES: set[frozenset[str]] = set()
 
 
