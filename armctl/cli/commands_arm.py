@@ -164,11 +164,14 @@ def jog(
     st = state(ctx)
     from armctl.cli.common import make_arm
 
-    if delta is None and not (math.isfinite(step) and 0 < step <= 45):
+    from armctl.bounds import JOG_STEP_DEG
+
+    top = JOG_STEP_DEG.hi  # one key press: the same cap as motion.jog_step_max_deg
+    if delta is None and not (math.isfinite(step) and 0 < step <= top):
         from armctl.errors import UsageError
 
         unit = "mm (and degrees of tool pitch)" if cartesian else "degrees"
-        raise UsageError(f"--step must be a positive number of {unit} up to 45, not {step}")
+        raise UsageError(f"--step must be a positive number of {unit} up to {top:g}, not {step}")
     if cartesian:
         from armctl.errors import UsageError
 
