@@ -117,7 +117,6 @@ def elbow_window(lo2: float, hi2: float, elbow: str) -> tuple[float, float] | No
 LB_FACTOR = (1.0 - 1e-9) / 3.0
 
 
-@functools.lru_cache(maxsize=64)
 def _consts(
     lengths: tuple[float, ...], lo: tuple[float, ...], hi: tuple[float, ...], elbow: str
 ) -> (
@@ -132,7 +131,7 @@ def _consts(
     ]
     | None
 ):
-    """Per-chain constants of the scalar search, once: (k1, k2, inner snap, 2 l1 l2 cos of the
+    """Per-chain constants of the scalar search: (k1, k2, inner snap, 2 l1 l2 cos of the
     elbow window's ends (None if the window is the whole arc), fast-reject bounds, the shoulder
     test's constants (None if the shoulder spans a full turn)), or None if the elbow's limits
     allow no posture at all.
@@ -141,8 +140,37 @@ def _consts(
     lo - tol + 2 pi) has no whole-turn equivalent inside; ``wrap_scalar`` would say so too, at a
     function call's cost, and in limited arms most candidates end there. A margin keeps the test
     strictly inside wrap_scalar's verdict.
+
+    All but the shoulder test's two reach terms depend on the first two segments and the limits
+    only (``_consts12``, cached): a chain whose last segment changes with the wrist roll (the
+    SO-101's jaw tip is off the roll axis) then still finds them in the cache.
     """
-    l1, l2 = lengths[0], lengths[1]
+    k = _consts12(lengths[0], lengths[1], lo, hi, elbow)
+    if k is None:
+        return None
+    sh = None
+    if k[6] is not None:
+        l2, l3 = lengths[1], lengths[2]
+        sh = (k[6][0], k[6][1], (l2 + l3) ** 2, (l2 - l3) ** 2)
+    return k[0], k[1], k[2], k[3], k[4], k[5], sh
+
+
+@functools.lru_cache(maxsize=64)
+def _consts12(
+    l1: float, l2: float, lo: tuple[float, ...], hi: tuple[float, ...], elbow: str
+) -> (
+    tuple[
+        float,
+        float,
+        float,
+        float | None,
+        float | None,
+        tuple[float, ...],
+        tuple[float, float] | None,
+    ]
+    | None
+):
+    """``_consts`` without the last segment: the shoulder test's padded limits in its place."""
     win = elbow_window(lo[1], hi[1], elbow)
     if win is None:
         return None
@@ -156,11 +184,10 @@ def _consts(
     rb = tuple(h + ANGLE_TOL - TWO_PI + m for h in hi[:3])
     ra = tuple(v - ANGLE_TOL + TWO_PI - m for v in lo[:3])
     k1 = l1 * l1 + l2 * l2
-    l3 = lengths[2]
     sh = None
     slo, shi = lo[0] - SHOULDER_PAD, hi[0] + SHOULDER_PAD
     if shi - slo < TWO_PI:
-        sh = (slo, shi, (l2 + l3) ** 2, (l2 - l3) ** 2)
+        sh = (slo, shi)
     return (
         k1,
         1.0 / (2.0 * l1 * l2),
@@ -278,11 +305,13 @@ def solve_free_scalar(
         return None
     thp, al, be = arc
     span = be - al
-    k = _consts(lengths, lo, hi, elbow)
+    k = _consts12(l1, l2, lo, hi, elbow)
     if k is None:
         return None
-    k1, k2, kin, cw_lo, cw_hi, bnd, sh = k
-    if sh is not None and not _shoulder_can(sh, l1, x, y, thp):
+    k1, k2, kin, cw_lo, cw_hi, bnd, sh2 = k
+    if sh2 is not None and not _shoulder_can(
+        (sh2[0], sh2[1], (l2 + l3) ** 2, (l2 - l3) ** 2), l1, x, y, thp
+    ):
         return None
     if span > 0.0 and cw_lo is not None and cw_hi is not None:
         al, span = sub_arc(l3, k1, cw_lo, cw_hi, x, y, al, span)
@@ -313,9 +342,13 @@ def solve_free_scalar(
     sgb = 1.0
     fc = f1 = f2 = f3 = 0.0
     fbr = 0
+    bcp = bsp = bwx = bwy = brw2 = bc = 0.0
     # One loop, two phases, no inner function (a closure would make every variable here a cell):
     # first each sampled pitch, any posture; then up to GN_STEPS Gauss-Newton steps in psi from the
     # best, on its posture, stopping at the first step that does not improve.
+    # module constants and builtins as locals: the loop below reads them on every candidate
+    tp, itp, rnd, lbf = TWO_PI, INV_2PI, round, LB_FACTOR
+    c_hi, c_lo = 1.0 - COS_TOL, -1.0 + COS_TOL
     ci = 0
     halve = False
     nhalf = 0
@@ -326,8 +359,10 @@ def solve_free_scalar(
             ci += 1
             psi = thp + sg * (al + span * t)
             dp = psi - sref
-            dp -= TWO_PI * round(dp * INV_2PI)
-            if dp * dp * LB_FACTOR >= best_cost:
+            m = dp * itp
+            if not -0.5 < m < 0.5:
+                dp -= tp * rnd(m)
+            if dp * dp * lbf >= best_cost:
                 continue
             branch = -1
         else:
@@ -340,7 +375,9 @@ def solve_free_scalar(
             if halve:
                 # the last step left the limits or did not improve: try half of it
                 dt *= 0.5
-                t = min(1.0, max(0.0, best_t + dt))
+                t = best_t + dt
+                t = t if t > 0.0 else 0.0
+                t = t if t < 1.0 else 1.0
                 if t == best_t:
                     break
                 sg = best_sg
@@ -351,15 +388,13 @@ def solve_free_scalar(
                 if ci - ncand >= GN_STEPS:
                     break
                 ci += 1
-                psi = thp + best_sg * (al + span * best_t)
-                wx = x - l3 * cos(psi)
-                wy = y - l3 * sin(psi)
-                rw2 = wx * wx + wy * wy
-                c = (rw2 - k1) * k2
-                s = sqrt(max(0.0, 1.0 - c * c))
+                # the wrist at the best pitch, as its evaluation left it
+                wx, wy, rw2, c = bwx, bwy, brw2, bc
+                s = 1.0 - c * c
+                s = sqrt(s) if s > 0.0 else 0.0
                 if s < S_MIN or rw2 == 0.0:
                     break
-                dwx, dwy = l3 * sin(psi), -l3 * cos(psi)
+                dwx, dwy = l3 * bsp, -l3 * bcp
                 dc_ = 2.0 * (wx * dwx + wy * dwy) * k2
                 dq2a = -dc_ / s
                 dth = (wx * dwy - wy * dwx) / rw2
@@ -371,8 +406,11 @@ def solve_free_scalar(
                 den = d1 * d1 + d2 * d2 + d3 * d3
                 dpsi = -(e1 * d1 + e2 * d2 + e3 * d3) / den
                 dt = best_sg * dpsi / span
-                dt = min(lim_dt, max(-lim_dt, dt))
-                t = min(1.0, max(0.0, best_t + dt))
+                dt = dt if dt > -lim_dt else -lim_dt
+                dt = dt if dt < lim_dt else lim_dt
+                t = best_t + dt
+                t = t if t > 0.0 else 0.0
+                t = t if t < 1.0 else 1.0
                 if t == best_t:
                     break
                 sg = best_sg
@@ -381,13 +419,15 @@ def solve_free_scalar(
         bound = best_cost
         # the best in-limit posture at this pitch costing less than ``bound`` (``branch`` -1:
         # either elbow)
-        wx = x - l3 * cos(psi)
-        wy = y - l3 * sin(psi)
+        cp = cos(psi)
+        sp = sin(psi)
+        wx = x - l3 * cp
+        wy = y - l3 * sp
         rw2 = wx * wx + wy * wy
-        c = (rw2 - k1) * k2
-        if c >= 1.0 - COS_TOL:
+        c = craw = (rw2 - k1) * k2
+        if c >= c_hi:
             c = 1.0
-        elif c <= -1.0 + COS_TOL and (c < -1.0 or rw2 <= kin):
+        elif c <= c_lo and (c < -1.0 or rw2 <= kin):
             c = -1.0
         q2a = acos(c)
         th = b = 0.0
@@ -395,7 +435,8 @@ def solve_free_scalar(
         found = False
         if use_up and branch != 1:
             a2 = -q2a
-            w2 = a2 + TWO_PI * round((r2 - a2) * INV_2PI)
+            m = (r2 - a2) * itp
+            w2 = a2 + 0.0 if -0.5 < m < 0.5 else a2 + tp * rnd(m)
             ok = True
             if not lo2 <= w2 <= hi2:
                 if rb2 < w2 < lt2 or ht2 < w2 < ra2:
@@ -411,7 +452,8 @@ def solve_free_scalar(
                 b = atan2(l2 * sqrt(1.0 - c * c), l1 + l2 * c)
                 have_tb = True
                 a1 = th + b
-                w1 = a1 + TWO_PI * round((r1 - a1) * INV_2PI)
+                m = (r1 - a1) * itp
+                w1 = a1 + 0.0 if -0.5 < m < 0.5 else a1 + tp * rnd(m)
                 if not lo1 <= w1 <= hi1:
                     if rb1 < w1 < lt1 or ht1 < w1 < ra1:
                         ok = False  # no whole turn brings it inside (wrap_scalar's verdict)
@@ -423,7 +465,8 @@ def solve_free_scalar(
                 d12 = e1 * e1 + d2
                 if ok and d12 < bound:
                     a3 = psi - th - b + q2a
-                    w3 = a3 + TWO_PI * round((r3 - a3) * INV_2PI)
+                    m = (r3 - a3) * itp
+                    w3 = a3 + 0.0 if -0.5 < m < 0.5 else a3 + tp * rnd(m)
                     if not lo3 <= w3 <= hi3:
                         if rb3 < w3 < lt3 or ht3 < w3 < ra3:
                             ok = False  # no whole turn brings it inside (wrap_scalar's verdict)
@@ -439,7 +482,8 @@ def solve_free_scalar(
                         fc, f1, f2, f3, fbr = cost, w1, w2, w3, 0
         if use_dn and branch != 0:
             a2 = q2a
-            w2 = a2 + TWO_PI * round((r2 - a2) * INV_2PI)
+            m = (r2 - a2) * itp
+            w2 = a2 + 0.0 if -0.5 < m < 0.5 else a2 + tp * rnd(m)
             ok = True
             if not lo2 <= w2 <= hi2:
                 if rb2 < w2 < lt2 or ht2 < w2 < ra2:
@@ -455,7 +499,8 @@ def solve_free_scalar(
                     th = atan2(wy, wx)
                     b = atan2(l2 * sqrt(1.0 - c * c), l1 + l2 * c)
                 a1 = th - b
-                w1 = a1 + TWO_PI * round((r1 - a1) * INV_2PI)
+                m = (r1 - a1) * itp
+                w1 = a1 + 0.0 if -0.5 < m < 0.5 else a1 + tp * rnd(m)
                 if not lo1 <= w1 <= hi1:
                     if rb1 < w1 < lt1 or ht1 < w1 < ra1:
                         ok = False  # no whole turn brings it inside (wrap_scalar's verdict)
@@ -467,7 +512,8 @@ def solve_free_scalar(
                 d12 = e1 * e1 + d2
                 if ok and d12 + pen_dn < bound:
                     a3 = psi - th + b - q2a
-                    w3 = a3 + TWO_PI * round((r3 - a3) * INV_2PI)
+                    m = (r3 - a3) * itp
+                    w3 = a3 + 0.0 if -0.5 < m < 0.5 else a3 + tp * rnd(m)
                     if not lo3 <= w3 <= hi3:
                         if rb3 < w3 < lt3 or ht3 < w3 < ra3:
                             ok = False  # no whole turn brings it inside (wrap_scalar's verdict)
@@ -484,6 +530,7 @@ def solve_free_scalar(
             best_cost = fc
             best = (f1, f2, f3)
             best_sg, best_t, best_br = sg, t, fbr
+            bcp, bsp, bwx, bwy, brw2, bc = cp, sp, wx, wy, rw2, craw
         elif ci > ncand:
             if nhalf >= GN_HALVINGS:
                 break

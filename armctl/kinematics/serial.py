@@ -26,7 +26,7 @@ first joint after the pitch joints (the wrist roll axis), or the line to the tip
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -68,6 +68,8 @@ class ChainArm:
         self.structure = structure_of(self.chain)
         self._virtual_last: tuple[float, tuple[tuple[float, ...], list[float], list[float],
                                                float]] | None = None
+        self._plan_last: tuple[float, _Plan] | None = None
+        self._zeros = (0.0,) * self.n
         # the frames reported: the base, each moving joint's, the tip
         self.frame_index = (0, *(i + 1 for i in self.chain.moving), len(self.chain.joints))
         self.frame_labels = ("base", *self.names, "tip")
@@ -84,6 +86,21 @@ class ChainArm:
         out = virtual_chain(st, roll)
         self._virtual_last = (roll, out)
         return out
+
+    def _plan(self, st: YawPitch, roll: float) -> _Plan:
+        """The closed form's per-roll numbers, the last one kept (a stream rarely changes the
+        roll, and a solve from scratch spends several microseconds on them): the virtual chain,
+        its planar limits under the joints' own limits, its reach band and the tool's angle."""
+        last = self._plan_last
+        if last is not None and last[0] == roll:
+            return last[1]
+        lengths, beta, offs, d = self._virtual(st, roll)
+        plo, phi = _planar_limits(st, offs, self._lo, self._hi)
+        inner, outer = band(lengths)
+        plan = _Plan(lengths, beta, offs, d, plo, phi, inner, outer, 1e-12 * sum(lengths),
+                     st.tool_angle - beta[-1])
+        self._plan_last = (roll, plan)
+        return plan
 
     def __repr__(self) -> str:
         return f"ChainArm({self.chain!r}, closed_form={self.structure is not None})"
@@ -166,30 +183,35 @@ class ChainArm:
 
     def _closed(self, st: YawPitch, x: float, y: float, z: float,
                 cur: tuple[float, ...] | None, pitch: float | None, elbow: str) -> FloatArray:
-        n, k = self.n, st.k
+        k = st.k
         lo, hi = self._lo, self._hi
         have = cur is not None
-        ref = cur if cur is not None else (0.0,) * n
+        ref = cur if cur is not None else self._zeros
         if cur is not None:
             lo, hi = _with_start(lo, hi, cur)
         # the held joint (the roll) keeps its value, inside its limits
         roll = clamp_free(ref[-1], lo[-1], hi[-1]) if st.held else 0.0
-        lengths, beta, offs, d = self._virtual(st, roll)
-        plo: list[float] = []
-        phi: list[float] = []
-        for i in range(k):
-            s, o = st.signs[i], offs[i]
-            a, b = o + s * lo[1 + i], o + s * hi[1 + i]
-            plo.append(min(a, b))
-            phi.append(max(a, b))
-        pref = tuple(offs[i] + st.signs[i] * ref[1 + i] for i in range(k))
-        delta = st.tool_angle - beta[-1]  # tool direction minus the last link's, in the plane
+        pl = self._plan(st, roll)
+        lengths, beta, offs, d = pl.lengths, pl.beta, pl.offs, pl.d
+        if lo is self._lo and hi is self._hi:
+            tlo, thi = pl.plo, pl.phi
+        else:  # the present posture rests a hair outside a limit: its own planar limits
+            tlo, thi = _planar_limits(st, offs, lo, hi)
+        plo, phi = list(tlo), list(thi)
+        signs = st.signs
+        if k == 3:
+            p3 = (offs[0] + signs[0] * ref[1], offs[1] + signs[1] * ref[2],
+                  offs[2] + signs[2] * ref[3])
+            pref: tuple[float, ...] = p3
+        else:
+            p3 = (0.0, 0.0, 0.0)
+            pref = tuple(offs[i] + signs[i] * ref[1 + i] for i in range(k))
+        delta = pl.delta  # tool direction minus the last link's, in the plane
         # yaw candidates
         xa, ya = x - st.axis_xy[0], y - st.axis_xy[1]
         rho = math.hypot(xa, ya)
         v = z - st.root_uv[1]
-        inner, outer = band(lengths)
-        tol = 1e-12 * sum(lengths)
+        inner, outer, tol = pl.inner, pl.outer, pl.tol
         cands: list[tuple[float, float, float]] = []  # (yaw cost, yaw, planar u)
         if rho < abs(d) - 1e-9:
             raise UnreachableError(
@@ -202,17 +224,18 @@ class ChainArm:
             phi_t = math.atan2(ya, xa)
             a_s = math.asin(max(-1.0, min(1.0, d / rho)))
             f = math.sqrt(max(rho * rho - d * d, 0.0))
-            for psi, fwd, pen in ((phi_t - a_s, f, 0.0),
-                                  (phi_t - math.pi + a_s, -f, 0.0 if have else BACK_PENALTY)):
-                wy = wrap_scalar(st.s0 * (psi - st.phi_u0), ref[0], lo[0], hi[0])
-                if wy is not None:
-                    cands.append(((wy - ref[0]) ** 2 + pen, wy, fwd - st.root_uv[0]))
-            cands.sort(key=lambda t: t[0])
+            r0, lo0, hi0, s0, u0 = ref[0], lo[0], hi[0], st.s0, st.root_uv[0]
+            wy = wrap_scalar(s0 * (phi_t - a_s - st.phi_u0), r0, lo0, hi0)
+            if wy is not None:
+                cands.append(((wy - r0) ** 2, wy, f - u0))
+            wy = wrap_scalar(s0 * (phi_t - math.pi + a_s - st.phi_u0), r0, lo0, hi0)
+            if wy is not None:
+                cands.append(((wy - r0) ** 2 + (0.0 if have else BACK_PENALTY), wy, -f - u0))
+                if len(cands) == 2 and cands[1][0] < cands[0][0]:  # nearest yaw first (stable)
+                    cands.reverse()
         best: tuple[float, float, tuple[float, ...]] | None = None
         first_err: Exception | None = None
         dense: list[tuple[float, float, float]] = []
-        tlo, thi = tuple(plo), tuple(phi)
-        p3 = (pref[0], pref[1], pref[2]) if k == 3 else (0.0, 0.0, 0.0)
         for ycost, yaw, u in cands:
             if best is not None and ycost >= best[0]:
                 break
@@ -235,7 +258,7 @@ class ChainArm:
                 if res is None:
                     dense.append((ycost, yaw, u))
             else:
-                qp = solve2_opt(lengths[0], lengths[1], tuple(plo), tuple(phi), u, v,
+                qp = solve2_opt(lengths[0], lengths[1], tlo, thi, u, v,
                                 (pref[0], pref[1]) if have else None, elbow)
                 res = None if qp is None else (
                     sum((qp[i] - pref[i]) ** 2 for i in range(2)), qp)
@@ -263,7 +286,7 @@ class ChainArm:
         _, yaw, th = best
         out = [yaw]
         for i in range(k):
-            qi = st.signs[i] * (th[i] - offs[i])
+            qi = signs[i] * (th[i] - offs[i])
             out.append(min(max(qi, lo[1 + i]), hi[1 + i]))  # rounding only: th is in limits
         if st.held:
             out.append(roll)
@@ -404,10 +427,45 @@ def _with_start(lo: tuple[float, ...], hi: tuple[float, ...], cur: tuple[float, 
                 ) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """The limits widened to include a present angle resting a hair outside them (a rest pose
     on an end of the usable range reads back rounded to a tick): the joint map's rule, a joint
-    may stay where it rests or move back in, never further out (``plan.joints``)."""
+    may stay where it rests or move back in, never further out (``plan.joints``). The same
+    tuples when every angle is inside (the common case: the caller then reuses what it worked
+    out for them)."""
+    for a, c, b in zip(lo, cur, hi, strict=True):
+        if not a <= c <= b:
+            break
+    else:
+        return lo, hi
     nlo = tuple(min(a, c) if a - START_SLACK <= c else a for a, c in zip(lo, cur, strict=True))
     nhi = tuple(max(b, c) if c <= b + START_SLACK else b for b, c in zip(hi, cur, strict=True))
     return nlo, nhi
+
+
+class _Plan(NamedTuple):
+    """``ChainArm._plan``: the closed form's numbers at one wrist roll."""
+
+    lengths: tuple[float, ...]
+    beta: list[float]
+    offs: list[float]
+    d: float
+    plo: tuple[float, ...]  # the pitch joints' limits in the planar convention
+    phi: tuple[float, ...]
+    inner: float  # the virtual chain's reach band
+    outer: float
+    tol: float
+    delta: float  # the tool direction minus the last link's, in the plane
+
+
+def _planar_limits(st: YawPitch, offs: list[float], lo: tuple[float, ...],
+                   hi: tuple[float, ...]) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The pitch joints' limits in the planar convention (planar = offset + sign * URDF)."""
+    plo: list[float] = []
+    phi: list[float] = []
+    for i in range(st.k):
+        s, o = st.signs[i], offs[i]
+        a, b = o + s * lo[1 + i], o + s * hi[1 + i]
+        plo.append(min(a, b))
+        phi.append(max(a, b))
+    return tuple(plo), tuple(phi)
 
 
 def _pitched(lengths: tuple[float, ...], lo: list[float], hi: list[float], u: float, v: float,

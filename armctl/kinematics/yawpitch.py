@@ -40,6 +40,14 @@ class YawPitch:
     held: int  # joints after the pitch joints (held at their current values)
     tool_angle: float  # the tool direction's angle in the plane at zero (rad)
     exact: bool  # within EXACT_TOL of the structure (no polish)
+    # ``tip_coef`` as Python floats, row by row: ``virtual_chain`` runs once per solve whose
+    # roll changed, and indexing numpy there cost more than the arithmetic
+    tip_rows: tuple[tuple[float, float, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.tip_rows:
+            rows = tuple(tuple(float(v) for v in r) for r in np.asarray(self.tip_coef).tolist())
+            object.__setattr__(self, "tip_rows", rows)
 
 
 def structure_of(ch: Chain) -> YawPitch | None:
@@ -130,10 +138,10 @@ def virtual_chain(st: YawPitch, roll: float
     angle at zero, each joint's angle offset (planar = offset + sign * URDF), the tip's lateral
     offset ``d``)."""
     cr, sr = math.cos(roll), math.sin(roll)
-    c = st.tip_coef
-    tu = float(c[0, 0] + c[0, 1] * cr + c[0, 2] * sr)
-    tv = float(c[1, 0] + c[1, 1] * cr + c[1, 2] * sr)
-    d = float(c[2, 0] + c[2, 1] * cr + c[2, 2] * sr)
+    (u0, u1, u2), (v0, v1, v2), (d0, d1, d2) = st.tip_rows
+    tu = u0 + u1 * cr + u2 * sr
+    tv = v0 + v1 * cr + v2 * sr
+    d = d0 + d1 * cr + d2 * sr
     vecs = (*st.links, (tu, tv))
     lengths = tuple(math.hypot(a, b) for a, b in vecs)
     beta = [math.atan2(b, a) for a, b in vecs]
