@@ -25,6 +25,7 @@ import numpy as np
 
 from armctl.errors import KinematicsError
 from armctl.kinematics._common import FloatArray
+from armctl.kinematics.chain_scalar import ScalarChain
 
 JointKind = Literal["revolute", "prismatic", "fixed"]
 KINDS: tuple[JointKind, ...] = ("revolute", "prismatic", "fixed")
@@ -144,6 +145,7 @@ class Chain:
         self._moving_rev = np.array([self.joints[i].kind == "revolute" for i in self.moving],
                                     dtype=bool)
         self._all_rev = bool(self._moving_rev.all())
+        self._scalar: ScalarChain | None = None
 
     def __repr__(self) -> str:
         return f"Chain({self.base!r} -> {self.tip!r}, joints={list(self.names)})"
@@ -242,6 +244,13 @@ class Chain:
         if not self._all_rev:
             jac[:, ~self._moving_rev] = w[~self._moving_rev].T
         return tip, jac
+
+    def scalar(self) -> ScalarChain:
+        """The chain for one posture in Python floats (``chain_scalar``), built on first use:
+        the numeric solver's tip and Jacobian without numpy's per-call overhead."""
+        if self._scalar is None:
+            self._scalar = ScalarChain([(j.kind, j.origin, j.axis) for j in self.joints])
+        return self._scalar
 
     def axes_at(self, q: Any) -> tuple[FloatArray, FloatArray]:
         """For one posture: (points on each moving joint's axis (n, 3), axis directions (n, 3))

@@ -17,6 +17,7 @@ quarter turns are written to 5 digits).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -33,39 +34,110 @@ N_SEEDS = 32
 
 def dls(chain: Chain, lim: FloatArray, target: FloatArray, start: FloatArray,
         tol: float = TOL, max_iter: int = MAX_ITER) -> tuple[FloatArray, float]:
-    """From ``start`` (n,): (angles, final tip error in metres)."""
-    lo, hi = lim[:, 0], lim[:, 1]
-    q = np.clip(np.asarray(start, dtype=float), lo, hi)
-    tip, jac = chain.jacobian1(q)
-    e = target - tip
-    err2 = float(e @ e)
+    """From ``start`` (n,): (angles, final tip error in metres).
+
+    In Python floats (``Chain.scalar``): for one posture numpy's per-call overhead was most of
+    the time. Each iteration: the gradient ``J^T e``, the joints resting on a limit with the
+    gradient pointing outwards frozen (their columns zero), ``(J J^T + lam I) y = e`` by a 3x3
+    Cholesky factorisation (symmetric positive definite: ``lam > 0``), ``dq = J^T y``; numpy's
+    general solver only where rounding leaves a pivot that is not positive.
+    """
+    sc = chain.scalar()
+    lo = [float(v) for v in lim[:, 0]]
+    hi = [float(v) for v in lim[:, 1]]
+    q = [min(max(float(v), a), b) for v, a, b in zip(np.asarray(start, dtype=float), lo, hi,
+                                                      strict=True)]
+    tx, ty, tz = float(target[0]), float(target[1]), float(target[2])
+    tip, jac = sc.tip_jacobian(q)
+    ex, ey, ez = tx - tip[0], ty - tip[1], tz - tip[2]
+    err2 = ex * ex + ey * ey + ez * ez
     mu = 1.0
-    eye = np.eye(3)
+    tol2 = tol * tol
+    n = len(q)
+    rng = range(n)
+    sqrt = math.sqrt
     for _ in range(max_iter):
-        if err2 <= tol * tol or mu > 1e10:
+        if err2 <= tol2 or mu > 1e10:
             break
-        j = jac
-        g = j.T @ e
-        frozen = ((q <= lo) & (g < 0.0)) | ((q >= hi) & (g > 0.0))
-        if frozen.any():
-            j = j.copy()
-            j[:, frozen] = 0.0
+        cols = jac
+        frozen = False
+        for i in rng:
+            qi = q[i]
+            if qi <= lo[i] or qi >= hi[i]:
+                jx, jy, jz = cols[i]
+                g = jx * ex + jy * ey + jz * ez
+                if (qi <= lo[i] and g < 0.0) or (qi >= hi[i] and g > 0.0):
+                    if not frozen:
+                        cols = list(cols)
+                        frozen = True
+                    cols[i] = (0.0, 0.0, 0.0)
         lam = mu * err2 + 1e-18
-        y = np.linalg.solve(j @ j.T + lam * eye, e)
-        dq = j.T @ y
-        big = float(np.abs(dq).max())
+        s00 = s01 = s02 = s11 = s12 = s22 = 0.0
+        for jx, jy, jz in cols:
+            s00 += jx * jx
+            s01 += jx * jy
+            s02 += jx * jz
+            s11 += jy * jy
+            s12 += jy * jz
+            s22 += jz * jz
+        s00 += lam
+        s11 += lam
+        s22 += lam
+        y0, y1, y2 = _solve_spd3(s00, s01, s02, s11, s12, s22, ex, ey, ez)
+        dq = [jx * y0 + jy * y1 + jz * y2 for jx, jy, jz in cols]
+        big = max(map(abs, dq)) if n else 0.0
         if big > MAX_STEP:
-            dq *= MAX_STEP / big
-        qt = np.clip(q + dq, lo, hi)
-        tip_t, jac_t = chain.jacobian1(qt)
-        et = target - tip_t
-        err2t = float(et @ et)
+            f = MAX_STEP / big
+            dq = [d * f for d in dq]
+        qt = [min(max(q[i] + dq[i], lo[i]), hi[i]) for i in rng]
+        tip_t, jac_t = sc.tip_jacobian(qt)
+        etx, ety, etz = tx - tip_t[0], ty - tip_t[1], tz - tip_t[2]
+        err2t = etx * etx + ety * ety + etz * etz
         if err2t < err2:
-            q, e, err2, jac = qt, et, err2t, jac_t
+            q, ex, ey, ez, err2, jac = qt, etx, ety, etz, err2t, jac_t
             mu = max(mu * 0.3, 1e-6)
         else:
             mu *= 4.0
-    return q, math.sqrt(err2)
+    return np.array(q, dtype=float), sqrt(err2)
+
+
+def _solve_spd3(a00: float, a01: float, a02: float, a11: float, a12: float, a22: float,
+                b0: float, b1: float, b2: float) -> tuple[float, float, float]:
+    """The symmetric 3x3 system ``A y = b`` by Cholesky (A positive definite: J J^T + lam I);
+    numpy's LU where rounding leaves a pivot that is not positive (a nearly singular A), as
+    before."""
+    d0 = a00
+    if d0 > 0.0:
+        l00 = math.sqrt(d0)
+        l10 = a01 / l00
+        l20 = a02 / l00
+        d1 = a11 - l10 * l10
+        if d1 > 0.0:
+            l11 = math.sqrt(d1)
+            l21 = (a12 - l20 * l10) / l11
+            d2 = a22 - l20 * l20 - l21 * l21
+            if d2 > 0.0:
+                l22 = math.sqrt(d2)
+                z0 = b0 / l00
+                z1 = (b1 - l10 * z0) / l11
+                z2 = (b2 - l20 * z0 - l21 * z1) / l22
+                y2 = z2 / l22
+                y1 = (z1 - l21 * y2) / l11
+                y0 = (z0 - l10 * y1 - l20 * y2) / l00
+                return y0, y1, y2
+    m = np.array([[a00, a01, a02], [a01, a11, a12], [a02, a12, a22]])
+    y = np.linalg.solve(m, np.array([b0, b1, b2]))
+    return float(y[0]), float(y[1]), float(y[2])
+
+
+@functools.lru_cache(maxsize=32)
+def _seeds(lim_bytes: bytes, n: int) -> FloatArray:
+    """``seeds_for`` the limits (given as their bytes, to be hashable), drawn once per chain and
+    read-only: a generator's construction cost more than a converging solve."""
+    lim = np.frombuffer(lim_bytes, dtype=np.float64).reshape(n, 2)
+    out = seeds_for(lim, N_SEEDS)
+    out.flags.writeable = False
+    return out
 
 
 def solve(chain: Chain, lim: FloatArray, target: FloatArray, current: FloatArray | None,
@@ -81,8 +153,9 @@ def solve(chain: Chain, lim: FloatArray, target: FloatArray, current: FloatArray
     q, err = dls(chain, lim, target, ref_in, tol)
     if err <= tol:
         return q
-    seeds = seeds_for(lim, N_SEEDS)
+    seeds = _seeds(lim.tobytes(), lim.shape[0])
     if held:
+        seeds = seeds.copy()
         seeds[:, -held:] = ref_in[-held:]
     order = np.argsort(((seeds - ref_in) ** 2).sum(axis=1), kind="stable")
     for i in order:
