@@ -141,23 +141,38 @@ def _consts(
     function call's cost, and in limited arms most candidates end there. A margin keeps the test
     strictly inside wrap_scalar's verdict.
 
-    All but the shoulder test's two reach terms depend on the first two segments and the limits
-    only (``_consts12``, cached): a chain whose last segment changes with the wrist roll (the
-    SO-101's jaw tip is off the roll axis) then still finds them in the cache.
+    All but the last joint's bounds and the shoulder test's two reach terms depend on the first
+    two segments and joints only (``_consts12``, cached): a chain whose last segment and last
+    joint's planar limits change with the wrist roll (the SO-101's jaw tip is off the roll axis)
+    then still finds them in the cache.
     """
-    k = _consts12(lengths[0], lengths[1], lo, hi, elbow)
+    k = _consts12(lengths[0], lengths[1], lo[0], hi[0], lo[1], hi[1], elbow)
     if k is None:
         return None
     sh = None
     if k[6] is not None:
         l2, l3 = lengths[1], lengths[2]
         sh = (k[6][0], k[6][1], (l2 + l3) ** 2, (l2 - l3) ** 2)
-    return k[0], k[1], k[2], k[3], k[4], k[5], sh
+    lt1, lt2, ht1, ht2, rb1, rb2, ra1, ra2 = k[5]
+    lt3, ht3, rb3, ra3 = _bounds3(lo[2], hi[2])
+    bnd = (lt1, lt2, lt3, ht1, ht2, ht3, rb1, rb2, rb3, ra1, ra2, ra3)
+    return k[0], k[1], k[2], k[3], k[4], bnd, sh
+
+
+# the fast-reject margin (rad): keeps the test strictly inside ``wrap_scalar``'s verdict
+REJECT_MARGIN = 1e-9
+
+
+def _bounds3(lo: float, hi: float) -> tuple[float, float, float, float]:
+    """One joint's fast-reject bounds (``_consts``): lo - tol, hi + tol, and the same a turn
+    away, with the margin."""
+    return (lo - ANGLE_TOL, hi + ANGLE_TOL, hi + ANGLE_TOL - TWO_PI + REJECT_MARGIN,
+            lo - ANGLE_TOL + TWO_PI - REJECT_MARGIN)
 
 
 @functools.lru_cache(maxsize=64)
 def _consts12(
-    l1: float, l2: float, lo: tuple[float, ...], hi: tuple[float, ...], elbow: str
+    l1: float, l2: float, lo1: float, hi1: float, lo2: float, hi2: float, elbow: str
 ) -> (
     tuple[
         float,
@@ -165,27 +180,25 @@ def _consts12(
         float,
         float | None,
         float | None,
-        tuple[float, ...],
+        tuple[float, float, float, float, float, float, float, float],
         tuple[float, float] | None,
     ]
     | None
 ):
-    """``_consts`` without the last segment: the shoulder test's padded limits in its place."""
-    win = elbow_window(lo[1], hi[1], elbow)
+    """``_consts`` of the first two segments and joints: the fast-reject bounds of joints 1
+    and 2 (lt1, lt2, ht1, ht2, rb1, rb2, ra1, ra2), the shoulder test's padded limits in place
+    of its constants."""
+    win = elbow_window(lo2, hi2, elbow)
     if win is None:
         return None
     cw_lo = cw_hi = None
     if win[0] > 0.0 or win[1] < math.pi:
         cw_lo = 2.0 * l1 * l2 * math.cos(win[0])
         cw_hi = 2.0 * l1 * l2 * math.cos(win[1])
-    m = 1e-9
-    lt = tuple(v - ANGLE_TOL for v in lo[:3])
-    ht = tuple(v + ANGLE_TOL for v in hi[:3])
-    rb = tuple(h + ANGLE_TOL - TWO_PI + m for h in hi[:3])
-    ra = tuple(v - ANGLE_TOL + TWO_PI - m for v in lo[:3])
+    b1, b2 = _bounds3(lo1, hi1), _bounds3(lo2, hi2)
     k1 = l1 * l1 + l2 * l2
     sh = None
-    slo, shi = lo[0] - SHOULDER_PAD, hi[0] + SHOULDER_PAD
+    slo, shi = lo1 - SHOULDER_PAD, hi1 + SHOULDER_PAD
     if shi - slo < TWO_PI:
         sh = (slo, shi)
     return (
@@ -194,7 +207,7 @@ def _consts12(
         inner_snap2(l1, l2),
         cw_lo,
         cw_hi,
-        lt + ht + rb + ra,
+        (b1[0], b2[0], b1[1], b2[1], b1[2], b2[2], b1[3], b2[3]),
         sh,
     )
 
@@ -305,7 +318,9 @@ def solve_free_scalar(
         return None
     thp, al, be = arc
     span = be - al
-    k = _consts12(l1, l2, lo, hi, elbow)
+    lo1, lo2, lo3 = lo[0], lo[1], lo[2]
+    hi1, hi2, hi3 = hi[0], hi[1], hi[2]
+    k = _consts12(l1, l2, lo1, hi1, lo2, hi2, elbow)
     if k is None:
         return None
     k1, k2, kin, cw_lo, cw_hi, bnd, sh2 = k
@@ -316,9 +331,10 @@ def solve_free_scalar(
     if span > 0.0 and cw_lo is not None and cw_hi is not None:
         al, span = sub_arc(l3, k1, cw_lo, cw_hi, x, y, al, span)
     r1, r2, r3 = ref
-    lo1, lo2, lo3 = lo[0], lo[1], lo[2]
-    hi1, hi2, hi3 = hi[0], hi[1], hi[2]
-    lt1, lt2, lt3, ht1, ht2, ht3, rb1, rb2, rb3, ra1, ra2, ra3 = bnd
+    lt1, lt2, ht1, ht2, rb1, rb2, ra1, ra2 = bnd
+    # joint 3's bounds (``_bounds3``, inline: its planar limits move with the roll)
+    lt3, ht3 = lo3 - ANGLE_TOL, hi3 + ANGLE_TOL
+    rb3, ra3 = hi3 + ANGLE_TOL - TWO_PI + REJECT_MARGIN, lo3 - ANGLE_TOL + TWO_PI - REJECT_MARGIN
     use_up = elbow != "down"
     use_dn = elbow != "up"
     pen_dn = NO_REF_DOWN_PENALTY if (not have_ref and elbow == "nearest") else 0.0

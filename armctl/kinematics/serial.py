@@ -69,6 +69,8 @@ class ChainArm:
         self._virtual_last: tuple[float, tuple[tuple[float, ...], list[float], list[float],
                                                float]] | None = None
         self._plan_last: tuple[float, _Plan] | None = None
+        self._plan_fixed: tuple[tuple[float, ...], list[float], list[float], tuple[float, ...],
+                                tuple[float, ...]] | None = None
         self._zeros = (0.0,) * self.n
         # the frames reported: the base, each moving joint's, the tip
         self.frame_index = (0, *(i + 1 for i in self.chain.moving), len(self.chain.joints))
@@ -88,17 +90,40 @@ class ChainArm:
         return out
 
     def _plan(self, st: YawPitch, roll: float) -> _Plan:
-        """The closed form's per-roll numbers, the last one kept (a stream rarely changes the
-        roll, and a solve from scratch spends several microseconds on them): the virtual chain,
-        its planar limits under the joints' own limits, its reach band and the tool's angle."""
+        """The closed form's per-roll numbers, the last one kept: the virtual chain
+        (``virtual_chain``), its planar limits under the joints' own limits
+        (``_planar_limits``), its reach band and the tool's angle.
+
+        Only the last virtual link (to the tip) turns with the roll: the links between the
+        pitch axes and their limits are worked out once (``_plan_fixed``), and a solve whose
+        roll changed (a target from scratch) computes just the last link, with the same
+        arithmetic as ``virtual_chain`` (the tests hold the two equal bit for bit)."""
         last = self._plan_last
         if last is not None and last[0] == roll:
             return last[1]
-        lengths, beta, offs, d = self._virtual(st, roll)
-        plo, phi = _planar_limits(st, offs, self._lo, self._hi)
+        fixed = self._plan_fixed
+        if fixed is None:
+            lengths0, beta0, offs0, _ = virtual_chain(st, 0.0)
+            plo0, phi0 = _planar_limits(st, offs0, self._lo, self._hi)
+            fixed = self._plan_fixed = (lengths0[:-1], beta0[:-1], offs0[:-1], plo0[:-1],
+                                        phi0[:-1])
+        f_len, f_beta, f_offs, f_plo, f_phi = fixed
+        cr, sr = math.cos(roll), math.sin(roll)
+        (u0, u1, u2), (v0, v1, v2), (d0, d1, d2) = st.tip_rows
+        tu = u0 + u1 * cr + u2 * sr
+        tv = v0 + v1 * cr + v2 * sr
+        d = d0 + d1 * cr + d2 * sr
+        bl = math.atan2(tv, tu)
+        lengths = (*f_len, math.hypot(tu, tv))
+        beta = [*f_beta, bl]
+        ol = bl - f_beta[-1] if f_beta else bl
+        offs = [*f_offs, ol]
+        k = st.k
+        sg = st.signs[k - 1]
+        a, b = ol + sg * self._lo[k], ol + sg * self._hi[k]
         inner, outer = band(lengths)
-        plan = _Plan(lengths, beta, offs, d, plo, phi, inner, outer, 1e-12 * sum(lengths),
-                     st.tool_angle - beta[-1])
+        plan = _Plan(lengths, beta, offs, d, (*f_plo, min(a, b)), (*f_phi, max(a, b)), inner,
+                     outer, 1e-12 * sum(lengths), st.tool_angle - bl)
         self._plan_last = (roll, plan)
         return plan
 
