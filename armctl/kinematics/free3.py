@@ -446,21 +446,20 @@ def solve_free_scalar(
         elif c <= c_lo and (c < -1.0 or rw2 <= kin):
             c = -1.0
         q2a = acos(c)
-        th = b = 0.0
         have_tb = False
         found = False
         if use_up and branch != 1:
             a2 = -q2a
             m = (r2 - a2) * itp
             w2 = a2 + 0.0 if -0.5 < m < 0.5 else a2 + tp * rnd(m)
-            ok = True
-            if not lo2 <= w2 <= hi2:
-                if rb2 < w2 < lt2 or ht2 < w2 < ra2:
-                    ok = False  # no whole turn brings it inside (wrap_scalar's verdict)
-                else:
-                    wv = wrap(a2, r2, lo2, hi2)
-                    ok = wv is not None
-                    w2 = 0.0 if wv is None else wv
+            if lo2 <= w2 <= hi2:
+                ok = True
+            elif rb2 < w2 < lt2 or ht2 < w2 < ra2:
+                ok = False  # no whole turn brings it inside (wrap_scalar's verdict)
+            else:
+                wv = wrap(a2, r2, lo2, hi2)
+                ok = wv is not None
+                w2 = 0.0 if wv is None else wv
             e2 = w2 - r2
             d2 = e2 * e2
             if ok and d2 < bound:
@@ -500,14 +499,14 @@ def solve_free_scalar(
             a2 = q2a
             m = (r2 - a2) * itp
             w2 = a2 + 0.0 if -0.5 < m < 0.5 else a2 + tp * rnd(m)
-            ok = True
-            if not lo2 <= w2 <= hi2:
-                if rb2 < w2 < lt2 or ht2 < w2 < ra2:
-                    ok = False  # no whole turn brings it inside (wrap_scalar's verdict)
-                else:
-                    wv = wrap(a2, r2, lo2, hi2)
-                    ok = wv is not None
-                    w2 = 0.0 if wv is None else wv
+            if lo2 <= w2 <= hi2:
+                ok = True
+            elif rb2 < w2 < lt2 or ht2 < w2 < ra2:
+                ok = False  # no whole turn brings it inside (wrap_scalar's verdict)
+            else:
+                wv = wrap(a2, r2, lo2, hi2)
+                ok = wv is not None
+                w2 = 0.0 if wv is None else wv
             e2 = w2 - r2
             d2 = e2 * e2
             if ok and d2 + pen_dn < bound:

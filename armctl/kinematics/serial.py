@@ -222,7 +222,6 @@ class ChainArm:
             tlo, thi = pl.plo, pl.phi
         else:  # the present posture rests a hair outside a limit: its own planar limits
             tlo, thi = _planar_limits(st, offs, lo, hi)
-        plo, phi = list(tlo), list(thi)
         signs = st.signs
         if k == 3:
             p3 = (offs[0] + signs[0] * ref[1], offs[1] + signs[1] * ref[2],
@@ -271,8 +270,8 @@ class ChainArm:
             if pitch is not None:
                 back = u + st.root_uv[0] < 0
                 ppsi = (math.pi - pitch if back else pitch) - delta
-                res, err = _pitched(lengths, plo, phi, u, v, pref if have else None, elbow,
-                                    ppsi)
+                res, err = _pitched(lengths, list(tlo), list(thi), u, v,
+                                    pref if have else None, elbow, ppsi)
                 if err is not None and first_err is None:
                     first_err = self._pitch_error(st, offs, lengths, u, v, pref, elbow, ppsi,
                                                   pitch, (x, y, z))
