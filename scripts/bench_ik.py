@@ -37,6 +37,12 @@ def _median_us(fn: Callable[[int], Any], count: int, reps: int = 3) -> tuple[flo
     return float(np.median(best)) / 1e3, out
 
 
+def _wall(fn: Callable[[], Any]) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
 def _errors(fk: Callable[[Any], np.ndarray], sols: list[Any], targets: np.ndarray) -> np.ndarray:
     err = np.full(len(sols), np.inf)
     for i, q in enumerate(sols):
@@ -326,6 +332,20 @@ def urdf_section(quick: bool) -> None:
 
     count = 200 if quick else 1000
     rng = np.random.default_rng(SEED)
+    # the load gauge: the 5-joint yaw arm of the full run (38.4 us on a quiet day, 2026-12-16),
+    # so that a figure taken on the shared machine can be read against a quiet one
+    import armctl.kinematics as kin
+
+    lim5 = [(-2.0, 2.0), (-1.8, 1.8), (-1.7, 1.7), (-1.8, 1.8), (-2.8, 2.8)]
+    yaw = kin.YawArm([0.116, 0.135, 0.061], 0.12, lim5, wrist_roll=True)
+    ylo, yhi = yaw.limits[:, 0], yaw.limits[:, 1]
+    yq = ylo + rng.random((count, 5)) * (yhi - ylo)
+    yt = yaw.fk_batch(yq)
+    yc = ylo + rng.random((count, 5)) * (yhi - ylo)
+    us_y, sols = _median_us(lambda i: yaw.ik(yt[i], yc[i]), count)
+    print("\n5-joint yaw arm (as in the full run), unrelated start: the load gauge")
+    print(HEADER)
+    print(row("armctl YawArm.ik", count, _errors(yaw.fk, sols, yt), us_y))
     text = resources.files("armctl").joinpath("data/so101.urdf").read_text(encoding="utf-8")
     so = ChainArm(urdf.parse(text).chain(None, "gripperframe"))
     lim = so.limits
@@ -338,6 +358,14 @@ def urdf_section(quick: bool) -> None:
     print(HEADER)
     us_c, sols = _median_us(safe(lambda i: so.ik(targets[i], cur[i])), count)
     print(row("armctl ChainArm closed form", count, _errors(so.fk, sols, targets), us_c))
+    # batches: forward kinematics is one numpy pass over all postures; ik_batch solves row by
+    # row (the closed form's scalar search; see docs/benchmarks.md)
+    qb = rng.uniform(lim[:, 0], lim[:, 1], (100_000, so.n))
+    t_fk = min(_wall(lambda: so.fk_batch(qb)) for _ in range(5))
+    t_ik = min(_wall(lambda: so.ik_batch(targets, cur)) for _ in range(2))
+    print(f"  batch: fk_batch of {len(qb)} postures {t_fk * 1e3:.1f} ms "
+          f"({t_fk / len(qb) * 1e6:.2f} us each); ik_batch of {count} targets "
+          f"{t_ik * 1e3:.1f} ms ({t_ik / count * 1e6:.1f} us each)")
     n_num = max(50, count // 5)
     us_n, sols = _median_us(safe(lambda i: so.ik(targets[i], cur[i], method="numeric")),
                              n_num, 1)

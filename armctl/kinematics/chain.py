@@ -190,12 +190,28 @@ class Chain:
         return self.link_transforms(q)[:, :, :3, 3]
 
     def tip_transform(self, q: Any) -> FloatArray:
-        """(N, 4, 4): the tip link's frame."""
-        t = self.joint_transforms(q)
-        acc = t[:, 0] if t.shape[1] else np.broadcast_to(np.eye(4), (t.shape[0], 4, 4))
-        for i in range(1, t.shape[1]):
-            acc = acc @ t[:, i]
-        return np.asarray(acc)
+        """(N, 4, 4): the tip link's frame.
+
+        Joint by joint (each joint's (N, 4, 4) transform formed just before it is multiplied
+        in), not ``joint_transforms`` all at once: for a large batch the (N, joints, 4, 4)
+        array and its temporaries were hundreds of megabytes, and the time went on memory."""
+        qq = self._angles(q)
+        nb = qq.shape[0]
+        acc: FloatArray | None = None
+        for i in range(len(self.joints)):
+            k = int(self._qi[i])
+            if k < 0:
+                t = np.broadcast_to(self._a[i], (nb, 4, 4))
+            else:
+                qi = qq[:, k, None, None]
+                if self._revolute[i]:
+                    t = self._a[i] + np.cos(qi) * self._b[i] + np.sin(qi) * self._c[i]
+                else:  # prismatic: the displacement itself
+                    t = self._a[i] + qi * self._c[i]
+            acc = np.array(t) if acc is None else acc @ t
+        if acc is None:
+            return np.broadcast_to(np.eye(4), (nb, 4, 4)).copy()
+        return acc
 
     def tip_positions(self, q: Any) -> FloatArray:
         """(N, 3): the tip's position for postures (N, n)."""
