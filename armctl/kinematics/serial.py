@@ -217,7 +217,7 @@ class ChainArm:
         # the held joint (the roll) keeps its value, inside its limits
         roll = clamp_free(ref[-1], lo[-1], hi[-1]) if st.held else 0.0
         pl = self._plan(st, roll)
-        lengths, beta, offs, d = pl.lengths, pl.beta, pl.offs, pl.d
+        lengths, offs, d = pl.lengths, pl.offs, pl.d
         if lo is self._lo and hi is self._hi:
             tlo, thi = pl.plo, pl.phi
         else:  # the present posture rests a hair outside a limit: its own planar limits
