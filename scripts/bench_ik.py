@@ -6,6 +6,11 @@ checked with armctl's forward kinematics. Figures are medians per solve; ratios 
 
 Run:
     python scripts/bench_ik.py [--quick]
+    python scripts/bench_ik.py --urdf [--quick]   # only the URDF chains (SO-101, 6 joints)
+
+To compare with another checkout in the same minutes, run this script with ``PYTHONPATH`` at
+that checkout and at this one, alternately; the ``YawArm.ik`` row printed first is the load
+gauge (38.4 us on the quiet 2026-12-16).
 """
 
 from __future__ import annotations
