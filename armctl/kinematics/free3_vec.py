@@ -14,15 +14,13 @@ from armctl.kinematics.free3 import (
     GN_HALVINGS,
     GN_STEPS,
     NO_REF_DOWN_PENALTY,
-    R_ZERO,
     S_MIN,
     SAMPLES,
-    T_PAD,
     TS,
     BoolArray,
-    elbow_window,
     sample_ts,
 )
+from armctl.kinematics.free3_setup import R_ZERO, T_PAD, elbow_window
 from armctl.kinematics.two_link import inner_snap2
 
 

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from armctl.errors import KinematicsError, UnreachableError
-from armctl.kinematics import free3, free3_vec, numeric, three_link
+from armctl.kinematics import free3, free3_setup, free3_vec, numeric, three_link
 from armctl.kinematics._common import (
     REACH_RTOL,
     FloatArray,
@@ -409,7 +409,7 @@ class PlanarChain:
                         cands.append(q[0])
         elif m in ("exact", "blend") and self.n == 3:
             l1, l2, l3 = self.lens[:3]
-            arc = free3.arcs(l1, l2, l3, float(pts[0, 0]), float(pts[0, 1]))
+            arc = free3_setup.arcs(l1, l2, l3, float(pts[0, 0]), float(pts[0, 1]))
             thp, alpha, beta = (0.0, 0.0, math.pi) if arc is None else arc
             d = np.linspace(alpha, beta, 181)
             grid = np.concatenate((thp + d, thp - d))[None, :]

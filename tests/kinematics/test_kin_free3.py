@@ -15,7 +15,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from armctl.kinematics import PlanarChain, YawArm, free3
+from armctl.kinematics import PlanarChain, YawArm, free3_setup
 from tests.support.kin_strategies import chain_case
 
 FAST = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -35,16 +35,16 @@ def test_generating_posture_passes_the_shoulder_test_and_lies_in_the_searched_ar
         elbow = "nearest"  # the generating posture must be one the option allows
     x, y = (float(v) for v in chain.fk(q0))
     l1, l2, l3 = chain.lens
-    consts = free3._consts(chain.lens, chain.lo, chain.hi, elbow)
+    consts = free3_setup.consts(chain.lens, chain.lo, chain.hi, elbow)
     assert consts is not None  # the elbow's limits do allow q0's elbow
     k1, _, _, cw_lo, cw_hi, _, sh = consts
-    arc = free3.arcs(l1, l2, l3, x, y)
+    arc = free3_setup.arcs(l1, l2, l3, x, y)
     assert arc is not None
     thp, al, be = arc
     if sh is not None:
-        assert free3._shoulder_can(sh, l1, x, y, thp)
+        assert free3_setup.shoulder_can(sh, l1, x, y, thp)
     if cw_lo is not None and cw_hi is not None and be > al:
-        sal, sspan = free3.sub_arc(l3, k1, cw_lo, cw_hi, x, y, al, be - al)
+        sal, sspan = free3_setup.sub_arc(l3, k1, cw_lo, cw_hi, x, y, al, be - al)
         delta = abs(principal(float(q0.sum()) - thp))
         # acos near +-1 amplifies rounding to ~1e-8 rad: that is the tolerance here, not the
         # arc's own padding
@@ -56,13 +56,13 @@ def test_shoulder_test_rules_out_the_back_reaching_yaw_of_an_so101():
     lim = [(-2.0, 2.0), (-1.8, 1.8), (-1.7, 1.7), (-1.8, 1.8)]
     arm = YawArm([0.116, 0.135, 0.061], 0.12, lim)
     pl = arm.planar
-    consts = free3._consts(pl.lens, pl.lo, pl.hi, "nearest")
+    consts = free3_setup.consts(pl.lens, pl.lo, pl.hi, "nearest")
     assert consts is not None
     sh = consts[6]
     assert sh is not None
     u, v = 0.24, 0.0  # the target ahead of the shoulder, then the same point behind it
-    assert free3._shoulder_can(sh, pl.lens[0], u, v, math.atan2(v, u))
-    assert not free3._shoulder_can(sh, pl.lens[0], -u, v, math.atan2(v, -u))
+    assert free3_setup.shoulder_can(sh, pl.lens[0], u, v, math.atan2(v, u))
+    assert not free3_setup.shoulder_can(sh, pl.lens[0], -u, v, math.atan2(v, -u))
     # and, by brute force, no pitch reaches (-u, v) within the limits
     pitches = np.linspace(-math.pi, math.pi, 20001)[None, :]
     from armctl.kinematics.three_link import eval_pitch
@@ -81,8 +81,8 @@ def test_shoulder_test_rules_out_the_back_reaching_yaw_of_an_so101():
 
 def test_elbow_window_of_limits_that_forbid_every_elbow_is_none():
     # joint 1 only in (0.1, 0.2): no "up" posture (q2 <= 0) exists
-    assert free3.elbow_window(0.1, 0.2, "up") is None
-    assert free3.elbow_window(0.1, 0.2, "down") is not None
-    lo, hi = free3.elbow_window(-1.7, 1.7, "nearest") or (None, None)
+    assert free3_setup.elbow_window(0.1, 0.2, "up") is None
+    assert free3_setup.elbow_window(0.1, 0.2, "down") is not None
+    lo, hi = free3_setup.elbow_window(-1.7, 1.7, "nearest") or (None, None)
     assert lo == 0.0
     assert hi is not None and abs(hi - 1.7) < 1e-8
