@@ -22,6 +22,9 @@ from typing import TYPE_CHECKING, Protocol
 from armctl.errors import ConfigError
 
 if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
     from armctl.kinematics.chain import Chain
     from armctl.kinematics.urdf import Description
 
@@ -139,6 +142,26 @@ def _checked(desc: Description, p: Path, base_frame: str | None, tip_frame: str,
     return UrdfGeometry(p, chain.base, tip_frame, chain)
 
 
+def fixed_point(geo: UrdfGeometry) -> tuple[NDArray[np.float64], str]:
+    """The chain's point that never moves and that the workspace must not already violate,
+    ((1, 3) array, its label): the first moving joint's origin (the SO-101's and the Koch's
+    pan joint, on the pan axis, at the top of the base).
+
+    Not the base frame itself: a base frame on the table top (or under it, for an arm whose
+    URDF root is the underside of a mounting plate) with a floor a few millimetres above it,
+    as a margin, is what a user of a real arm sets up. The planner checks only the moving
+    points (links after the first moving joint), so the floor may be anywhere below this
+    point; the rest pose is checked against it where the kinematics are built.
+    """
+    import numpy as np
+
+    ch = geo.chain
+    pos = ch.link_positions(np.zeros(ch.n))[0]
+    if not ch.n:
+        return pos[:1], "the base"
+    return pos[[ch.moving[0] + 1]], f"joint {ch.names[0]!r}"
+
+
 def derived_numbers(geo: UrdfGeometry, planar: Sequence[str]) -> tuple[tuple[float, ...], float]:
     """(segments, shoulder height) of the chain at its zero pose, for what still draws the arm
     as segments: the distances between successive planar joints' axes and the tip, and the
@@ -155,5 +178,5 @@ def derived_numbers(geo: UrdfGeometry, planar: Sequence[str]) -> tuple[tuple[flo
     return segs, float(pts[0][2])
 
 
-__all__ = ["BUILTIN", "LIMIT_SLACK_RAD", "UrdfGeometry", "derived_numbers", "load_geometry",
-           "urdf_limits"]
+__all__ = ["BUILTIN", "LIMIT_SLACK_RAD", "UrdfGeometry", "derived_numbers", "fixed_point",
+           "load_geometry", "urdf_limits"]

@@ -425,11 +425,12 @@ def _check_workspace(cfg: ArmConfig, root: Reader) -> None:
     shoulder = np.array([[0.0, 0.0, cfg.shoulder_height]] if ws.dims == 3 else [[0.0, 0.0]])
     label = "the shoulder"
     if cfg.geometry is not None:
-        # the description's frames that never move: the base and the yaw joint on its axis
-        ch = cfg.geometry.chain
-        pos = ch.link_positions(np.zeros(ch.n))[0]
-        shoulder = pos[[0, ch.moving[0] + 1]] if ch.n else pos[:1]
-        label = f"the base or joint {ch.names[0]!r}" if ch.n else "the base"
+        # the first moving joint's frame never moves (it is on its own axis); the base frame
+        # itself is not checked: it is where the arm stands, on or under the table, and a floor
+        # above it (a margin over the table) is the usual case (config.geometry.fixed_point)
+        from armctl.config.geometry import fixed_point
+
+        shoulder, label = fixed_point(cfg.geometry)
     try:
         check(ws, Points(shoulder[None, :, :], (label,) * len(shoulder)), None,
               from_start=False)
