@@ -95,7 +95,8 @@ def _description(urdf: str, config_path: Path | None) -> tuple[Description, Path
         if "/" in name or "\\" in name or not res.is_file():
             raise ConfigError(f"no description {name!r} ships with armctl", path=where,
                               key="geometry.urdf",
-                              hint="armctl ships armctl:so101.urdf; or give your URDF's path")
+                              hint="armctl ships armctl:so101.urdf and armctl:koch.urdf; or give "
+                                   "your URDF's path")
         desc = urdf_mod.parse(res.read_text(encoding="utf-8"), urdf)
         p = Path(urdf)
     else:
