@@ -152,13 +152,18 @@ def test_the_ranges_are_the_descriptions_limits_and_the_rest_is_inside(model: Ar
     for name in ("shoulder_pan", "wrist_roll"):  # +-180 in the description: no stop
         j = cfg.joint(name)
         assert -math.pi < j.min_rad < j.max_rad < math.pi
-    for name in ("shoulder_lift", "elbow_flex", "wrist_flex"):
+    rest = cfg.motion.rest_pose
+    for name in ("shoulder_lift", "elbow_flex"):  # folded on its stops, less the margin
         j = cfg.joint(name)
-        rest = cfg.motion.rest_pose[name]
-        assert min(rest - j.min_rad, j.max_rad - rest) >= math.radians(3.0) - 1e-9, name
+        assert rest[name] == pytest.approx(j.hi_rad, abs=1e-12), name
+        assert j.max_rad - rest[name] == pytest.approx(math.radians(1.0), abs=1e-12), name
+    j = cfg.joint("wrist_flex")  # ManiSkill's rest (-0.25 rad), well inside the range
+    assert min(rest["wrist_flex"] - j.min_rad, j.max_rad - rest["wrist_flex"]) > math.radians(60)
     # the rest pose: folded in front of the base, the jaw tip above the table
     tip = model.kinematics.fk([cfg.motion.rest_pose[n] for n in CHAIN])
     assert 0.08 < tip[0] < 0.14 and 0.005 < tip[2] < 0.03
+    assert min(p[2] for p in model.kinematics.fk(
+        [cfg.motion.rest_pose[n] for n in CHAIN], all_joints=True)[2:]) > 0.005
 
 
 def test_the_zero_pose_is_the_arm_stretched_out(model: ArmModel) -> None:
