@@ -189,7 +189,8 @@ def test_dynamixel_range_across_the_encoder_wrap_is_refused(koch_file: Path) -> 
 
 def test_dynamixel_flow_saves(koch_file: Path) -> None:
     cfg, bus = open_sim(koch_file)
-    plan = {1: (2000, -1, -1200, 1300), 2: (1500, +1, -700, 900)}
+    # the lift's range inside the Koch description's 0 .. 126 deg, wide enough for its rest
+    plan = {1: (2000, -1, -1200, 1300), 2: (1500, +1, 12, 1410)}
     place(bus, plan)
     op = ScriptedOperator(bus, hand_script(plan), answers=[True, True])
     out = calibrate(cfg, bus, op, source_text=koch_file.read_text(), output=koch_file,

@@ -153,12 +153,9 @@ def test_the_ranges_are_the_descriptions_limits_and_the_rest_is_inside(model: Ar
         j = cfg.joint(name)
         assert -math.pi < j.min_rad < j.max_rad < math.pi
     rest = cfg.motion.rest_pose
-    for name in ("shoulder_lift", "elbow_flex"):  # folded on its stops, less the margin
+    for name in ("shoulder_lift", "elbow_flex", "wrist_flex"):  # inside, with a margin
         j = cfg.joint(name)
-        assert rest[name] == pytest.approx(j.hi_rad, abs=1e-12), name
-        assert j.max_rad - rest[name] == pytest.approx(math.radians(1.0), abs=1e-12), name
-    j = cfg.joint("wrist_flex")  # ManiSkill's rest (-0.25 rad), well inside the range
-    assert min(rest["wrist_flex"] - j.min_rad, j.max_rad - rest["wrist_flex"]) > math.radians(60)
+        assert min(rest[name] - j.min_rad, j.max_rad - rest[name]) >= math.radians(4.0) - 1e-9
     # the rest pose: folded in front of the base, the jaw tip above the table
     tip = model.kinematics.fk([cfg.motion.rest_pose[n] for n in CHAIN])
     assert 0.08 < tip[0] < 0.14 and 0.005 < tip[2] < 0.03
@@ -186,7 +183,8 @@ def _goal(cfg: Path, *target: str) -> dict[str, float]:
     return {n: math.radians(j["goal_deg"]) for n, j in data["joints"].items()}
 
 
-@pytest.mark.parametrize("target", [(200, 0, 50), (150, 80, 30), (250, -60, 120), (120, 0, 10)])
+@pytest.mark.parametrize("target", [(200, 0, 50), (150, 80, 30), (250, -60, 120), (120, 0, 10),
+                                    (100, -150, 60), (0, 200, 50)])
 def test_move_to_xy_puts_the_source_jaw_tip_on_the_target(
         source: PinFK, target: tuple[int, int, int]) -> None:
     goal = _goal(KOCH, str(target[0]), str(target[1]), "--z", str(target[2]))

@@ -49,9 +49,13 @@ def test_yaw_arms_rest_folded_on_their_stops(path: Path) -> None:
     lift, elbow, wrist = (cfg.joint(n) for n in ("shoulder_lift", "elbow_flex", "wrist_flex"))
     # on the stops (the ends of the usable range): upper arm back, forearm and wrist folded
     # (which end is which is the description's sign convention: the URDF's for the SO-101)
-    # (the Koch's wrist rests where ManiSkill's Koch rests, bent 14 deg up, the jaw near the table)
-    for j in (lift, elbow, wrist) if path != KOCH else (lift, elbow):
+    # (the Koch rests where ManiSkill's Koch rests, its lift and elbow 4 deg and more inside
+    # their stops: a pose on two stops can be left along few straight lines)
+    for j in (lift, elbow, wrist) if path != KOCH else ():
         assert min(abs(rest[j.name] - j.lo_rad), abs(rest[j.name] - j.hi_rad)) < 1e-9, j.name
+    if path == KOCH:
+        for j in (lift, elbow):
+            assert 0 < j.hi_rad - rest[j.name] < math.radians(6), j.name  # near the folded end
     kin = build_kinematics(cfg)
     names = kinematic_joint_names(cfg)
     q = np.array([rest.get(n, 0.0) for n in names])
