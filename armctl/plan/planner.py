@@ -14,8 +14,16 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from armctl.choices import ELBOWS, PATHS, Elbow, PathShape, PlanKind
-from armctl.errors import ConfigError, JointLimitError, MotionError, UnreachableError, rephrased
+from armctl.errors import (
+    ConfigError,
+    JointLimitError,
+    KinematicsError,
+    MotionError,
+    UnreachableError,
+    rephrased,
+)
 from armctl.plan import motion as motion
+from armctl.plan.pitch import pitch_within_limits
 
 if TYPE_CHECKING:
     from armctl.plan.model import ArmModel
@@ -163,24 +171,30 @@ class Planner:
             p0 = self.tip(q0)
             pitch_at = self._pitch_schedule(q0, q_goal, p0, p1, pitch)
 
-            def solve_step(p: np.ndarray, prev: np.ndarray) -> np.ndarray:
-                full = q0.copy()
-                full[idx] = self._ik(p, prev[idx], pitch=pitch_at(p), elbow="nearest")
-                return full
+            def line(at: Callable[[np.ndarray], float | None]) -> motion.Path:
+                def solve_step(p: np.ndarray, prev: np.ndarray) -> np.ndarray:
+                    full = q0.copy()
+                    full[idx] = self._ik(p, prev[idx], pitch=at(p), elbow="nearest")
+                    return full
 
-            mp = motion.plan_line_move(
-                q0,
-                p0,
-                p1,
-                solve_step,
-                m.vmax,
-                m.amax,
-                m.dt,
-                tip_speed=speed or m.motion.tip_speed,
-                duration=duration,
-                solve_many=self._line_solver(q0, q_goal, p0, p1, pitch_at),
-                max_duration=m.motion.max_move_s,
-            )
+                return motion.plan_line_move(
+                    q0, p0, p1, solve_step, m.vmax, m.amax, m.dt,
+                    tip_speed=speed or m.motion.tip_speed, duration=duration,
+                    solve_many=self._line_solver(q0, q_goal, p0, p1, at),
+                    max_duration=m.motion.max_move_s,
+                )
+
+            try:
+                mp = line(pitch_at)
+            except KinematicsError:
+                # a start on a stop (the rest pose): the linear pitch schedule can ask a joint
+                # to go past it; the tool pitch is free along the way, so take the pitch
+                # nearest the schedule that every joint can hold (the tip line is unchanged)
+                held = pitch_within_limits(self.kinematics, self.model.chain_angles(q0), p0,
+                                           p1, pitch_at)
+                if held is None:
+                    raise
+                mp = line(held)
         else:
             mp = motion.plan_joint_move(q0, q_goal, m.vmax, m.amax, m.dt, duration,
                                         m.motion.max_move_s)
