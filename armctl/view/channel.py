@@ -1,16 +1,28 @@
-"""The follower's side of a port's telemetry channel (``armctl.telemetry`` is the owner's).
+"""The follower's side of a port's telemetry (``armctl.telemetry`` is the owner's).
 
 ``Follower`` reads the owner's head file (checked: this user's own regular file in this user's
-own 0700 directory), binds a socket of its own in that directory, subscribes (renewing the
-lease every ``RENEW_S``) and keeps the newest datagram of the owner's session; a new owner on
-the port (a new session) starts it afresh. ``request_stop`` asks the owner to stop as on Ctrl-C.
+own 0700 directory), rings the owner's doorbell (a datagram to its socket there) until the head
+names the owner's Zenoh link, then connects a Zenoh session of its own to that one endpoint and
+keeps the newest sample of the owner's session; a new owner on the port (a new session) starts
+it afresh. ``request_stop`` asks the owner to stop as on Ctrl-C, over the same link.
 
-A datagram is kept only if it is the owner's: this user's, from the head file's pid (Linux's
-``SCM_CREDENTIALS``: the kernel says who sent it, a sender cannot forge it), of the session
-shown, and stamped with a time that is a time (finite, not ahead of this clock). Another process
-of this user can still write the head file; what it sends is then still checked value by value
-(``armctl.view.follow``: register bounds and the arm's ranges), and the page says where the pose
-comes from. Text from the channel (the owner's command line) is shown only as plain text.
+What is taken comes from the owner and nobody else, checked before the link is used:
+
+* the endpoint is a ``unixsock-stream`` socket in this user's 0700 directory, this user's own,
+  not open to others; on Linux the kernel says which process listens on it (``/proc/net/unix``
+  and the holder's ``/proc/PID/fd``): it must be the head file's pid (as ``SCM_CREDENTIALS``
+  said for each datagram of the Unix channel this replaced);
+* the follower's session connects to that endpoint only, listens on nothing, and scouts for
+  nobody (no multicast, no gossip); its one peer must be the Zenoh id the head file names. A
+  Zenoh peer does not pass on what a third session publishes, so another process of this user
+  that connects to the owner's socket too still reaches no follower (tested);
+* each sample must be of the session shown, no bigger than ``MAX_BYTES``, stamped with a time
+  that is a time (finite, not ahead of this clock).
+
+Another process of this user can still rewrite the head file (its own pid, its own link); what
+it sends is then still checked value by value (``armctl.view.follow``: register bounds and the
+arm's ranges), and the page says where the pose comes from. Text from the channel (the owner's
+command line) is shown only as plain text. Without eclipse-zenoh, reading says how to install it.
 """
 
 from __future__ import annotations
@@ -19,27 +31,32 @@ import contextlib
 import json
 import math
 import os
-import secrets
 import socket
 import stat
+import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeGuard
 
 from armctl.telemetry import (
-    CRED,
     MAX_BYTES,
     RENEW_S,
     VERSION,
+    ZENOH_HINT,
     TelemetryError,
     channel_dir,
     channel_name,
     dir_path,
+    link_config,
+    link_key,
     plain_text,
+    zenoh_or_none,
 )
 
-AHEAD_S = 0.1  # a datagram stamped further ahead of this clock than this is not a reading
+AHEAD_S = 0.1  # a sample stamped further ahead of this clock than this is not a reading
+STOP_WAIT_S = 1.0  # how long a stop waits for the owner's answer
 
 
 @dataclass(frozen=True)
@@ -67,20 +84,24 @@ class Reading:
 
 
 class Follower:
-    """The follower's side of one port's channel: the owner's head file, a socket of its own
-    (in the same 0700 directory) that the owner sends to, and a subscription it renews."""
+    """The follower's side of one port's channel: the owner's head file, its doorbell, and a
+    Zenoh session connected to the owner's link alone."""
 
     def __init__(self, port: str) -> None:
         self.port = port
         stem = channel_name(port)
         self.path = dir_path() / f"{stem}.json"
         self.sock_path = dir_path() / f"{stem}.sock"
-        self._sock: socket.socket | None = None
-        self._addr = ""
-        self._renewed = -1e9
+        self.key = link_key(port)
+        self._rung = -1e9
         self._session: str | None = None
+        self._z: Any = None
+        self._sub: Any = None
+        self._zid = ""
+        self._raw: bytes | None = None  # the newest sample, stored by Zenoh's thread
+        self._raw_lock = threading.Lock()
         self._latest: dict[str, Any] | None = None
-        #: datagrams dropped: not the owner's (another pid), another session, or malformed
+        #: samples dropped: another session, too big, malformed, or stamped off this clock
         self.dropped = 0
 
     def exists(self) -> bool:
@@ -120,22 +141,35 @@ class Follower:
                 raise ValueError(f"pid {doc['pid']!r}")
             if not isinstance(doc["session"], str):
                 raise ValueError("no session")
-        except (ValueError, KeyError, TypeError) as exc:
+            if not isinstance(doc.get("link", {}), dict):
+                raise ValueError("its link is not a table")
+        except (ValueError, KeyError, TypeError, RecursionError) as exc:
             raise TelemetryError(f"{self.path} is not armctl telemetry: {exc}") from None
         return doc
 
     def read(self) -> Reading:
-        """The owner's latest values (subscribing, and renewing the subscription, as needed).
-        Before the first datagram arrives the reading has the head only (no positions)."""
+        """The owner's latest values (ringing, then connecting, as needed). Before the first
+        sample arrives the reading has the head only (no positions)."""
         head = self.head()
-        session = str(head["session"])
+        session, pid = str(head["session"]), int(head["pid"])
         if session != self._session:  # a new owner on this port: start afresh
-            self._session, self._latest, self._renewed = session, None, -1e9
+            self._disconnect()
+            self._session, self._latest, self._rung = session, None, -1e9
+        link = head.get("link") or {}
         now = time.monotonic()
-        if now - self._renewed >= RENEW_S:
-            self._subscribe(session)
-            self._renewed = now
-        self._drain(session, int(head["pid"]))
+        if self._z is None:
+            if "endpoint" in link:
+                self._connect(link, pid)
+            elif "error" in link:
+                raise TelemetryError(f"pid {pid} cannot publish its telemetry: "
+                                     f"{plain_text(link['error'], 160)}",
+                                     hint=plain_text(link.get("hint") or "", 120) or None)
+            elif now - self._rung >= RENEW_S:
+                self._ring(session)
+                self._rung = now
+        else:
+            self._check_peer(pid)
+        self._take(session)
         doc = dict(self._latest or {})
         doc.update(head)
         try:
@@ -144,94 +178,154 @@ class Follower:
                     raise ValueError(f"{key} is not a table")
             age = now - float(doc["t"]) if "t" in doc else math.inf
         except (ValueError, TypeError) as exc:
-            raise TelemetryError(f"telemetry from pid {head['pid']} is garbled: {exc}") from None
+            raise TelemetryError(f"telemetry from pid {pid} is garbled: {exc}") from None
         # shown on the terminal and the page: plain text only
         label = plain_text(head.get("label") or head.get("command", "?"), 80) or "?"
-        return Reading(int(head["pid"]), label, session, doc, age)
+        return Reading(pid, label, session, doc, age)
 
-    def _socket(self) -> socket.socket:
-        if self._sock is None:
-            _sweep(self.path.parent)
-            s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-            # short: a socket's address has room for about 100 bytes
-            addr = self.path.with_name(f"v{os.getpid()}-{secrets.token_hex(3)}.sock")
-            try:
-                s.bind(str(addr))
-                os.chmod(addr, 0o600)
-                if hasattr(socket, "SO_PASSCRED"):
-                    s.setsockopt(socket.SOL_SOCKET, socket.SO_PASSCRED, 1)
-                s.setblocking(False)
-            except OSError as exc:
-                s.close()
-                raise TelemetryError(f"cannot make a socket to follow with: {exc}") from None
-            self._sock, self._addr = s, str(addr)
-        return self._sock
-
-    def _subscribe(self, session: str) -> None:
-        s = self._socket()
-        msg = json.dumps({"op": "sub", "session": session, "addr": self._addr})
+    # the doorbell
+    def _ring(self, session: str) -> None:
+        msg = json.dumps({"op": "ring", "session": session}).encode()
         try:
-            s.sendto(msg.encode(), str(self.sock_path))
+            with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as s:
+                s.setblocking(False)
+                s.sendto(msg, str(self.sock_path))
         except OSError as exc:
             raise TelemetryError(f"the port's holder does not answer: {exc.strerror or exc}",
                                  hint="it has stopped (or crashed)") from None
 
-    def _drain(self, session: str, owner: int) -> None:
-        """Keep the newest valid datagram of this session from the owner's pid (older ones, and
-        anyone else's, are dropped)."""
-        s = self._socket()
-        space = socket.CMSG_SPACE(CRED.size)
-        while True:
-            try:
-                data, anc, _flags, _addr = s.recvmsg(MAX_BYTES, space)
-            except (BlockingIOError, InterruptedError):
-                return
-            except OSError as exc:
-                raise TelemetryError(f"telemetry socket: {exc}") from None
-            creds = [CRED.unpack(payload[:CRED.size]) for level, kind, payload in anc
-                     if level == socket.SOL_SOCKET
-                     and kind == getattr(socket, "SCM_CREDENTIALS", -1)
-                     and len(payload) >= CRED.size]
-            if any(uid != os.getuid() or pid != owner for pid, uid, _gid in creds):
-                self.dropped += 1
-                continue  # another user's, or not the owner's process: never read
-            try:
-                doc = json.loads(data)
-            except (ValueError, RecursionError):
-                self.dropped += 1
-                continue
-            if (isinstance(doc, dict) and doc.get("session") == session
-                    and is_stamp(doc.get("t"))):
-                self._latest = doc
-            else:
-                self.dropped += 1
+    # the link
+    def _connect(self, link: dict[str, Any], pid: int) -> None:
+        zenoh = zenoh_or_none()
+        if zenoh is None:
+            raise TelemetryError("following another process needs eclipse-zenoh", hint=ZENOH_HINT)
+        endpoint, zid = link.get("endpoint"), link.get("zid")
+        if not isinstance(endpoint, str) or not isinstance(zid, str):
+            raise TelemetryError(f"{self.path} is not armctl telemetry: its link is garbled")
+        where = Path(endpoint.removeprefix("unixsock-stream/"))
+        check_endpoint(where, pid, endpoint)
+        try:
+            z = zenoh.open(link_config(zenoh, connect=[endpoint]))
+        except Exception as exc:  # zenoh.ZError: nobody listens there (any more)
+            why = plain_text(str(exc).splitlines()[0] if str(exc) else repr(exc), 120)
+            raise TelemetryError(f"the port's holder does not answer on its link: {why}",
+                                 hint="it has stopped (or crashed)") from None
+        self._z, self._zid = z, zid
+        try:
+            self._check_peer(pid)
+            self._sub = z.declare_subscriber(
+                self.key, zenoh.handlers.Callback(self._on_sample, None, indirect=False))
+        except BaseException:
+            self._disconnect()
+            raise
+
+    def _on_sample(self, sample: Any) -> None:
+        with self._raw_lock:
+            self._raw = bytes(sample.payload.to_bytes())
+
+    def _check_peer(self, pid: int) -> None:
+        """The link's one peer is the owner the head file names: else nothing is taken."""
+        try:
+            peers = [str(z) for z in self._z.info.peers_zid()]
+        except Exception:
+            peers = []
+        if peers != [self._zid]:
+            self._disconnect()
+            if not peers:
+                raise TelemetryError(f"the port's holder (pid {pid}) does not answer on its "
+                                     "link", hint="it has stopped (or crashed)")
+            raise TelemetryError(f"the link to pid {pid} has another peer than the head "
+                                 "file names: refusing it")
+
+    def _take(self, session: str) -> None:
+        """Keep the newest sample if it is this session's, a table, stamped with a time."""
+        with self._raw_lock:
+            raw, self._raw = self._raw, None
+        if raw is None:
+            return
+        doc: Any = None
+        if len(raw) <= MAX_BYTES:
+            with contextlib.suppress(ValueError, RecursionError):
+                doc = json.loads(raw)
+        if isinstance(doc, dict) and doc.get("session") == session and is_stamp(doc.get("t")):
+            self._latest = doc
+        else:
+            self.dropped += 1
 
     def request_stop(self, reading: Reading, *, by: str) -> None:
         """Ask the owner of ``reading`` to stop (as on Ctrl-C). Raises if it cannot be told."""
-        msg = json.dumps({"op": "stop", "session": reading.session, "by": by}).encode()
-        try:
-            self._socket().sendto(msg, str(self.sock_path))
-        except OSError as exc:
-            raise TelemetryError(
-                f"could not reach pid {reading.pid} to stop it: {exc.strerror or exc}",
-                hint="press Ctrl-C in its terminal") from None
+        msg = json.dumps({"op": "stop", "session": reading.session, "by": by,
+                          "pid": os.getpid()}).encode()
+        z = self._z
+        if z is None:
+            raise TelemetryError(f"could not reach pid {reading.pid} to stop it: no link to it "
+                                 "yet", hint="press Ctrl-C in its terminal")
+        answer: str | None = None
+        with contextlib.suppress(Exception):
+            for r in z.get(f"{self.key}/stop", payload=msg, timeout=STOP_WAIT_S):
+                if r.ok is not None:
+                    return
+                answer = plain_text(bytes(r.err.payload.to_bytes()).decode(errors="replace"),
+                                    120)
+        raise TelemetryError(f"could not reach pid {reading.pid} to stop it"
+                             + (f": {answer}" if answer else ""),
+                             hint="press Ctrl-C in its terminal")
+
+    def _disconnect(self) -> None:
+        sub, z = self._sub, self._z
+        self._sub, self._z, self._zid = None, None, ""
+        if sub is not None:
+            with contextlib.suppress(Exception):
+                sub.undeclare()
+        if z is not None:
+            with contextlib.suppress(Exception):
+                z.close()
 
     def close(self) -> None:
-        if self._sock is not None:
-            self._sock.close()
-            self._sock = None
+        self._disconnect()
+
+
+def check_endpoint(where: Path, pid: int, endpoint: str) -> None:
+    """The owner's endpoint: a socket of this user's in this user's channel directory, not
+    open to others, and (on Linux) listened on by ``pid``."""
+    if where.parent != channel_dir():
+        raise TelemetryError(f"the link {plain_text(endpoint, 120)} is not in your telemetry "
+                             "directory: refusing it")
+    try:
+        st = os.lstat(where)
+    except OSError:
+        raise TelemetryError("the port's holder does not answer: its link is gone",
+                             hint="it has stopped (or crashed)") from None
+    if not stat.S_ISSOCK(st.st_mode) or st.st_uid != os.getuid() or st.st_mode & 0o077:
+        raise TelemetryError(f"{where} is not a socket of yours closed to others: refusing it")
+    if held_by(where, pid) is False:
+        raise TelemetryError(f"{where} is not listened on by pid {pid} (the head file's): "
+                             "refusing it")
+
+
+def held_by(path: Path, pid: int) -> bool | None:
+    """Is the Unix socket listening at ``path`` one of ``pid``'s open files? As the kernel
+    says (``/proc/net/unix``, ``/proc/PID/fd``); None where there is no ``/proc`` to ask."""
+    if not sys.platform.startswith("linux") or not os.path.isdir("/proc/self/fd"):
+        return None
+    wanted: set[str] = set()
+    try:
+        with open("/proc/net/unix") as f:
+            next(f, None)
+            for line in f:
+                parts = line.split()
+                # Num RefCount Protocol Flags Type St Inode Path; St 01: listening
+                if len(parts) >= 8 and parts[5] == "01" and parts[7] == str(path):
+                    wanted.add(f"socket:[{parts[6]}]")
+        fds = os.scandir(f"/proc/{pid}/fd")
+    except OSError:
+        return False
+    with fds:
+        for fd in fds:
             with contextlib.suppress(OSError):
-                os.unlink(self._addr)
-
-
-def _sweep(d: Path) -> None:
-    """Remove the sockets of followers that died without closing them (``v<pid>-*.sock``)."""
-    with contextlib.suppress(OSError):
-        for p in d.glob("v*-*.sock"):
-            pid = p.name[1:].split("-", 1)[0]
-            if pid.isdigit() and not owner_alive(int(pid)):
-                with contextlib.suppress(OSError):
-                    p.unlink()
+                if os.readlink(fd.path) in wanted:
+                    return True
+    return False
 
 
 def is_stamp(t: Any) -> TypeGuard[float]:
