@@ -52,7 +52,7 @@ def main() -> None:
         hook = hook_ns(alone)
         # what the view does, in a process of its own: read (and renew) ten times a second
         follower = subprocess.Popen([sys.executable, "-c", FOLLOW])
-        while not followed.followers:
+        while not followed.following:
             time.sleep(0.01)
         times: dict[str, list[float]] = {"none": [], "alone": [], "followed": []}
         sent0, t_followed = followed.sent, 0.0

@@ -157,7 +157,9 @@ class Follower:
             self._session, self._latest, self._rung = session, None, -1e9
         link = head.get("link") or {}
         now = time.monotonic()
-        if self._z is None:
+        if not owner_alive(pid):  # its last values stand, for the view to show as the dead's
+            self._disconnect()
+        elif self._z is None:
             if "endpoint" in link:
                 self._connect(link, pid)
             elif "error" in link:

@@ -1,5 +1,6 @@
-"""The telemetry channel on its own: what the owner publishes, who may read it, who may stop
-it, and when a reading is stale (``armctl.telemetry``, ``armctl.view.follow``)."""
+"""The telemetry channel on its own: what the owner publishes (over Zenoh, on a Unix socket in
+the 0700 directory, opened at a follower's ring), who may read it, who may stop it, and when a
+reading is stale (``armctl.telemetry``, ``armctl.view.channel``, ``armctl.view.follow``)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import json
 import os
 import shutil
 import socket
+import subprocess
 import sys
 import time
 from collections.abc import Iterator
@@ -20,6 +22,8 @@ from tests.support.view import SO101, needs_viser
 from tests.support.view_follow import short_dir
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="Unix sockets and modes")
+zenoh = pytest.importorskip("zenoh", reason="following needs eclipse-zenoh: pip install "
+                            "'armctl[view]'")
 PORT = "/dev/ttyARMCTLTEST0"
 
 
@@ -49,11 +53,19 @@ def _wait(pred: object, timeout: float = 5.0) -> bool:
 
 
 def _followed(pub: Publisher) -> Follower:
-    """A follower subscribed to ``pub`` (the owner sends only to subscribers)."""
+    """A follower subscribed to ``pub`` (the owner sends only while a subscriber matches):
+    reading rings, the owner opens its link, the next read connects."""
     f = Follower(PORT)
-    f.read()
-    assert _wait(lambda: pub.followers)
+    assert _wait(lambda: (f.read(), pub.following)[1])
     return f
+
+
+def _link_session(pub: Publisher) -> object:
+    """Another Zenoh session of this user's on the owner's link (what any process of this
+    user can open: the 0700 directory keeps only other users out)."""
+    from armctl.telemetry import link_config
+
+    return zenoh.open(link_config(zenoh, connect=[f"unixsock-stream/{pub.endpoint_path}"]))
 
 
 def test_nothing_is_sent_while_nobody_follows(stops: tuple[Publisher, list[str]]) -> None:
@@ -61,6 +73,7 @@ def test_nothing_is_sent_while_nobody_follows(stops: tuple[Publisher, list[str]]
     for k in range(100):
         pub.note_read("present_position", {1: k})
     assert pub.sent == 0
+    assert not pub.endpoint_path.exists()  # no Zenoh session until a follower rings
     f = _followed(pub)
     pub.note_read("present_position", {1: 7})
     assert pub.sent == 1
@@ -81,7 +94,9 @@ def test_what_is_read_and_written_is_published_per_user(stops: tuple[Publisher, 
     pub.note_write("goal_position", {1: 2050, 2: 1001})
     pub.note_read("present_position", {1: 2048, 2: 1000})
     pub.send()
-    assert _wait(lambda: f.read().doc.get("plan") is not None)
+    # samples arrive on Zenoh's thread: wait for the one sent last
+    assert _wait(lambda: (r := f.read()).doc.get("plan") is not None
+                 and r.stamped("reads", "present_position") is not None)
     r = f.read()
     assert r.pid == os.getpid() and r.session == pub.session
     pos = r.stamped("reads", "present_position")
@@ -97,10 +112,12 @@ def test_what_is_read_and_written_is_published_per_user(stops: tuple[Publisher, 
     assert (runtime / "armctl").stat().st_mode & 0o777 == 0o700
     assert f.path.stat().st_mode & 0o777 == 0o600
     assert f.sock_path.stat().st_mode & 0o777 == 0o600
+    assert pub.endpoint_path.stat().st_mode & 0o777 == 0o600  # the Zenoh link's socket
+    assert pub.endpoint_path.parent == runtime / "armctl"
     assert f.path.name == channel_name(PORT) + ".json"
     f.close()
     pub.close()
-    assert not f.path.exists() and not f.sock_path.exists()
+    assert not f.path.exists() and not f.sock_path.exists() and not pub.endpoint_path.exists()
 
 
 def test_a_long_path_is_thinned_but_keeps_its_end(stops: tuple[Publisher, list[str]]) -> None:
@@ -117,31 +134,42 @@ def test_a_long_path_is_thinned_but_keeps_its_end(stops: tuple[Publisher, list[s
 def test_a_stop_needs_this_session_and_is_asked_once(stops: tuple[Publisher, list[str]]
                                                      ) -> None:
     pub, asked = stops
-    f = Follower(PORT)
+    f = _followed(pub)
     s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    other: object = _link_session(pub)
     try:
-        for junk in (b"stop", b"\xff", json.dumps({"op": "stop", "session": "nope"}).encode(),
-                     json.dumps({"op": "limp", "session": pub.session}).encode()):
-            s.sendto(junk, str(f.sock_path))
+        junk = (b"stop", b"\xff", b"[" * 5000, json.dumps({"op": "stop", "session": "nope"}).encode(),
+                json.dumps({"op": "limp", "session": pub.session}).encode())
+        for j in junk:  # on the doorbell: it only rings, never stops
+            s.sendto(j, str(f.sock_path))
+        s.sendto(json.dumps({"op": "stop", "session": pub.session}).encode(), str(f.sock_path))
+        for j in junk:  # on the link's stop
+            list(other.get(f"{pub.key}/stop", payload=j, timeout=0.3))  # type: ignore[attr-defined]
         time.sleep(0.3)
         assert asked == []  # malformed, someone else's session, not a stop: ignored
+        assert pub.refused >= 2 * len(junk)
     finally:
         s.close()
+        other.close()  # type: ignore[attr-defined]
     r = f.read()
     f.request_stop(r, by="armctl view")
     f.request_stop(r, by="armctl view")  # pressed twice: one stop
     assert _wait(lambda: asked)
     time.sleep(0.3)
     assert asked == [f"armctl view (pid {os.getpid()})"]
+    f.close()
 
 
 def test_no_owner_no_stop(runtime: Path) -> None:
     pub = Publisher(PORT, on_stop=lambda who: None)
-    f = Follower(PORT)
+    f = _followed(pub)
     r = f.read()
     pub.close()
     with pytest.raises(TelemetryError, match="could not reach"):
         f.request_stop(r, by="armctl view")
+    with pytest.raises(TelemetryError):  # and reading says the owner is gone
+        f.read()
+    f.close()
 
 
 def test_a_channel_open_to_others_or_not_ours_is_refused(stops: tuple[Publisher, list[str]],
@@ -184,7 +212,65 @@ def test_what_is_not_telemetry_is_refused(runtime: Path) -> None:
     f.path.write_text(json.dumps({"v": 1, "pid": 1, "session": "x"}))
     with pytest.raises(TelemetryError, match="does not answer"):
         f.read()
+    # a link outside this user's directory is not the owner's
+    f.path.write_text(json.dumps({"v": 1, "pid": 1, "session": "y", "link": {
+        "endpoint": "unixsock-stream//tmp/elsewhere.z", "zid": "1"}}))
+    with pytest.raises(TelemetryError, match="not in your telemetry directory"):
+        f.read()
     f.close()
+
+
+def test_a_link_not_held_by_the_head_files_pid_is_refused(stops: tuple[Publisher, list[str]],
+                                                         runtime: Path) -> None:
+    """The head names pid 1 (not the owner): the kernel says who listens on the endpoint."""
+    pub, _ = stops
+    f = _followed(pub)
+    f.close()
+    head = json.loads(pub.path.read_text())
+    head["pid"] = 1
+    pub.path.write_text(json.dumps(head))
+    with pytest.raises(TelemetryError, match="is not listened on by pid 1"):
+        Follower(PORT).read()
+
+
+def test_a_command_that_nobody_follows_never_imports_zenoh(runtime: Path) -> None:
+    """No start-up cost: the Zenoh session (and the import) waits for a follower's ring."""
+    code = ("import sys\nfrom armctl.telemetry import Publisher\n"
+            f"p = Publisher({PORT!r})\np.note_read('present_position', {{1: 2}})\n"
+            "print('zenoh' in sys.modules)\np.close()\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60, check=True, env={**os.environ, "PYTHONPATH": os.getcwd()})
+    assert out.stdout.strip() == "False"
+
+
+def test_without_zenoh_the_owner_says_so_and_the_follower_how_to_install(
+        runtime: Path, tmp_path: Path) -> None:
+    """The owner, started where zenoh cannot be imported, writes why into its head; the
+    follower's read says it, with the install hint."""
+    blocker = tmp_path / "nozenoh"
+    blocker.mkdir()
+    (blocker / "zenoh.py").write_text("raise ImportError('no zenoh here')\n")
+    code = ("import time\nfrom armctl.telemetry import Publisher\n"
+            f"p = Publisher({PORT!r})\nprint('up', flush=True)\ntime.sleep(30)\n")
+    env = {**os.environ, "PYTHONPATH": f"{blocker}:{os.getcwd()}"}
+    owner = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                             env=env)
+    try:
+        assert owner.stdout is not None and owner.stdout.readline().strip() == "up"
+        f = Follower(PORT)
+        f.read()  # rings
+
+        def says() -> bool:
+            try:
+                f.read()
+            except TelemetryError as exc:
+                return "no eclipse-zenoh" in exc.message and "armctl[view]" in str(exc.hint)
+            return False
+
+        assert _wait(says)
+    finally:
+        owner.kill()
+        owner.wait()
 
 
 @needs_viser
@@ -198,8 +284,7 @@ def test_a_reading_older_than_half_a_second_is_stale(stops: tuple[Publisher, lis
     ticks = {sid: 2048 for sid in arm.joints.ids}
     follower = Follower(PORT)
     session = FollowSession(arm, follower)
-    session.poll_once()  # subscribes
-    assert _wait(lambda: pub.followers)
+    assert _wait(lambda: (session.poll_once(), pub.following)[1])  # rings, then subscribes
     pub.note_read("present_position", ticks)
     assert _wait(lambda: (session.poll_once(), session.snapshot().q is not None)[1])
     snap = session.snapshot()
@@ -227,35 +312,42 @@ def test_a_follower_that_does_not_read_never_makes_the_owner_wait(
     for _ in range(2000):  # far more than its socket queue holds
         pub.send()
     assert time.monotonic() - t0 < 10
-    assert pub.sent - sent0 == 2000 and pub.followers  # still subscribed: it only missed datagrams
-    f.close()  # gone: the next send drops it
-    pub.send()
-    assert pub.followers == {}
+    assert pub.sent - sent0 == 2000 and pub.following  # still subscribed: it only missed samples
+    f.close()  # gone: its subscription no longer matches, nothing more is sent
+    assert _wait(lambda: not pub.following)
+    sent1 = pub.sent
+    pub.note_read("present_position", big)
+    assert pub.sent == sent1
 
 
 @pytest.mark.skipif(not hasattr(os, "fork") or os.getuid() != 0,
                     reason="needs root, to send as another user")
 def test_another_user_cannot_ask_for_a_stop(stops: tuple[Publisher, list[str]]) -> None:
-    _pub, asked = stops
-    r = Follower(PORT).read()
+    pub, asked = stops
+    f = _followed(pub)
+    r = f.read()
     pid = os.fork()
-    if pid == 0:  # the child, as nobody: the 0700 directory and the 0600 socket keep it out
+    if pid == 0:  # the child, as nobody: the 0700 directory keeps it from both sockets
         code = 0
         try:
             os.setgid(65534)
             os.setuid(65534)
-            s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-            s.sendto(json.dumps({"op": "stop", "session": r.session}).encode(),
-                     str(Follower(PORT).sock_path))
-            code = 1  # it got through
-        except PermissionError:
-            code = 0
+            for kind, where in ((socket.SOCK_DGRAM, f.sock_path),
+                                (socket.SOCK_STREAM, pub.endpoint_path)):
+                try:
+                    with socket.socket(socket.AF_UNIX, kind) as s:
+                        s.connect(str(where))
+                        s.send(json.dumps({"op": "stop", "session": r.session}).encode())
+                    code = 1  # it got through
+                except PermissionError:
+                    pass
         finally:
             os._exit(code)
     _, status = os.waitpid(pid, 0)
-    assert os.waitstatus_to_exitcode(status) == 0, "another user reached the socket"
+    assert os.waitstatus_to_exitcode(status) == 0, "another user reached a socket"
     time.sleep(0.3)
     assert asked == []
+    f.close()
 
 
 def test_publishing_can_be_switched_off(runtime: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -270,16 +362,20 @@ def test_publishing_can_be_switched_off(runtime: Path, monkeypatch: pytest.Monke
     pub.close()
 
 
-def test_numpy_goals_and_dead_followers_sockets(stops: tuple[Publisher, list[str]],
-                                                runtime: Path) -> None:
+def test_numpy_goals_and_a_crashed_owners_leftovers(runtime: Path) -> None:
     import numpy as np
 
-    pub, _ = stops
-    dead = runtime / "armctl" / "v999999999-abcdef.sock"  # a follower that crashed
-    dead.touch()
-    f = _followed(pub)
-    assert not dead.exists()  # swept when a follower starts
-    pub.note_write("goal_position", {1: np.int64(2047)})  # sync_write accepts numpy ints
-    pub.send()
-    assert _wait(lambda: (g := f.read().stamped("goals")) is not None and g[1] == {1: 2047})
-    f.close()
+    d = runtime / "armctl"
+    d.mkdir(mode=0o700)
+    stem = channel_name(PORT)
+    for name in (f"{stem}.z", f"{stem}.z.lock", f"{stem}.sock"):  # an owner that crashed
+        (d / name).touch()
+    pub = Publisher(PORT, on_stop=lambda who: None)
+    try:
+        f = _followed(pub)  # its link replaced them
+        pub.note_write("goal_position", {1: np.int64(2047)})  # sync_write accepts numpy ints
+        pub.send()
+        assert _wait(lambda: (g := f.read().stamped("goals")) is not None and g[1] == {1: 2047})
+        f.close()
+    finally:
+        pub.close()

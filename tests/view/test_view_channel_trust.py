@@ -1,7 +1,9 @@
 """What the telemetry channel says is checked before it is shown: a stop's ``by`` and the owner's
-command line are plain text (no terminal escapes, no markup on the page); a datagram from any
-process but the owner is dropped; positions off the arm's ranges, or stamped in the future, are
-never drawn as live; and the page says the pose is the channel's."""
+command line are plain text (no terminal escapes, no markup on the page); a sample from any
+process but the owner never reaches the follower (the link is Zenoh on the owner's Unix socket:
+the follower connects to it alone, and a peer does not pass on a third session's samples);
+positions off the arm's ranges, or stamped in the future, are never drawn as live; and the page
+says the pose is the channel's."""
 
 from __future__ import annotations
 
@@ -17,12 +19,13 @@ from typing import Any
 
 import pytest
 
-from armctl.telemetry import Publisher, plain_text
+from armctl.telemetry import Publisher, TelemetryError, plain_text
 from armctl.view.channel import Follower
 from tests.support.view import SO101, needs_viser
 from tests.support.view_follow import short_dir
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="Unix sockets and modes")
+pytest.importorskip("zenoh", reason="following needs eclipse-zenoh: pip install 'armctl[view]'")
 PORT = "/dev/ttyARMCTLTRUST0"
 NASTY = "\x1b]0;owned\x07\x1b[2J\x1b[31mevil\r\nfake line\u202e\x00"
 
@@ -55,9 +58,15 @@ def test_plain_text_keeps_no_control_character() -> None:
     assert plain_text("armctl view", 60) == "armctl view"
 
 
-def test_the_stop_requests_by_is_printed_plain(stops: tuple[Publisher, list[str]]) -> None:
-    _pub, asked = stops
+def _followed(pub: Publisher) -> Follower:
     f = Follower(PORT)
+    assert _wait(lambda: (f.read(), pub.following)[1])  # rang, then connected
+    return f
+
+
+def test_the_stop_requests_by_is_printed_plain(stops: tuple[Publisher, list[str]]) -> None:
+    pub, asked = stops
+    f = _followed(pub)
     f.request_stop(f.read(), by=NASTY + "x" * 500)
     assert _wait(lambda: asked)
     (who,) = asked
@@ -66,29 +75,79 @@ def test_the_stop_requests_by_is_printed_plain(stops: tuple[Publisher, list[str]
     f.close()
 
 
-def test_a_datagram_from_another_process_is_not_the_owners(stops: tuple[Publisher, list[str]]
-                                                           ) -> None:
-    """Same user, right session, forged positions: dropped, since its sender is not the pid that
-    holds the port (the kernel's SCM_CREDENTIALS say who sent it)."""
+FORGER = """
+import json, sys, time, zenoh
+from armctl.telemetry import link_config
+endpoint, key, doc = sys.argv[1:4]
+z = zenoh.open(link_config(zenoh, connect=[endpoint]))
+print("connected", flush=True)
+end = time.monotonic() + float(sys.argv[4])
+while time.monotonic() < end:
+    d = json.loads(doc)
+    d["t"] = d["reads"]["present_position"]["t"] = time.monotonic()
+    z.put(key, json.dumps(d))
+    time.sleep(0.01)
+z.close()
+"""
+
+
+def test_a_sample_from_another_process_is_not_the_owners(stops: tuple[Publisher, list[str]]
+                                                         ) -> None:
+    """Same user, right session, forged positions, published on the owner's key from another
+    Zenoh session connected to the owner's socket: the follower never gets them (it is
+    connected to the owner alone, which does not pass them on); the owner's own values come."""
     pub, _ = stops
-    f = Follower(PORT)
-    r = f.read()  # subscribes: its socket now exists
-    assert _wait(lambda: pub.followers)
-    forged = json.dumps({"v": 1, "pid": r.pid, "session": r.session, "t": time.monotonic(),
-                         "reads": {"present_position": {"t": time.monotonic(),
-                                                        "values": {"1": 1234}}}})
-    code = ("import glob, socket, sys\n"
-            "s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)\n"
-            f"for a in glob.glob({str(f.path.parent / 'v*.sock')!r}):\n"
-            "    s.sendto(sys.argv[1].encode(), a)\n")
-    subprocess.run([sys.executable, "-c", code, forged], check=True, timeout=60)
-    assert _wait(lambda: (f.read(), f.dropped)[1] >= 1)
-    assert f.read().stamped("reads", "present_position") is None  # nothing of the forger's
-    # the owner's own datagram is taken
+    f = _followed(pub)
+    r = f.read()
+    forged = json.dumps({"v": 1, "pid": r.pid, "session": r.session, "t": 0.0,
+                         "reads": {"present_position": {"t": 0.0, "values": {"1": 1234}}}})
+    forger = subprocess.Popen(
+        [sys.executable, "-c", FORGER, f"unixsock-stream/{pub.endpoint_path}", pub.key, forged,
+         "1.5"], stdout=subprocess.PIPE, text=True,
+        env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])})
+    try:
+        assert forger.stdout is not None and forger.stdout.readline().strip() == "connected"
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:  # the forger publishes 100 times a second meanwhile
+            got = f.read().stamped("reads", "present_position")
+            assert got is None or got[1] != {1: 1234}, "a forged sample was taken"
+            time.sleep(0.02)
+    finally:
+        forger.wait(timeout=30)
+    assert forger.returncode == 0
+    # the owner's own sample is taken
     pub.note_read("present_position", {1: 2000})
     assert _wait(lambda: (g := f.read().stamped("reads", "present_position")) is not None
                  and g[1] == {1: 2000})
     f.close()
+
+
+def test_a_link_the_head_file_names_but_another_process_holds_is_refused(
+        stops: tuple[Publisher, list[str]]) -> None:
+    """Another process of this user listens on a socket of its own in the 0700 directory and
+    rewrites the head file's link to it, keeping the owner's pid: the kernel says that socket
+    is not the owner's, and the follower refuses it."""
+    pub, _ = stops
+    fake = pub.endpoint_path.with_name("fake.z")
+    code = ("import socket, sys, time\ns = socket.socket(socket.AF_UNIX)\n"
+            "s.bind(sys.argv[1])\ns.listen()\nprint('up', flush=True)\ntime.sleep(30)\n")
+    other = subprocess.Popen([sys.executable, "-c", code, str(fake)], stdout=subprocess.PIPE,
+                             text=True)
+    try:
+        assert other.stdout is not None and other.stdout.readline().strip() == "up"
+        os.chmod(fake, 0o600)
+        head = json.loads(pub.path.read_text())
+        head["link"] = {"endpoint": f"unixsock-stream/{fake}", "zid": "abc"}
+        tmp = pub.path.with_name(".forged")
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        os.write(fd, json.dumps(head).encode())
+        os.close(fd)
+        os.replace(tmp, pub.path)
+        with pytest.raises(TelemetryError, match=f"not listened on by pid {os.getpid()}"):
+            Follower(PORT).read()
+    finally:
+        other.kill()
+        other.wait()
 
 
 def _session(pub: Publisher) -> tuple[Any, Any]:
@@ -97,8 +156,7 @@ def _session(pub: Publisher) -> tuple[Any, Any]:
 
     arm = Arm.from_config(SO101, port=PORT)  # never opened: the view needs only its config
     session = FollowSession(arm, Follower(PORT))
-    session.poll_once()  # subscribes
-    assert _wait(lambda: pub.followers)
+    assert _wait(lambda: (session.poll_once(), pub.following)[1])  # rang, then subscribed
     return arm, session
 
 
@@ -168,6 +226,7 @@ def test_the_owners_command_line_is_plain_text_on_the_terminal_and_the_page(
     from armctl.view.server import ViewServer
 
     pub, _ = stops
+    arm, session = _session(pub)  # the link is open: the forger rewrites the head after
     head = json.loads(pub.path.read_text())
     head["label"] = "armctl ![x](http://evil.example/x.png) <img src=x> [a](http://e.x) " + NASTY
     tmp = pub.path.with_name(".forged")
@@ -175,7 +234,6 @@ def test_the_owners_command_line_is_plain_text_on_the_terminal_and_the_page(
     os.write(fd, json.dumps(head).encode())
     os.close(fd)
     os.replace(tmp, pub.path)
-    arm, session = _session(pub)
     server = ViewServer(session, port=0)
     try:
         pub.note_read("present_position", _ticks(arm, {}))

@@ -211,8 +211,9 @@ def test_a_view_that_owns_the_port_publishes_too(rig: Rig) -> None:
     f = Follower(rig.pty)
     try:
         assert arm.bus.telemetry is not None
-        assert f.read().pid == os.getpid()  # subscribes
-        wait_for(lambda: arm.bus.telemetry.followers, timeout=5, what="the subscription")
+        assert f.read().pid == os.getpid()  # rings: the owner opens its Zenoh link
+        wait_for(lambda: (f.read(), arm.bus.telemetry.following)[1], timeout=5,
+                 what="the subscription")
         ticks = arm.bus.read_positions(list(arm.joints.ids))
         wait_for(lambda: f.read().stamped("reads", "present_position") is not None,
                  timeout=5, what="the published read")
