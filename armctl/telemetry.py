@@ -28,7 +28,7 @@ open to others. In it:
 
 Why a doorbell and not a Zenoh session from the start: every command that opens a port would
 pay for importing zenoh and opening a session (about 15 ms and two runtime threads, measured by
-``scripts/bench_telemetry.py --startup``) for a view that is almost never there; and Zenoh stays
+``scripts/bench_follow_startup.py``) for a view that is almost never there; and Zenoh stays
 an optional extra: a command without it runs as before, and only a follower is told how to
 install it. With nobody following, the owner does nothing but store references (about a
 microsecond a cycle); following costs one non-blocking Zenoh ``put`` (congestion control
