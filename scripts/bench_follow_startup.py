@@ -1,4 +1,4 @@
-"""What the view's following costs a command that nobody follows, at start-up (``armctl.telemetry``).
+"""What the view's following costs a command nobody follows, at start-up (``armctl.telemetry``).
 
 The port's holder sets up its telemetry channel when it opens the port. Since the following runs
 on Zenoh, the Zenoh session opens only at a follower's ring; this measures that the start-up did
@@ -69,6 +69,10 @@ def main() -> None:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "XDG_RUNTIME_DIR": runtime,
            "ARMCTL_LOCK_DIR": runtime}
     pub = [run(PUBLISHER, env) for _ in range(args.runs)]
+    if args.before:  # the same in the other tree (its Publisher: the Unix datagram channel)
+        old = [float(run(PUBLISHER, {**env, "PYTHONPATH": str(args.before)})[0])
+               for _ in range(args.runs)]
+        print(f"Publisher() + close() in {args.before}: {statistics.median(old):.2f} ms")
     assert all(z == "False" for _, z in pub), "a Publisher imported zenoh"
     link = [float(run(LINK, env)[0]) for _ in range(args.runs)]
     print(f"Publisher() + close(), nobody following: "
@@ -87,7 +91,7 @@ def main() -> None:
     try:
         trees = [("this tree", ROOT)] + ([("before", args.before)] if args.before else [])
         times: dict[str, list[float]] = {name: [] for name, _ in trees}
-        for name, tree in trees:  # warm-up (bytecode caches)
+        for _name, tree in trees:  # warm-up (bytecode caches)
             command(tree, str(shared.path), config, env)
         for r in range(args.runs):
             for name, tree in trees[r % len(trees):] + trees[:r % len(trees)]:

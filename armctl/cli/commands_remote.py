@@ -134,6 +134,7 @@ def list_arms(
 
     require_remote()
     from armctl.remote import protocol as p
+    from armctl.remote.client import served_names
     from armctl.remote.net import direct, endpoints_from_env, open_session
 
     session = open_session(connect=None if st.zenoh_config else endpoints_from_env(),
@@ -148,8 +149,7 @@ def list_arms(
 
     try:
         sub = session.declare_subscriber(f"{pattern}/state", direct(on_state))
-        live = session.liveliness().get(f"{pattern}/alive", timeout=timeout)
-        names = sorted({str(r.ok.key_expr)[: -len("/alive")] for r in live if r.ok is not None})
+        names = served_names(session, pattern, timeout)
         for n in names:
             row: dict[str, Any] = {"name": n}
             for r in session.get(p.key(n, "info"), timeout=timeout):
@@ -409,9 +409,17 @@ def r_view(
     http_port: int = typer.Option(8080, "--http-port", help="TCP port of the page."),
     no_browser: bool = typer.Option(False, "--no-browser", help="Only print the URL."),
 ) -> None:
-    """Draw the served arm live in the browser, read-only (Stop stops it). --config: the
-    served arm's config, for the drawing."""
+    """Draw the served arm live in the browser, read-only (Stop stops it); a pattern
+    (--remote 'lab/*') draws every arm it matches side by side. --config: the served arm's
+    config, for the drawing."""
     st = state(ctx)
+    from armctl.remote.client import is_pattern
+
+    if is_pattern(_name(st)):
+        from armctl.cli.commands_view import view_row
+
+        view_row(st, _name(st), host=host, http_port=http_port, no_browser=no_browser)
+        return
     from armctl.arm.connect import assumed_start
     from armctl.arm.core import Arm
     from armctl.cli.common import load_config

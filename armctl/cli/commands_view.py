@@ -14,12 +14,13 @@ from typing import TYPE_CHECKING
 
 import typer
 
-from armctl.cli.app import app, state, user_errors
+from armctl.cli.app import State, app, state, user_errors
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
     from armctl.errors import PortBusyError
     from armctl.view.follow import FollowSession
+    from armctl.view.row_page import RowServer
     from armctl.view.server import ViewServer
 
 
@@ -107,7 +108,7 @@ def _opened(arm: Arm) -> Iterator[Arm]:
     arm.__exit__(None, None, None)
 
 
-def _say_token(server: ViewServer) -> None:
+def _say_token(server: ViewServer | RowServer) -> None:
     where = "on loopback" if server.loopback else "ON THE NETWORK"
     typer.echo(f"armctl: serving {where}; token {server.token}: the URL above carries it; a page "
                "opened without it is read only until the token is typed into its Token field")
@@ -172,3 +173,48 @@ def _following(session: FollowSession) -> str:
     return ("following it read-only (Move is off; Stop asks it to stop as on Ctrl-C)"
             if session.snapshot().stale is None else
             "following it read-only; its telemetry is stale for now")
+
+
+def view_row(st: State, pattern: str, *, host: str, http_port: int, no_browser: bool) -> None:
+    """``armctl --remote 'lab/*' view``: the served arms matching ``pattern``, side by side on
+    one page, each drawn with ``--config`` (``armctl.view.row``)."""
+    from armctl.arm.connect import assumed_start
+    from armctl.arm.core import Arm
+    from armctl.cli.common import load_config
+    from armctl.clock import RealClock
+    from armctl.errors import ConfigError
+    from armctl.remote import require_remote
+    from armctl.remote.net import endpoints_from_env, open_session
+    from armctl.view import require_viser
+    from armctl.view.row import ServedRow
+    from armctl.view.row_page import RowServer
+
+    if not 0 <= http_port <= 65535:
+        raise ConfigError(f"--http-port must be 0..65535, not {http_port}")
+    require_viser()
+    require_remote()
+    cfg = load_config(st)
+    eps = None if st.zenoh_config else endpoints_from_env()
+
+    def make_arm() -> Arm:  # the drawing's arm: never opened, no port read
+        return Arm.from_config(cfg, dry_run=True, start=assumed_start(cfg), clock=RealClock())
+
+    zsession = open_session(connect=eps, config_file=st.zenoh_config)
+    try:
+        row = ServedRow(zsession, pattern, make_arm,
+                        where=", ".join(eps or []) or "the endpoints of the Zenoh config")
+        row.start()
+        try:
+            server = RowServer(row, host=host, port=http_port)
+            try:
+                typer.echo(f"armctl: view of {len(row.members)} served arms matching {pattern} "
+                           f"at {server.url} (read-only; Stop acts on the chosen arm)")
+                _say_token(server)
+                typer.echo("armctl: Ctrl-C to stop serving (the served arms are not touched)")
+                _serve(server.url, no_browser)
+            finally:
+                server.close()
+        finally:
+            row.close()
+    finally:
+        zsession.close()

@@ -68,13 +68,27 @@ def connect(name: str, *, endpoints: Sequence[str] | None = None,
         raise
 
 
+def is_pattern(name: str) -> bool:
+    """Does ``name`` name several arms (a Zenoh key expression with ``*``, ``**`` or ``$*``)?"""
+    return "*" in name
+
+
+def served_names(session: Any, pattern: str, timeout: float) -> list[str]:
+    """The names of the arms served under the key expression ``pattern`` (``lab/*``), from
+    their Zenoh liveliness tokens (``NAME/alive``), sorted; what ``armctl list`` shows."""
+    live = session.liveliness().get(f"{pattern}/alive", timeout=timeout)
+    return sorted({str(r.ok.key_expr)[: -len("/alive")] for r in live if r.ok is not None})
+
+
 class RemoteArm:
     """The client of one served arm. Use as a context manager (it releases control and closes
     its session on exit)."""
 
     def __init__(self, session: Any, name: str, *, max_state_age: float = DEFAULT_MAX_STATE_AGE,
-                 timeout: float = 3.0, where: str = "") -> None:
+                 timeout: float = 3.0, where: str = "", owns_session: bool = True) -> None:
         self.session = session
+        #: close the session with this client (False: it is shared, e.g. by a row of arms)
+        self.owns_session = owns_session
         self.name = name
         self.where = where
         self.max_state_age = float(max_state_age)
@@ -379,8 +393,9 @@ class RemoteArm:
         for ent in (self._pub, self._sub, self._alive, self._token):
             with contextlib.suppress(Exception):
                 ent.undeclare()
-        with contextlib.suppress(Exception):
-            self.session.close()
+        if self.owns_session:
+            with contextlib.suppress(Exception):
+                self.session.close()
 
     def __enter__(self) -> RemoteArm:
         return self
