@@ -76,6 +76,16 @@ def is_pattern(name: str) -> bool:
 def served_names(session: Any, pattern: str, timeout: float) -> list[str]:
     """The names of the arms served under the key expression ``pattern`` (``lab/*``), from
     their Zenoh liveliness tokens (``NAME/alive``), sorted; what ``armctl list`` shows."""
+    zenoh = zenoh_module()
+    try:
+        zenoh.KeyExpr(f"{pattern}/alive")
+    except Exception as exc:  # zenoh.ZError: not a key expression
+        from armctl.errors import UsageError
+
+        why = str(exc).split(" at /")[0].splitlines()[0][:160]
+        raise UsageError(f"{pattern!r} is not a pattern of served arms' names: {why}",
+                         hint="a Zenoh key expression, e.g. 'lab/*', 'lab/**' or "
+                         "'lab/arm$*'") from None
     live = session.liveliness().get(f"{pattern}/alive", timeout=timeout)
     return sorted({str(r.ok.key_expr)[: -len("/alive")] for r in live if r.ok is not None})
 

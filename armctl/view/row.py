@@ -119,7 +119,7 @@ class ServedRow:
         if len(names) > self.max_arms:
             raise UsageError(f"{len(names)} served arms match {self.pattern!r}: one page draws "
                              f"at most {self.max_arms}",
-                             hint="narrow the pattern, e.g. 'lab/arm1*', or open two views")
+                             hint="narrow the pattern, e.g. 'lab/arm1$*', or open two views")
         for n in names:
             self._add(n)
         from armctl.remote.net import direct
