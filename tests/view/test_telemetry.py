@@ -138,7 +138,8 @@ def test_a_stop_needs_this_session_and_is_asked_once(stops: tuple[Publisher, lis
     s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     other: object = _link_session(pub)
     try:
-        junk = (b"stop", b"\xff", b"[" * 5000, json.dumps({"op": "stop", "session": "nope"}).encode(),
+        junk = (b"stop", b"\xff", b"[" * 5000,
+                json.dumps({"op": "stop", "session": "nope"}).encode(),
                 json.dumps({"op": "limp", "session": pub.session}).encode())
         for j in junk:  # on the doorbell: it only rings, never stops
             s.sendto(j, str(f.sock_path))
