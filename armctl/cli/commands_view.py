@@ -146,10 +146,13 @@ def _serve(url: str, no_browser: bool) -> None:
 def _follow(arm: Arm, busy: PortBusyError, *, host: str, http_port: int,
             no_browser: bool) -> None:
     """Serve the page of an arm another armctl process holds, from its telemetry."""
-    from armctl.telemetry import TelemetryError
+    from armctl.telemetry import ZENOH_HINT, TelemetryError, zenoh_or_none
     from armctl.view import start_following
     from armctl.view.channel import Follower
 
+    if zenoh_or_none() is None:  # the link to the port's holder is Zenoh (armctl.telemetry)
+        busy.hint = f"following it needs eclipse-zenoh: {ZENOH_HINT}; or stop it to use the view"
+        raise busy from None
     follower = Follower(arm.bus.port)
     try:
         follower.read()

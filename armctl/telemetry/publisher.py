@@ -1,62 +1,9 @@
-"""Telemetry: what the process holding a servo port reads and writes, for others to follow.
-
-A serial port has one owner (``armctl.bus.sdk.lock``). While ``armctl teleop`` or ``move-to-xy``
-owns it, ``armctl view`` cannot read the servos itself; instead the owner passes on what it
-already reads and writes, and the view draws that, read-only. Nothing extra goes on the wire.
-
-The transport is Zenoh, the same as for arms on the network (``armctl.remote``), here on a Unix
-socket only: one transport, not two. Per port (named after the device's real path, like its
-lock) everything lives in a per-user directory: ``$XDG_RUNTIME_DIR/armctl``, else
-``/dev/shm/armctl-UID``, else ``/tmp/armctl-UID``, mode 0700, refused if it is anyone else's or
-open to others. In it:
-
-* ``NAME.json`` (0600), written atomically when the port is opened: who holds the port (pid,
-  command line, a random session id) and, once a follower has asked for it, the Zenoh link:
-  its endpoint and the owner's Zenoh id;
-* ``NAME.sock`` (0600), the doorbell: a Unix datagram socket the owner's thread sleeps on. Its
-  one message is ``ring`` (this session), from this user (the kernel's ``SCM_CREDENTIALS``);
-  it carries no data and no command. A ring makes the owner open its Zenoh session;
-* ``NAME.z`` (0600, and Zenoh's ``NAME.z.lock``), the Zenoh session's only endpoint
-  (``unixsock-stream/``): peer mode, no TCP, no multicast or gossip scouting, at most
-  ``MAX_FOLLOWERS`` sessions. Only this user (and root) can connect to a socket in a 0700
-  directory. On it the owner publishes ``armctl/telemetry/NAME`` at most ``RATE_HZ`` times a
-  second, only while a subscriber matches (Zenoh's matching status): the last values of every
-  sync read (``present_position``, ``torque_enable``...), of every register block read (the
-  watch's and status's health reads), the last goals written and the planned path (ticks per
-  id), each with the ``time.monotonic()`` it happened at (one clock for every process on Linux
-  and macOS, so a follower can tell how old it is); and answers ``armctl/telemetry/NAME/stop``.
-
-Why a doorbell and not a Zenoh session from the start: every command that opens a port would
-pay for importing zenoh and opening a session (about 15 ms and two runtime threads, measured by
-``scripts/bench_follow_startup.py``) for a view that is almost never there; and Zenoh stays
-an optional extra: a command without it runs as before, and only a follower is told how to
-install it. With nobody following, the owner does nothing but store references (about a
-microsecond a cycle); following costs one non-blocking Zenoh ``put`` (congestion control
-``DROP``: a follower too slow to read loses a sample, the owner never blocks) of a few kB per
-period, from the thread that read the servos.
-
-A valid ``stop`` (this session, over the link only this user can reach) makes the owner raise
-SIGINT in itself: exactly the path of Ctrl-C in its terminal, which every command already
-answers by holding the arm where it is. Why a signal to itself and not a flag each loop polls:
-Ctrl-C's path is the one tested everywhere (moves hold, teleop holds, calibration restores
-torque, a second signal cannot cut the clean-up short: ``armctl.interrupts``), and it works in
-every command, even one blocked in a read, without a line in each loop. Why through the owner
-and not a ``kill`` from the view: the link lives and dies with the process that holds the port,
-so a stop can never reach a pid reused after the owner exited; the session in the request must
-match the one being shown; and the owner says on its own stderr who stopped it (as plain text:
-the pid in it is the asker's own word).
-
-Publishing never raises into the bus: a channel or a link that cannot be set up is logged and
-skipped (the arm matters more than the view); a link that could not be opened is said in the
-head file, for the follower to show. The bus layer publishes ticks by servo id only; turning
-them into angles is the follower's business, with its config. The follower's side (the view's)
-is ``armctl.view.channel``.
-"""
+"""The owner's side of the telemetry channel: ``Publisher`` (``armctl.telemetry`` says why it is
+built as it is)."""
 
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import logging
 import operator
@@ -64,10 +11,6 @@ import os
 import secrets
 import signal
 import socket
-import stat
-import struct
-import sys
-import tempfile
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -75,142 +18,30 @@ from pathlib import Path
 from typing import Any
 
 from armctl.errors import ArmError
+from armctl.telemetry.base import (
+    CRED,
+    MAX_REQUEST,
+    PLAN_POINTS,
+    RATE_HZ,
+    RETRY_LINK_S,
+    STOP_DEBOUNCE_S,
+    VERSION,
+    ZENOH_HINT,
+    command_line,
+    link_config,
+    link_key,
+    paths,
+    plain_text,
+    zenoh_or_none,
+)
 
 log = logging.getLogger(__name__)
-
-RATE_HZ = 30.0  # samples per second to the followers, at most
-RENEW_S = 0.5  # how often a follower rings again while the owner's link is not open yet
-MAX_FOLLOWERS = 8  # Zenoh sessions the owner's link accepts at once
-STALE_S = 0.5  # a position read older than this is not "live"
-VERSION = 1
-MAX_BYTES = 1 << 16  # a head file or sample bigger than this is not one of ours
-MAX_REQUEST = 1024  # a ring or a stop request bigger than this is not one of ours
-PLAN_POINTS = 200  # a published path is thinned to at most this many samples
-STOP_DEBOUNCE_S = 1.0
-RETRY_LINK_S = 5.0  # a link that failed to open is tried again at a ring after this long
-CRED = struct.Struct("3i")  # struct ucred: pid, uid, gid (Linux SCM_CREDENTIALS)
-KEY_PREFIX = "armctl/telemetry"
-ZENOH_HINT = "pip install 'armctl[view]' (it brings eclipse-zenoh, the view's transport)"
-
-
-class TelemetryError(ArmError):
-    """The telemetry channel is missing, unsafe (someone else's), or unreadable."""
-
-
-def plain_text(value: object, limit: int) -> str:
-    """``value`` as one line safe to print on a terminal or a page: every control character
-    (ESC of a terminal escape, CR, BEL...), format character (bidi overrides) and line break
-    becomes a space (``str.isprintable``), runs of spaces one, cut to ``limit`` characters.
-    What another process sends is shown only through this."""
-    text = "".join(c if c.isprintable() else " " for c in str(value))
-    text = " ".join(text.split())
-    return text if len(text) <= limit else text[:max(0, limit - 3)] + "..."
-
-
-# ---------------------------------------------------------------------- where
-def dir_path() -> Path:
-    base = os.environ.get("XDG_RUNTIME_DIR")
-    if base and os.path.isdir(base):
-        return Path(base) / "armctl"
-    if os.path.isdir("/dev/shm"):  # Linux without a login session: memory, like the above
-        return Path("/dev/shm") / f"armctl-{os.getuid()}"
-    return Path(tempfile.gettempdir()) / f"armctl-{os.getuid()}"
-
-
-def channel_dir(*, create: bool = False) -> Path:
-    """The per-user directory of telemetry channels (checked: ours, mode 0700)."""
-    d = dir_path()
-    if create:
-        with contextlib.suppress(FileExistsError):
-            d.mkdir(mode=0o700)
-    try:
-        st = os.lstat(d)
-    except FileNotFoundError:
-        raise TelemetryError(f"no telemetry directory {d}",
-                             hint="the port's holder publishes nothing") from None
-    if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid():
-        raise TelemetryError(f"{d} is not a directory of yours (uid {st.st_uid}): refusing it",
-                             hint="remove it, or set XDG_RUNTIME_DIR to a directory of yours")
-    if st.st_mode & 0o077:
-        raise TelemetryError(f"{d} is open to other users (mode {st.st_mode & 0o777:o}): "
-                             "refusing it", hint=f"chmod 700 {d}")
-    return d
-
-
-def channel_name(port: str) -> str:
-    """The channel's file stem for a device: its real path (so a by-id alias and the tty it
-    points to share one channel), made a file name, short enough for a socket address."""
-    real = os.path.realpath(port)
-    safe = "".join(c if c.isalnum() or c in "-._" else "_" for c in real.strip("/")) or "root"
-    digest = hashlib.sha1(real.encode(), usedforsecurity=False).hexdigest()[:8]
-    return f"{safe[-24:]}-{digest}"
-
-
-def paths(port: str, *, create: bool = False) -> tuple[Path, Path]:
-    """(head file, doorbell socket) of ``port``."""
-    d = channel_dir(create=create)
-    stem = channel_name(port)
-    return d / f"{stem}.json", d / f"{stem}.sock"
-
-
-def link_key(port: str) -> str:
-    """The Zenoh key the owner of ``port`` publishes its document on (``/stop``: its stop)."""
-    return f"{KEY_PREFIX}/{channel_name(port)}"
-
-
-def link_config(zenoh: Any, *, listen: Sequence[str] = (), connect: Sequence[str] = ()) -> Any:
-    """The Zenoh config of a telemetry link, owner's or follower's: peer mode on the given
-    ``unixsock-stream`` endpoints only (no default TCP listener), no multicast or gossip
-    scouting (a follower talks to the one owner it connected to, and learns of nobody else),
-    no admin space, at most ``MAX_FOLLOWERS`` sessions; a connect that fails fails at once."""
-    cfg = zenoh.Config()
-    for key, value in (("mode", "peer"), ("scouting/multicast/enabled", False),
-                       ("scouting/gossip/enabled", False), ("adminspace/enabled", False),
-                       ("transport/unicast/max_sessions", MAX_FOLLOWERS),
-                       ("listen/endpoints", list(listen)), ("connect/endpoints", list(connect))):
-        cfg.insert_json5(key, json.dumps(value))
-    if connect:
-        cfg.insert_json5("connect/exit_on_failure", "true")
-        cfg.insert_json5("connect/timeout_ms", "1000")
-    return cfg
-
-
-def zenoh_or_none() -> Any:
-    """``zenoh``, or None where the optional extra is not installed."""
-    try:
-        import zenoh
-    except ImportError:
-        return None
-    return zenoh
 
 
 def _callback(zenoh: Any, fn: Callable[[Any], None]) -> Any:
     """A callback run on Zenoh's own thread: no Python thread of its own to keep the
     interpreter from exiting; each of these is short (store, or check and reply)."""
     return zenoh.handlers.Callback(fn, None, indirect=False)
-
-
-_VALUED = frozenset({"--config", "-c", "--port", "-p"})  # global options that take a value
-
-
-def _command_line() -> tuple[str, str]:
-    """(the whole command line, a short label: the program and its subcommand)."""
-    argv = list(sys.argv)
-    prog = Path(argv[0]).name if argv else "python"
-    if prog in ("__main__.py", "-m", "-c") or prog.startswith("armctl"):
-        prog = "armctl"
-    text = " ".join([prog, *argv[1:]])
-    verb, skip = "", False
-    for tok in argv[1:]:
-        if skip:
-            skip = False
-        elif tok in _VALUED:
-            skip = True
-        elif not tok.startswith("-"):
-            verb = tok
-            break
-    label = f"{prog} {verb}".strip()
-    return (text if len(text) <= 200 else text[:197] + "..."), label[:60]
 
 
 # ---------------------------------------------------------------------- publishing
@@ -253,7 +84,7 @@ class Publisher:
         self._closed = threading.Event()
         self._send_lock = threading.Lock()
         self._link_lock = threading.Lock()
-        command, label = _command_line()
+        command, label = command_line()
         self._head: dict[str, Any] = {
             "v": VERSION, "pid": os.getpid(), "uid": os.getuid(), "label": label,
             "command": command, "port": port, "session": self.session,
