@@ -240,3 +240,30 @@ def test_a_port_held_by_something_that_publishes_nothing_is_busy_as_before(rig: 
     assert errors[0].startswith(f"armctl: error: port {rig.pty} is in use by pid {os.getpid()}")
     assert "publishes no telemetry to follow" in errors[0]
     assert "Traceback" not in res.output
+
+
+def test_without_zenoh_a_held_port_is_busy_with_the_install_line(
+        rig: Rig, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The link to the port's holder is Zenoh: a view without it says how to install it, in
+    one line, before it touches anything."""
+    from typer.testing import CliRunner
+
+    import armctl.telemetry
+    from armctl.cli.main import app
+    from armctl.view.channel import Follower
+
+    owner = rig.owner("status", "--watch", "--interval", "0.2")
+    try:
+        wait_for(lambda: Follower(rig.pty).exists(), timeout=60, what="the owner's channel")
+        monkeypatch.setattr(armctl.telemetry, "zenoh_or_none", lambda: None)
+        res = CliRunner().invoke(app, ["--config", rig.config, "--port", rig.pty, "view",
+                                       "--no-browser", "--http-port", "0"])
+        assert res.exit_code != 0
+        errors = [ln for ln in res.stderr.splitlines() if ln.startswith("armctl: error:")]
+        assert len(errors) == 1, res.stderr
+        assert "following it needs eclipse-zenoh" in errors[0]
+        assert "pip install 'armctl[view]'" in errors[0]
+        assert "Traceback" not in res.output
+        assert owner.poll() is None  # left alone
+    finally:
+        stop_owner(owner)
