@@ -109,15 +109,16 @@ class RowServer:
     def _build_scene(self) -> None:
         scene = self.server.scene
         reach, n = self.row.reach, max(1, self.row.max_arms)
-        width = self.row.spacing * (len(self.row.members) or 1)
+        width = self.row.spacing * (len(self.row.members) or 1)  # the row, from end to end
         centre = 0.5 * self.row.spacing * max(0, len(self.row.members) - 1)
         if self.row.three_d:
             scene.set_up_direction("+z")
-            self.server.initial_camera.position = (centre, -1.2 * width - reach, 0.9 * reach)
+            self.server.initial_camera.position = (centre, -0.55 * width - 1.2 * reach,
+                                                   0.9 * reach)
             self.server.initial_camera.look_at = (centre, 0.0, 0.15 * reach)
         else:
             scene.set_up_direction("+y")
-            self.server.initial_camera.position = (centre, 0.1 * reach, 1.2 * width + reach)
+            self.server.initial_camera.position = (centre, 0.1 * reach, 0.6 * width + reach)
             self.server.initial_camera.look_at = (centre, 0.1 * reach, 0.0)
             self.server.initial_camera.up = (0.0, 1.0, 0.0)
         scene.add_grid("/grid", width=self.row.spacing * n, height=2.5 * reach, plane="xy",

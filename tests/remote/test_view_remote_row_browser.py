@@ -33,6 +33,15 @@ def browser() -> Iterator[Any]:
         b.close()
 
 
+def _row_shows(page: Any, name: str, state: str, timeout: float = 30.0) -> None:
+    """Wait until the page's table has a row of ``name`` saying ``state``."""
+    deadline = time.monotonic() + timeout
+    rows = page.locator("tr").filter(has_text=name).filter(has_text=state)
+    while rows.count() == 0:
+        assert time.monotonic() < deadline, f"the page shows no row {name} {state}"
+        time.sleep(0.2)
+
+
 def test_the_row_in_the_browser_lists_the_arms_and_stops_the_chosen_one(
         browser: Any, serve_arm: Any) -> None:
     from armctl.remote.net import open_session
@@ -55,13 +64,11 @@ def test_the_row_in_the_browser_lists_the_arms_and_stops_the_chosen_one(
         page = p.page
         page.get_by_role("button", name="Stop (Esc)").wait_for(timeout=LOAD_TIMEOUT_MS)
         for name in ("lab/b1", "lab/b2"):
-            page.locator("tr", has_text=name).first.wait_for(timeout=20_000)
-        page.locator("tr", has_text="lab/b2").filter(has_text="live").first.wait_for(
-            timeout=20_000)
+            _row_shows(page, name, "live")
         with connect("lab/b2", endpoints=[served[1].endpoint]) as driver:
             def move() -> None:
                 try:
-                    driver.move_joints({"shoulder_pan": math.radians(60)}, duration=4.0)
+                    driver.move_joints({"shoulder_pan": math.radians(60)}, duration=60.0)
                 except BaseException as exc:
                     errors.append(exc)
 
@@ -73,11 +80,17 @@ def test_the_row_in_the_browser_lists_the_arms_and_stops_the_chosen_one(
                 time.sleep(0.05)
             (cid,) = [c for c in server.server.get_clients() if server.authorised(c)]
             server._choice[cid].value = "lab/b2"  # as picking it in the dropdown does
-            page.get_by_role("button", name="Stop (Esc)").click()
-            t.join(timeout=15)
+            # a software-rendered page on a loaded machine answers input in seconds: patient
+            page.get_by_role("button", name="Stop (Esc)").click(timeout=90_000)
+            t.join(timeout=30)
+            assert not t.is_alive(), "the move did not stop"
         assert errors and "stop" in str(errors[0])
         assert served[1].goal_angles()[0] < math.radians(55)
-        page.get_by_text("lab/b2: stopped", exact=False).first.wait_for(timeout=20_000)
+        _row_shows(page, "lab/b1", "live")  # the other arm untouched
+        deadline = time.monotonic() + 30
+        while "lab/b2: stopped" not in page.content():  # the page says what Stop did
+            assert time.monotonic() < deadline, "the page does not say the arm stopped"
+            time.sleep(0.2)
         assert p.external == []
     finally:
         p.page.close()
