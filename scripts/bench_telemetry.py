@@ -7,7 +7,7 @@ Three figures:
   STS3215 wire) without a publisher, with one nobody follows, and with one a follower (another
   process, reading at 10 Hz like the view) subscribes to; rounds interleaved, medians; the
   differences per cycle are the amortised costs, the sends included (at most 30 a second);
-* one send (the JSON document and a ``sendto``), in us.
+* one send (the JSON document and a Zenoh ``put`` on the Unix-socket link), in us.
 
     python scripts/bench_telemetry.py [--cycles 3000] [--repeats 7]
 """
@@ -72,7 +72,7 @@ def main() -> None:
         med = {k: statistics.median(v) for k, v in times.items()}
         cycle_s = med["none"] / 1e6
         model = hook / 1e3 + send_us * rate * cycle_s
-        print(f"one send (document + sendto, 1 follower): {send_us:.0f} us; "
+        print(f"one send (document + Zenoh put, 1 follower): {send_us:.0f} us; "
               f"{rate:.1f} sends a second while followed")
         print(f"amortised cost a cycle, from the parts: nobody following {hook / 1e3:.2f} us, "
               f"followed {model:.2f} us (hooks + sends x rate / cycles a second)")
