@@ -103,8 +103,10 @@ def test_an_arm_that_goes_away_is_gone_and_one_that_appears_is_added(three: list
                                                                      row_of: Any) -> None:
     from armctl.remote.net import open_session
     from armctl.remote.server import ArmServer
+    from armctl.view.row_page import RowServer
 
     row = row_of()
+    full = row_of(max_arms=3)  # a page already at its maximum
     _wait(lambda: all(m.state() == "live" for m in row.members.values()))
     three[0].server.close()  # lab/a1's server stops: its liveliness token goes
     _wait(lambda: row.members["lab/a1"].state().startswith("gone"))
@@ -123,6 +125,16 @@ def test_an_arm_that_goes_away_is_gone_and_one_that_appears_is_added(three: list
         _wait(lambda: "lab/a4" in row.members and row.members["lab/a4"].state() == "live")
         m4 = row.members["lab/a4"]
         assert m4.index == 3 and m4.offset[0] == pytest.approx(3 * row.spacing)
+        # past the maximum: named, not drawn
+        _wait(lambda: "lab/a4" in full.left_out)
+        assert "lab/a4" not in full.members
+        page = RowServer(full, port=0)
+        try:
+            text = str(page.status_md.content)
+            assert "1 more arm(s) not drawn (at most 3 on one page)" in text
+            assert r"lab/a4" in text
+        finally:
+            page.close()
     finally:
         stop.set()
         loop.join(timeout=5)

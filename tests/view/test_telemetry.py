@@ -380,3 +380,25 @@ def test_numpy_goals_and_a_crashed_owners_leftovers(runtime: Path) -> None:
         f.close()
     finally:
         pub.close()
+
+
+def test_at_most_max_followers_sessions_on_the_link(stops: tuple[Publisher, list[str]]) -> None:
+    """The owner's link takes at most ``MAX_FOLLOWERS`` Zenoh sessions: one more is refused
+    (and says so), the others keep following."""
+    from armctl.telemetry import MAX_FOLLOWERS
+
+    pub, _ = stops
+    followers = [_followed(pub) for _ in range(MAX_FOLLOWERS)]
+    try:
+        extra = Follower(PORT)
+        with pytest.raises(TelemetryError, match="does not answer on its link"):
+            for _ in range(20):
+                extra.read()
+                time.sleep(0.05)
+        pub.note_read("present_position", {1: 1500})
+        pub.send()
+        assert _wait(lambda: all((g := f.read().stamped("reads", "present_position"))
+                                 is not None and g[1] == {1: 1500} for f in followers))
+    finally:
+        for f in followers:
+            f.close()
