@@ -154,6 +154,10 @@ class RowServer:
                              + md(", ".join(sorted(self.row.left_out)), 200))
             if self.message:
                 lines.append("\n" + md(self.message, 300))
+            names = tuple(self.row.members)
+            for choice in self._choice.values():  # an arm added later can be chosen too
+                if names and tuple(choice.options) != names:
+                    choice.options = names
             text = "\n".join(lines)
             if text != self._last_md:
                 self._last_md = text
