@@ -162,9 +162,8 @@ def jog(
     """Turn one JOINT by DELTA degrees; with no DELTA, step joints interactively by key;
     with --cartesian, step the tip by key."""
     st = state(ctx)
-    from armctl.cli.common import make_arm
-
     from armctl.bounds import JOG_STEP_DEG
+    from armctl.cli.common import make_arm
 
     top = JOG_STEP_DEG.hi  # one key press: the same cap as motion.jog_step_max_deg
     if delta is None and not (math.isfinite(step) and 0 < step <= top):

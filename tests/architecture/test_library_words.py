@@ -64,6 +64,7 @@ ALLOWED: dict[str, dict[str, str]] = {
     "armctl.remote.teleop": {"--leader": _NOT_OURS, "--follower": _NOT_OURS},
     "armctl.view.follow": {"--config": _NOT_OURS},
     "armctl.view.remote_source": {"--config": _NOT_OURS},
+    "armctl.view.row": {"--name": _HINT},
     "armctl.view.share": {"--dry-run": _NOT_OURS, "--share": _NOT_OURS},
 }
 #: the rooms whose raises must name no option at all, whatever ALLOWED says
