@@ -11,20 +11,51 @@ and the file is size-checked before it is read, so a hostile or mistaken file st
 Every problem is one ``ConfigError`` line naming the file and the element: malformed XML, a
 missing or unparsable attribute, an unsupported joint type (``floating``, ``planar``), a tip frame
 the base does not reach. Meshes are never opened.
+
+``<visual>`` elements are read too, as data only (a mesh's filename as written, the visual's
+origin, the mesh scale, a primitive's size, the material's colour), for the live view to draw:
+leniently, since kinematics never need them. A visual this parser cannot read is skipped with a
+note in ``Description.visual_notes``, never an error: a description that loads for kinematics
+keeps loading whatever its visuals say. Resolving and loading the files is the view's
+(``armctl.view.meshes``): kinematics open no file but the URDF.
 """
 
 from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 from armctl.errors import ConfigError, KinematicsError
+from armctl.kinematics._common import FloatArray
 from armctl.kinematics.chain import Chain, ChainJoint, JointKind, origin_matrix
 
 #: the largest URDF read (bytes): real arm descriptions are tens of kB
 MAX_BYTES = 16 * 1024 * 1024
+
+VisualKind = Literal["mesh", "box", "cylinder", "sphere"]
+
+
+@dataclass(frozen=True)
+class Visual:
+    """One ``<visual>`` of a link, as data: what to draw, where in the link's frame (``origin``,
+    4x4) and in which colour (``rgba`` 0..1, None: the URDF gives none). A mesh keeps its
+    ``filename`` exactly as written (relative, ``package://`` or ``file://``) and its ``scale``;
+    a box its ``size``, a cylinder its ``radius`` and ``length`` (along the visual's z), a
+    sphere its ``radius``."""
+
+    link: str
+    kind: VisualKind
+    origin: FloatArray
+    filename: str = ""
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    size: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    radius: float = 0.0
+    length: float = 0.0
+    rgba: tuple[float, float, float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -36,6 +67,10 @@ class Description:
     joints: dict[str, ChainJoint]  # by child link
     root: str
     path: str
+    #: every link's ``<visual>`` elements, in file order (only drawn, never used by kinematics)
+    visuals: tuple[Visual, ...] = field(default=())
+    #: one line per visual that was skipped, and why
+    visual_notes: tuple[str, ...] = field(default=())
 
     def joint_names(self) -> tuple[str, ...]:
         return tuple(j.name for j in self.joints.values())
@@ -178,7 +213,104 @@ def parse(text: str, path: str = "<urdf>") -> Description:
             hops += 1
             if hops > len(links):
                 raise ConfigError(f"link {ln!r} is in a loop of joints", path=path)
-    return Description(root.get("name", ""), tuple(links), joints, roots[0], path)
+    visuals, notes = _visuals(root)
+    return Description(root.get("name", ""), tuple(links), joints, roots[0], path,
+                       visuals, notes)
+
+
+def _rgba(el: ET.Element | None) -> tuple[float, float, float, float] | None:
+    """A ``<material>``'s ``<color rgba>``, or None (absent, or not four numbers in 0..1)."""
+    col = None if el is None else el.find("color")
+    if col is None:
+        return None
+    try:
+        vals = tuple(float(v) for v in col.get("rgba", "").split())
+    except ValueError:
+        return None
+    if len(vals) != 4 or not all(0.0 <= v <= 1.0 for v in vals):
+        return None
+    return (vals[0], vals[1], vals[2], vals[3])
+
+
+def _vec(el: ET.Element | None, attr: str, where: str, default: str = "0 0 0",
+         ok: Callable[[float], bool] = math.isfinite) -> tuple[float, float, float]:
+    """Three numbers from ``attr`` (``default`` if absent), each passing ``ok``; else ValueError."""
+    text = default if el is None else el.get(attr, default)
+    try:
+        vals = tuple(float(v) for v in text.split())
+    except ValueError:
+        vals = ()
+    if len(vals) != 3 or not all(math.isfinite(v) and ok(v) for v in vals):
+        raise ValueError(f"{where} {attr}={text!r} must be 3 numbers")
+    return (vals[0], vals[1], vals[2])
+
+
+def _positive(el: ET.Element, attr: str) -> float:
+    try:
+        v = float(el.get(attr, ""))
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0.0):
+        raise ValueError(f"{attr}={el.get(attr)!r} must be a positive number")
+    return v
+
+
+def _visual(link: str, vis: ET.Element, materials: dict[str, tuple[float, float, float, float]]
+            ) -> Visual | None:
+    """One ``<visual>`` (None: it draws nothing, e.g. no ``<geometry>``); ValueError: unreadable."""
+    org = vis.find("origin")
+    xyz = _vec(org, "xyz", "<origin>")
+    rpy = _vec(org, "rpy", "<origin>")
+    mat = vis.find("material")
+    rgba = _rgba(mat)
+    if mat is not None and mat.get("name"):
+        name = mat.get("name", "")
+        if rgba is not None:
+            materials.setdefault(name, rgba)  # a named inline colour may be reused later
+        else:
+            rgba = materials.get(name)
+    geo = vis.find("geometry")
+    shape = None if geo is None else next(iter(geo), None)
+    if shape is None:
+        return None
+    origin = origin_matrix(xyz, rpy)
+    if shape.tag == "mesh":
+        filename = shape.get("filename", "").strip()
+        if not filename:
+            raise ValueError("<mesh> has no filename")
+        scale = _vec(shape, "scale", "<mesh>", "1 1 1", lambda v: v != 0.0)
+        return Visual(link, "mesh", origin, filename=filename, scale=scale, rgba=rgba)
+    if shape.tag == "box":
+        size = _vec(shape, "size", "<box>", "", lambda v: v > 0.0)
+        return Visual(link, "box", origin, size=size, rgba=rgba)
+    if shape.tag == "cylinder":
+        return Visual(link, "cylinder", origin, radius=_positive(shape, "radius"),
+                      length=_positive(shape, "length"), rgba=rgba)
+    if shape.tag == "sphere":
+        return Visual(link, "sphere", origin, radius=_positive(shape, "radius"), rgba=rgba)
+    raise ValueError(f"<{shape.tag}> is not a URDF geometry armctl draws")
+
+
+def _visuals(root: ET.Element) -> tuple[tuple[Visual, ...], tuple[str, ...]]:
+    """Every link's visuals, and a note for each one skipped (never an error: see the top)."""
+    materials: dict[str, tuple[float, float, float, float]] = {}
+    for mat in root.findall("material"):
+        rgba = _rgba(mat)
+        if mat.get("name") and rgba is not None:
+            materials[mat.get("name", "")] = rgba
+    out: list[Visual] = []
+    notes: list[str] = []
+    for link in root.findall("link"):
+        name = link.get("name", "")
+        for k, vis in enumerate(link.findall("visual")):
+            try:
+                v = _visual(name, vis, materials)
+            except ValueError as exc:
+                notes.append(f"<link name={name!r}> visual {k + 1}: {exc}")
+                continue
+            if v is not None:
+                out.append(v)
+    return tuple(out), tuple(notes)
 
 
 def load(path: str | Path) -> Description:
@@ -198,4 +330,4 @@ def load(path: str | Path) -> Description:
     return parse(text, str(p))
 
 
-__all__ = ["MAX_BYTES", "Description", "load", "parse"]
+__all__ = ["MAX_BYTES", "Description", "Visual", "VisualKind", "load", "parse"]

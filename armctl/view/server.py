@@ -30,6 +30,7 @@ from armctl.telemetry import plain_text
 from armctl.view import geometry
 from armctl.view.access import Access, bound_addresses, one_port, page_host
 from armctl.view.door import Door
+from armctl.view.mesh_layer import MeshLayer
 from armctl.view.quiet import QuietConnections
 from armctl.view.session import Snapshot, ViewSession
 
@@ -186,6 +187,8 @@ class ViewServer:
                 scene.add_line_segments(f"/ranges/{arc.joint}_now", arc.pointer[None], RANGE_OK,
                                         thickness=0.003),
             )
+        # the URDF's meshes and primitives, when it has them and they are found (else a note)
+        self.meshes = MeshLayer.build(scene, self.arm)
         self.workspace_nodes: dict[str, Any] = {}
         for shape in geometry.workspace_shapes(self.arm):
             node = f"/workspace/{shape.name.replace(' ', '_')}"
@@ -423,6 +426,7 @@ class ViewServer:
                 handle.color = STALE if stale else JOINT
         for handle, p in zip(self.joints, pts, strict=True):
             handle.position = np.asarray(p, dtype=float)
+        self.meshes.pose(q)
         for arc in geometry.range_arcs(self.arm, q):
             line, pointer = self.arcs[arc.joint]
             colour = RANGE_NEAR if arc.near_limit else RANGE_OK
