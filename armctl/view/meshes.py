@@ -248,8 +248,9 @@ def load_visuals(desc: Description, urdf: Path, *, max_bytes: int = MAX_MESH_BYT
         if path in skipped:
             continue  # said once already
         if not have_trimesh:
-            unreadable.append("trimesh is not installed (pip install 'armctl[view]')")
-            break
+            if not unreadable or not unreadable[-1].startswith("trimesh"):
+                unreadable.append("trimesh is not installed (pip install 'armctl[view]')")
+            continue
         if path not in loaded:
             try:
                 size = path.stat().st_size

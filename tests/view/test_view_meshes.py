@@ -18,7 +18,7 @@ import pytest
 
 from armctl.arm.core import Arm
 from armctl.kinematics import urdf
-from armctl.view.meshes import LinkFrames, load_visuals, resolve, wxyz
+from armctl.view.meshes import DEFAULT_RGB, LinkFrames, load_visuals, resolve, wxyz
 from tests.kinematics.urdf_support import MOUNT, SO101_OFFICIAL, urdf_text
 from tests.support.view import SO101, needs_viser, place
 
@@ -186,6 +186,7 @@ def test_meshes_follow_the_arm_at_the_descriptions_visual_placements(tmp_path: P
         colour = {k: v[1][0].color for k, v in got.items()}
         assert colour[("base", 0)] == (255, 209, 31)
         assert colour[("shoulder", 0)] == colour[("upper_arm", 0)] == (230, 128, 26)
+        assert colour[("lower_arm", 0)] == DEFAULT_RGB  # no material
         assert capsys.readouterr().err == ""  # every file found: nothing to say
     finally:
         server.close()
@@ -276,6 +277,23 @@ def test_the_budget_refuses_meshes_past_it_in_one_line(tmp_path: Path) -> None:
     assert "MB of mesh files" in small.notes[0]
     # primitives cost nothing and are drawn whatever the budget
     assert sorted(p.kind for p in small.parts) == ["box", "cylinder", "sphere"]
+
+
+def test_collada_and_obj_meshes_load_with_their_triangles(tmp_path: Path) -> None:
+    box = trimesh.creation.box(extents=(0.01, 0.02, 0.03))
+    box.export(tmp_path / "part.dae")
+    box.export(tmp_path / "part.obj")
+    text = urdf_text([MOUNT, *SO101_OFFICIAL]).replace(
+        '<link name="wrist"/>', '<link name="wrist">' + _visual('<mesh filename="part.dae"/>')
+        + _visual('<mesh filename="part.obj"/>') + "</link>")
+    path = tmp_path / "arm.urdf"
+    path.write_text(text)
+    out = load_visuals(urdf.load(path), path)
+    assert out.notes == []
+    assert [p.source for p in out.parts] == [str(tmp_path / "part.dae"), str(tmp_path / "part.obj")]
+    for p in out.parts:
+        assert p.faces is not None and p.vertices is not None and len(p.faces) == 12
+        np.testing.assert_allclose(np.ptp(p.vertices, axis=0), (0.01, 0.02, 0.03), rtol=1e-6)
 
 
 def test_kinematics_load_whatever_the_visuals_say(tmp_path: Path) -> None:
