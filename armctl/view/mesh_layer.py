@@ -27,11 +27,15 @@ def _say(line: str) -> None:
 class MeshLayer:
     """The nodes of ``visuals`` in ``scene``; ``pose(q)`` moves them to the arm's posture."""
 
+    #: the colour of every part while the reading drawn is stale (the server's STALE)
+    stale_colour: tuple[int, int, int] = (160, 160, 160)
+
     def __init__(self, scene: Any, visuals: Visuals) -> None:
         self.visuals = visuals
         #: link -> its frame node; the parts' nodes, in ``visuals.parts`` order
         self.link_nodes: dict[str, Any] = {}
         self.part_nodes: list[Any] = []
+        self._posed: dict[str, np.ndarray] = {}
         parents = {link: node_name(k, link) for k, link in enumerate(visuals.links)}
         for link, name in parents.items():
             self.link_nodes[link] = scene.add_frame(name, show_axes=False)
@@ -48,14 +52,25 @@ class MeshLayer:
         return cls(scene, visuals)
 
     def pose(self, q: np.ndarray) -> None:
-        """Every drawn link to its frame at the arm's joint vector ``q``."""
+        """Every drawn link to its frame at the arm's joint vector ``q`` (only the links that
+        moved are sent: a wrist roll moves two frames, not seven)."""
         frames = self.visuals.frames
         if frames is None:
             return
         for link, t in frames.frames(q).items():
+            last = self._posed.get(link)
+            if last is not None and np.array_equal(last, t):
+                continue
+            self._posed[link] = t
             node = self.link_nodes[link]
             node.position = np.asarray(t[:3, 3], dtype=float)
             node.wxyz = wxyz(t)
+
+    def set_stale(self, stale: bool) -> None:
+        """Every part grey (``colour``) while the pose drawn is not live, as the chain is: a
+        mesh in its own colours must not pass for where the arm is now."""
+        for part, node in zip(self.visuals.parts, self.part_nodes, strict=True):
+            node.color = self.stale_colour if stale else part.color
 
 
 def _add(scene: Any, name: str, part: Part) -> Any:

@@ -189,6 +189,7 @@ class ViewServer:
             )
         # the URDF's meshes and primitives, when it has them and they are found (else a note)
         self.meshes = MeshLayer.build(scene, self.arm)
+        self.meshes.stale_colour = STALE
         self.workspace_nodes: dict[str, Any] = {}
         for shape in geometry.workspace_shapes(self.arm):
             node = f"/workspace/{shape.name.replace(' ', '_')}"
@@ -424,6 +425,7 @@ class ViewServer:
             self.links.colors = _colours(len(seg), STALE if stale else LINK)
             for handle in self.joints:
                 handle.color = STALE if stale else JOINT
+            self.meshes.set_stale(stale)
         for handle, p in zip(self.joints, pts, strict=True):
             handle.position = np.asarray(p, dtype=float)
         self.meshes.pose(q)

@@ -194,6 +194,32 @@ def test_meshes_follow_the_arm_at_the_descriptions_visual_placements(tmp_path: P
         arm.close()
 
 
+@needs_viser
+def test_a_stale_pose_greys_the_meshes_as_it_greys_the_chain(tmp_path: Path) -> None:
+    import dataclasses
+
+    from armctl.view import start
+    from armctl.view.server import STALE
+
+    cfg = write_arm(tmp_path)
+    arm = Arm.from_config(str(cfg), dry_run=True).open()
+    session, server = start(arm, port=0)
+    try:
+        own = [p.color for p in server.meshes.visuals.parts]
+        assert [tuple(n.color) for n in server.meshes.part_nodes] == own
+        live = session.snapshot()
+        session.snapshot = lambda: dataclasses.replace(live, stale="no reading for 2 s")
+        server.redraw()
+        assert all(tuple(n.color) == STALE for n in server.meshes.part_nodes)
+        session.snapshot = lambda: live
+        server.redraw()
+        assert [tuple(n.color) for n in server.meshes.part_nodes] == own
+    finally:
+        server.close()
+        session.close()
+        arm.close()
+
+
 def test_frames_off_the_chain_and_above_its_base_are_the_descriptions(tmp_path: Path) -> None:
     """base_frame below the root (the mount is drawn from above it) and a jaw beside the chain,
     against pinocchio, with the root expressed in the base frame."""
