@@ -30,6 +30,7 @@ from armctl.telemetry import plain_text
 from armctl.view import geometry
 from armctl.view.access import Access, bound_addresses, one_port, page_host
 from armctl.view.door import Door
+from armctl.view.mesh_layer import MeshLayer
 from armctl.view.quiet import QuietConnections
 from armctl.view.session import Snapshot, ViewSession
 
@@ -186,6 +187,9 @@ class ViewServer:
                 scene.add_line_segments(f"/ranges/{arc.joint}_now", arc.pointer[None], RANGE_OK,
                                         thickness=0.003),
             )
+        # the URDF's meshes and primitives, when it has them and they are found (else a note)
+        self.meshes = MeshLayer.build(scene, self.arm)
+        self.meshes.stale_colour = STALE
         self.workspace_nodes: dict[str, Any] = {}
         for shape in geometry.workspace_shapes(self.arm):
             node = f"/workspace/{shape.name.replace(' ', '_')}"
@@ -421,8 +425,10 @@ class ViewServer:
             self.links.colors = _colours(len(seg), STALE if stale else LINK)
             for handle in self.joints:
                 handle.color = STALE if stale else JOINT
+            self.meshes.set_stale(stale)
         for handle, p in zip(self.joints, pts, strict=True):
             handle.position = np.asarray(p, dtype=float)
+        self.meshes.pose(q)
         for arc in geometry.range_arcs(self.arm, q):
             line, pointer = self.arcs[arc.joint]
             colour = RANGE_NEAR if arc.near_limit else RANGE_OK
