@@ -211,14 +211,20 @@ def test_an_arms_angles_in_lerobots_units(data: dict[str, dict[str, int]], mode:
     assert um.to_ticks(got).tolist() == ticks.tolist()
 
 
-def test_a_robot_type_with_other_joints_is_refused() -> None:
-    # the Koch config: its geometry is segments, so a joint may be renamed (the SO-101's URDF
-    # names its joints, and the loader refuses a config joint the URDF lacks)
+def test_a_robot_type_with_other_joints_is_refused(tmp_path: Path) -> None:
+    # the Koch config with its wrist_roll renamed, in the config and in a copy of its URDF (the
+    # loader refuses a config joint the URDF lacks)
+    urdf = (ROOT / "armctl" / "data" / "koch.urdf").read_text()
+    assert '<joint name="wrist_roll"' in urdf
+    (tmp_path / "koch.urdf").write_text(urdf.replace('<joint name="wrist_roll"', '<joint name="x"'))
     text = (ROOT / "config" / "koch.toml").read_text().replace(
         'backend = "dynamixel"', 'backend = "sim"\nfamily = "dynamixel"')
+    assert '"armctl:koch.urdf"' in text
+    text = text.replace('"armctl:koch.urdf"', '"koch.urdf"')
     text = text.replace('name = "wrist_roll"', 'name = "x"').replace("wrist_roll = 0", "x = 0")
     assert 'name = "x"' in text and "x = 0" in text
-    cfg = config.loads(text)
+    (tmp_path / "koch.toml").write_text(text)
+    cfg = config.load(tmp_path / "koch.toml")
     with pytest.raises(ConfigError, match=r"--robot-type koch_follower: the arm has no joint "
                        r"'wrist_roll' \(LeRobot's koch_follower has shoulder_pan, "):
         units.unit_map(cfg, "koch_follower", "range")
