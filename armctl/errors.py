@@ -7,6 +7,14 @@ mixins (``ValueError``, ``TimeoutError``, ``OSError``) in the python-can manner,
 catch them generically too.
 
 ``hint`` is the "what to do" half of the one-line message; ``str()`` includes it.
+
+``params``: the library speaks its own words, a front end adds its own. An error whose message
+(or hint) names a parameter of the call that raised, or a setting (``episode_s``, ``force``),
+carries that name (``param="episode_s"``, or a tuple of names); a front end that calls the
+parameter something else replaces each whole-word occurrence of the name with its own spelling
+(the CLI: ``episode_s`` -> ``--episode-s``, ``force=30`` -> ``--force 30``; see
+``armctl.cli.app.in_cli_words``). So such a message uses the bare name exactly where a front
+end's spelling belongs, and ``name=VALUE`` for an example value.
 """
 
 from __future__ import annotations
@@ -20,16 +28,25 @@ class ArmError(Exception):
 
     exit_code: int = 1
     default_hint: str = ""
+    params: tuple[str, ...] = ()  # also for one built without __init__ (a remote reply)
 
-    def __init__(self, message: str, *, hint: str | None = None) -> None:
+    def __init__(self, message: str, *, hint: str | None = None,
+                 param: str | Sequence[str] | None = None) -> None:
         self.message = message
         self.hint = self.default_hint if hint is None else hint
+        self.params = _names(param)
         super().__init__(message)
 
     def __str__(self) -> str:
         if self.hint:
             return f"{self.message}; {self.hint}"
         return self.message
+
+
+def _names(param: str | Sequence[str] | None) -> tuple[str, ...]:
+    if param is None:
+        return ()
+    return (param,) if isinstance(param, str) else tuple(param)
 
 
 _E = TypeVar("_E", bound=ArmError)
@@ -72,6 +89,7 @@ class ConfigError(ArmError, ValueError):
         path: str | None = None,
         key: str | None = None,
         hint: str | None = None,
+        param: str | Sequence[str] | None = None,
     ) -> None:
         self.path = path
         self.key = key
@@ -82,7 +100,7 @@ class ConfigError(ArmError, ValueError):
             where = f"{path}: "
         elif key:
             where = f"{key}: "
-        super().__init__(where + message, hint=hint)
+        super().__init__(where + message, hint=hint, param=param)
 
 
 # --- kinematics and motion ---------------------------------------------------------------------
@@ -160,10 +178,11 @@ class BusError(ArmError, OSError):
     exit_code = 6
 
     def __init__(
-        self, message: str, *, servo_id: int | None = None, hint: str | None = None
+        self, message: str, *, servo_id: int | None = None, hint: str | None = None,
+        param: str | Sequence[str] | None = None,
     ) -> None:
         self.servo_id = servo_id
-        super().__init__(message, hint=hint)
+        super().__init__(message, hint=hint, param=param)
 
     # OSError.__str__ would format errno/strerror; keep ArmError's one line.
     def __str__(self) -> str:
@@ -236,10 +255,11 @@ class ReadOnlyBusError(ArmError):
     default_hint = "a dry run only reads the real port; run without --dry-run to change it"
 
     def __init__(
-        self, message: str, *, servo_id: int | None = None, hint: str | None = None
+        self, message: str, *, servo_id: int | None = None, hint: str | None = None,
+        param: str | Sequence[str] | None = None,
     ) -> None:
         self.servo_id = servo_id
-        super().__init__(message, hint=hint)
+        super().__init__(message, hint=hint, param=param)
 
 
 # --- files -------------------------------------------------------------------------------------
@@ -258,10 +278,10 @@ class StorageError(ArmError):
     default_hint = "free some space (or raise the limit) and run again"
 
     def __init__(self, message: str, *, path: str | None = None,
-                 hint: str | None = None) -> None:
+                 hint: str | None = None, param: str | Sequence[str] | None = None) -> None:
         self.path = path
         self.detail = message  # without the path
-        super().__init__(f"{path}: {message}" if path else message, hint=hint)
+        super().__init__(f"{path}: {message}" if path else message, hint=hint, param=param)
 
 
 # --- calibration -------------------------------------------------------------------------------
@@ -279,6 +299,7 @@ class CalibrationError(ArmError):
     override: str | None = None  # also for one built without __init__ (a remote reply)
 
     def __init__(self, message: str, *, hint: str | None = None,
-                 override: str | None = None) -> None:
+                 override: str | None = None,
+                 param: str | Sequence[str] | None = None) -> None:
         self.override = override
-        super().__init__(message, hint=hint)
+        super().__init__(message, hint=hint, param=param)

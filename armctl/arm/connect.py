@@ -149,8 +149,8 @@ def read_start(
     if bus is None:
         device = dry_run_port(cfg, port)
         if device is None:
-            raise PortUnavailableError(f"no real port to read arm {cfg.name!r} from",
-                                       hint="pass --port DEVICE")
+            raise PortUnavailableError(f"no serial device to read arm {cfg.name!r} from",
+                                       hint="pass port=DEVICE", param="port")
         bus = make_bus(cfg, port=device, trace=trace)
     ro = ReadOnlyBus(bus)
     with ro:
@@ -215,8 +215,10 @@ def make_bus(
     if not simulated and not (port or cfg.bus.port):
         from armctl.bus.discovery import no_port_error
 
-        raise no_port_error(f"no serial port configured for arm {cfg.name!r}",
-                            extra="set bus.port in the config, or add --dry-run to simulate")
+        exc = no_port_error(f"no serial port configured for arm {cfg.name!r}",
+                            extra="set bus.port in the config, or add dry_run=True to simulate")
+        exc.params = ("dry_run",)
+        raise exc
     if simulated and clock is None:
         from armctl.clock import VirtualClock
 

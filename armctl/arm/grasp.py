@@ -202,7 +202,7 @@ def check_grasp(arm: Controlled, name: str, force: float, given: bool) -> None:
             f"least {least:g} % here (the travel in {MAX_CLOSE_S:g} s, and never below "
             f"{MIN_FORCE_PCT:g} %)")
         if given:  # a bad command line (exit 2, as --force 0 is)
-            raise UsageError(message, hint=f"e.g. --force {max(least, 30.0):g}")
+            raise UsageError(message, hint=f"e.g. force={max(least, 30.0):g}", param="force")
         raise ConfigError(message, path=str(arm.config.path) if arm.config.path else None,
                           key="gripper.force_pct", hint=f"set it to at least {least:g}")
     t = close_time(arm, name, force)
@@ -218,8 +218,9 @@ def check_grasp(arm: Controlled, name: str, force: float, given: bool) -> None:
 def check_force(force: float) -> float:
     """A holding force in percent of stall torque, refused (never clamped) outside (0, 100]."""
     if not (math.isfinite(force) and 0 < force <= 100):
-        raise ConfigError(f"--force must be a percentage above 0 and at most 100, not {force:g}",
-                          hint="e.g. --force 30 (the config's [gripper] force_pct is the default)")
+        raise ConfigError(f"force must be a percentage above 0 and at most 100, not {force:g}",
+                          hint="e.g. force=30 (the config's [gripper] force_pct is the default)",
+                          param="force")
     return float(force)
 
 

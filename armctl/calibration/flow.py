@@ -537,7 +537,8 @@ class Calibration:
                 raise CalibrationError(
                     f"could not write the position limits of servo {r.servo_id} ({r.name}): "
                     f"{exc}",
-                    hint="the config was saved; run again with --write-servo-limits to retry",
+                    hint="the config was saved; run again with write_servo_limits=True to "
+                    "retry", param="write_servo_limits",
                 ) from None
             self.op.say(f"  servo {r.servo_id} ({r.name}): limits {lo}..{hi} written and "
                         "verified")

@@ -63,8 +63,9 @@ class HandOperator:
             wire = bus.sim
             if wire is None:
                 raise ConfigError("the scripted hand moves emulated servos",
-                                  hint="add --dry-run (or use a config with backend = 'sim'), "
-                                  "or --hand-at SOCKET for sim-bus --hand")
+                                  hint="add dry_run=True (or use a config with backend = "
+                                  "'sim'), or hand_at=SOCKET for a hand sim-bus serves",
+                                  param=("dry_run", "hand_at"))
             self.hand = Hand(wire, spans(cfg))
         self.write = write
         self.save = save

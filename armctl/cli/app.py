@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
+import re
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -32,12 +33,41 @@ except ImportError:  # pragma: no cover - older typer, on click itself
 #: the library's switches an error may name (``CalibrationError.override``), as the command
 #: line spells them: the library says what is wrong in its own words, the CLI adds its option
 SWITCHES = {"allow_uncalibrated": "--allow-uncalibrated"}
+#: a library parameter whose option does not carry its name (``in_cli_words``)
+SPELLED = {"lease_ttl": "--lease"}
 
 
-def in_cli_words(exc: ArmError) -> str:
-    """The one line of ``exc`` as the CLI says it: the library's message and hint, and the
-    option that would let it through where the error names one."""
+def options_of(ctx: ClickContext | None) -> dict[str, str]:
+    """Parameter name -> the option that sets it (``episode_s`` -> ``--episode-s``), for the
+    command that ran and the groups above it (the global options): what ``in_cli_words``
+    puts in place of a parameter an error names."""
+    spelled: dict[str, str] = {}
+    while ctx is not None:
+        for p in ctx.command.params:
+            longs = [o for o in getattr(p, "opts", ()) if o.startswith("--")]
+            if p.name and longs and p.name not in spelled:
+                spelled[p.name] = max(longs, key=len)
+        ctx = ctx.parent
+    return spelled
+
+
+def _spell(text: str, name: str, option: str) -> str:
+    word = rf"(?<![\w.-]){re.escape(name)}(?![\w-])"
+    text = re.sub(word + "=True(?![\\w-])", lambda _m: option, text)
+    text = re.sub(word + "=", lambda _m: option + " ", text)
+    return re.sub(word, lambda _m: option, text)
+
+
+def in_cli_words(exc: ArmError, ctx: ClickContext | None = None) -> str:
+    """The one line of ``exc`` as the CLI says it: the library's message and hint with each
+    parameter it names (``ArmError.params``) spelled as the command's option (``episode_s`` ->
+    ``--episode-s``, ``force=30`` -> ``--force 30``), and the option that would let it through
+    where the error names one. A parameter the command has no option for keeps its name."""
     text = str(exc)
+    spelled = {**SPELLED, **options_of(ctx)} if exc.params else {}
+    for name in exc.params:
+        if name in spelled:
+            text = _spell(text, name, spelled[name])
     option = SWITCHES.get(str(getattr(exc, "override", None)))
     if option is not None:
         text += f" (or {option}, if you know what you do)"
@@ -308,6 +338,18 @@ def state(ctx: ClickContext) -> State:
 F = TypeVar("F", bound=Callable[..., Any])
 
 
+def _current(ctx: ClickContext | None) -> ClickContext | None:
+    """The context of the command that ran (its options), if a command's argument did not
+    hand it over."""
+    if ctx is not None:
+        return ctx
+    try:
+        from typer._click.globals import get_current_context
+    except ImportError:  # pragma: no cover - older typer, on click itself
+        from click.globals import get_current_context  # type: ignore
+    return get_current_context(silent=True)
+
+
 def user_errors(fn: F) -> F:
     """Turn an ``ArmError`` into one line on stderr and its exit code; no traceback.
 
@@ -323,7 +365,7 @@ def user_errors(fn: F) -> F:
         except ArmError as exc:
             interrupts.stopping()
             with shielded(), contextlib.suppress(OSError):  # OSError: the terminal is gone
-                report_error(in_cli_words(exc), exc.exit_code, as_json)
+                report_error(in_cli_words(exc, _current(ctx)), exc.exit_code, as_json)
             raise typer.Exit(exc.exit_code) from None
         except KeyboardInterrupt as exc:
             interrupts.stopping()

@@ -143,8 +143,8 @@ def order_joints(names: list[str], order: str) -> list[str]:
         return list(reversed(names))
     if order == "base-first":
         return list(names)
-    raise UsageError(f"--order takes gripper-first or base-first, not {order!r}",
-                     hint="e.g. --order gripper-first")
+    raise UsageError(f"order takes gripper-first or base-first, not {order!r}",
+                     hint="e.g. order=gripper-first", param="order")
 
 
 def set_id(bus: Bus, old: int, new: int) -> ModelTable:
@@ -265,8 +265,8 @@ def factory_servo_plugger(cfg: ArmConfig, bus: Bus) -> Callable[[ConnectPrompt],
 
     wire = bus.sim
     if wire is None:
-        raise ConfigError("setup-ids --dry-run plugs emulated servos in: it needs the "
-                          "simulated bus")
+        raise ConfigError("setup-ids with dry_run plugs emulated servos in: it needs the "
+                          "simulated bus", param="dry_run")
     for sid in list(wire.servos):
         wire.servos.pop(sid)
 

@@ -377,7 +377,8 @@ def attach(cfg: ArmConfig, bus: Bus, **kwargs: Any) -> PhysicalWorld:
     wire = bus.sim
     if wire is None:
         raise ConfigError("the physical simulation needs the simulated bus",
-                          hint="add --dry-run, or use a config with backend = 'sim'")
+                          hint="add dry_run=True, or use a config with backend = 'sim'",
+                          param="dry_run")
     return PhysicalWorld(cfg, wire, **kwargs)
 
 
@@ -386,8 +387,9 @@ def attach_configured(cfg: ArmConfig, bus: Bus) -> PhysicalWorld:
     from armctl.errors import ConfigError
 
     if not bus.simulated:
-        raise ConfigError("--physics simulates the arm; it needs the simulated bus",
-                          hint="add --dry-run (or use a config with backend = 'sim')")
+        raise ConfigError("physics simulates the arm; it needs the simulated bus",
+                          hint="add dry_run=True (or use a config with backend = 'sim')",
+                          param=("physics", "dry_run"))
     p = cfg.physics
     return attach(cfg, bus, options=SceneOptions(payload_kg=p.payload_g / 1000.0,
                                                  object_mm=p.object_mm),

@@ -96,8 +96,8 @@ def check_length(duration: float, dt: float, max_duration: float | None) -> None
         raise MotionError(
             f"this move would take {_human_time(duration)}, longer than {limit} "
             "(motion.max_move_s)",
-            hint="raise the speed or shorten --duration, move in shorter steps, or raise "
-            "motion.max_move_s in the config",
+            hint="raise the speed or shorten duration, move in shorter steps, or raise "
+            "motion.max_move_s in the config", param="duration",
         )
     if duration / dt > MAX_SAMPLES:
         raise MotionError(
@@ -139,7 +139,7 @@ def _valid_duration(duration: float | None, max_duration: float | None = None
     if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
         raise MotionError(
             f"duration must be a positive number of seconds, not {duration!r}",
-            hint="give --duration in seconds, or leave it out",
+            hint="give duration in seconds, or leave it out", param="duration",
         )
     if max_duration is not None and duration > max_duration + 1e-9:
         raise MotionError(
@@ -154,7 +154,7 @@ def _check_duration(wanted: float | None, needed: float) -> None:
     if wanted is not None and wanted + 1e-9 < needed:
         raise MotionError(
             f"a {wanted:.2f} s move would exceed the joints' speed or acceleration limits",
-            hint=f"allow at least {needed:.2f} s, or leave --duration out",
+            hint=f"allow at least {needed:.2f} s, or leave duration out", param="duration",
         )
 
 
@@ -262,8 +262,8 @@ def plan_line_move(
         k *= over * 1.02
     else:
         raise MotionError(
-            "could not time the straight-line path within the joints' limits",
-            hint="the line passes near a singular posture; try --path joint",
+            "could not time the straight line within the joints' limits",
+            hint="the line passes near a singular posture; try path=joint", param="path",
         )
     # the samples that will be sent are solved exactly on the line, not interpolated
     angles = _solve_along(q0, p0, p1, s, solve, solve_many)
@@ -373,7 +373,8 @@ def _solve_along(
         except KinematicsError as exc:
             raise type(exc)(
                 f"the straight line to the target leaves the arm's reach: {exc.message}",
-                hint="try --path joint, or a target that keeps the line inside the workspace",
+                hint="try path=joint, or a target that keeps the line inside the workspace",
+                param="path",
             ) from None
         return out
     prev = q0
@@ -385,7 +386,8 @@ def _solve_along(
             raise type(exc)(
                 f"the straight line to the target leaves the arm's reach at "
                 f"({', '.join(f'{v * 1000:.1f}' for v in p)}) mm: {exc.message}",
-                hint="try --path joint, or a target that keeps the line inside the workspace",
+                hint="try path=joint, or a target that keeps the line inside the workspace",
+                param="path",
             ) from None
         out[i] = prev
     return out
@@ -415,5 +417,6 @@ def check_steps(
         raise MotionError(
             f"planned step {step} moves joint {who} by {math.degrees(worst):.1f} deg in one "
             f"control period, above the {math.degrees(max_step):.1f} deg cap",
-            hint="the path is not smooth there (a posture flip?); try another target or --path",
+            hint="the plan is not smooth there (a posture flip?); try another target or "
+            "path", param="path",
         )

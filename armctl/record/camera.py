@@ -69,16 +69,19 @@ def parse_camera(text: str) -> CameraArg:
     """``NAME=DEVICE[:WIDTHxHEIGHT@FPS]``, refused in one line (exit 2) when malformed."""
     m = CAMERA_RE.match(text.strip())
     if not m:
-        raise UsageError(f"--camera {text!r} is not NAME=DEVICE[:WIDTHxHEIGHT@FPS]",
-                         hint="e.g. --camera front=/dev/video0:640x480@30, or front=sim")
+        raise UsageError(f"camera {text!r} is not NAME=DEVICE[:WIDTHxHEIGHT@FPS]",
+                         hint="e.g. camera=front=/dev/video0:640x480@30, or front=sim",
+                         param="camera")
     dev = m["device"]
     default = SIM_DEFAULT_MODE if dev in (SIM_DEVICE, MUJOCO_DEVICE) else DEFAULT_MODE
     w, h, fps = ((int(m["w"]), int(m["h"]), int(m["fps"])) if m["w"] else default)
     if not (16 <= w <= 7680 and 16 <= h <= 4320 and w % 2 == 0 and h % 2 == 0):
-        raise UsageError(f"--camera {m['name']}: {w}x{h} is not a usable frame size",
-                         hint="even sizes from 16x16 to 7680x4320 (yuv420p halves the chroma)")
+        raise UsageError(f"camera {m['name']}: {w}x{h} is not a usable frame size",
+                         hint="even sizes from 16x16 to 7680x4320 (yuv420p halves the chroma)",
+                         param="camera")
     if not 1 <= fps <= 240:
-        raise UsageError(f"--camera {m['name']}: {fps} fps is not a camera rate (1..240)")
+        raise UsageError(f"camera {m['name']}: {fps} fps is not a frame rate (1..240)",
+                         param="camera")
     return CameraArg(m["name"], dev, w, h, fps)
 
 
@@ -242,7 +245,7 @@ class MujocoCamera(Source):
         except Exception as exc:  # no OpenGL: said by the first-frame wait
             raise CameraError(f"camera {self.arg.name}: MuJoCo cannot render here: "
                               f"{str(exc).splitlines()[0][:160]}",
-                              hint="set MUJOCO_GL=egl or osmesa, or use --camera NAME=sim"
+                              hint="set MUJOCO_GL=egl or osmesa, or use a NAME=sim camera"
                               ) from None
         view = mj.MjvCamera()
         view.lookat[:] = (0.15, 0.0, 0.12)
@@ -278,8 +281,8 @@ def make_source(arg: CameraArg, clock: Callable[[], float], cfg: Any = None,
         return SimCamera(arg, clock)
     if arg.device == MUJOCO_DEVICE:
         if cfg is None or pose is None:
-            raise UsageError(f"--camera {arg.name}=mujoco renders the recorded arm; it needs "
-                             "an arm")
+            raise UsageError(f"camera {arg.name}=mujoco renders the recorded arm; it needs "
+                             "an arm", param="camera")
         return MujocoCamera(arg, clock, cfg, pose)
     return V4L2Camera(arg, clock)
 
@@ -288,7 +291,8 @@ def check_cameras(args: list[CameraArg]) -> None:
     names = [a.name for a in args]
     dup = next((n for n in names if names.count(n) > 1), None)
     if dup is not None:
-        raise UsageError(f"--camera {dup} is given twice", hint="name each camera once")
+        raise UsageError(f"camera {dup} is given twice", hint="give each one a name of its own",
+                         param="camera")
 
 
 # -------------------------------------------------------------------------------- listing

@@ -288,7 +288,8 @@ class DatasetWriter:
             raise ConfigError(f"an episode of {n} frames at {self.spec.fps} fps lasts "
                               f"{n / self.spec.fps:.0f} s, more than the {MAX_EPISODE_S:.0f} s "
                               "LeRobot's float32 timestamps hold to 1e-4 s",
-                              hint="record shorter episodes (--episode-s), or cut the take")
+                              hint="record shorter episodes (episode_s), or cut the take",
+                              param="episode_s")
         k = len(self.spec.joint_names)
         for what, arr in (("state", ep.state), ("action", ep.action)):
             a = np.asarray(arr, dtype=np.float64)
@@ -300,7 +301,8 @@ class DatasetWriter:
         if set(ep.videos) != set(self.spec.cameras):
             raise ConfigError("the episode's cameras are not the dataset's")
         if not ep.task.strip():
-            raise ConfigError("--task must not be empty", hint="describe what was done")
+            raise ConfigError("task must not be empty", hint="describe what was done",
+                              param="task")
         index = self.total_episodes
         tree = self.tree
         renames: list[tuple[Path, Path]] = []
@@ -513,4 +515,5 @@ def check_compatible(ex: Existing, w: DatasetWriter) -> None:
         if ex.armctl.get(key) != mine.get(key):
             raise ConfigError(f"the dataset's joints are in {key} {ex.armctl.get(key)!r}, this "
                               f"recording's in {mine.get(key)!r}", path=where,
-                              hint="pass the dataset's --units, or record into a new directory")
+                              hint="pass the dataset's units, or record into a new directory",
+                              param="units")

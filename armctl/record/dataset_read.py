@@ -183,7 +183,7 @@ def read_episode(root: str | Path, episode: int) -> tuple[Existing, np.ndarray, 
     ex = load_existing(r)
     if not 0 <= episode < ex.total_episodes:
         raise ConfigError(f"the dataset has episodes 0..{ex.total_episodes - 1}, not {episode}",
-                          path=str(r), hint="pick one with --episode K")
+                          path=str(r), hint="pick one with episode=K", param="episode")
     e = ex.episodes[episode]
     path = r / str(ex.info.get("data_path", "")).format(
         chunk_index=e["data/chunk_index"], file_index=e["data/file_index"])

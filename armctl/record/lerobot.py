@@ -137,7 +137,8 @@ def export(recordings: Sequence[str | Path], outdir: str | Path, *, cfg: ArmConf
         raise ConfigError(f"the dataset's frame rate (fps) {problem}",
                           hint="LeRobot's info.json holds an integer fps")
     if not task.strip():
-        raise ConfigError("--task must not be empty", hint="describe what was done, in words")
+        raise ConfigError("task must not be empty", hint="describe what was done, in words",
+                          param="task")
     if not recordings:
         raise ConfigError("no take to export")
     um = unit_map(cfg, robot_type, units)

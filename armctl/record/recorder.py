@@ -101,11 +101,13 @@ class Recorder:
         if not self.overwrite:
             raise ConfigError("the recording already exists; nothing was recorded",
                               path=str(self.path),
-                              hint="give a new file name, or add --overwrite to replace it")
+                              hint="give a new file name, or add overwrite=True to replace it",
+                              param="overwrite")
         if not stat.S_ISREG(st.st_mode):
-            raise ConfigError(f"it is {file_kind(st.st_mode)}: --overwrite replaces only a "
+            raise ConfigError(f"it is {file_kind(st.st_mode)}: overwrite replaces only a "
                               "regular file; nothing was recorded", path=str(self.path),
-                              hint="give the name of a regular file, or a new one")
+                              hint="give the name of a regular file, or a new one",
+                              param="overwrite")
 
     def _lock(self) -> None:
         """Hold an exclusive lock beside the file for the whole recording, so a second armctl

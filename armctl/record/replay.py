@@ -212,7 +212,8 @@ def retime(times: np.ndarray, angles: np.ndarray, vmax: np.ndarray, amax: np.nda
                key=lambda c: float(c[0][-1]), default=None)
     if best is None:
         raise MotionError("could not time the recording within the joints' limits",
-                          hint="the recording is too jerky to replay; try --speed 0.5")
+                          hint="the recording is too jerky to replay; try speed=0.5",
+                          param="speed")
     ts, out, t_new = best
     slowed = slowed or float(t_new[-1]) > float(base[-1]) * (1 + 1e-9)
     return ts, out, slowed, np.interp(times, base, t_new)

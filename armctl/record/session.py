@@ -105,14 +105,18 @@ class SessionSettings:
 
     def check(self) -> None:
         if not 1 <= self.episodes <= 100_000:
-            raise ConfigError(f"--episodes must be from 1 to 100000, not {self.episodes}")
+            raise ConfigError(f"episodes must be from 1 to 100000, not {self.episodes}",
+                              param="episodes")
         if not (math.isfinite(self.episode_s) and 0 < self.episode_s <= MAX_EPISODE_S):
-            raise ConfigError(f"--episode-s must be above 0 and at most {MAX_EPISODE_S:g} s "
-                              f"(LeRobot's float32 timestamps), not {self.episode_s:g}")
+            raise ConfigError(f"episode_s must be above 0 and at most {MAX_EPISODE_S:g} s "
+                              f"(LeRobot's float32 timestamps), not {self.episode_s:g}",
+                              param="episode_s")
         if not (math.isfinite(self.reset_s) and 0 <= self.reset_s <= 3600):
-            raise ConfigError(f"--reset-s must be from 0 to 3600 s, not {self.reset_s:g}")
+            raise ConfigError(f"reset_s must be from 0 to 3600 s, not {self.reset_s:g}",
+                              param="reset_s")
         if not self.task.strip():
-            raise ConfigError("--task must not be empty", hint="describe what is done, in words")
+            raise ConfigError("task must not be empty", hint="describe what is done, in words",
+                              param="task")
 
 
 @dataclass

@@ -176,7 +176,8 @@ class UnitMap:
                 raise ConfigError(
                     f"{where}: {m.name}.pos is {col[row]:.6g} at frame {row}, outside "
                     f"{lo:g}..{hi:g} ({m.mode}); nothing was moved",
-                    hint="the dataset is not of this arm, or not in these units (--units)")
+                    hint="the dataset is not of this arm, or not in these units",
+                    param="units")
             out[:, k] = np.rint(unnormalize(m, col)).astype(np.int64)
         return out
 
@@ -199,7 +200,8 @@ def unit_map(cfg: ArmConfig, robot_type: str | None, units: Units) -> UnitMap:
     from armctl.calibration.lerobot_export import lerobot_calibration
 
     if units not in UNITS:
-        raise ConfigError(f"--units must be one of {', '.join(UNITS)}, not {units!r}")
+        raise ConfigError(f"units must be one of {', '.join(UNITS)}, not {units!r}",
+                          param="units")
     names = [j.name for j in cfg.joints]
     expected = ROBOT_TYPES.get(robot_type or "")
     if expected is not None and tuple(names) != expected:
@@ -209,9 +211,10 @@ def unit_map(cfg: ArmConfig, robot_type: str | None, units: Units) -> UnitMap:
                 f"has a joint {extra[0]!r} LeRobot's does not" if extra else
                 "orders its joints differently")
         raise ConfigError(
-            f"--robot-type {robot_type}: the arm {what} (LeRobot's {robot_type} has "
+            f"robot_type {robot_type}: the arm {what} (LeRobot's {robot_type} has "
             f"{', '.join(expected)}, in this order)",
-            hint="rename the joints in the config, or pass another --robot-type")
+            hint="rename the joints in the config, or pass another robot_type",
+            param="robot_type")
     cal = lerobot_calibration(cfg)
     motors = []
     for j in cfg.joints:

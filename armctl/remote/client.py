@@ -179,7 +179,8 @@ class RemoteArm:
         if len(infos) > 1:
             raise p.RemoteError(f"{len(infos)} servers answer as {self.name}: refusing to drive "
                                 "any of them (a command would reach them all)",
-                                hint="serve each arm under a name of its own (--name)")
+                                hint="serve each arm under its own name",
+                                param="name")
         if not infos:
             raise p.RemoteError(f"no served arm answers as {self.name} "
                                 f"(at {self.where or '?'})")

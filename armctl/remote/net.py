@@ -84,7 +84,8 @@ def load_config(path: Path | None) -> Any:
         return zenoh.Config()
     if not path.is_file():
         raise ConfigError("no such Zenoh config file", path=str(path),
-                          hint="give --zenoh-config a Zenoh JSON5 config file")
+                          hint="give zenoh_config a Zenoh JSON5 config file",
+                          param="zenoh_config")
     try:
         return zenoh.Config.from_file(str(path))
     except Exception as exc:  # zenoh.ZError: the file is not a valid Zenoh config
@@ -107,7 +108,8 @@ def check_exposure(cfg: Any, listen: list[str], *, from_file: bool) -> None:
     if not from_file:
         raise UsageError(
             f"refusing to serve on {', '.join(exposed)} without authentication",
-            hint="serve on loopback (the default), or give --zenoh-config with TLS client "
+            param="zenoh_config",
+            hint="serve on loopback (the default), or give zenoh_config with TLS client "
             "certificates or user/password over TLS (docs/remote.md)")
     plain = [e for e in exposed if not e.startswith(("tls/", "quic/"))]
     mtls = _get(cfg, "transport/link/tls/enable_mtls") is True
@@ -154,4 +156,5 @@ def open_session(*, listen: list[str] | None = None, connect: list[str] | None =
         raise RemoteError(f"could not open a Zenoh session on {where}: "
                           f"{str(exc).splitlines()[0][:200]}",
                           hint="is the port in use by another server? pick another "
-                          "(--listen tcp/127.0.0.1:PORT)" if serving else None) from None
+                          "(listen=tcp/127.0.0.1:PORT)" if serving else None,
+                          param="listen") from None

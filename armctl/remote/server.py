@@ -82,10 +82,11 @@ class ArmServer(Commands):
                  clock: Callable[[], float] = time.monotonic,
                  say: Callable[[str], None] | None = None) -> None:
         if not (0.005 <= hold_after <= 5.0):
-            raise UsageError(f"--hold-after must be 0.005..5 s, not {hold_after}")
+            raise UsageError(f"hold_after must be 0.005..5 s, not {hold_after}",
+                             param="hold_after")
         if not (hold_after < lease_ttl <= 600):
-            raise UsageError(f"--lease must be more than --hold-after and at most 600 s, "
-                             f"not {lease_ttl}")
+            raise UsageError(f"lease_ttl must be more than hold_after and at most 600 s, "
+                             f"not {lease_ttl}", param=("lease_ttl", "hold_after"))
         self.arm = arm
         self.session = session
         self.name = p.check_name(name)
@@ -130,7 +131,8 @@ class ArmServer(Commands):
         for r in s.liveliness().get(p.key(n, "alive"), timeout=0.3):
             if r.ok is not None:
                 raise UsageError(f"{n} is already served on the network",
-                                 hint="serve this arm under another --name")
+                                 hint="serve this arm under another name",
+                                 param="name")
         self._pub = s.declare_publisher(p.key(n, "state"))
         # callbacks, on Zenoh's threads: info and ctl are answered there at once (no bus); a
         # command is decoded, checked and queued for the arm's loop

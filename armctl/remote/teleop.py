@@ -87,16 +87,18 @@ class Mapping:
 
             if tuple(j.name for j in lcfg.joints) != leader_names or \
                     tuple(j.name for j in fcfg.joints) != follower_names:
-                raise UsageError("the --leader/--follower configs do not describe the served "
+                raise UsageError("the leader/follower configs do not describe the served "
                                  "arms (their joint names differ)",
-                                 hint="give the configs the arms are served with")
+                                 hint="give the configs the arms are served with",
+                                 param=("leader", "follower"))
             tm = TeleopMap(lcfg, fcfg, settings_for(lcfg, fcfg).links)
             self._map = tm.floats
             return
         self.shared = [n for n in follower_names if n in leader_names]
         if not self.shared:
-            raise UsageError("the leader and follower share no joint names",
-                             hint="give --leader and --follower configs with a [teleop] map")
+            raise UsageError("the two arms share no joint names",
+                             hint="give leader and follower configs with a [teleop] map",
+                             param=("leader", "follower"))
 
     def __call__(self, q: dict[str, float]) -> dict[str, float]:
         if self._map is not None:

@@ -169,7 +169,8 @@ class FollowSession(ViewSession):
             if sid not in ticks:
                 raise TelemetryError(f"the owner reads no position for servo {sid}: it drives "
                                      "another arm than this config's",
-                                     hint="give the view the owner's --config")
+                                     hint="give the view the owner's config",
+                                     param="config")
             lo, hi = self.arm.bus.register(sid, "present_position").bounds()
             v = ticks[sid]
             if type(v) is not int or not lo <= v <= hi:
@@ -187,7 +188,7 @@ class FollowSession(ViewSession):
                 raise TelemetryError(
                     f"{jc.name}: the telemetry says {math.degrees(v):.1f} deg, outside its range "
                     f"{math.degrees(jc.min_rad):.0f} .. {math.degrees(jc.max_rad):.0f} deg",
-                    hint="give the view the owner's --config")
+                    hint="give the view the owner's config", param="config")
         return q
 
     def _plan_angles(self, r: Reading, ids: Sequence[int]) -> np.ndarray | None:

@@ -33,7 +33,8 @@ class RemoteFollower:
         if tuple(remote.names) != tuple(arm.names):
             raise TelemetryError(
                 f"{remote.name} has joints {', '.join(remote.names)}, the view's config "
-                f"{', '.join(arm.names)}", hint="give the view the served arm's --config")
+                f"{', '.join(arm.names)}", hint="give the view the served arm's config",
+                param="config")
         self.remote = remote
         self.arm = arm
         self.port = remote.name

@@ -38,13 +38,14 @@ class SharedBus:
         wire = bus.sim
         if wire is None:
             raise UnsupportedError(
-                "--share works on the simulated bus only: a real port has one owner",
-                hint="add --dry-run (or use a backend = \"sim\" config); on a real arm start the "
-                "other command first: the view then follows it, read-only",
+                "share works on the simulated bus only: a real port has one owner",
+                hint="add dry_run=True (or use a backend = \"sim\" config); on a real arm start "
+                "the other command first: the view then follows it, read-only",
+                param=("share", "dry_run"),
             )
         if sys.platform == "win32":
-            raise UnsupportedError("--share needs pseudo-terminals, which Windows does not have",
-                                   hint="leave out --share")
+            raise UnsupportedError("share needs pseudo-terminals, which Windows does not have",
+                                   hint="leave out share", param="share")
         from armctl.bus.sim.pty import PtyServer
         from armctl.bus.sim.wire import SimWire
 

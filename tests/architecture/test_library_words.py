@@ -22,50 +22,22 @@ from tests.architecture.imports import modules, room
 
 OPTION = re.compile(r"(?<![\w-])--[a-z][a-z0-9]*(?:-[a-z0-9]+)*")
 
-# module -> options its raises may still name, and why. Kept, not fixed in this wave:
-_PINNED = "a test asserts on this wording"
-_NOT_OURS = "owned by another room's work in this wave (issue 20): a follow-up"
+# module -> options its raises may still name, and why. Each is a hint naming a whole armctl
+# command line to run; a library parameter is said by its name and carried on the error
+# (``ArmError.params``), the CLI spelling it as its option (``armctl.cli.app.in_cli_words``).
 _HINT = ("a hint naming the command to run (what to do is an armctl command line); not an "
          "option of the library call that raised")
-_RECORD = ("record/ (the brief's \"if quick\"): its checks still name the CLI's options; "
-           "not done in this wave")
-_LATER = ("the arm and calibration rooms' hints still name the CLI's option; a library caller "
-          "passes the parameter instead: to be said in library words, the CLI mapping it")
 ALLOWED: dict[str, dict[str, str]] = {
-    # the grasp's force: tests/physics/test_grasp.py pins "--force" on Arm.grasp(force=...)
-    "armctl.arm.grasp": {"--force": _PINNED},
-    "armctl.arm.connect": {"--port": _LATER, "--dry-run": _LATER},
     "armctl.calibration.flow": {"--check": _HINT, "--import-lerobot": _HINT,
-                                "--write-servo-limits": _LATER, "--zero-only": _HINT},
-    "armctl.calibration.hand": {"--dry-run": _LATER, "--hand": _LATER, "--hand-at": _LATER},
+                                "--zero-only": _HINT},
     "armctl.bus.sim.hand_remote": {"--hand": _HINT},
     "armctl.config.loader": {"--config": _HINT},
     "armctl.doctor.find_port": {"--unplug": _HINT, "--timeout": _HINT},
-    "armctl.doctor.servo_setup": {"--order": _NOT_OURS, "--all-baudrates": _HINT,
-                                  "--dry-run": _NOT_OURS},
+    "armctl.doctor.servo_setup": {"--all-baudrates": _HINT},
     "armctl.fileio": {"--output": _HINT},
-    "armctl.physics.world": {"--dry-run": _NOT_OURS, "--physics": _NOT_OURS},
-    "armctl.plan.motion": {"--duration": _NOT_OURS, "--path": _NOT_OURS},
-    "armctl.record.camera": {"--camera": _NOT_OURS, "--upgrade": _HINT},
-    "armctl.record.dataset": {"--task": _RECORD, "--episode-s": _RECORD, "--units": _RECORD},
-    "armctl.record.dataset_read": {"--episode": _RECORD},
-    "armctl.record.lerobot": {"--task": _RECORD, "--config": _HINT},
-    "armctl.record.recorder": {"--overwrite": _RECORD},
-    "armctl.record.replay": {"--speed": _RECORD},
-    # the CLI reports SessionSettings.check()'s own message: it relies on these spellings
-    "armctl.record.session": {"--episodes": _RECORD, "--episode-s": _RECORD,
-                              "--reset-s": _RECORD, "--task": _RECORD},
-    # tests/record/test_units.py pins "--robot-type koch_follower: the arm has no joint"
-    "armctl.record.units": {"--robot-type": _PINNED, "--units": _RECORD},
-    "armctl.remote.client": {"--name": _NOT_OURS},
-    "armctl.remote.net": {"--zenoh-config": _NOT_OURS, "--listen": _NOT_OURS},
-    "armctl.remote.server": {"--hold-after": _NOT_OURS, "--lease": _NOT_OURS,
-                             "--name": _NOT_OURS},
-    "armctl.remote.teleop": {"--leader": _NOT_OURS, "--follower": _NOT_OURS},
-    "armctl.view.follow": {"--config": _NOT_OURS},
-    "armctl.view.remote_source": {"--config": _NOT_OURS},
+    "armctl.record.camera": {"--upgrade": _HINT},
+    "armctl.record.lerobot": {"--config": _HINT},
     "armctl.view.row": {"--name": _HINT},
-    "armctl.view.share": {"--dry-run": _NOT_OURS, "--share": _NOT_OURS},
 }
 #: the rooms whose raises must name no option at all, whatever ALLOWED says
 STRICT_ROOMS = {"teleop"}
