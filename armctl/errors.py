@@ -123,9 +123,10 @@ class JointLimitError(KinematicsError):
 
     default_hint = "pick a target or angle that keeps every joint inside its range"
 
-    def __init__(self, message: str, *, joint: str | int | None = None, hint: str | None = None):
+    def __init__(self, message: str, *, joint: str | int | None = None, hint: str | None = None,
+                 param: str | Sequence[str] | None = None):
         self.joint = joint
-        super().__init__(message, hint=hint)
+        super().__init__(message, hint=hint, param=param)
 
 
 class WorkspaceError(KinematicsError):
@@ -149,12 +150,13 @@ class WorkspaceError(KinematicsError):
         time: float | None = None,
         position: Sequence[float] | None = None,
         hint: str | None = None,
+        param: str | Sequence[str] | None = None,
     ) -> None:
         self.point = point
         self.limit = limit
         self.time = time
         self.position = None if position is None else tuple(float(v) for v in position)
-        super().__init__(message, hint=hint)
+        super().__init__(message, hint=hint, param=param)
 
 
 class MotionError(ArmError):

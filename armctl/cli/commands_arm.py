@@ -242,7 +242,7 @@ def gripper(
         try:
             check_force(force)
         except ConfigError as exc:
-            raise UsageError(exc.message, hint=exc.hint) from None
+            raise UsageError(exc.message, hint=exc.hint, param=exc.params) from None
     with make_arm(st) as arm:
         if arm.config.gripper is None:
             raise UsageError(f"arm {arm.config.name!r} has no gripper joint",

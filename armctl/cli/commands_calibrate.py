@@ -183,7 +183,8 @@ def _source_text(cfg: ArmConfig) -> str:
         try:
             return read_text(cfg.path)  # the same checks as when it was loaded
         except UnreadableFile as exc:
-            raise CalibrationError(f"{cfg.path}: {exc.message}", hint=exc.hint or None) from None
+            raise CalibrationError(f"{cfg.path}: {exc.message}", hint=exc.hint or None,
+                                   param=exc.params) from None
     from importlib import resources
 
     return resources.files("armctl").joinpath("data/demo-arm.toml").read_text(encoding="utf-8")

@@ -73,7 +73,7 @@ def _settings(episodes: int, episode_s: float, reset_s: float, task: str, fps: i
     try:
         s.check()
     except ArmError as exc:
-        raise UsageError(exc.message, hint=exc.hint or None) from None
+        raise UsageError(exc.message, hint=exc.hint or None, param=exc.params) from None
     return s
 
 

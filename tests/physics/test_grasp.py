@@ -152,9 +152,28 @@ def test_a_bad_force_is_refused_before_anything_is_written(so101, force: float) 
 
     arm, _world = so101
     arm.bus.sim.clear_trace()
-    with pytest.raises(ConfigError, match="--force"):
+    with pytest.raises(ConfigError, match=r"^force must be a percentage above 0 and at most "
+                       r"100, not .*; e\.g\. force=30 ") as info:
         arm.grasp(force=force)
+    assert info.value.params == ("force",)  # the library's word; the CLI says --force
     assert not [i for i in arm.bus.sim.instructions() if i.instruction != "read"]
+
+
+@pytest.mark.parametrize("force", ["0", "101", "nan"])
+def test_cli_a_bad_force_names_the_option(tmp_path, force: str) -> None:
+    """The library says ``force``; ``gripper close --force`` says ``--force``, exit 2."""
+    from typer.testing import CliRunner
+
+    from armctl.cli.main import app
+
+    cfg = so101_file(tmp_path)
+    res = CliRunner().invoke(app, ["--config", cfg, "--dry-run", "--physics", "gripper",
+                                   "close", "--force", force])
+    assert res.exit_code == 2, res.output
+    last = res.output.strip().splitlines()[-1]
+    assert last.startswith("armctl: error: --force must be a percentage above 0 and at most "
+                           "100, not "), last
+    assert "; e.g. --force 30 (the config's [gripper] force_pct is the default)" in last
 
 
 def test_cli_gripper_close_reports_the_catch(tmp_path) -> None:

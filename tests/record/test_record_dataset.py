@@ -103,7 +103,7 @@ def test_a_mismatched_dataset_is_refused_and_left_as_it_was(tmp_path: Path, args
     ("front=/dev/no-such-video", 6, "is not a V4L2 capture device"),
     ("front", 2, "is not NAME=DEVICE"),
     ("front=sim:63x48@30", 2, "not a usable frame size"),
-    ("front=sim:64x48@0", 2, "not a camera rate"),
+    ("front=sim:64x48@0", 2, "--camera front: 0 fps is not a frame rate (1..240)"),
 ])
 def test_a_bad_camera_is_one_line_and_nothing_is_written(tmp_path: Path, camera: str,
                                                          code: int, said: str) -> None:

@@ -212,19 +212,19 @@ def test_an_arms_angles_in_lerobots_units(data: dict[str, dict[str, int]], mode:
 
 
 def test_a_robot_type_with_other_joints_is_refused() -> None:
-    # the Koch config: its geometry is segments, so a joint may be renamed (the SO-101's URDF
-    # names its joints, and the loader refuses a config joint the URDF lacks)
-    text = (ROOT / "config" / "koch.toml").read_text().replace(
-        'backend = "dynamixel"', 'backend = "sim"\nfamily = "dynamixel"')
-    text = text.replace('name = "wrist_roll"', 'name = "x"').replace("wrist_roll = 0", "x = 0")
-    assert 'name = "x"' in text and "x = 0" in text
-    cfg = config.loads(text)
-    with pytest.raises(ConfigError, match=r"--robot-type koch_follower: the arm has no joint "
-                       r"'wrist_roll' \(LeRobot's koch_follower has shoulder_pan, "):
+    # a planar arm: its geometry is segments, its joints named as its own (the SO-101's and,
+    # since it ships a URDF, the Koch's loader refuses a config joint the URDF lacks, so a
+    # renamed joint of theirs no longer loads)
+    cfg = config.loads((ROOT / "config" / "planar-3link.toml").read_text())
+    assert [j.name for j in cfg.joints] == ["shoulder", "elbow", "wrist"]
+    with pytest.raises(ConfigError, match=r"^robot_type koch_follower: the arm has no joint "
+                       r"'shoulder_pan' \(LeRobot's koch_follower has shoulder_pan, ") as info:
         units.unit_map(cfg, "koch_follower", "range")
+    assert info.value.params == ("robot_type",)  # the CLI spells it --robot-type
     um = units.unit_map(cfg, "my_arm", "degrees")  # an unknown type keeps the config's names
-    assert um.feature_names[4] == "x.pos" and um.modes["gripper"] == "range_0_100"
-    assert um.modes["x"] == "degrees"
+    assert um.feature_names == ["shoulder.pos", "elbow.pos", "wrist.pos"]
+    assert um.modes == {"shoulder": "degrees", "elbow": "degrees", "wrist": "degrees"}
+    assert units.unit_map(cfg, "my_arm", "range").modes["wrist"] == "range_m100_100"
 
 
 def test_values_outside_lerobots_bounds_are_refused_not_clipped() -> None:
