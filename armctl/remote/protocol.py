@@ -25,6 +25,7 @@ Key expressions under the arm's name (``lab/arm1``):
 from __future__ import annotations
 
 import math
+import re
 from typing import Annotated, Any, Literal
 
 import msgspec
@@ -286,10 +287,18 @@ _KNOWN.update({c.__name__: c for c in (ProtocolError, RemoteError, StaleStateErr
                                        ControlHeldError, LeaseLostError)})
 
 
+#: the parameter names an error reply may carry (anything else is dropped, not spelled)
+_PARAM = re.compile(r"[a-z][a-z0-9_]{0,39}")
+MAX_PARAMS = 8
+
+
 def error_info(exc: ArmError) -> dict[str, Any]:
-    """An armctl error as a reply: its type (by name), message, hint and exit code."""
+    """An armctl error as a reply: its type (by name), message, hint and exit code, and the
+    parameters it names (``ArmError.params``: the client's CLI spells them as its options)."""
     out: dict[str, Any] = {"type": type(exc).__name__, "message": exc.message, "hint": exc.hint,
                            "exit_code": exc.exit_code}
+    if exc.params:
+        out["params"] = list(exc.params)
     for attr in ("joint", "servo_id"):
         v = getattr(exc, attr, None)
         if isinstance(v, (int, str)):
@@ -307,7 +316,11 @@ def error_from(info: Any, server: str) -> ArmError:
     message = str(info.get("message", "error"))[:2000]
     hint = info.get("hint")
     exc = cls.__new__(cls)
-    ArmError.__init__(exc, message, hint=str(hint)[:1000] if isinstance(hint, str) else None)
+    params = info.get("params")
+    named = tuple(params) if isinstance(params, list) and len(params) <= MAX_PARAMS and all(
+        isinstance(n, str) and _PARAM.fullmatch(n) for n in params) else ()
+    ArmError.__init__(exc, message, hint=str(hint)[:1000] if isinstance(hint, str) else None,
+                      param=named)
     for attr in ("joint", "servo_id", "path", "key", "point", "limit", "time", "position"):
         setattr(exc, attr, None)
     exc.__dict__.setdefault("flags", ())

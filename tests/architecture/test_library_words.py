@@ -76,6 +76,34 @@ def test_the_library_raises_no_command_line_option() -> None:
     assert not stale, "fixed: drop from ALLOWED:\n" + "\n".join(stale)
 
 
+def _params(call: ast.Call) -> list[str]:
+    """The names a raise's ``param=`` gives (a string, or a tuple of them)."""
+    for kw in call.keywords:
+        if kw.arg == "param":
+            items = kw.value.elts if isinstance(kw.value, (ast.Tuple, ast.List)) else [kw.value]
+            return [i.value for i in items
+                    if isinstance(i, ast.Constant) and isinstance(i.value, str)]
+    return []
+
+
+def test_a_raise_names_the_parameters_it_carries() -> None:
+    """``param="episode_s"`` is what the CLI spells as ``--episode-s``: the raise's text says
+    ``episode_s`` where the option belongs, or the CLI would have nothing to spell (and the
+    library's reader no name to look for)."""
+    bad, seen = [], 0
+    for name, path in modules().items():
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call):
+                text = " ".join(_strings(node.exc))
+                for p in _params(node.exc):
+                    seen += 1
+                    if not re.search(rf"(?<![\w.-]){re.escape(p)}(?![\w-])", text):
+                        bad.append(f"{name}:{node.lineno} carries {p!r} but does not say it")
+    assert seen >= 30, "the library no longer carries its parameters on its errors?"
+    assert not bad, "\n".join(bad)
+
+
 def test_the_check_sees_a_raise_naming_an_option() -> None:
     """The detector itself: an option in an f-string of a raise is found, a negative number and
     a word with dashes are not."""

@@ -61,6 +61,7 @@ def test_oversized_is_refused_before_parsing() -> None:
     errors.BusTimeoutError("servo 3 did not answer", servo_id=3),
     errors.WorkspaceError("below the floor", point="the tip"),
     p.ControlHeldError("held by x"),
+    errors.MotionError("too short", hint="leave duration out", param="duration"),
 ])
 def test_errors_cross_the_wire_as_their_own_type(exc: errors.ArmError) -> None:
     info = json.loads(p.encode(p.error_info(exc)))
@@ -70,6 +71,19 @@ def test_errors_cross_the_wire_as_their_own_type(exc: errors.ArmError) -> None:
     assert back.exit_code == exc.exit_code and str(back) == str(exc)
     assert getattr(back, "joint", None) == getattr(exc, "joint", None)
     assert getattr(back, "servo_id", None) == getattr(exc, "servo_id", None)
+    assert back.params == exc.params  # the client's CLI spells them as its options
+
+
+@pytest.mark.parametrize("params", ["duration", ["--duration"], ["a b"], ["x" * 41], [3],
+                                    ["p"] * 9])
+def test_a_reply_s_parameters_are_checked(params: Any) -> None:
+    """Only a short list of plain identifiers is spelled; anything else from the wire is
+    dropped, the message kept."""
+    back = p.error_from({"type": "MotionError", "message": "x", "params": params}, "lab/arm1")
+    assert back.params == () and back.message == "x"
+    ok = p.error_from({"type": "MotionError", "message": "x", "params": ["duration", "path"]},
+                      "lab/arm1")
+    assert ok.params == ("duration", "path")
 
 
 def test_an_unknown_error_type_is_a_remote_error() -> None:
