@@ -10,7 +10,8 @@ catch them generically too.
 
 ``params``: the library speaks its own words, a front end adds its own. An error whose message
 (or hint) names a parameter of the call that raised, or a setting (``episode_s``, ``force``),
-carries that name (``param="episode_s"``, or a tuple of names); a front end that calls the
+carries that name (``param="episode_s"``, or a tuple of names; a class whose ``default_hint``
+names one says so in ``params``); a front end that calls the
 parameter something else replaces each whole-word occurrence of the name with its own spelling
 (the CLI: ``episode_s`` -> ``--episode-s``, ``force=30`` -> ``--force 30``; see
 ``armctl.cli.app.in_cli_words``). So such a message uses the bare name exactly where a front
@@ -28,13 +29,14 @@ class ArmError(Exception):
 
     exit_code: int = 1
     default_hint: str = ""
-    params: tuple[str, ...] = ()  # also for one built without __init__ (a remote reply)
+    #: the parameters ``default_hint`` names; also for one built without __init__ (a reply)
+    params: tuple[str, ...] = ()
 
     def __init__(self, message: str, *, hint: str | None = None,
                  param: str | Sequence[str] | None = None) -> None:
         self.message = message
         self.hint = self.default_hint if hint is None else hint
-        self.params = _names(param)
+        self.params = type(self).params if param is None else _names(param)
         super().__init__(message)
 
     def __str__(self) -> str:
@@ -254,7 +256,8 @@ class ReadOnlyBusError(ArmError):
     and the backends read an ``OSError`` from the serial port as a port that vanished."""
 
     exit_code = 6
-    default_hint = "a dry run only reads the real port; run without --dry-run to change it"
+    default_hint = "a dry run only reads the real port; run without dry_run to change it"
+    params = ("dry_run",)
 
     def __init__(
         self, message: str, *, servo_id: int | None = None, hint: str | None = None,

@@ -253,7 +253,8 @@ class RemoteError(BusError):
     Exit code 6, like a servo bus that vanished: the link to the arm is gone."""
 
     default_hint = "check that `armctl serve` runs for that name and is reachable " \
-        "(ARMCTL_ZENOH_CONNECT, --zenoh-config; docs/remote.md)"
+        "(ARMCTL_ZENOH_CONNECT, zenoh_config; docs/remote.md)"
+    params = ("zenoh_config",)
 
 
 class StaleStateError(RemoteError):

@@ -3,13 +3,15 @@ raise a message naming a command-line option (``--hz``), and the calibration gat
 
 Read from the source (the AST), like the other architecture rules. A library error names what is
 wrong and what to do in the library's terms (a parameter, a config key); the CLI checks its
-options first with the same ``armctl.bounds`` and says ``--hz`` itself, or adds its spelling of a
-switch an error names (``CalibrationError.override`` -> ``--allow-uncalibrated``).
+options first with the same ``armctl.bounds`` and says ``--hz`` itself, or spells a parameter the
+error carries (``ArmError.params``: ``episode_s`` -> ``--episode-s``) or a switch it names
+(``CalibrationError.override`` -> ``--allow-uncalibrated``) as its option.
 
 What this reads: the string literals (f-string parts included) inside each ``raise X(...)``
-outside ``armctl/cli``. Text built elsewhere and passed in by a variable is not seen; the test is
-a floor, not a proof. The allow-list below says why each remaining case stays; it may only
-shrink (an entry that no longer occurs fails, so it is dropped when fixed).
+and each error class's ``default_hint`` outside ``armctl/cli``. Text built elsewhere and passed
+in by a variable is not seen; the test is a floor, not a proof. The allow-list below says why
+each remaining case stays; it may only shrink (an entry that no longer occurs fails, so it is
+dropped when fixed).
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ ALLOWED: dict[str, dict[str, str]] = {
     "armctl.config.loader": {"--config": _HINT},
     "armctl.doctor.find_port": {"--unplug": _HINT, "--timeout": _HINT},
     "armctl.doctor.servo_setup": {"--all-baudrates": _HINT},
+    "armctl.errors": {"--all-baudrates": _HINT},  # BusTimeoutError: armctl scan --all-baudrates
     "armctl.fileio": {"--output": _HINT},
     "armctl.record.camera": {"--upgrade": _HINT},
     "armctl.record.lerobot": {"--config": _HINT},
@@ -57,8 +60,14 @@ def options_raised() -> dict[str, dict[str, int]]:
             continue
         tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
         for node in ast.walk(tree):
+            said: ast.AST | None = None
             if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call):
-                for text in _strings(node.exc):
+                said = node.exc
+            elif isinstance(node, ast.Assign) and any(  # an error class's default hint
+                    isinstance(t, ast.Name) and t.id == "default_hint" for t in node.targets):
+                said = node.value
+            if said is not None:
+                for text in _strings(said):
                     for opt in OPTION.findall(text):
                         found.setdefault(name, {}).setdefault(opt, node.lineno)
     return found

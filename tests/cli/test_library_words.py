@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 
 from armctl.cli.app import in_cli_words, options_of
 from armctl.cli.main import app
-from armctl.errors import ConfigError, MotionError, UsageError
+from armctl.errors import ConfigError, MotionError, ReadOnlyBusError, UsageError
 from armctl.record.session import SessionSettings
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -116,3 +116,19 @@ def test_a_bad_camera_names_the_option(tmp_path: Path) -> None:
     assert res.exit_code == 2, res.output
     assert res.output.strip().splitlines()[-1] == (
         "armctl: error: --camera front is given twice; give each one a name of its own")
+
+
+def test_a_default_hint_s_parameter_is_spelled_too() -> None:
+    """``ReadOnlyBusError``'s hint says ``dry_run``: the class carries it (``params``), so the
+    CLI says ``--dry-run``; a remote error's ``zenoh_config`` likewise."""
+    from armctl.remote.protocol import RemoteError
+
+    err = ReadOnlyBusError("write of goal_position refused")
+    assert str(err) == ("write of goal_position refused; a dry run only reads the real port; "
+                        "run without dry_run to change it")
+    assert in_cli_words(err, _ctx()) == ("write of goal_position refused; a dry run only reads "
+                                         "the real port; run without --dry-run to change it")
+    assert ReadOnlyBusError("x", param=()).params == ()  # a given param= replaces the class's
+    group = Context(Command("armctl", params=[Option(["--zenoh-config", "zenoh_config"])]))
+    text = in_cli_words(RemoteError("no server answers as lab/arm1"), group)
+    assert text.endswith("(ARMCTL_ZENOH_CONNECT, --zenoh-config; docs/remote.md)"), text
