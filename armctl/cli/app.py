@@ -26,9 +26,11 @@ from armctl.interrupts import Interrupted, shielded
 try:  # typer >= 0.20 carries its own copy of click
     from typer._click import exceptions as click_exc
     from typer._click.core import Context as ClickContext
+    from typer._click.globals import get_current_context
 except ImportError:  # pragma: no cover - older typer, on click itself
     from click import exceptions as click_exc  # type: ignore
     from click.core import Context as ClickContext  # type: ignore
+    from click.globals import get_current_context  # type: ignore
 
 #: the library's switches an error may name (``CalibrationError.override``), as the command
 #: line spells them: the library says what is wrong in its own words, the CLI adds its option
@@ -341,13 +343,7 @@ F = TypeVar("F", bound=Callable[..., Any])
 def _current(ctx: ClickContext | None) -> ClickContext | None:
     """The context of the command that ran (its options), if a command's argument did not
     hand it over."""
-    if ctx is not None:
-        return ctx
-    try:
-        from typer._click.globals import get_current_context
-    except ImportError:  # pragma: no cover - older typer, on click itself
-        from click.globals import get_current_context  # type: ignore
-    return get_current_context(silent=True)
+    return ctx if ctx is not None else get_current_context(silent=True)
 
 
 def user_errors(fn: F) -> F:
