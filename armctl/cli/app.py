@@ -54,7 +54,8 @@ def options_of(ctx: ClickContext | None) -> dict[str, str]:
 
 
 def _spell(text: str, name: str, option: str) -> str:
-    word = rf"(?<![\w.-]){re.escape(name)}(?![\w-])"
+    # a whole word: not part of a longer name, a dotted key (bus.port), a dashed word or a path
+    word = rf"(?<![\w./-]){re.escape(name)}(?![\w/-]|\.\w)"
     text = re.sub(word + "=True(?![\\w-])", lambda _m: option, text)
     text = re.sub(word + "=", lambda _m: option + " ", text)
     return re.sub(word, lambda _m: option, text)

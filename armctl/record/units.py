@@ -176,7 +176,8 @@ class UnitMap:
                 raise ConfigError(
                     f"{where}: {m.name}.pos is {col[row]:.6g} at frame {row}, outside "
                     f"{lo:g}..{hi:g} ({m.mode}); nothing was moved",
-                    hint="the dataset is not of this arm, or not in these units",
+                    hint="the dataset is not of this arm, or was recorded otherwise (pass its "
+                    "units=...)",
                     param="units")
             out[:, k] = np.rint(unnormalize(m, col)).astype(np.int64)
         return out

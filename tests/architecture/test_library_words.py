@@ -107,7 +107,7 @@ def test_a_raise_names_the_parameters_it_carries() -> None:
                 text = " ".join(_strings(node.exc))
                 for p in _params(node.exc):
                     seen += 1
-                    if not re.search(rf"(?<![\w.-]){re.escape(p)}(?![\w-])", text):
+                    if not re.search(rf"(?<![\w./-]){re.escape(p)}(?![\w/-]|\.\w)", text):
                         bad.append(f"{name}:{node.lineno} carries {p!r} but does not say it")
     assert seen >= 30, "the library no longer carries its parameters on its errors?"
     assert not bad, "\n".join(bad)

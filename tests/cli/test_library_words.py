@@ -53,13 +53,13 @@ def test_a_parameter_is_spelled_as_the_commands_option() -> None:
 
 
 def test_a_flag_a_word_inside_another_and_a_parameter_without_an_option() -> None:
-    err = UsageError("the name is taken (bus.name, name_x, a-name); add dry_run=True, or pass "
-                     "name=NAME", param=("dry_run", "name", "lease_ttl", "speed"))
+    err = UsageError("the name is taken (bus.name, name_x, a-name, /srv/name/x, name.csv); add "
+                     "dry_run=True, or pass name=NAME", param=("dry_run", "name", "lease_ttl"))
     text = in_cli_words(err, _ctx())
     # every whole word is spelled (so a message says the name only where the option belongs);
-    # a dotted key, a longer identifier and a dashed word are not the parameter
-    assert text == ("the --name is taken (bus.name, name_x, a-name); add --dry-run, or pass "
-                    "--name NAME")
+    # a dotted key, a longer identifier, a dashed word and a path are not the parameter
+    assert text == ("the --name is taken (bus.name, name_x, a-name, /srv/name/x, name.csv); add "
+                    "--dry-run, or pass --name NAME")
     # lease_ttl: the option does not carry its name (SPELLED); speed: this command has none
     err = UsageError("lease_ttl must exceed hold_after; speed too", param=("lease_ttl", "speed"))
     assert in_cli_words(err, _ctx()) == "--lease must exceed hold_after; speed too"
