@@ -3,13 +3,15 @@ raise a message naming a command-line option (``--hz``), and the calibration gat
 
 Read from the source (the AST), like the other architecture rules. A library error names what is
 wrong and what to do in the library's terms (a parameter, a config key); the CLI checks its
-options first with the same ``armctl.bounds`` and says ``--hz`` itself, or adds its spelling of a
-switch an error names (``CalibrationError.override`` -> ``--allow-uncalibrated``).
+options first with the same ``armctl.bounds`` and says ``--hz`` itself, or spells a parameter the
+error carries (``ArmError.params``: ``episode_s`` -> ``--episode-s``) or a switch it names
+(``CalibrationError.override`` -> ``--allow-uncalibrated``) as its option.
 
 What this reads: the string literals (f-string parts included) inside each ``raise X(...)``
-outside ``armctl/cli``. Text built elsewhere and passed in by a variable is not seen; the test is
-a floor, not a proof. The allow-list below says why each remaining case stays; it may only
-shrink (an entry that no longer occurs fails, so it is dropped when fixed).
+and each error class's ``default_hint`` outside ``armctl/cli``. Text built elsewhere and passed
+in by a variable is not seen; the test is a floor, not a proof. The allow-list below says why
+each remaining case stays; it may only shrink (an entry that no longer occurs fails, so it is
+dropped when fixed).
 """
 
 from __future__ import annotations
@@ -22,50 +24,23 @@ from tests.architecture.imports import modules, room
 
 OPTION = re.compile(r"(?<![\w-])--[a-z][a-z0-9]*(?:-[a-z0-9]+)*")
 
-# module -> options its raises may still name, and why. Kept, not fixed in this wave:
-_PINNED = "a test asserts on this wording"
-_NOT_OURS = "owned by another room's work in this wave (issue 20): a follow-up"
+# module -> options its raises may still name, and why. Each is a hint naming a whole armctl
+# command line to run; a library parameter is said by its name and carried on the error
+# (``ArmError.params``), the CLI spelling it as its option (``armctl.cli.app.in_cli_words``).
 _HINT = ("a hint naming the command to run (what to do is an armctl command line); not an "
          "option of the library call that raised")
-_RECORD = ("record/ (the brief's \"if quick\"): its checks still name the CLI's options; "
-           "not done in this wave")
-_LATER = ("the arm and calibration rooms' hints still name the CLI's option; a library caller "
-          "passes the parameter instead: to be said in library words, the CLI mapping it")
 ALLOWED: dict[str, dict[str, str]] = {
-    # the grasp's force: tests/physics/test_grasp.py pins "--force" on Arm.grasp(force=...)
-    "armctl.arm.grasp": {"--force": _PINNED},
-    "armctl.arm.connect": {"--port": _LATER, "--dry-run": _LATER},
     "armctl.calibration.flow": {"--check": _HINT, "--import-lerobot": _HINT,
-                                "--write-servo-limits": _LATER, "--zero-only": _HINT},
-    "armctl.calibration.hand": {"--dry-run": _LATER, "--hand": _LATER, "--hand-at": _LATER},
+                                "--zero-only": _HINT},
     "armctl.bus.sim.hand_remote": {"--hand": _HINT},
     "armctl.config.loader": {"--config": _HINT},
     "armctl.doctor.find_port": {"--unplug": _HINT, "--timeout": _HINT},
-    "armctl.doctor.servo_setup": {"--order": _NOT_OURS, "--all-baudrates": _HINT,
-                                  "--dry-run": _NOT_OURS},
+    "armctl.doctor.servo_setup": {"--all-baudrates": _HINT},
+    "armctl.errors": {"--all-baudrates": _HINT},  # BusTimeoutError: armctl scan --all-baudrates
     "armctl.fileio": {"--output": _HINT},
-    "armctl.physics.world": {"--dry-run": _NOT_OURS, "--physics": _NOT_OURS},
-    "armctl.plan.motion": {"--duration": _NOT_OURS, "--path": _NOT_OURS},
-    "armctl.record.camera": {"--camera": _NOT_OURS, "--upgrade": _HINT},
-    "armctl.record.dataset": {"--task": _RECORD, "--episode-s": _RECORD, "--units": _RECORD},
-    "armctl.record.dataset_read": {"--episode": _RECORD},
-    "armctl.record.lerobot": {"--task": _RECORD, "--config": _HINT},
-    "armctl.record.recorder": {"--overwrite": _RECORD},
-    "armctl.record.replay": {"--speed": _RECORD},
-    # the CLI reports SessionSettings.check()'s own message: it relies on these spellings
-    "armctl.record.session": {"--episodes": _RECORD, "--episode-s": _RECORD,
-                              "--reset-s": _RECORD, "--task": _RECORD},
-    # tests/record/test_units.py pins "--robot-type koch_follower: the arm has no joint"
-    "armctl.record.units": {"--robot-type": _PINNED, "--units": _RECORD},
-    "armctl.remote.client": {"--name": _NOT_OURS},
-    "armctl.remote.net": {"--zenoh-config": _NOT_OURS, "--listen": _NOT_OURS},
-    "armctl.remote.server": {"--hold-after": _NOT_OURS, "--lease": _NOT_OURS,
-                             "--name": _NOT_OURS},
-    "armctl.remote.teleop": {"--leader": _NOT_OURS, "--follower": _NOT_OURS},
-    "armctl.view.follow": {"--config": _NOT_OURS},
-    "armctl.view.remote_source": {"--config": _NOT_OURS},
+    "armctl.record.camera": {"--upgrade": _HINT},
+    "armctl.record.lerobot": {"--config": _HINT},
     "armctl.view.row": {"--name": _HINT},
-    "armctl.view.share": {"--dry-run": _NOT_OURS, "--share": _NOT_OURS},
 }
 #: the rooms whose raises must name no option at all, whatever ALLOWED says
 STRICT_ROOMS = {"teleop"}
@@ -85,8 +60,14 @@ def options_raised() -> dict[str, dict[str, int]]:
             continue
         tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
         for node in ast.walk(tree):
+            said: ast.AST | None = None
             if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call):
-                for text in _strings(node.exc):
+                said = node.exc
+            elif isinstance(node, ast.Assign) and any(  # an error class's default hint
+                    isinstance(t, ast.Name) and t.id == "default_hint" for t in node.targets):
+                said = node.value
+            if said is not None:
+                for text in _strings(said):
                     for opt in OPTION.findall(text):
                         found.setdefault(name, {}).setdefault(opt, node.lineno)
     return found
@@ -102,6 +83,34 @@ def test_the_library_raises_no_command_line_option() -> None:
     stale = [f"{mod}: {opt}" for mod, opts in ALLOWED.items() for opt in opts
              if opt not in found.get(mod, {})]
     assert not stale, "fixed: drop from ALLOWED:\n" + "\n".join(stale)
+
+
+def _params(call: ast.Call) -> list[str]:
+    """The names a raise's ``param=`` gives (a string, or a tuple of them)."""
+    for kw in call.keywords:
+        if kw.arg == "param":
+            items = kw.value.elts if isinstance(kw.value, (ast.Tuple, ast.List)) else [kw.value]
+            return [i.value for i in items
+                    if isinstance(i, ast.Constant) and isinstance(i.value, str)]
+    return []
+
+
+def test_a_raise_names_the_parameters_it_carries() -> None:
+    """``param="episode_s"`` is what the CLI spells as ``--episode-s``: the raise's text says
+    ``episode_s`` where the option belongs, or the CLI would have nothing to spell (and the
+    library's reader no name to look for)."""
+    bad, seen = [], 0
+    for name, path in modules().items():
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call):
+                text = " ".join(_strings(node.exc))
+                for p in _params(node.exc):
+                    seen += 1
+                    if not re.search(rf"(?<![\w./-]){re.escape(p)}(?![\w/-]|\.\w)", text):
+                        bad.append(f"{name}:{node.lineno} carries {p!r} but does not say it")
+    assert seen >= 30, "the library no longer carries its parameters on its errors?"
+    assert not bad, "\n".join(bad)
 
 
 def test_the_check_sees_a_raise_naming_an_option() -> None:
