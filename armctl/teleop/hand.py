@@ -1,12 +1,14 @@
-"""The teleop dry run's scripted hand: it moves the emulated leader (``teleop --dry-run``)."""
+"""The teleop and record dry runs' scripted hand: it moves the emulated leader (``teleop
+--dry-run``, ``record --dry-run``) with the one scripted hand of the simulated bus
+(``armctl.bus.sim.hand``, the same that ``sim-bus --hand`` and ``calibrate --hand`` use): this
+module only says, from the arm's joints, where the hand may take each servo."""
 
 from __future__ import annotations
 
 import math
 from typing import TYPE_CHECKING
 
-import numpy as np
-
+from armctl.bus.sim.hand import Hand, Span, leader_pose
 from armctl.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -15,8 +17,11 @@ if TYPE_CHECKING:
 
 class ScriptedHand:
     """The dry run's person: picks the emulated leader up where it rests and moves it along a
-    smooth, slow motion (each joint a sine around the middle of its range), by setting the
-    servos' positions. Without a trace: a dry run may last hours."""
+    smooth, slow motion (``leader_pose``: each joint a sine around the middle of its usable
+    range, the same motion in angle whichever way its ticks count), by turning the servos'
+    horns. Without a
+    trace: a dry run may last hours. A spring-back gripper (powered, weakly) is squeezed like
+    the limp joints."""
 
     def __init__(self, leader: Arm, amplitude: float = 0.35, period: float = 6.0) -> None:
         self.leader = leader
@@ -24,28 +29,30 @@ class ScriptedHand:
         if wire is None:
             raise ConfigError("the scripted hand needs the simulated bus")
         wire.record_trace = False
-        self.servos = [wire.servo(sid) for sid in leader.joints.ids]
-        jm = leader.joints
-        self.mid = (jm.lower + jm.upper) / 2
-        self.amp = amplitude * (jm.upper - jm.lower) / 2
+        self.wire = wire
+        self.amplitude = amplitude
         self.period = period
-        self.phase = np.linspace(0.0, math.pi, len(self.servos))
+        gripper = leader.config.gripper
+        self.weak = ([leader.joints.ids[leader.joints.index(gripper.name)]]
+                     if gripper is not None else [])
         self.t0: float | None = None
-        self.start: np.ndarray | None = None
+        self.hand: Hand | None = None
 
-    def pose(self, t: float) -> np.ndarray:
-        if self.t0 is None or self.start is None:
-            self.t0 = t
-            self.start = np.clip(self.leader.read_vector(), self.leader.joints.lower,
-                                 self.leader.joints.upper)
-        s = t - self.t0
-        w = math.tau * s / self.period
-        ease = 0.5 - 0.5 * math.cos(math.pi * min(1.0, s / 3.0))  # from where it rests
-        motion = self.mid + self.amp * np.sin(w + self.phase) * np.sin(w / 3 + 1.0)
-        return self.start + ease * (motion - self.start)
+    def spans(self) -> list[Span]:
+        """Each joint's usable range in ticks, its home where the horn is now (inside that
+        range), and its sense the sign of ticks per radian."""
+        jm = self.leader.joints
+        a, b = jm.raw_ticks(jm.lower), jm.raw_ticks(jm.upper)
+        out = []
+        for k, sid in enumerate(jm.ids):
+            lo, hi = math.ceil(min(a[k], b[k])), math.floor(max(a[k], b[k]))
+            here = self.wire.servo(sid).get("present_position")
+            out.append(Span(sid, lo, hi, min(max(here, lo), hi),
+                            sense=1 if jm.sign[k] * jm.scale[k] > 0 else -1))
+        return out
 
     def __call__(self, t: float) -> None:
-        jm = self.leader.joints
-        ticks = jm.raw_ticks(self.pose(t))
-        for servo, tk in zip(self.servos, ticks, strict=True):
-            servo.set("present_position", round(float(tk)))
+        if self.hand is None or self.t0 is None:  # the first call: the hand takes hold
+            self.t0 = t
+            self.hand = Hand(self.wire, self.spans(), weak=self.weak)
+        self.hand.place(leader_pose(self.hand.spans, t - self.t0, self.amplitude, self.period))

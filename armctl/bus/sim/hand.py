@@ -10,10 +10,14 @@ Two ways of moving, both in encoder ticks (the bus knows nothing of angles or ge
 * ``leader_pose``: a slow, smooth motion of every joint at once inside its span, as a person
   moves a leader arm during teleop.
 
-The hand only turns a servo whose torque is off: a real hand cannot turn a servo that holds its
-position, and a test that forgot to switch torque off must see the joint not move. ``HandThread``
-runs a hand on the wire's (real) clock beside ``armctl sim-bus``, so another process sees the
-arm move through the pty.
+The hand only turns a servo whose torque is off, or one named ``weak`` (a leader's spring-back
+gripper: powered, but held so gently that fingers squeeze it): a real hand cannot turn a servo
+that holds its position, and a test that forgot to switch torque off must see the joint not move.
+``HandThread`` runs a hand on the wire's (real) clock beside ``armctl sim-bus``, so another
+process sees the arm move through the pty.
+
+This is the one scripted hand: ``armctl.teleop.hand.ScriptedHand`` (the teleop and record dry
+runs' leader) builds its spans from the arm's joints and moves them with ``leader_pose``.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from __future__ import annotations
 import itertools
 import math
 import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass
 
 from armctl.bus.sim.wire import SimWire
@@ -33,33 +37,41 @@ SWEEP_TICKS_S = 512.0
 
 @dataclass(frozen=True)
 class Span:
-    """One joint for the hand: its servo, the ends it may be taken to and its home (ticks)."""
+    """One joint for the hand: its servo, the ends it may be taken to and its home (ticks).
+    ``sense``: which way ``leader_pose``'s motion first turns the horn (+1 towards ``hi``, -1
+    towards ``lo``): a joint whose ticks count against its angle then moves as its twin does."""
 
     servo_id: int
     lo: int
     hi: int
     home: int
+    sense: int = 1
 
     def __post_init__(self) -> None:
         if not self.lo <= self.home <= self.hi:
             raise ValueError(f"servo {self.servo_id}: home {self.home} outside "
                              f"{self.lo}..{self.hi}")
+        if self.sense not in (1, -1):
+            raise ValueError(f"servo {self.servo_id}: sense {self.sense} is not +1 or -1")
 
 
 class Hand:
-    """Turns the servos of ``wire`` (torque off only). ``spans``: the joints it may move."""
+    """Turns the servos of ``wire`` (torque off, or ``weak``). ``spans``: the joints it may
+    move."""
 
-    def __init__(self, wire: SimWire, spans: Sequence[Span]) -> None:
+    def __init__(self, wire: SimWire, spans: Sequence[Span], weak: Collection[int] = ()) -> None:
         self.wire = wire
         self.spans = list(spans)
+        self.weak = frozenset(weak)
         self.skipped: set[int] = set()  # servos it found holding torque (not moved)
 
     def place(self, targets: dict[int, float]) -> None:
-        """Put each servo's horn at ``targets[id]`` ticks, where its torque is off."""
+        """Put each servo's horn at ``targets[id]`` ticks, where its torque is off (or it is
+        ``weak``)."""
         with self.wire.lock:
             for sid, ticks in targets.items():
                 servo = self.wire.servo(sid)
-                if servo.torque_on:
+                if servo.torque_on and sid not in self.weak:
                     self.skipped.add(sid)
                     continue
                 servo.set("present_position", round(ticks))
@@ -121,15 +133,17 @@ def sweep_steps(spans: Sequence[Span], step_ticks: float = 40.0) -> Iterator[dic
 def leader_pose(spans: Sequence[Span], t: float, amplitude: float = 0.35,
                 period_s: float = 6.0) -> dict[int, float]:
     """Where the hand holds each joint ``t`` seconds in: a sine around the middle of its span
-    (``amplitude`` of the half-span, the joints out of phase), eased in from home over the
-    first 3 s; always inside every span (a blend of two points inside it)."""
+    (``amplitude`` of the half-span, the joints out of phase, each first turning its ``sense``
+    way), eased in from home over the first 3 s; always inside every span (a blend of two
+    points inside it)."""
     w = math.tau * t / period_s
     ease = 0.5 - 0.5 * math.cos(math.pi * min(1.0, max(t, 0.0) / 3.0))
     out = {}
     n = max(len(spans) - 1, 1)
     for k, s in enumerate(spans):
         mid, half = (s.lo + s.hi) / 2, (s.hi - s.lo) / 2
-        motion = mid + amplitude * half * math.sin(w + math.pi * k / n) * math.sin(w / 3 + 1)
+        motion = mid + s.sense * amplitude * half * math.sin(w + math.pi * k / n) \
+            * math.sin(w / 3 + 1)
         out[s.servo_id] = s.home + ease * (motion - s.home)
     return out
 
