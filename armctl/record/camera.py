@@ -7,9 +7,11 @@ a simulated camera (a synthetic moving pattern), ``mujoco`` a MuJoCo render of t
 posed by its readings (the physics extra). Every frame is stamped on arrival with the clock the
 joint samples use (``armctl.clock``), kept in a short buffer, and frame k of an episode is the
 camera's frame nearest to the episode's start + k / fps: its age (how far it is from that
-instant) is measured and reported, and a frame older than ``max_age`` means the camera stopped
-delivering, which ends the episode naming the camera. A camera frame used for two dataset frames
-(the camera slower than the dataset, or one frame late) counts as a dropped frame.
+instant) is measured and reported, and a camera silent past its deadline (a multiple of its
+measured frame interval, with a floor; the time this process was held up aside:
+``armctl.record.camera_episode``) stopped delivering, which ends the episode naming the
+camera. A camera frame used for two dataset frames (the camera slower than the dataset, or one
+frame late) counts as a dropped frame.
 
 Encoding: LeRobot's defaults (``src/lerobot/configs/video.py`` ``VideoEncoderConfig``):
 ``libsvtav1``, ``yuv420p``, ``g`` 2, ``crf`` 30, ``preset`` 12; the PyAV wheel's FFmpeg has

@@ -1,14 +1,27 @@
 """A camera's episodes: frames picked from its buffer on the episode's grid (the joint readings'
 clock), encoded as they come due (by ``EpisodeVideo``'s child process), the drops and ages
 counted, and a camera that stops delivering said by name. The sources, the ``--camera`` syntax
-and the encoder's settings: ``armctl.record.camera``."""
+and the encoder's settings: ``armctl.record.camera``.
+
+When a camera has stopped follows what is measured, not a fixed time: its deadline is
+``DEADLINE_INTERVALS`` times its measured frame interval (the median of its last frames' spacing:
+a 1 fps camera is not late after 0.5 s), never less than ``DEADLINE_FLOOR_S``. And the time this
+process was held up does not count as the camera's silence: a thread that only sleeps, in short
+steps, measures how late it wakes (``HoldMeter``: a machine too busy to run the process, or the
+process stopped and continued), and a silence, or a gap in the frames, that such a hold explains
+is not the camera's fault: the frames missed count as dropped, their distance from their
+instants is reported. A camera that really stops stays silent while the process runs, and ends
+the episode past its deadline.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import os
+import statistics
 import threading
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,6 +29,69 @@ import numpy as np
 
 from armctl.errors import ArmError
 from armctl.record.camera import CameraArg, CameraError, Source
+
+#: a camera silent for this many of its measured frame intervals (or its nearest frame this far
+#: from a frame's instant), the time this process was held up aside, has stopped
+DEADLINE_INTERVALS = 4.0
+#: ... and never sooner than this (a 30 fps camera: 15 frame intervals)
+DEADLINE_FLOOR_S = 0.5
+#: the frame interval is the median spacing of the camera's last this many frames
+INTERVAL_FRAMES = 64
+#: how long a measured hold-up of this process is remembered (longer than the gaps and
+#: silences it is asked about: a camera's buffer, a deadline)
+HELD_MEMORY_S = 120.0
+#: the hold meter's step, and how late a wake counts as a hold (a scheduler's usual latency
+#: is well below it)
+HOLD_STEP_S = 0.02
+HOLD_MIN_S = 0.005
+
+
+class HoldMeter:
+    """Measures when this process was held up: a daemon thread sleeps ``HOLD_STEP_S`` at a time
+    and records each wake later than ``HOLD_MIN_S`` past its step as a hold (from when it should
+    have woken to when it did). Nothing of this process ran in such a hold that needed a
+    processor, so no camera frame could be stamped in it either."""
+
+    def __init__(self, clock: Callable[[], float]) -> None:
+        self.clock = clock
+        self._lock = threading.Lock()
+        self._held: deque[tuple[float, float]] = deque()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="camera-hold-meter",
+                                        daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(1.0)
+
+    def _run(self) -> None:
+        while True:
+            start = self.clock()
+            if self._stop.wait(HOLD_STEP_S):
+                return
+            end = self.clock()
+            if end - start > HOLD_STEP_S + HOLD_MIN_S:
+                self.held(start + HOLD_STEP_S, end)
+
+    def held(self, start: float, end: float) -> None:
+        """This process was held up from ``start`` to ``end``."""
+        if end <= start:
+            return
+        with self._lock:
+            self._held.append((start, end))
+            while self._held and self._held[0][1] < end - HELD_MEMORY_S:
+                self._held.popleft()
+
+    def between(self, start: float, end: float) -> float:
+        """How much of ``start``..``end`` this process was held up (seconds)."""
+        with self._lock:
+            return sum(max(0.0, min(b, end) - max(a, start)) for a, b in self._held
+                       if b > start and a < end)
 
 
 @dataclass
@@ -155,12 +231,14 @@ class Camera:
     source: Source
     fps: int  # the dataset's
     encoder: str
-    max_age: float = 0.5
+    deadline_floor: float = DEADLINE_FLOOR_S
     buffer: deque[_Buffered] = field(default_factory=lambda: deque(maxlen=64))
     error: str | None = None
 
     def __post_init__(self) -> None:
         self._lock = threading.Condition()
+        self._spacing: deque[float] = deque(maxlen=INTERVAL_FRAMES)  # between frames, measured
+        self.holds = HoldMeter(self.source.clock)
         self._seq = 0
         self._stop = threading.Event()
         self._reader: threading.Thread | None = None
@@ -173,9 +251,11 @@ class Camera:
         self.write_failed = False  # the error is the disk's, not the camera's
         self._t0_set = threading.Event()
         self._t0 = 0.0
+        self._reached: float | None = None  # the episode's latest reading (None: not told)
 
     def start(self) -> None:
         self.source.open()
+        self.holds.start()
         self._reader = threading.Thread(target=self._read, name=f"camera-{self.arg.name}",
                                         daemon=True)
         self._reader.start()
@@ -199,8 +279,32 @@ class Camera:
             with self._lock:
                 self._seq += 1
                 self.buffer.append(_Buffered(t, frame, self._seq))
+                if self.last_arrival >= 0:
+                    self._spacing.append(t - self.last_arrival)
                 self.last_arrival = t
                 self._lock.notify_all()
+
+    # ------------------------------------------------------------------------ deadline
+    def frame_interval(self) -> float:
+        """The camera's measured frame interval: the median spacing of its last frames (its
+        nominal one until it has delivered a few)."""
+        with self._lock:
+            spacing = list(self._spacing)
+        return statistics.median(spacing) if len(spacing) >= 3 else 1.0 / self.arg.fps
+
+    def deadline(self) -> float:
+        """How long the camera may be silent, or its nearest frame be from a frame's instant,
+        before it counts as stopped: ``DEADLINE_INTERVALS`` measured frame intervals, never
+        less than ``deadline_floor``."""
+        return max(self.deadline_floor, DEADLINE_INTERVALS * self.frame_interval())
+
+    def held(self, start: float, end: float) -> None:
+        """This process was held up from ``start`` to ``end`` (``HoldMeter``)."""
+        self.holds.held(start, end)
+
+    def held_between(self, start: float, end: float) -> float:
+        """How much of ``start``..``end`` this process was held up (seconds)."""
+        return self.holds.between(start, end)
 
     def wait_first_frame(self, timeout: float) -> None:
         """Before an episode starts: the camera delivers (else refused, naming it)."""
@@ -220,6 +324,7 @@ class Camera:
         self._target = -1
         self._t0_set = threading.Event()
         self._t0 = 0.0
+        self._reached = None
         if t0 is not None:
             self.set_t0(t0)
         self.report = CameraReport(self.arg.name)
@@ -230,6 +335,13 @@ class Camera:
     def set_t0(self, t0: float) -> None:
         self._t0 = t0
         self._t0_set.set()
+
+    def reached(self, t: float) -> None:
+        """The episode has a joint reading at ``t``: its frames up to ``t`` may be encoded. Once
+        told, a frame past the latest reading waits for one (or for ``finish``): the episode's
+        length is its readings', and a video ahead of them (the session's end seen late, on a
+        busy machine) would have frames the episode does not."""
+        self._reached = t
 
     def _run_episode(self) -> None:
         video = self._video
@@ -249,6 +361,10 @@ class Camera:
                         return
                 due = self._t0 + k / self.fps
                 wait = due + lag - clock()
+                reached = self._reached
+                if wait <= 0 and self._target < 0 and reached is not None \
+                        and (reached - self._t0) * self.fps + 1e-9 < k:
+                    wait = 0.005  # due, but the episode's readings are not there yet
                 if wait > 0:
                     if self._stop.wait(min(wait, 0.05)):
                         return
@@ -257,15 +373,10 @@ class Camera:
                     frames = list(self.buffer)
                 best = min(frames, key=lambda b: abs(b.t - due)) if frames else None
                 age = abs(best.t - due) if best is not None else float("inf")
-                if best is None or age > self.max_age:
-                    silent = clock() - self.last_arrival if self.last_arrival >= 0 else age
-                    if silent <= self.max_age:  # frames come, this thread is behind them
-                        self.error = (f"camera {self.arg.name}: its frames could not be "
-                                      f"encoded as fast as they came ({clock() - due:.2f} s "
-                                      "behind); try a smaller --camera mode")
-                    else:
-                        self.error = (f"camera {self.arg.name} ({self.arg.device}) stopped "
-                                      f"delivering: no frame for {silent:.2f} s")
+                deadline = self.deadline()
+                if best is None or age - self.held_between(min(best.t, due),
+                                                           max(best.t, due)) > deadline:
+                    self.error = self._late(frames, due, deadline)
                     return
                 if best.seq == last_seq:
                     self.report.dropped += 1
@@ -277,6 +388,27 @@ class Camera:
         except Exception as exc:  # an encoder failure (a full disk) ends the episode, said
             self.write_failed = True
             self.error = f"camera {self.arg.name}: its video cannot be written: {_reason(exc)}"
+
+    def _late(self, frames: list[_Buffered], due: float, deadline: float) -> str:
+        """Why no frame near enough to ``due`` is there (none is within ``deadline`` of it,
+        this process's holds aside): the camera is silent, it was silent around ``due``, or the
+        frames of ``due`` left the buffer before this thread took them."""
+        now = self.source.clock()
+        who = f"camera {self.arg.name} ({self.arg.device})"
+        if self.last_arrival < 0:
+            return f"{who} stopped delivering: no frame since the episode began"
+        silent = now - self.last_arrival - self.held_between(self.last_arrival, now)
+        if silent > deadline:
+            return f"{who} stopped delivering: no frame for {silent:.2f} s"
+        if len(frames) == self.buffer.maxlen and due < frames[0].t:
+            return (f"camera {self.arg.name}: its frames could not be encoded as fast as they "
+                    f"came ({now - due:.2f} s behind); try a smaller --camera mode")
+        before = max((b.t for b in frames if b.t <= due), default=None)
+        after = min((b.t for b in frames if b.t > due), default=None)
+        if before is None or after is None:  # pragma: no cover - the cases above
+            return f"{who} stopped delivering"
+        gap = after - before - self.held_between(before, after)
+        return f"{who} stopped delivering for {gap:.2f} s (its frames resumed since)"
 
     def finish(self, frames: int, timeout: float) -> EpisodeVideo:
         """End the episode at ``frames`` frames: waits for the camera's frames up to the last
@@ -317,6 +449,7 @@ class Camera:
 
     def close(self) -> None:
         self._stop.set()
+        self.holds.stop()
         self.source.close()
         if self._reader is not None:
             self._reader.join(2.0)

@@ -266,6 +266,8 @@ class Session:
                 for c in self.cameras:
                     c.set_t0(t)
             take.t.append(t)
+            for c in self.cameras:  # its frames up to here may be encoded
+                c.reached(t)
             take.present.append(np.asarray(present, dtype=np.float64))
             take.goal.append(None if goal is None else np.asarray(goal, dtype=np.float64))
             ev = self._poll()

@@ -39,13 +39,14 @@ class ScriptedHand:
         self.hand: Hand | None = None
 
     def spans(self) -> list[Span]:
-        """Each joint's usable range in ticks, its home where the horn is now (inside that
+        """Each joint's usable range in ticks (each end rounded to its tick, as a goal is: a
+        joint resting on its end stays there), its home where the horn is now (inside that
         range), and its sense the sign of ticks per radian."""
         jm = self.leader.joints
         a, b = jm.raw_ticks(jm.lower), jm.raw_ticks(jm.upper)
         out = []
         for k, sid in enumerate(jm.ids):
-            lo, hi = math.ceil(min(a[k], b[k])), math.floor(max(a[k], b[k]))
+            lo, hi = round(min(a[k], b[k])), round(max(a[k], b[k]))
             here = self.wire.servo(sid).get("present_position")
             out.append(Span(sid, lo, hi, min(max(here, lo), hi),
                             sense=1 if jm.sign[k] * jm.scale[k] > 0 else -1))
