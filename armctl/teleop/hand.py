@@ -5,7 +5,6 @@ module only says, from the arm's joints, where the hand may take each servo."""
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING
 
 from armctl.bus.sim.hand import Hand, Span, leader_pose
