@@ -57,3 +57,50 @@ def captured_buses(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[Any]]:
 
     monkeypatch.setattr(connect, "make_bus", spy)
     yield made
+
+
+# --- distribution over xdist workers (issue 22: the suite under 5 minutes on 2 cores) -------------
+#: The slowest files, slowest first (per-file test time of a full run, 2026-12-23: 68, 63, 39, 35,
+#: 31, 28, 28, 24, 22 s ...). pyproject.toml runs ``--dist loadfile --no-loadscope-reorder``: each
+#: file stays on one worker (the browser tests of a file build on each other) and files are handed
+#: out in collection order, so putting the longest first lets the short ones fill in behind them
+#: (longest-processing-time-first) instead of one long file starting last and running alone.
+SLOWEST_FIRST = (
+    "tests/view/test_view_browser.py",
+    "tests/record/test_record_dataset.py",
+    "tests/safety/test_hand_and_torque.py",
+    "tests/safety/test_stream_workspace.py",
+    "tests/view/test_view_follow.py",
+    "tests/remote/test_cli_remote.py",
+    "tests/setup/test_servo_setup.py",
+    "tests/view/test_view_access.py",
+    "tests/safety/test_command_sequences.py",
+    "tests/remote/test_commands.py",
+    "tests/robustness/test_signals.py",
+    "tests/faults/test_bus_faults.py",
+    "tests/record/test_lerobot_loads.py",
+    "tests/remote/test_faults.py",
+    "tests/robustness/test_files_full_disk.py",
+    "tests/setup/test_sim_hand_pty.py",
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
+    root = Path(str(config.rootpath))
+
+    def key(item: pytest.Item) -> int:
+        try:
+            rel = Path(str(item.path)).relative_to(root).as_posix()
+        except ValueError:
+            return len(rank)
+        return rank.get(rel, len(rank))
+
+    items.sort(key=key)  # stable: within a file, and among the rest, collection order stays
+
+
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
+    """``-n auto``: one worker more than half again the cores. Much of the suite waits (on child
+    processes, pseudo-terminals, a browser, sockets) rather than computes: a full run used about
+    64 % of 2 cores with 2 workers, so a third worker fills the waits."""
+    return max(2, (os.cpu_count() or 1) * 3 // 2)
