@@ -178,6 +178,9 @@ def test_a_channel_open_to_others_or_not_ours_is_refused(stops: tuple[Publisher,
     _pub, _ = stops
     f = Follower(PORT)
     f.read()
+    # the read rang the owner's doorbell: it opens its link and says so in the head file, an
+    # atomic rewrite (0600) that would undo the chmod below if it came after it
+    assert _wait(lambda: "link" in json.loads(f.path.read_text())), "the owner opened no link"
     os.chmod(f.path, 0o644)
     with pytest.raises(TelemetryError, match="readable by others"):
         f.read()
