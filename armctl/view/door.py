@@ -25,7 +25,7 @@ from collections.abc import Callable
 from typing import Any
 
 from armctl.errors import UnsupportedError
-from armctl.view.access import Access
+from armctl.view.access import Access, page_host
 from armctl.view.quiet import RateLimited
 
 log = logging.getLogger(__name__)
@@ -182,3 +182,36 @@ def _peer(connection: Any) -> str:
     if isinstance(address, tuple) and address:
         return str(address[0])
     return "?"
+
+
+class ServedPage:
+    """The addresses a view page is served on and who may control it, for a server that has set
+    ``host``, ``port``, ``token``, ``access`` (``Access``) and ``door`` (``Door``): the single
+    arm's view and the row of served arms print and check these the same way."""
+
+    host: str
+    port: int
+    token: str
+    access: Access
+    door: Door
+
+    @property
+    def loopback(self) -> bool:
+        """Bound to loopback addresses only (decided from what is bound, not from --host)."""
+        return self.access.loopback
+
+    @property
+    def page_url(self) -> str:
+        """The page without the token (read only until the token is typed into it)."""
+        return f"http://{page_host(self.host, self.access.addresses)}:{self.port}/"
+
+    @property
+    def url(self) -> str:
+        """What to open: the page, its websocket address carrying the token."""
+        host = page_host(self.host, self.access.addresses)
+        return f"{self.page_url}?websocket=ws://{host}:{self.port}/?token={self.token}"
+
+    def authorised(self, client_id: int | None) -> bool:
+        """May this connection move the arm? (only once its page gave the token, and only a
+        connection from the view's own origin gets that far: ``Door``)"""
+        return self.door.authorised(client_id)

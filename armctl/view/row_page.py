@@ -20,8 +20,8 @@ import numpy as np
 
 from armctl.telemetry import plain_text
 from armctl.view import geometry
-from armctl.view.access import Access, bound_addresses, one_port, page_host
-from armctl.view.door import Door
+from armctl.view.access import Access, bound_addresses, one_port
+from armctl.view.door import Door, ServedPage
 from armctl.view.quiet import QuietConnections
 from armctl.view.row import JOINT, LINK, STALE, Member, ServedRow
 
@@ -36,7 +36,7 @@ def md(text: str, limit: int = 200) -> str:
     return "".join("\\" + c if c in _MD_SPECIAL else c for c in plain_text(text, limit))
 
 
-class RowServer:
+class RowServer(ServedPage):
     """Serve ``row`` on ``host:port`` (port 0: any free port)."""
 
     def __init__(self, row: ServedRow, *, host: str = "127.0.0.1", port: int = 8080,
@@ -80,23 +80,6 @@ class RowServer:
         self.server.on_client_disconnect(self._client_gone)
         row.listeners.append(self.redraw)
         self.redraw()
-
-    # ------------------------------------------------------------------ address
-    @property
-    def loopback(self) -> bool:
-        return self.access.loopback
-
-    @property
-    def page_url(self) -> str:
-        return f"http://{page_host(self.host, self.access.addresses)}:{self.port}/"
-
-    @property
-    def url(self) -> str:
-        host = page_host(self.host, self.access.addresses)
-        return f"{self.page_url}?websocket=ws://{host}:{self.port}/?token={self.token}"
-
-    def authorised(self, client_id: int | None) -> bool:
-        return self.door.authorised(client_id)
 
     def close(self) -> None:
         if self.redraw in self.row.listeners:

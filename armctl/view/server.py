@@ -28,8 +28,8 @@ import numpy as np
 
 from armctl.telemetry import plain_text
 from armctl.view import geometry
-from armctl.view.access import Access, bound_addresses, one_port, page_host
-from armctl.view.door import Door
+from armctl.view.access import Access, bound_addresses, one_port
+from armctl.view.door import Door, ServedPage
 from armctl.view.mesh_layer import MeshLayer
 from armctl.view.quiet import QuietConnections
 from armctl.view.session import Snapshot, ViewSession
@@ -62,7 +62,7 @@ class _Controls:
     path: Any = None
 
 
-class ViewServer:
+class ViewServer(ServedPage):
     """Serve ``session`` on ``host:port`` (port 0: any free port)."""
 
     def __init__(
@@ -122,28 +122,6 @@ class ViewServer:
         self.server.on_client_disconnect(self._client_gone)
         session.listeners.append(self.redraw)
         self.redraw()
-
-    # ------------------------------------------------------------------ address
-    @property
-    def loopback(self) -> bool:
-        """Bound to loopback addresses only (decided from what is bound, not from --host)."""
-        return self.access.loopback
-
-    @property
-    def page_url(self) -> str:
-        """The page without the token (read only until the token is typed into it)."""
-        return f"http://{page_host(self.host, self.access.addresses)}:{self.port}/"
-
-    @property
-    def url(self) -> str:
-        """What to open: the page, its websocket address carrying the token."""
-        host = page_host(self.host, self.access.addresses)
-        return f"{self.page_url}?websocket=ws://{host}:{self.port}/?token={self.token}"
-
-    def authorised(self, client_id: int | None) -> bool:
-        """May this connection move the arm? (only once its page gave the token, and only a
-        connection from the view's own origin gets that far: ``armctl.view.door``)"""
-        return self.door.authorised(client_id)
 
     def close(self) -> None:
         if self.redraw in self.session.listeners:
