@@ -14,7 +14,7 @@ import contextlib
 import math
 import threading
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any
 
 from armctl.errors import ArmError, MoveInterrupted, UsageError, rephrased
@@ -137,6 +137,29 @@ class Commands:
     def _plan_data(self, plan: Plan) -> dict[str, Any]:
         return report.plan_data(self.arm, plan)
 
+    @contextlib.contextmanager
+    def _stepping(self, on_step: Callable[[int, Any], None], why: list[str],
+                  what: str) -> Iterator[None]:
+        """Run a move or a grasp with ``on_step`` as the Arm's step hook: a stop that the hook
+        raised (``why`` says why) is said and rephrased with its reason; after it, whatever
+        happened, the hook is removed, the state read and published, and no move is in
+        progress."""
+        arm = self.arm
+        arm.on_step = on_step
+        try:
+            yield
+        except MoveInterrupted as exc:
+            if not why:
+                raise  # a signal on the server itself
+            self.say(f"{what} held: {why[0]}")
+            raise rephrased(exc, f"{why[0]}: {exc.message}") from None
+        finally:
+            arm.on_step = None
+            self._moving = None
+            with contextlib.suppress(ArmError):
+                self._read()
+            self.publish()
+
     def _execute(self, plan: Plan, msg: p.CmdMsg) -> dict[str, Any]:
         """``Arm.execute`` with a step hook that publishes the state and stops the move (the
         arm holding, as on Ctrl-C) on a stop request or a silent controller."""
@@ -160,20 +183,8 @@ class Commands:
             self.publish()
 
         data = self._plan_data(plan)
-        arm.on_step = on_step
-        try:
+        with self._stepping(on_step, why, "move"):
             result = arm.execute(plan)
-        except MoveInterrupted as exc:
-            if not why:
-                raise  # a signal on the server itself
-            self.say(f"move held: {why[0]}")
-            raise rephrased(exc, f"{why[0]}: {exc.message}") from None
-        finally:
-            arm.on_step = None
-            self._moving = None
-            with contextlib.suppress(ArmError):
-                self._read()
-            self.publish()
         final_tip = arm.tip(result.final)
         data.update(arrived=result.arrived, sent=result.steps_sent,
                     final_deg={n: round(math.degrees(v), 3)
@@ -224,19 +235,8 @@ class Commands:
                 self._read()
             self.publish()
 
-        arm.on_step = on_step
-        try:
+        with self._stepping(on_step, why, "grasp"):
             return {"grasp": dataclasses.asdict(arm.grasp(msg.force))}
-        except MoveInterrupted as exc:
-            if not why:
-                raise  # a signal on the server itself
-            self.say(f"grasp held: {why[0]}")
-            raise rephrased(exc, f"{why[0]}: {exc.message}") from None
-        finally:
-            arm.on_step = None
-            with contextlib.suppress(ArmError):
-                self._read()
-            self.publish()
 
     def _follow_start(self, msg: p.FollowStart) -> dict[str, Any]:
         if self._follow is not None:
