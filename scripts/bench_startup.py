@@ -73,7 +73,9 @@ def main() -> None:
         row("armctl --help, rich formatting on", [py, "-c", RICH])
     except ImportError:
         pass
-    feetech = shutil.which("feetech") or shutil.which("feetech-cli")
+    # the peer installed beside this interpreter (a venv not on PATH) counts as installed
+    here = os.pathsep.join([os.path.dirname(sys.executable), os.environ.get("PATH", "")])
+    feetech = shutil.which("feetech", path=here) or shutil.which("feetech-cli", path=here)
     if feetech:
         row("feetech --help (feetech-cli)", [feetech, "--help"])
     else:
