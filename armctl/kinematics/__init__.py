@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     from armctl.kinematics.serial import ChainArm
     from armctl.kinematics.yaw import YawArm
 
+# lazy imports: the models pull in numpy (~0.1 s), which config parsing must not pay
 __all__ = ["ELBOWS", "METHODS", "ChainArm", "Elbow", "KinematicModel", "PlanarChain", "YawArm"]
 
 def __getattr__(name: str) -> Any:

@@ -46,6 +46,7 @@ from armctl.kinematics._common import (
     wrap_scalar,
 )
 from armctl.kinematics.chain import Chain
+from armctl.kinematics.planar import PlanarChain
 from armctl.kinematics.two_link import check_elbow, solve2_opt
 from armctl.kinematics.yawpitch import YawPitch, band, structure_of, virtual_chain
 
@@ -320,8 +321,6 @@ class ChainArm:
                      u: float, v: float, pref: tuple[float, ...], elbow: str, ppsi: float,
                      pitch: float, target: tuple[float, float, float]) -> Exception:
         """Why a pitched target failed, in the URDF's angles (not the planar solver's)."""
-        from armctl.kinematics.planar import PlanarChain
-
         pt = ", ".join(f"{c * 1e3:.2f}" for c in target)
         try:
             th = PlanarChain(list(lengths)).ik((u, v), pref, pitch=ppsi, elbow=elbow)
@@ -496,8 +495,6 @@ def _pitched(lengths: tuple[float, ...], lo: list[float], hi: list[float], u: fl
              ref: tuple[float, ...] | None, elbow: str, ppsi: float
              ) -> tuple[tuple[float, tuple[float, ...]] | None, Exception | None]:
     """The planar solve with the last link's absolute angle given."""
-    from armctl.kinematics.planar import PlanarChain
-
     pc = PlanarChain(list(lengths), list(zip(lo, hi, strict=True)))
     try:
         q = pc.ik((u, v), ref, pitch=ppsi, elbow=elbow)

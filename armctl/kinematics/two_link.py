@@ -12,6 +12,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from armctl.errors import KinematicsError
 from armctl.kinematics._common import (
     COS_TOL,
     FloatArray,
@@ -46,8 +47,6 @@ def inner_snap2(l1: float, l2: float) -> float:
 
 def check_elbow(elbow: str) -> None:
     if elbow not in ELBOWS:
-        from armctl.errors import KinematicsError
-
         raise KinematicsError(f"elbow must be one of {', '.join(ELBOWS)}, got {elbow!r}")
 
 

@@ -21,7 +21,9 @@ from typing import TypeVar
 
 import numpy as np
 
+from armctl.bus.models import model_by_name  # tables only; no SDK import
 from armctl.errors import JointLimitError, UsageError
+from armctl.numfmt import apart
 
 # Rounding to whole ticks may put a goal a hair past a range that is itself a whole number of
 # degrees; allow this much (well under a tick) before calling it a violation.
@@ -41,8 +43,6 @@ def resolution(model_name: str, ticks_per_turn: float | None = None) -> Resoluti
     """The resolution of a joint on servo model ``model_name`` (``ticks_per_turn``: the config's
     override, None for the model's own). Config parsing calls this before any ``JointMap``
     exists, to check a range in ticks."""
-    from armctl.bus.models import model_by_name  # tables only; no SDK import
-
     m = model_by_name(model_name)
     return Resolution(float(ticks_per_turn or m.ticks_per_turn), m.position_min, m.position_max)
 
@@ -119,8 +119,6 @@ class Joint:
 
 def _apart(value: float, *limits: float) -> list[str]:
     """``value`` and ``limits`` in degrees, with the decimals that show the value apart."""
-    from armctl.numfmt import apart
-
     v = math.degrees(value)
     ls = [math.degrees(x) for x in limits]
     d = apart(v, ls)

@@ -22,15 +22,24 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from armctl.errors import ConfigError
+from armctl.errors import ConfigError, WorkspaceError
+from armctl.kinematics.planar import PlanarChain
+from armctl.kinematics.serial import ChainArm
+from armctl.kinematics.yaw import YawArm
 from armctl.plan.joints import Joint, JointMap, Resolution, resolution
 from armctl.plan.spec import ArmSpec, GeometrySpec, JointSpec, MotionSpec
+from armctl.plan.workspace import (
+    DEFAULT_LINK_STEP,
+    Points,
+    Workspace,
+    chain_points,
+    check,
+    first_problem,
+)
 
 if TYPE_CHECKING:
     from armctl.choices import ArmKind
     from armctl.kinematics.protocol import KinematicModel
-    from armctl.kinematics.serial import ChainArm
-    from armctl.plan.workspace import Points, Workspace
 
 
 # ------------------------------------------------------------------------------- one joint
@@ -90,15 +99,11 @@ def frame_labels(cfg: ArmSpec) -> tuple[tuple[str, ...], int]:
 
 def _points(kin: KinematicModel, chain_q: np.ndarray, labels: tuple[str, ...], first: int,
             step: float) -> Points:
-    from armctl.plan.workspace import chain_points
-
     frames = kin.fk_frames_batch(np.atleast_2d(np.asarray(chain_q, dtype=float)))
     return chain_points(frames, labels, first, step)
 
 
 def _link_step(cfg: ArmSpec) -> float:
-    from armctl.plan.workspace import DEFAULT_LINK_STEP
-
     return cfg.workspace.link_step if cfg.workspace is not None else DEFAULT_LINK_STEP
 
 
@@ -111,8 +116,6 @@ def workspace_points(cfg: ArmSpec, kin: KinematicModel, chain_q: np.ndarray) -> 
 def workspace_problem(cfg: ArmSpec, kin: KinematicModel, chain_q: np.ndarray) -> str | None:
     """What a move to chain posture ``chain_q`` would be refused for by the workspace, or None
     (for ``ik``, ``fk`` and ``pose``, which report it instead of refusing)."""
-    from armctl.plan.workspace import first_problem
-
     if cfg.workspace is None:
         return None
     return first_problem(cfg.workspace, workspace_points(cfg, kin, chain_q))
@@ -125,15 +128,11 @@ def build_kinematics(cfg: ArmSpec) -> KinematicModel:
     With a ``[workspace]``, the rest pose is checked against it here (a ``ConfigError``): a
     ``home`` that would be refused, or a limp arm dropped into the table, is a config mistake.
     """
-    from armctl.kinematics import PlanarChain, YawArm
-
     names = kinematic_joint_names(cfg)
     # the usable ranges (the recorded stops less the margin): what a move may command
     limits = [(cfg.joint(n).lo_rad, cfg.joint(n).hi_rad) for n in names]
     kin: KinematicModel
     if cfg.geometry is not None:
-        from armctl.kinematics.serial import ChainArm
-
         # the one chain: planning, every workspace check, the follower and the view use it
         kin = ChainArm(cfg.geometry.chain, limits)
     elif cfg.kind == "yaw":
@@ -142,9 +141,6 @@ def build_kinematics(cfg: ArmSpec) -> KinematicModel:
     else:
         kin = PlanarChain(list(cfg.segments), limits)
     if cfg.workspace is not None and cfg.motion.rest_pose:
-        from armctl.errors import WorkspaceError
-        from armctl.plan.workspace import check
-
         q = np.array([[cfg.motion.rest_pose.get(n, 0.0) for n in names]])
         try:
             check(cfg.workspace, workspace_points(cfg, kin, q), None, from_start=False)
@@ -160,8 +156,6 @@ def build_kinematics(cfg: ArmSpec) -> KinematicModel:
 
 @functools.lru_cache(maxsize=8)
 def _chain_model(geo: GeometrySpec) -> ChainArm:
-    from armctl.kinematics.serial import ChainArm
-
     return ChainArm(geo.chain)
 
 

@@ -20,10 +20,12 @@ from armctl.errors import (
     KinematicsError,
     MotionError,
     UnreachableError,
+    WorkspaceError,
     rephrased,
 )
 from armctl.plan import motion as motion
 from armctl.plan.pitch import pitch_within_limits
+from armctl.plan.workspace import check
 
 if TYPE_CHECKING:
     from armctl.plan.model import ArmModel
@@ -404,8 +406,6 @@ class Planner:
         ws = self.model.workspace
         if ws is None or ws.empty:
             return
-        from armctl.plan.workspace import check
-
         check(ws, self.model.workspace_points(self.model.chain_angles_batch(mp.angles)),
               mp.times)
 
@@ -415,9 +415,6 @@ class Planner:
         ws = self.model.workspace
         if ws is None or ws.empty:
             return
-        from armctl.errors import WorkspaceError
-        from armctl.plan.workspace import check
-
         pts = self.model.workspace_points(self.model.chain_angles_batch(q))
         try:
             check(ws, pts, None, from_start=False)
