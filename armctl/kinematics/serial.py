@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from armctl.errors import JointLimitError, KinematicsError, UnreachableError
-from armctl.kinematics import chain_ik, free3
+from armctl.kinematics import chain_ik, free3, three_link
 from armctl.kinematics._common import (
     FloatArray,
     as_angles_tuple,
@@ -494,7 +494,15 @@ def _planar_limits(st: YawPitch, offs: list[float], lo: tuple[float, ...],
 def _pitched(lengths: tuple[float, ...], lo: list[float], hi: list[float], u: float, v: float,
              ref: tuple[float, ...] | None, elbow: str, ppsi: float
              ) -> tuple[tuple[float, tuple[float, ...]] | None, Exception | None]:
-    """The planar solve with the last link's absolute angle given."""
+    """The planar solve with the last link's absolute angle given: ``solve_pitch_scalar``
+    (floats), or where it has no answer ``PlanarChain.ik`` (the same solve on arrays, which
+    also says why a target fails)."""
+    if len(lengths) == 3:
+        q3 = three_link.solve_pitch_scalar(
+            (lengths[0], lengths[1], lengths[2]), lo, hi, u, v, ppsi, ref, elbow)
+        if q3 is not None:
+            r3 = ref if ref is not None else (0.0, 0.0, 0.0)
+            return (sum((a - b) ** 2 for a, b in zip(q3, r3, strict=True)), q3), None
     pc = PlanarChain(list(lengths), list(zip(lo, hi, strict=True)))
     try:
         q = pc.ik((u, v), ref, pitch=ppsi, elbow=elbow)

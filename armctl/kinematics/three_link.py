@@ -8,12 +8,14 @@ computation.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
-from armctl.kinematics._common import TWO_PI, FloatArray, wrap_vec
+from armctl.kinematics._common import COS_TOL, REACH_RTOL, TWO_PI, FloatArray, wrap_scalar, wrap_vec
 from armctl.kinematics.free3 import NO_REF_DOWN_PENALTY
-from armctl.kinematics.two_link import ROOT_TOL2, candidates2_vec
+from armctl.kinematics.two_link import REACH_TOL, ROOT_TOL2, candidates2_vec, inner_snap2
 
 BoolArray = NDArray[np.bool_]
 
@@ -107,6 +109,75 @@ def solve_pitch(
     return best, good
 
 
+def solve_pitch_scalar(
+    lens: tuple[float, float, float],
+    lo: tuple[float, ...],
+    hi: tuple[float, ...],
+    x: float,
+    y: float,
+    psi: float,
+    ref: tuple[float, ...] | None,
+    elbow: str,
+) -> tuple[float, float, float] | None:
+    """``solve_pitch`` for one target in Python floats: the angles, or None where the batch
+    solve has no answer for the row, or where the wrist sits on the root (the free shoulder's
+    rule is left to ``solve_pitch``: the caller then asks it).
+
+    Why: the planner solves a line's samples with the pitch given one at a time (a stop's
+    bisection, a single target's check), and ``solve_pitch`` on one row paid numpy's overhead
+    on some 60 small arrays (~0.5 ms a row). The same arithmetic, step for step: the band test
+    of ``PlanarChain``, ``candidates2_vec``'s cosine and its snaps, both postures wrapped
+    (``wrap_scalar`` is ``wrap_vec``'s rule), the cost summed in the same order, the elbow
+    choice of ``_mask_elbow``; so the answers agree to the last bits of libm's against numpy's
+    trigonometry (``tests/kinematics/test_pitch_scalar.py``)."""
+    l1, l2, l3 = lens
+    total = l1 + l2 + l3
+    tol = REACH_RTOL * total  # PlanarChain.reach_tol
+    r = math.sqrt(x * x + y * y)
+    inner = max(0.0, 2.0 * max(lens) - total)
+    if not (r <= total + tol and r >= inner - tol) or not math.isfinite(psi):
+        return None
+    wx = x - l3 * math.cos(psi)
+    wy = y - l3 * math.sin(psi)
+    r2 = wx * wx + wy * wy
+    if r2 <= ROOT_TOL2 * (l1 + l2) ** 2:
+        return None  # the wrist on the root: the shoulder is free (``_free_shoulder``)
+    c = (r2 - (l1 * l1 + l2 * l2)) * (1.0 / (2.0 * l1 * l2))
+    rtol = REACH_TOL * (l1 + l2)
+    rw = math.sqrt(r2)
+    if not ((c >= -1.0 - COS_TOL or rw >= abs(l1 - l2) - rtol)
+            and (c <= 1.0 + COS_TOL or rw <= l1 + l2 + rtol)):
+        return None
+    c = min(max(c, -1.0), 1.0)
+    if c >= 1.0 - COS_TOL:
+        c = 1.0
+    elif c <= -1.0 + COS_TOL and r2 <= inner_snap2(l1, l2):
+        c = -1.0
+    q2 = math.acos(c)
+    s = math.sqrt(1.0 - c * c)
+    th = math.atan2(wy, wx)
+    b = math.atan2(l2 * s, l1 + l2 * c)
+    r1, rr2, r3 = (0.0, 0.0, 0.0) if ref is None else (ref[0], ref[1], ref[2])
+    best: tuple[float, float, float] | None = None
+    best_cost = math.inf
+    for branch, a1, a2 in ((0, th + b, -q2), (1, th - b, q2)):
+        if (elbow == "up" and branch == 1) or (elbow == "down" and branch == 0):
+            continue
+        a3 = psi - a1 - a2
+        w1 = wrap_scalar(a1, r1, lo[0], hi[0])
+        w2 = wrap_scalar(a2, rr2, lo[1], hi[1])
+        w3 = wrap_scalar(a3, r3, lo[2], hi[2])
+        if w1 is None or w2 is None or w3 is None:
+            continue
+        d1, d2, d3 = w1 - r1, w2 - rr2, w3 - r3
+        cost = 0.0 + d1 * d1 + d2 * d2 + d3 * d3
+        if branch == 1 and ref is None and elbow == "nearest":
+            cost += NO_REF_DOWN_PENALTY
+        if cost < best_cost:
+            best_cost, best = cost, (w1, w2, w3)
+    return best
+
+
 def _two_nearest(
     l1: float,
     l2: float | FloatArray,
@@ -184,4 +255,4 @@ def solve_blend(
     return np.stack((f1, f2, psi - f1 - f2), axis=1)
 
 
-__all__ = ["eval_pitch", "solve_blend", "solve_pitch"]
+__all__ = ["eval_pitch", "solve_blend", "solve_pitch", "solve_pitch_scalar"]
