@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from armctl.kinematics._common import COS_TOL, TWO_PI, FloatArray, wrap_vec
+from armctl.kinematics._common import ANGLE_TOL, COS_TOL, INV_2PI, TWO_PI, FloatArray, wrap_vec
 from armctl.kinematics.free3 import (
     DENSE_SAMPLES,
     GN_HALVINGS,
@@ -24,15 +24,45 @@ from armctl.kinematics.free3_setup import R_ZERO, T_PAD, elbow_window
 from armctl.kinematics.two_link import inner_snap2
 
 
+def wrap_rows(
+    a: FloatArray, ref: FloatArray, lo: FloatArray, hi: FloatArray
+) -> tuple[FloatArray, BoolArray]:
+    """``wrap_vec`` with limits per row (``lo``, ``hi`` broadcast against ``a``): the same
+    arithmetic element by element, for a chain whose last joint's planar limits move with the
+    wrist roll (``serial_batch``)."""
+    a0 = a + TWO_PI * np.round((ref - a) * INV_2PI)
+    ok = (a0 >= lo) & (a0 <= hi)
+    if ok.all():
+        return a0, ok
+    with np.errstate(invalid="ignore"):
+        up = np.where(a0 < lo - ANGLE_TOL, np.ceil((lo - ANGLE_TOL - a0) / TWO_PI), 0.0)
+        dn = np.where(a0 > hi + ANGLE_TOL, np.ceil((a0 - hi - ANGLE_TOL) / TWO_PI), 0.0)
+    s = a0 + TWO_PI * (up - dn)
+    good = (s >= lo - ANGLE_TOL) & (s <= hi + ANGLE_TOL)
+    return np.where(ok, a0, np.clip(s, lo, hi)), ok | good
+
+
+def _rows(v: FloatArray, like: FloatArray) -> FloatArray:
+    """A per-row (B,) array shaped to broadcast against ``like`` (B, ...)."""
+    out: FloatArray = v.reshape(v.shape + (1,) * (like.ndim - 1))
+    return out
+
+
 def _wrap_cols(
-    q: FloatArray, ref: FloatArray, lim: FloatArray
+    q: FloatArray, ref: FloatArray, lim: FloatArray,
+    lim3: tuple[FloatArray, FloatArray] | None = None,
 ) -> tuple[FloatArray, BoolArray, FloatArray]:
-    """Wrap the last axis (3 joints) of q (..., 3) nearest ref; (wrapped, ok, cost)."""
+    """Wrap the last axis (3 joints) of q (..., 3) nearest ref; (wrapped, ok, cost).
+    ``lim3``: the last joint's limits per row (B,), in place of ``lim[2]``."""
     out = np.empty_like(q)
     ok = np.ones(q.shape[:-1], dtype=np.bool_)
     cost = np.zeros(q.shape[:-1])
     for j in range(3):
-        w, okj = wrap_vec(q[..., j], ref[..., j], float(lim[j, 0]), float(lim[j, 1]))
+        if j == 2 and lim3 is not None:
+            qj = q[..., j]
+            w, okj = wrap_rows(qj, ref[..., j], _rows(lim3[0], qj), _rows(lim3[1], qj))
+        else:
+            w, okj = wrap_vec(q[..., j], ref[..., j], float(lim[j, 0]), float(lim[j, 1]))
         out[..., j] = w
         ok &= okj
         d = w - ref[..., j]
@@ -41,10 +71,14 @@ def _wrap_cols(
 
 
 def _poses_vec(
-    lengths: FloatArray, px: FloatArray, py: FloatArray, psi: FloatArray
+    lengths: FloatArray, px: FloatArray, py: FloatArray, psi: FloatArray,
+    l3: float | FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Raw (th, beta, q2a, c, rw2) for the wrist at each pitch; shapes follow psi."""
-    l1, l2, l3 = float(lengths[0]), float(lengths[1]), float(lengths[2])
+    """Raw (th, beta, q2a, c, rw2) for the wrist at each pitch; shapes follow psi. ``l3``:
+    the last segment (per row, shaped like ``px``) in place of ``lengths[2]``."""
+    l1, l2 = float(lengths[0]), float(lengths[1])
+    if l3 is None:
+        l3 = float(lengths[2])
     wx = px - l3 * np.cos(psi)
     wy = py - l3 * np.sin(psi)
     rw2 = wx * wx + wy * wy
@@ -65,9 +99,17 @@ def solve_free_vec(
     have_ref: bool,
     elbow: str,
     samples: int = SAMPLES,
+    rows3: tuple[FloatArray, FloatArray, FloatArray] | None = None,
 ) -> tuple[FloatArray, BoolArray]:
-    """Vectorised ``solve_free_scalar``: (angles (B, 3), NaN where not found; ok (B,))."""
-    l1, l2, l3 = float(lengths[0]), float(lengths[1]), float(lengths[2])
+    """Vectorised ``solve_free_scalar``: (angles (B, 3), NaN where not found; ok (B,)).
+
+    ``rows3``: (last segment, last joint's lower and upper limit), each per row (B,), in place
+    of ``lengths[2]`` and ``lim[2]``: a URDF chain's last virtual link turns with the wrist roll
+    (``serial_batch``), so a batch of targets from different rolls has one per row."""
+    l1, l2 = float(lengths[0]), float(lengths[1])
+    l3: float | FloatArray = float(lengths[2]) if rows3 is None else rows3[0]
+    lim3 = None if rows3 is None else (rows3[1], rows3[2])
+    l3c = l3 if rows3 is None else rows3[0][:, None]
     nb = points.shape[0]
     x, y = points[:, 0], points[:, 1]
     r = np.hypot(x, y)
@@ -113,13 +155,13 @@ def solve_free_vec(
     sg_all = np.concatenate((sgc[:, None], np.broadcast_to(sgs, (nb, sgs.size))), axis=1)
     t_all = np.concatenate((tc[:, None], np.broadcast_to(ts, (nb, ts.size))), axis=1)
     psi = thp[:, None] + sg_all * (al[:, None] + span[:, None] * t_all)
-    th, bb, q2a, _, _ = _poses_vec(lengths, x[:, None], y[:, None], psi)
+    th, bb, q2a, _, _ = _poses_vec(lengths, x[:, None], y[:, None], psi, l3c)
     q1 = np.stack((th + bb, th - bb), axis=-1)
     q2 = np.stack((-q2a, q2a), axis=-1)
     q3 = psi[..., None] - q1 - q2
     raw = np.stack((q1, q2, q3), axis=-1)  # (B, S, 2, 3)
     refb = ref[:, None, None, :]
-    wq, ok, cost = _wrap_cols(raw, np.broadcast_to(refb, raw.shape), lim)
+    wq, ok, cost = _wrap_cols(raw, np.broadcast_to(refb, raw.shape), lim, lim3)
     pen_dn = NO_REF_DOWN_PENALTY if (not have_ref and elbow == "nearest") else 0.0
     cost[..., 1] += pen_dn
     cost[~ok] = np.inf
@@ -180,11 +222,11 @@ def solve_free_vec(
         if not active.any():
             break
         psi_n = thp + best_sg * (al + span * t_new)
-        th, bb, q2a, _, _ = _poses_vec(lengths, x, y, psi_n)
+        th, bb, q2a, _, _ = _poses_vec(lengths, x, y, psi_n, l3)
         n1 = th + sgb * bb
         n2 = -sgb * q2a
         rawn = np.stack((n1, n2, psi_n - n1 - n2), axis=-1)
-        wn, okn, cn = _wrap_cols(rawn, ref, lim)
+        wn, okn, cn = _wrap_cols(rawn, ref, lim, lim3)
         cn = cn + np.where(br == 1, pen_dn, 0.0)
         acc = active & okn & (cn < best_cost)
         best[acc] = wn[acc]

@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from armctl.errors import JointLimitError, KinematicsError, UnreachableError
-from armctl.kinematics import chain_ik, free3, three_link
+from armctl.kinematics import chain_ik, free3, serial_batch, three_link
 from armctl.kinematics._common import (
     FloatArray,
     as_angles_tuple,
@@ -51,8 +51,9 @@ from armctl.kinematics.two_link import check_elbow, solve2_opt
 from armctl.kinematics.yawpitch import YawPitch, band, structure_of, virtual_chain
 
 BoolArray = NDArray[np.bool_]
-BACK_PENALTY = 1e9  # with no current posture, prefer facing the target
-AXIS_TOL = 1e-12  # m
+BACK_PENALTY = serial_batch.BACK_PENALTY  # with no current posture, prefer facing the target
+AXIS_TOL = serial_batch.AXIS_TOL  # m
+BATCH_MIN = 8  # rows: fewer are solved one by one (numpy's overhead would cost more)
 
 
 class ChainArm:
@@ -73,6 +74,7 @@ class ChainArm:
         self._plan_fixed: tuple[tuple[float, ...], list[float], list[float], tuple[float, ...],
                                 tuple[float, ...]] | None = None
         self._zeros = (0.0,) * self.n
+        self._fixed: serial_batch.Fixed | None = None
         # the frames reported: the base, each moving joint's, the tip
         self.frame_index = (0, *(i + 1 for i in self.chain.moving), len(self.chain.joints))
         self.frame_labels = ("base", *self.names, "tip")
@@ -416,7 +418,9 @@ class ChainArm:
     def ik_batch(self, targets: Any, current: Any = None, *, pitch: Any = None,
                  elbow: str = "nearest", method: str | None = None
                  ) -> tuple[FloatArray, BoolArray]:
-        """``ik`` per row: (angles (N, n), ok (N,)); unreachable rows NaN/False, never raises."""
+        """``ik`` per row: (angles (N, n), ok (N,)); unreachable rows NaN/False, never raises.
+        For the closed-form structure the rows are solved together (``serial_batch``), with the
+        same answers to rounding."""
         pts = as_batch(targets, 3)
         nb = pts.shape[0]
         check_elbow(elbow)
@@ -426,7 +430,17 @@ class ChainArm:
             psi = np.broadcast_to(np.asarray(pitch, dtype=np.float64), (nb,))
         out = np.full((nb, self.n), np.nan)
         ok = np.zeros(nb, dtype=bool)
-        for r in range(nb):
+        st = self.structure
+        rows: Any = range(nb)
+        if (st is not None and st.exact and st.k == 3 and method != "numeric"
+                and nb >= BATCH_MIN):
+            # numpy over the rows (``serial_batch``); the rows it leaves, row by row below
+            if self._fixed is None:
+                self._fixed = serial_batch.fixed_part(st, self._lo, self._hi)
+            out, ok, todo = serial_batch.closed_batch(st, self._fixed, self._lo, self._hi, pts,
+                                                      cur, psi, elbow)
+            rows = np.nonzero(todo)[0].tolist()
+        for r in rows:
             try:
                 out[r] = self.ik(pts[r], None if cur is None else cur[r],
                                  pitch=None if psi is None else float(psi[r]), elbow=elbow,
@@ -478,17 +492,7 @@ class _Plan(NamedTuple):
     delta: float  # the tool direction minus the last link's, in the plane
 
 
-def _planar_limits(st: YawPitch, offs: list[float], lo: tuple[float, ...],
-                   hi: tuple[float, ...]) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """The pitch joints' limits in the planar convention (planar = offset + sign * URDF)."""
-    plo: list[float] = []
-    phi: list[float] = []
-    for i in range(st.k):
-        s, o = st.signs[i], offs[i]
-        a, b = o + s * lo[1 + i], o + s * hi[1 + i]
-        plo.append(min(a, b))
-        phi.append(max(a, b))
-    return tuple(plo), tuple(phi)
+_planar_limits = serial_batch.planar_limits
 
 
 def _pitched(lengths: tuple[float, ...], lo: list[float], hi: list[float], u: float, v: float,

@@ -9,6 +9,7 @@ computation.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -111,12 +112,12 @@ def solve_pitch(
 
 def solve_pitch_scalar(
     lens: tuple[float, float, float],
-    lo: tuple[float, ...],
-    hi: tuple[float, ...],
+    lo: Sequence[float],
+    hi: Sequence[float],
     x: float,
     y: float,
     psi: float,
-    ref: tuple[float, ...] | None,
+    ref: Sequence[float] | None,
     elbow: str,
 ) -> tuple[float, float, float] | None:
     """``solve_pitch`` for one target in Python floats: the angles, or None where the batch
