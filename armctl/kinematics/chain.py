@@ -214,8 +214,18 @@ class Chain:
         return acc
 
     def tip_positions(self, q: Any) -> FloatArray:
-        """(N, 3): the tip's position for postures (N, n)."""
-        return self.tip_transform(q)[:, :3, 3]
+        """(N, 3): the tip's position for postures (N, n).
+
+        A batch goes through the fused chain (``scalar()``: the fixed joints folded into the
+        next moving one) one column of numbers at a time: each 3x3 entry and each coordinate an
+        (N,) array, the products written out and every product with an exact zero of the
+        description left out (a URDF's axes and origins are mostly axis-aligned). Against
+        ``tip_transform``'s (N, 4, 4) matmuls that is a fraction of the arithmetic and of the
+        memory traffic; the sums are taken in another order, so tips agree to rounding."""
+        qq = self._angles(q)
+        if qq.shape[0] < FUSED_MIN:
+            return self.tip_transform(qq)[:, :3, 3]
+        return _fused_tips(self.scalar(), qq)
 
     def jacobian(self, q: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
         """For postures (N, n): (tip positions (N, 3), position Jacobians (N, 3, n), link
@@ -291,6 +301,67 @@ class Chain:
             new.append(ChainJoint(j.name, j.kind, j.parent, j.child, j.origin, j.axis,
                                   float(lo), float(hi)))
         return Chain(new, self.base)
+
+
+#: postures: fewer go through ``tip_transform`` (numpy's per-call overhead would dominate)
+FUSED_MIN = 8
+
+def _dot(row: Sequence[Any], vec: Sequence[float]) -> Any:
+    """sum(row[j] * vec[j]) over the terms whose constant ``vec[j]`` is not an exact zero and
+    whose ``row[j]`` is not a constant zero (a float 0.0 from the identity it started at)."""
+    acc: Any = 0.0
+    for r, v in zip(row, vec, strict=True):
+        if v == 0.0 or (isinstance(r, float) and r == 0.0):
+            continue
+        acc = acc + (r * v if v != 1.0 else r)
+    return acc
+
+
+def _fused_tips(sc: ScalarChain, qq: FloatArray) -> FloatArray:
+    """``ScalarChain``'s tip, each quantity an (N,) column (``Chain.tip_positions``)."""
+    rot: list[Any] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    pos: list[Any] = [0.0, 0.0, 0.0]
+    for k, (rev, ma, mb, mc, gp, ga) in enumerate(sc.steps):
+        rows = (rot[0:3], rot[3:6], rot[6:9])
+        pos = [pos[i] + _dot(rows[i], gp) for i in range(3)]
+        qk = qq[:, k]
+        m: list[Any]
+        if rev:
+            c, s = np.cos(qk), np.sin(qk)
+            m = []
+            for j in range(9):
+                e: Any = ma[j]
+                if mb[j] != 0.0:
+                    e = e + mb[j] * c
+                if mc[j] != 0.0:
+                    e = e + mc[j] * s
+                m.append(e)
+        else:  # prismatic: slides along its axis, then the origin's rotation
+            pos = [pos[i] + qk * _dot(rows[i], ga) for i in range(3)]
+            m = list(ma)
+        rot = [_mul_entry(rows[i], m, j) for i in range(3) for j in range(3)]
+    rows = (rot[0:3], rot[3:6], rot[6:9])
+    tip = [pos[i] + _dot(rows[i], sc.tip_offset) for i in range(3)]
+    nb = qq.shape[0]
+    return np.stack([np.broadcast_to(np.asarray(v, dtype=np.float64), (nb,)) for v in tip],
+                    axis=1)
+
+
+def _mul_entry(row: Sequence[Any], m: Sequence[Any], j: int) -> Any:
+    """(row @ m)[j] for a 3x3 ``m`` given row-major, skipping constant zeros on either side."""
+    acc: Any = 0.0
+    for i in range(3):
+        a, b = row[i], m[3 * i + j]
+        if (isinstance(a, float) and a == 0.0) or (isinstance(b, float) and b == 0.0):
+            continue
+        if isinstance(a, float) and a == 1.0:
+            term = b
+        elif isinstance(b, float) and b == 1.0:
+            term = a
+        else:
+            term = a * b
+        acc = acc + term
+    return acc
 
 
 __all__ = ["KINDS", "Chain", "ChainJoint", "JointKind", "origin_matrix", "rpy_matrix"]
