@@ -321,15 +321,44 @@ def _time_optimal_nodes(
         hi_x = np.where(good, hi_x, mid)
     mvc = np.where(ok_top, top, lo_x)
 
-    x = np.empty(m + 1)
-    x[0] = 0.0
+    # the passes go node by node: ``bounds`` of one node in Python floats (the same arithmetic,
+    # joint by joint), which on one row cost numpy some 15 calls a node (most of a line plan)
+    rows1, rows2 = d1.tolist(), d2.tolist()
+    am = np.broadcast_to(np.asarray(amax, dtype=float), d1.shape[1:]).tolist()
+    inf = math.inf
+
+    def beta_at(xv: float, i: int) -> float:
+        out = inf
+        for a1, a2, a in zip(rows1[i], rows2[i], am, strict=True):
+            ax = a2 * xv
+            if abs(a1) <= 1e-12:
+                h = inf if abs(ax) <= a else -inf
+            else:
+                h = (-a - ax) / a1 if a1 < 0 else (a - ax) / a1
+            if h < out:
+                out = h
+        return out
+
+    def alpha_at(xv: float, i: int) -> float:
+        out = -inf
+        for a1, a2, a in zip(rows1[i], rows2[i], am, strict=True):
+            ax = a2 * xv
+            if abs(a1) <= 1e-12:
+                h = -inf if abs(ax) <= a else inf
+            else:
+                h = (a - ax) / a1 if a1 < 0 else (-a - ax) / a1
+            if h > out:
+                out = h
+        return out
+
+    mv = mvc.tolist()
+    xs = [0.0] * (m + 1)
     for i in range(m):
-        _, be = bounds(np.array([x[i]]), slice(i, i + 1))
-        x[i + 1] = min(mvc[i + 1], max(0.0, x[i] + 2.0 * ds * float(be[0])))
-    x[m] = 0.0
+        xs[i + 1] = min(mv[i + 1], max(0.0, xs[i] + 2.0 * ds * beta_at(xs[i], i)))
+    xs[m] = 0.0
     for i in range(m - 1, -1, -1):
-        al, _ = bounds(np.array([x[i + 1]]), slice(i + 1, i + 2))
-        x[i] = min(x[i], max(0.0, x[i + 1] - 2.0 * ds * float(al[0])))
+        xs[i] = min(xs[i], max(0.0, xs[i + 1] - 2.0 * ds * alpha_at(xs[i + 1], i + 1)))
+    x = np.array(xs)
     v = np.sqrt(np.maximum(x, 0.0))
     # a node where the speed is forced to zero mid-path would stall; give it a crawl
     v[1:-1] = np.maximum(v[1:-1], 1e-6)
