@@ -363,14 +363,31 @@ def urdf_section(quick: bool) -> None:
     print(HEADER)
     us_c, sols = _median_us(safe(lambda i: so.ik(targets[i], cur[i])), count)
     print(row("armctl ChainArm closed form", count, _errors(so.fk, sols, targets), us_c))
-    # batches: forward kinematics is one numpy pass over all postures; ik_batch solves row by
-    # row (the closed form's scalar search; see docs/benchmarks.md)
+    # the tool pitch given (what the planner asks along a line), single and batch
+    pitches = np.array([so.tool_pitch(q) for q in q_true])
+    us_p1, sols = _median_us(safe(lambda i: so.ik(targets[i], cur[i], pitch=float(pitches[i]))),
+                             count)
+    print(row("armctl ChainArm closed form, pitch given", count,
+              _errors(so.fk, sols, targets), us_p1))
+    # batches: forward kinematics is one numpy pass over all postures (the fused chain, one
+    # column per quantity); ik_batch is numpy over the targets for the closed form
+    # (``serial_batch``), the rows it cannot settle solved one by one
     qb = rng.uniform(lim[:, 0], lim[:, 1], (100_000, so.n))
     t_fk = min(_wall(lambda: so.fk_batch(qb)) for _ in range(5))
-    t_ik = min(_wall(lambda: so.ik_batch(targets, cur)) for _ in range(2))
+    t_ik = min(_wall(lambda: so.ik_batch(targets, cur)) for _ in range(3))
+    t_ikp = min(_wall(lambda: so.ik_batch(targets, cur, pitch=pitches)) for _ in range(3))
+    one = safe(lambda i: so.ik(targets[i], cur[i]))
+    t_one = min(_wall(lambda: [one(i) for i in range(count)]) for _ in range(2))
+    qbat, okb = so.ik_batch(targets, cur)
+    errb = np.linalg.norm(so.fk_batch(qbat[okb]) - targets[okb], axis=1)
     print(f"  batch: fk_batch of {len(qb)} postures {t_fk * 1e3:.1f} ms "
           f"({t_fk / len(qb) * 1e6:.2f} us each); ik_batch of {count} targets "
-          f"{t_ik * 1e3:.1f} ms ({t_ik / count * 1e6:.1f} us each)")
+          f"{t_ik * 1e3:.1f} ms ({t_ik / count * 1e6:.1f} us each, {okb.mean() * 100:.1f}% "
+          f"solved, max err {errb.max():.1e} m); with the pitch given {t_ikp * 1e3:.1f} ms "
+          f"({t_ikp / count * 1e6:.1f} us each)")
+    print(f"  (the same {count} targets solved one by one with ik: {t_one * 1e3:.1f} ms, "
+          f"{t_one / count * 1e6:.1f} us each on average: rows that fall through to the numeric "
+          "solver weigh on both totals, not on the median)")
     n_num = max(50, count // 5)
     us_n, sols = _median_us(safe(lambda i: so.ik(targets[i], cur[i], method="numeric")),
                              n_num, 1)
