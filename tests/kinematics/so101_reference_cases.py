@@ -8,6 +8,7 @@ Seeded (numpy's PCG64 stream is stable across versions), so only the answers are
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from importlib import resources
 from typing import Any
@@ -57,10 +58,8 @@ def answers() -> np.ndarray:
     for i, kw in enumerate(kws):
         kw = dict(kw)
         c = kw.pop("current")
-        try:
+        with contextlib.suppress(KinematicsError):  # a refusal stays NaN
             res[i] = arm.ik(pts[i], c, **kw)
-        except KinematicsError:
-            pass
     return res
 
 
