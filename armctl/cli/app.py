@@ -17,9 +17,9 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import typer
-from typer.core import TyperGroup
 
 from armctl import interrupts
+from armctl.cli.lazy import LazyGroup
 from armctl.errors import ArmError
 from armctl.interrupts import Interrupted, shielded
 
@@ -130,7 +130,7 @@ def register_remote_variants(variant: Callable[[str], Any]) -> None:
     _remote_variant = variant
 
 
-class ArmctlGroup(TyperGroup):
+class ArmctlGroup(LazyGroup):
     """The ``armctl`` command group, with three things click does not do by itself:
 
     * the global options (every option of the callback below: ``--dry-run``, ``--json``,

@@ -29,6 +29,7 @@ from armctl.cli.app import (
     user_errors,
 )
 from armctl.cli.checks import bounded
+from armctl.cli.lazy import LazyGroup, lazy_group
 from armctl.cli.move_options import (
     ASSIGNMENTS_ARG,
     DURATION_OPTION,
@@ -209,7 +210,7 @@ def stop_local(ctx: typer.Context) -> None:
 
 # ---------------------------------------------------------------------------- --remote NAME
 
-remote_app = typer.Typer(rich_markup_mode=None, add_completion=False)
+remote_app = typer.Typer(rich_markup_mode=None, add_completion=False, cls=LazyGroup)
 
 
 def _report(st: State, result: dict[str, Any], what: str) -> None:
@@ -459,8 +460,7 @@ def remote_command(name: str) -> Any:
     command runs as it is: ``list``)."""
     if name in _LOCAL_TOO:
         return None
-    group = typer.main.get_command(remote_app)
-    cmds: dict[str, Any] = getattr(group, "commands", {})
+    cmds = lazy_group(remote_app).commands  # builds only the variant asked for
     if name in cmds:
         return cmds[name]
 

@@ -52,8 +52,10 @@ def main() -> None:
     # found), and a second signal cannot cut that clean-up short (armctl.interrupts); from
     # here a signal during the imports below is a Ctrl-C too
     interrupts.install()
+    from armctl.cli.lazy import lazy_group
+
     try:
-        _app()()
+        lazy_group(_app())()  # builds only the command that runs (armctl.cli.lazy)
     except KeyboardInterrupt as exc:  # one that landed outside every command's own handling
         interrupts.early_stop(exc)
         raise SystemExit(130) from None
