@@ -10,6 +10,7 @@ option is added here, and every tool has it.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import inspect
 from collections.abc import Callable
@@ -19,9 +20,15 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import typer
 
 from armctl import bounds
+from armctl.arm.connect import make_bus, trace_printer, trace_printer_for
+from armctl.bus import FAMILIES
 from armctl.bus.defaults import DEFAULT_BAUDRATE, DYNAMIXEL_PROTOCOL
+from armctl.bus.readonly import ReadOnlyBus
+from armctl.bus.settings import BusSettings, build_bus
 from armctl.cli.app import State
 from armctl.cli.checks import bounded, protocol
+from armctl.cli.common import announce, load_config
+from armctl.errors import UsageError
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
@@ -103,8 +110,6 @@ def open_tool_bus(st: State, tool: BusToolOptions) -> tuple[Bus, dict[int, str]]
     Explicit ``--backend`` means "no config": the options describe the bus. Otherwise the config
     (or the demo arm) does, with ``--port`` / ``--baudrate`` overriding it.
     """
-    from armctl.arm.connect import make_bus, trace_printer
-    from armctl.cli.common import announce, load_config
 
     port = tool.port or st.port
     if tool.backend is not None:
@@ -112,8 +117,6 @@ def open_tool_bus(st: State, tool: BusToolOptions) -> tuple[Bus, dict[int, str]]
     cfg = load_config(st)
     announce(cfg, st)
     if tool.baudrate is not None:
-        import dataclasses
-
         cfg = dataclasses.replace(cfg, bus=dataclasses.replace(cfg.bus, baudrate=tool.baudrate))
     bus = make_bus(cfg, port=port, simulate=st.dry_run,
                    trace=trace_printer(cfg) if st.trace else None)
@@ -126,10 +129,6 @@ def _bus_without_config(st: State, backend: str, protocol: float | None, port: s
     missing port refused by ``build_bus``, in the words every bus uses). A dry run has nothing
     to simulate without a config, so it gets the real port, read-only (scan works; set-id and
     the like are refused before a byte is sent)."""
-    from armctl.arm.connect import trace_printer_for
-    from armctl.bus import FAMILIES
-    from armctl.bus.settings import BusSettings, build_bus
-    from armctl.errors import UsageError
 
     if backend == "sim":
         raise UsageError(
@@ -144,8 +143,6 @@ def _bus_without_config(st: State, backend: str, protocol: float | None, port: s
     if st.trace:
         bus.tap = trace_printer_for(backend, protocol)
     if st.dry_run:
-        from armctl.bus.readonly import ReadOnlyBus
-
         return ReadOnlyBus(bus)
     return bus
 

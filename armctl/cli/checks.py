@@ -16,6 +16,7 @@ from typing import IO, Any, TypeVar
 import typer
 
 from armctl.bounds import Bound
+from armctl.bus.defaults import DYNAMIXEL_PROTOCOLS
 
 N = TypeVar("N", int, float)
 
@@ -53,7 +54,6 @@ def bounded(option: str, bound: Bound, hint: str = "") -> Callable[[N | None], N
 
 def protocol(value: float | None) -> float | None:
     """``--protocol``: Dynamixel speaks 1.0 or 2.0, nothing else."""
-    from armctl.bus.defaults import DYNAMIXEL_PROTOCOLS
 
     if value is None or value in DYNAMIXEL_PROTOCOLS:
         return value

@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING
 
 import typer
 
+from armctl.bounds import JOG_STEP_DEG
+from armctl.choices import ELBOWS, PATHS
 from armctl.cli.app import (
     NUMERIC_ARGS,
     State,
@@ -24,6 +26,9 @@ from armctl.cli.app import (
     user_errors,
 )
 from armctl.cli.checks import plot_file
+from armctl.cli.common import MoveProgress, make_arm, plan_report, target_mm
+from armctl.cli.grasp_report import grasp_report, load_report
+from armctl.cli.interactive import check_step, jog_interactive
 from armctl.cli.move_options import (
     ASSIGNMENTS_ARG,
     DURATION_OPTION,
@@ -38,6 +43,9 @@ from armctl.cli.move_options import (
     parse_assignments,
     parse_opening,
 )
+from armctl.errors import ConfigError, UsageError
+
+# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm, MoveResult, Plan
@@ -48,12 +56,9 @@ def _run(st: State, arm: Arm, plan: Plan, plot: Path | None) -> None:
     the first goal is written, so an interrupted or failed move still shows what was planned
     (with ``--json`` it goes to stderr, keeping stdout one JSON object); on a terminal a progress
     bar runs on stderr while the arm moves."""
-    from armctl.cli.common import MoveProgress, plan_report
 
     data, text = plan_report(plan, arm)
     if arm.physics is not None:
-        from armctl.cli.grasp_report import load_report
-
         extra, lines = load_report(arm, plan)
         data["peak_load"] = extra
         text += "\n" + lines
@@ -124,8 +129,6 @@ def move_to_xy(
 ) -> None:
     """Move the tip to X Y (mm) along a straight line, within every joint's limits."""
     st = state(ctx)
-    from armctl.choices import ELBOWS, PATHS
-    from armctl.cli.common import make_arm, target_mm
 
     elbow_choice = choice(elbow, ELBOWS, "--elbow")
     path_choice = choice(path, PATHS, "--path")
@@ -162,18 +165,12 @@ def jog(
     """Turn one JOINT by DELTA degrees; with no DELTA, step joints interactively by key;
     with --cartesian, step the tip by key."""
     st = state(ctx)
-    from armctl.bounds import JOG_STEP_DEG
-    from armctl.cli.common import make_arm
 
     top = JOG_STEP_DEG.hi  # one key press: the same cap as motion.jog_step_max_deg
     if delta is None and not (math.isfinite(step) and 0 < step <= top):
-        from armctl.errors import UsageError
-
         unit = "mm (and degrees of tool pitch)" if cartesian else "degrees"
         raise UsageError(f"--step must be a positive number of {unit} up to {top:g}, not {step}")
     if cartesian:
-        from armctl.errors import UsageError
-
         if joint is not None:
             raise UsageError("jog --cartesian takes no joint", hint="leave the joint out")
         from armctl.cli.jog_cartesian import jog_cartesian
@@ -183,16 +180,12 @@ def jog(
             jog_cartesian(arm, step / 1000.0)
         return
     if joint is None:
-        from armctl.errors import UsageError
-
         raise UsageError("jog needs a JOINT (or --cartesian)",
                          hint="e.g. armctl jog elbow 10, or armctl jog --cartesian")
     with make_arm(st) as arm:
         arm.require_calibrated()  # before planning; nothing written
         arm.joints.index(joint)
         if delta is None:
-            from armctl.cli.interactive import check_step, jog_interactive
-
             check_step(arm, math.radians(step))  # at most the config's jog_step_max_deg
 
             jog_interactive(arm, joint, math.radians(step))
@@ -210,7 +203,6 @@ def home(
 ) -> None:
     """Move every joint to the rest pose (motion.rest_pose_deg, else 0 deg) in joint space."""
     st = state(ctx)
-    from armctl.cli.common import make_arm
 
     with make_arm(st) as arm:
         arm.require_calibrated()  # before planning; nothing written
@@ -229,8 +221,6 @@ def gripper(
     """Open the gripper, set its opening in percent, or close it on an object: `close` stops at
     contact and holds with a bounded force (--force), never at stall."""
     st = state(ctx)
-    from armctl.cli.common import make_arm
-    from armctl.errors import ConfigError, UsageError
 
     frac, grasping = parse_opening(how)
     if force is not None and not grasping:
@@ -249,8 +239,6 @@ def gripper(
                              hint="its joints: " + ", ".join(arm.names))
         arm.require_calibrated()  # before planning or grasping; nothing written
         if grasping:
-            from armctl.cli.grasp_report import grasp_report
-
             data, text = grasp_report(arm, arm.grasp(force))
             emit(st, data, text)
             return
@@ -266,7 +254,6 @@ def gripper(
 def pose(ctx: typer.Context) -> None:
     """Where the arm is: each joint's angle (deg) read from the servos, and the tip (mm)."""
     st = state(ctx)
-    from armctl.cli.common import make_arm
     from armctl.plan.model import workspace_problem
 
     with make_arm(st) as arm:
@@ -299,7 +286,6 @@ def move_joints(
     st = state(ctx)
     positive(duration, "--duration", "seconds")
     targets = parse_assignments(assignments)
-    from armctl.cli.common import make_arm
 
     with make_arm(st) as arm:
         arm.require_calibrated()  # before planning; nothing written

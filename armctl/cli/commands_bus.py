@@ -7,11 +7,18 @@ servos are not configured yet. Only typer is imported at start-up; the SDKs load
 
 from __future__ import annotations
 
+import math
 import sys
+import time
 from typing import TYPE_CHECKING, Any
 
 import typer
 
+from armctl.arm.connect import make_bus, resolve_config
+from armctl.bus.models import model_by_number
+from armctl.bus.sim.hand import Hand, HandThread
+from armctl.bus.sim.hand_remote import HandServer
+from armctl.bus.sim.pty import PtyServer
 from armctl.cli.app import app, emit, state, user_errors
 from armctl.cli.bus_tool import (
     NO_BUS_OPTIONS,
@@ -19,6 +26,17 @@ from armctl.cli.bus_tool import (
     bus_tool_options,
     open_tool_bus,
 )
+from armctl.clock import RealClock
+from armctl.errors import (
+    ArmError,
+    BusError,
+    PortUnavailableError,
+    UnknownModelError,
+    UnsupportedError,
+    UsageError,
+)
+
+# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus, ServoStatus
@@ -29,7 +47,6 @@ _IDS = typer.Option(None, "--ids", help="Servo ids to ask, e.g. 1-6 or 1,3,7 (de
 
 def parse_ids(text: str) -> list[int]:
     """"1-6,9" -> [1, 2, 3, 4, 5, 6, 9]; refuses anything that is not an id 0..252."""
-    from armctl.errors import UsageError
 
     out: list[int] = []
     for part in text.replace(" ", "").split(","):
@@ -52,9 +69,6 @@ def parse_ids(text: str) -> list[int]:
 
 
 def _model_name(bus: Bus, number: int) -> str:
-    from armctl.bus.models import model_by_number
-    from armctl.errors import UnknownModelError
-
     try:
         return model_by_number(number, vendor=bus.backend).name
     except UnknownModelError:
@@ -74,8 +88,6 @@ class ScanProgress:
         self._width = 0
 
     def show(self, speed: int, k: int, speeds: int, n: int, ids: int, found: int) -> None:
-        import time
-
         now = time.monotonic()
         if n and now - self._last < self.interval_s:
             return
@@ -177,9 +189,6 @@ def status(
 
     A servo that does not answer gets a line saying so; the exit code is then non-zero.
     With --watch the table is read again and redrawn until Ctrl-C."""
-    import math
-
-    from armctl.errors import UsageError
 
     st = state(ctx)
     if not (math.isfinite(interval) and 0.05 <= interval <= 60):
@@ -190,7 +199,6 @@ def status(
         raise UsageError("--interval and --count apply to --watch only", hint="add --watch")
     bus, names = open_tool_bus(st, tool)
     if st.physics:  # before the port opens: refused unless the bus is simulated
-        from armctl.arm.connect import resolve_config
         from armctl.physics.world import attach_configured
 
         world = attach_configured(resolve_config(st.config), bus)
@@ -212,8 +220,6 @@ def status(
 
 def _status_rows(bus: Bus, targets: list[int], names: dict[int, str]) -> tuple[
         list[dict[str, Any]], Any]:
-    from armctl.errors import ArmError, BusError, PortUnavailableError
-
     rows: list[dict[str, Any]] = []
     failed: ArmError | None = None
     for sid in targets:
@@ -252,8 +258,6 @@ def _watch_table(st: State, bus: Bus, targets: list[int], names: dict[int, str],
                  interval: float, count: int) -> Any:
     """``status --watch``: redraw in place on a terminal, else one table after another (each
     headed by its time); with --json one line of rows per read. Ctrl-C ends it quietly."""
-    import sys
-    import time
 
     clock = bus.clock
     live = sys.stdout.isatty() and not st.json
@@ -289,7 +293,6 @@ def torque(
     tool: BusToolOptions = NO_BUS_OPTIONS,
 ) -> None:
     """Switch torque on or off for some or all joints (off: support the arm first!)."""
-    from armctl.errors import UsageError
 
     st = state(ctx)
     word = switch.strip().lower()
@@ -329,7 +332,6 @@ def _hold_goals(st: State, bus: Bus, targets: list[int], configured: bool) -> di
     present = bus.read_positions(targets)
     if not configured:
         return present
-    from armctl.arm.connect import resolve_config
     from armctl.plan.model import joint_map
 
     cfg = resolve_config(st.config)
@@ -355,17 +357,10 @@ def sim_bus(
 
     Prints the tty path and serves until Ctrl-C: point ``armctl --port PATH`` (with a config for
     real hardware of the same servos) or the vendors' own tools at it."""
-    import sys
-    import time
 
     if sys.platform == "win32":
-        from armctl.errors import UnsupportedError
-
         raise UnsupportedError("sim-bus needs pseudo-terminals, which Windows does not have",
                                hint="use --dry-run, or run sim-bus on Linux or macOS")
-    from armctl.arm.connect import make_bus, resolve_config
-    from armctl.bus.sim.pty import PtyServer
-    from armctl.clock import RealClock
 
     st = state(ctx)
     cfg = resolve_config(st.config)
@@ -377,8 +372,6 @@ def sim_bus(
     ids = ", ".join(f"{sid} ({wire.servos[sid].model.name})" for sid in sorted(wire.servos))
     mover = control = None
     if hand:
-        from armctl.bus.sim.hand import Hand, HandThread
-        from armctl.bus.sim.hand_remote import HandServer
         from armctl.calibration.hand import spans
 
         wire.record_trace = False  # served until Ctrl-C: the trace must not grow for hours

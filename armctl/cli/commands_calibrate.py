@@ -13,8 +13,24 @@ from typing import TYPE_CHECKING
 
 import typer
 
+from armctl.arm.connect import make_bus, trace_printer
+from armctl.calibration import lerobot, lerobot_export
+from armctl.calibration.check import check, report
+from armctl.calibration.console import ConsoleOperator
+from armctl.calibration.gate import (
+    calibrate_command,
+    needs_calibrating,
+    ranges_known,
+    require_calibrated,
+)
+from armctl.calibration.result import JointResult, apply_to_text, describe, diff, validate
 from armctl.cli.app import app, emit, known_joints, state, user_errors
-from armctl.errors import CalibrationError
+from armctl.cli.common import announce, load_config
+from armctl.config import loader, locate
+from armctl.errors import ArmError, CalibrationError, UsageError
+from armctl.fileio import UnreadableFile, atomic_write, read_text, write_error
+
+# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -28,7 +44,6 @@ if TYPE_CHECKING:
 
 def make_operator(assume_yes: bool, to_stderr: bool = False) -> Operator:
     """The person at the keyboard (stdin); with ``--json`` the conversation goes to stderr."""
-    from armctl.calibration.console import ConsoleOperator
 
     def write(text: str) -> None:
         typer.echo(text, err=to_stderr)
@@ -37,8 +52,6 @@ def make_operator(assume_yes: bool, to_stderr: bool = False) -> Operator:
 
 
 def open_bus(cfg: ArmConfig, st: State) -> Bus:
-    from armctl.arm.connect import make_bus, trace_printer
-
     return make_bus(cfg, port=st.port, simulate=st.dry_run,
                     trace=trace_printer(cfg) if st.trace else None)
 
@@ -79,7 +92,6 @@ def calibrate(
         "serial port; saved only with --output."),
 ) -> None:
     """Find each joint's zero, direction and range by moving the arm by hand, and save them."""
-    from armctl.cli.common import announce, load_config
 
     st = state(ctx)
     cfg = load_config(st)
@@ -89,8 +101,6 @@ def calibrate(
         _check(cfg, st)
         return
     if export_lerobot is not None:  # reads the config only: no bus, no question
-        from armctl.calibration import lerobot_export
-        from armctl.calibration.gate import require_calibrated
 
         require_calibrated(cfg, "LeRobot would get its nominal values",
                            allowed=st.allow_uncalibrated, port=st.port)
@@ -107,15 +117,11 @@ def calibrate(
     assert target is not None
     simulated = st.dry_run or cfg.bus.backend == "sim"
     if hand_at is not None and (simulated or hand or import_lerobot is not None):
-        from armctl.errors import UsageError
-
         raise UsageError("--hand-at moves the arm sim-bus --hand serves: it needs --port (its "
                          "pty), not --dry-run, --hand or --import-lerobot",
                          hint="e.g. armctl --config NAME --port /dev/pts/N calibrate --hand-at "
                          "SOCKET --output FILE")
     if hand and (not simulated or import_lerobot is not None):
-        from armctl.errors import UsageError
-
         raise UsageError("--hand moves emulated servos: it needs --dry-run (or a sim config), "
                          "and has nothing to do with --import-lerobot",
                          hint="add --dry-run, e.g. armctl --config NAME --dry-run calibrate "
@@ -164,7 +170,6 @@ def calibrate(
 def _refuse_packaged(target: Path) -> None:
     """Never save into armctl's packaged templates (also reached through the repository's
     ``config/`` link): they are every user's starting point, and an upgrade replaces them."""
-    from armctl.config import locate
 
     if not locate.is_packaged(target):
         return
@@ -178,26 +183,21 @@ def _refuse_packaged(target: Path) -> None:
 
 def _source_text(cfg: ArmConfig) -> str:
     if cfg.path is not None:
-        from armctl.fileio import UnreadableFile, read_text
-
         try:
             return read_text(cfg.path)  # the same checks as when it was loaded
         except UnreadableFile as exc:
             raise CalibrationError(f"{cfg.path}: {exc.message}", hint=exc.hint or None,
                                    param=exc.params) from None
-    from importlib import resources
+    from importlib import resources  # here: +3 ms measured, for the demo arm only
 
     return resources.files("armctl").joinpath("data/demo-arm.toml").read_text(encoding="utf-8")
 
 
 def _check(cfg: ArmConfig, st: State) -> None:
-    from armctl.calibration.check import check, report
-
     bus = open_bus(cfg, st)
     with bus:
         checks = check(cfg, bus)
     bad = [c for c in checks if not c.ok]
-    from armctl.calibration.gate import needs_calibrating, ranges_known, require_calibrated
 
     uncalibrated = needs_calibrating(cfg)
 
@@ -227,13 +227,8 @@ def _check(cfg: ArmConfig, st: State) -> None:
         )
 
 
-
 def _import(cfg: ArmConfig, src: Path, source_text: str, target: Path, yes: bool,
             st: State) -> None:
-    from armctl.calibration import lerobot
-    from armctl.calibration.result import apply_to_text, describe, diff, validate
-    from armctl.fileio import atomic_write, write_error
-
     operator = make_operator(yes, st.json)
     say = operator.say
     results, notes = lerobot.to_results(cfg, lerobot.read_file(src))
@@ -260,8 +255,6 @@ def _import(cfg: ArmConfig, src: Path, source_text: str, target: Path, yes: bool
                           hint="nothing was saved; the config is as it was") from None
     say(f"Saved {target}" + (f" (previous version: {backup})" if backup else ""))
     pose = cfg.zero_pose or "every joint at 0 degrees"
-    from armctl.calibration.gate import calibrate_command
-    from armctl.config import loader
 
     saved_cfg = loader.load(target)
     say(f"Next: `{calibrate_command(saved_cfg, st.port)}` to record this config's zero pose "
@@ -277,7 +270,6 @@ def _compare_offsets(cfg: ArmConfig, results: dict[str, JointResult], st: State,
     ranges are ticks as the servos reported them with the file's offsets: a servo holding
     another offset (re-homed since, or another arm's file) reads other ticks for the same pose,
     so the import is refused there (the later ``--zero-only`` would refuse it anyway)."""
-    from armctl.errors import ArmError
 
     wanted = {r.servo_id: (n, r.homing_offset) for n, r in results.items()
               if r.homing_offset is not None}
@@ -303,7 +295,6 @@ def _compare_offsets(cfg: ArmConfig, results: dict[str, JointResult], st: State,
     if not differ:
         say(f"  homing offsets: all {len(same)} match the servos ({', '.join(same)})")
         return
-    from armctl.calibration.gate import calibrate_command
 
     raise CalibrationError(
         f"the file's homing offsets do not match the servos for {len(differ)} joint(s): "
@@ -313,8 +304,6 @@ def _compare_offsets(cfg: ArmConfig, results: dict[str, JointResult], st: State,
 
 
 def _result_dict(r: object) -> dict[str, object]:
-    from armctl.calibration.result import JointResult
-
     assert isinstance(r, JointResult)
     return {"servo_id": r.servo_id, "zero_ticks": r.zero_ticks, "direction": r.direction,
             "min_deg": r.min_deg, "max_deg": r.max_deg, "range_ticks": [r.lo_ticks, r.hi_ticks],

@@ -6,15 +6,26 @@ torque switched off, opens the arms and cameras, and reports."""
 
 from __future__ import annotations
 
+import contextlib
+import queue
 import threading
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import typer
 
+from armctl.arm.connect import trace_printer
 from armctl.bounds import DATASET_FPS
+from armctl.calibration.gate import require_calibrated
+from armctl.calibration.lerobot_export import lerobot_calibration
 from armctl.cli.app import State, app, emit, state, user_errors
-from armctl.errors import ArmError, UsageError
+from armctl.cli.common import announce, load_config
+from armctl.cli.pairs import StatusLine, enter_arm, open_pair
+from armctl.cli.playback import play
+from armctl.clock import RealClock
+from armctl.errors import ArmError, ConfigError, UsageError
+
+# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
 
 if TYPE_CHECKING:
     from armctl.config.loader import ArmConfig
@@ -97,7 +108,6 @@ def record_dataset(st: State, root: Path, *, leader: Path | None, follower: Path
     teleop = leader is not None or follower is not None or (dry and st.config is None)
     pair = None
     if teleop:  # the arms are made here (their configs checked), their ports opened later
-        from armctl.cli.pairs import open_pair
 
         pair = open_pair(st, leader, follower, leader_port, follower_port, dry)
         cfg = pair[1].config
@@ -109,7 +119,6 @@ def record_dataset(st: State, root: Path, *, leader: Path | None, follower: Path
             raise UsageError(f"{given[0]} applies to a teleop recording only",
                              hint="add --leader and --follower (a hand-guided dataset is read "
                                   "at --fps)")
-        from armctl.cli.common import load_config
 
         cfg = load_config(st)
         _check_hand_calibrated(st, cfg, dry)
@@ -127,8 +136,6 @@ def record_dataset(st: State, root: Path, *, leader: Path | None, follower: Path
 
 
 def _check_hand_calibrated(st: State, cfg: ArmConfig, dry: bool) -> None:
-    from armctl.calibration.gate import require_calibrated
-
     require_calibrated(cfg, "its values would be recorded wrong",
                        allowed=dry or st.allow_uncalibrated, port=st.port)
 
@@ -145,7 +152,6 @@ class Pose:
 
 def _prepare(root: Path, cfg: ArmConfig, settings: Any, robot_type: str | None, units: str,
              args: list[CameraArg], pose: Pose) -> tuple[Any, Any, list[Any]]:
-    from armctl.clock import RealClock
     from armctl.record.camera import make_source, pick_encoder
     from armctl.record.camera_episode import Camera
     from armctl.record.dataset import DatasetWriter, VideoSpec
@@ -188,12 +194,8 @@ def _finish(st: State, session: Any, how: str | None = None) -> None:
 def _teleop(st: State, writer: Any, um: Any, cfg: ArmConfig, settings: Any, cams: list[Any],
             pair: tuple[Any, Any], hz: float | None, dry: bool, threads: bool,
             pose: Pose) -> None:
-    import contextlib
-    import queue
-
     import numpy as np
 
-    from armctl.cli.pairs import StatusLine, enter_arm
     from armctl.record.session import KeyReader, Session, cameras_running
     from armctl.teleop.loop import ScriptedHand, Teleop
 
@@ -254,15 +256,9 @@ def _run(st: State, session: Any, run_episode: Any, hold: Any) -> None:
 
 def _by_hand(st: State, writer: Any, um: Any, cfg: ArmConfig, settings: Any,
              cams: list[Any], dry: bool, pose: Pose) -> None:
-    import contextlib
-    import queue
-
     import numpy as np
 
-    from armctl.arm.connect import trace_printer
     from armctl.arm.core import Arm
-    from armctl.cli.common import announce
-    from armctl.clock import RealClock
     from armctl.record.session import KeyReader, Session, cameras_running
     from armctl.teleop.loop import ScriptedHand
 
@@ -312,8 +308,6 @@ def replay_dataset(st: State, root: Path, episode: int, speed: float, plot: Path
     the arm's calibration and LeRobot's formulas (``Units.to_ticks``, values outside LeRobot's
     bounds refused, never clipped), then replayed as a recording is: planned approach, re-timed
     within every joint's limits, checked whole first."""
-    from armctl.cli.common import load_config
-    from armctl.errors import ConfigError
     from armctl.plan.model import joint_map
     from armctl.record.dataset_read import read_episode
     from armctl.record.take import Recording
@@ -342,14 +336,11 @@ def replay_dataset(st: State, root: Path, episode: int, speed: float, plot: Path
     if meta.get("calibration") not in (None, _calibration(cfg)):
         typer.echo("armctl: note: the dataset was recorded with another calibration of the "
                    "arm; its values are mapped through this one, as LeRobot would", err=True)
-    from armctl.cli.playback import play
 
     play(st, rec, f"episode {episode} of {root}", speed, plot)
 
 
 def _calibration(cfg: ArmConfig) -> Any:
-    from armctl.calibration.lerobot_export import lerobot_calibration
-
     return lerobot_calibration(cfg)
 
 

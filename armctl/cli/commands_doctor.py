@@ -8,7 +8,13 @@ from __future__ import annotations
 
 import typer
 
+from armctl import doctor as doc
+from armctl.arm.connect import trace_printer
+from armctl.bus import discovery
 from armctl.cli.app import app, emit, positive, state, user_errors
+from armctl.cli.common import load_config
+from armctl.doctor.find_port import stdin_enter
+from armctl.doctor.find_port import unplug as run_unplug
 
 _MARK = {"ok": " ok ", "warn": "WARN", "fail": "FAIL", "skip": "skip"}
 
@@ -23,12 +29,9 @@ def doctor(
     yes: bool = typer.Option(False, "--yes", "-y", help="Do not ask before EEPROM writes."),
 ) -> None:
     """Check what usually goes wrong: port, permissions, other programs, latency, servos."""
-    from armctl import doctor as doc
-    from armctl.cli.common import load_config
 
     st = state(ctx)
     cfg = load_config(st)
-    from armctl.arm.connect import trace_printer
 
     def confirm(prompt: str) -> bool:
         return yes or typer.confirm(prompt, default=False, err=True)
@@ -76,7 +79,6 @@ def find_port(
 ) -> None:
     """List the serial devices (by-id names, USB vendor and product, adapter chip, who holds
     them); with --unplug, find the arm's by unplugging it."""
-    from armctl.bus import discovery
 
     st = state(ctx)
     positive(timeout, "--timeout", "seconds")
@@ -99,8 +101,6 @@ def find_port(
 
         emit(st, {"devices": [d.as_dict() for d in found]}, listing)
         return
-    from armctl.doctor.find_port import stdin_enter
-    from armctl.doctor.find_port import unplug as run_unplug
 
     def say(text: str) -> None:
         typer.echo(text, err=True)  # the prompts on stderr: stdout has only the answer

@@ -8,12 +8,18 @@ the templates themselves). Only typer is imported at start-up.
 
 from __future__ import annotations
 
+import os
 import re
 import sys
 
 import typer
 
 from armctl.cli.app import app, emit, state, user_errors
+from armctl.config import loader, locate
+from armctl.errors import ConfigError, UsageError
+from armctl.fileio import atomic_write
+
+# lazy imports: `armctl --help` must not import tomlkit (+9 ms measured, docs/benchmarks.md)
 
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 
@@ -31,8 +37,6 @@ def _render(kind: str, name: str, port: str | None) -> str:
     """The template for ``kind`` with this arm's name, port and (for a role whose servos
     differ from the template's) servo models; comments and layout kept (tomlkit)."""
     import tomlkit
-
-    from armctl.config import locate
 
     t = locate.TEMPLATES[kind]
     doc = tomlkit.parse(locate.template_text(kind))
@@ -65,9 +69,6 @@ def init(
                                "name (the previous one is kept as NAME.toml.bak)."),
 ) -> None:
     """Write a config for your arm from a packaged template into ~/.config/armctl/."""
-    from armctl.config import loader, locate
-    from armctl.errors import ConfigError, UsageError
-    from armctl.fileio import atomic_write
 
     st = state(ctx)
     if kind not in locate.TEMPLATES:
@@ -92,12 +93,9 @@ def init(
                           path=str(directory), hint="set XDG_CONFIG_HOME to a writable "
                           "directory") from None
     backup = atomic_write(target, text, backup=True)
-    if port is not None and not port.startswith("/dev/pts/"):
-        import os
-
-        if not os.path.exists(port):
-            typer.echo(f"armctl: warning: {port} does not exist now (plug the arm in; "
-                       "armctl find-port lists the serial devices)", err=True)
+    if port is not None and not port.startswith("/dev/pts/") and not os.path.exists(port):
+        typer.echo(f"armctl: warning: {port} does not exist now (plug the arm in; "
+                   "armctl find-port lists the serial devices)", err=True)
     steps = []
     if port is None:
         steps.append("armctl find-port --unplug   (which serial device is the arm)")

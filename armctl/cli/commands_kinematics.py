@@ -6,7 +6,13 @@ import math
 
 import typer
 
+from armctl.arm.connect import dry_run_start
+from armctl.choices import ELBOWS
 from armctl.cli.app import NUMERIC_ARGS, app, choice, emit, state, user_errors
+from armctl.cli.common import load_config, target_mm
+from armctl.errors import UnreachableError, UsageError
+
+# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
 
 
 @app.command("ik", context_settings=NUMERIC_ARGS)
@@ -28,8 +34,6 @@ def ik_cmd(
     pose a dry run assumes). Nothing moves."""
     import numpy as np
 
-    from armctl.choices import ELBOWS
-    from armctl.cli.common import load_config, target_mm
     from armctl.plan.model import ArmModel, workspace_problem
     from armctl.plan.planner import Planner
 
@@ -38,7 +42,6 @@ def ik_cmd(
     cfg = load_config(st)
     target = target_mm(cfg, x, y, z)
     p = np.array(target) / 1000.0
-    from armctl.errors import UnreachableError
 
     if not np.all(np.isfinite(p)):
         raise UnreachableError("target is not a finite number")
@@ -51,7 +54,6 @@ def ik_cmd(
     else:
         # where move-to-xy starts: the arm's present pose (read-only), else the dry run's
         # assumption; its goal is the solution nearest it, in the same posture choice
-        from armctl.arm.connect import dry_run_start
 
         sp = dry_run_start(cfg, st.port)
         # the angles of the ticks the arm reports (what move-to-xy reads), not the assumed ones
@@ -94,7 +96,6 @@ def fk_cmd(
     """Where the tip is (mm) for the given joint ANGLES (deg). Nothing moves."""
     import numpy as np
 
-    from armctl.cli.common import load_config
     from armctl.plan.model import (
         build_kinematics,
         joint_map,
@@ -106,8 +107,6 @@ def fk_cmd(
     cfg = load_config(st)
     names = kinematic_joint_names(cfg)
     if len(angles) != len(names):
-        from armctl.errors import UsageError
-
         raise UsageError(
             f"this arm has {len(names)} kinematic joints ({', '.join(names)}); "
             f"got {len(angles)} angles",

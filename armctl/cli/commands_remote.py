@@ -10,13 +10,18 @@ from __future__ import annotations
 
 import contextlib
 import math
-import socket
+import platform
+import threading
 import time
+import webbrowser
 from typing import TYPE_CHECKING, Any
 
 import typer
+from typer.core import TyperCommand
 
 from armctl import bounds
+from armctl.arm.connect import assumed_start, resolve_config
+from armctl.choices import ELBOWS, PATHS
 from armctl.cli.app import (
     NUMERIC_ARGS,
     State,
@@ -29,6 +34,7 @@ from armctl.cli.app import (
     user_errors,
 )
 from armctl.cli.checks import bounded
+from armctl.cli.common import load_config, make_arm
 from armctl.cli.lazy import LazyGroup, lazy_group
 from armctl.cli.move_options import (
     ASSIGNMENTS_ARG,
@@ -44,6 +50,21 @@ from armctl.cli.move_options import (
     parse_assignments,
     parse_opening,
 )
+from armctl.cli.serving import say_token, serve_page
+from armctl.clock import RealClock
+from armctl.errors import ConfigError, UsageError
+from armctl.remote import connect, require_remote
+from armctl.remote.net import (
+    DEFAULT_ENDPOINT,
+    check_endpoint,
+    direct,
+    endpoints_from_env,
+    open_session,
+)
+from armctl.view import require_viser, start_following
+from armctl.view.remote_source import RemoteFollower
+
+# lazy imports: `armctl --help` must not import msgspec, numpy (+24, +100 ms: docs/benchmarks.md)
 
 if TYPE_CHECKING:
     from armctl.remote.client import RemoteArm
@@ -57,12 +78,14 @@ _WAIT_S = bounds.Bound("s", 0.05, 30.0)
 
 
 def default_name(cfg_name: str) -> str:
-    """``HOST/ARM``: the host's name and the config's, as Zenoh key segments."""
+    """``HOST/ARM``: the host's name (``platform.node()``, the same as ``socket.gethostname()``
+    on Linux, but ``platform`` is loaded by typer anyway and ``socket`` would be 2-3 ms more at
+    start-up) and the config's, as Zenoh key segments."""
     def seg(s: str) -> str:
         out = "".join(c if c.isalnum() or c in "-_." else "-" for c in s).strip("-")
         return out or "arm"
 
-    return f"{seg(socket.gethostname())}/{seg(cfg_name)}"
+    return f"{seg(platform.node())}/{seg(cfg_name)}"
 
 
 @app.command("serve")
@@ -85,13 +108,9 @@ def serve(
     """Serve the arm on the network (Zenoh): its state, and its commands through the same
     checks as here. Ctrl-C stops serving; the arm holds, then its exit policy applies."""
     st = state(ctx)
-    from armctl.remote import require_remote
 
     require_remote()  # before the arm is made: a missing extra changes nothing
-    from armctl.cli.common import make_arm
-    from armctl.clock import RealClock
     from armctl.remote import protocol as p
-    from armctl.remote.net import DEFAULT_ENDPOINT, check_endpoint, open_session
     from armctl.remote.server import ArmServer
 
     for ep in listen or []:
@@ -114,8 +133,6 @@ def serve(
 
 
 def _connect(st: State, name: str) -> RemoteArm:
-    from armctl.remote import connect, require_remote
-
     require_remote()
 
     if st.remote is not None:  # the options of a local arm mean nothing for a served one
@@ -123,8 +140,6 @@ def _connect(st: State, name: str) -> RemoteArm:
                                  ("--physics", st.physics), ("--trace", st.trace),
                                  ("--allow-uncalibrated", st.allow_uncalibrated)) if on]
         if local:
-            from armctl.errors import UsageError
-
             raise UsageError(
                 f"{', '.join(local)} do{'es' if len(local) == 1 else ''} not apply with "
                 f"--remote: the served arm is {name}, as its server was started",
@@ -145,12 +160,10 @@ def list_arms(
 ) -> None:
     """The arms served on the network (reachable from here), with their state."""
     st = state(ctx)
-    from armctl.remote import require_remote
 
     require_remote()
     from armctl.remote import protocol as p
     from armctl.remote.client import served_names
-    from armctl.remote.net import direct, endpoints_from_env, open_session
 
     session = open_session(connect=None if st.zenoh_config else endpoints_from_env(),
                            config_file=st.zenoh_config)
@@ -203,7 +216,6 @@ def list_arms(
 @user_errors
 def stop_local(ctx: typer.Context) -> None:
     """Stop a served arm (with --remote NAME): its move or stream ends, holding."""
-    from armctl.errors import UsageError
 
     raise UsageError("stop acts on a served arm", hint="armctl --remote NAME stop")
 
@@ -254,8 +266,6 @@ def r_move_to_xy(
 ) -> None:
     """Move the served arm's tip to X Y (mm)."""
     st = state(ctx)
-    from armctl.choices import ELBOWS, PATHS
-    from armctl.errors import UsageError
 
     elbow_c, path_c = choice(elbow, ELBOWS, "--elbow"), choice(path, PATHS, "--path")
     positive(speed, "--speed", "mm/s")
@@ -320,7 +330,6 @@ def r_gripper(
 ) -> None:
     """Open, set or close (grasp) the served arm's gripper."""
     st = state(ctx)
-    from armctl.errors import UsageError
 
     frac, grasping = parse_opening(how)
     with _connect(st, _name(st)) as arm:
@@ -341,7 +350,6 @@ def r_torque(
 ) -> None:
     """Switch all of the served arm's joints on (holding where they are) or off (limp)."""
     st = state(ctx)
-    from armctl.errors import UsageError
 
     if switch not in ("on", "off"):
         raise UsageError(f"torque takes on or off, not {switch!r}")
@@ -410,17 +418,9 @@ def r_view(
     from armctl.remote.client import is_pattern
 
     if is_pattern(_name(st)):
-        from armctl.cli.commands_view import view_row
-
         view_row(st, _name(st), host=host, http_port=http_port, no_browser=no_browser)
         return
-    from armctl.arm.connect import assumed_start
     from armctl.arm.core import Arm
-    from armctl.cli.common import load_config
-    from armctl.clock import RealClock
-    from armctl.errors import ConfigError
-    from armctl.view import require_viser, start_following
-    from armctl.view.remote_source import RemoteFollower
 
     if not 0 <= http_port <= 65535:
         raise ConfigError(f"--http-port must be 0..65535, not {http_port}")
@@ -436,11 +436,7 @@ def r_view(
     try:
         typer.echo(f"armctl: view of {remote.name} at {server.url} (read-only; Ctrl-C to stop)")
         if not no_browser:
-            import webbrowser
-
             webbrowser.open(server.url)
-        import threading
-
         threading.Event().wait()
     finally:
         server.close()
@@ -466,15 +462,49 @@ def remote_command(name: str) -> Any:
 
     @user_errors
     def refuse() -> None:
-        from armctl.errors import UsageError
-
         raise UsageError(f"{name} does not run against a served arm (--remote)",
                          hint=f"--remote runs {', '.join(sorted(cmds))}")
 
-    from typer.core import TyperCommand
-
     settings = {"ignore_unknown_options": True, "allow_extra_args": True}
     return TyperCommand(name, callback=refuse, context_settings=settings)
+
+
+def view_row(st: State, pattern: str, *, host: str, http_port: int, no_browser: bool) -> None:
+    """``armctl --remote 'lab/*' view``: the served arms matching ``pattern``, side by side on
+    one page, each drawn with ``--config`` (``armctl.view.row``)."""
+    from armctl.arm.core import Arm
+    from armctl.view.row import ServedRow
+    from armctl.view.row_page import RowServer
+
+    if not 0 <= http_port <= 65535:
+        raise ConfigError(f"--http-port must be 0..65535, not {http_port}")
+    require_viser()
+    require_remote()
+    cfg = load_config(st)
+    eps = None if st.zenoh_config else endpoints_from_env()
+
+    def make_arm() -> Arm:  # the drawing's arm: never opened, no port read
+        return Arm.from_config(cfg, dry_run=True, start=assumed_start(cfg), clock=RealClock())
+
+    zsession = open_session(connect=eps, config_file=st.zenoh_config)
+    try:
+        row = ServedRow(zsession, pattern, make_arm,
+                        where=", ".join(eps or []) or "the endpoints of the Zenoh config")
+        row.start()
+        try:
+            server = RowServer(row, host=host, port=http_port)
+            try:
+                typer.echo(f"armctl: view of {len(row.members)} served arms matching {pattern} "
+                           f"at {server.url} (read-only; Stop acts on the chosen arm)")
+                say_token(server)
+                typer.echo("armctl: Ctrl-C to stop serving (the served arms are not touched)")
+                serve_page(server.url, no_browser)
+            finally:
+                server.close()
+        finally:
+            row.close()
+    finally:
+        zsession.close()
 
 
 # ---------------------------------------------------------------------------- teleop
@@ -486,12 +516,8 @@ def teleop_remote(st: State, leader_remote: str | None, follower_remote: str | N
                   dry_run: bool, leader_timeout_ms: float | None) -> None:
     """``armctl teleop --leader-remote A --follower-remote B`` (either side may be local:
     ``--leader``/``--follower`` configs): ``armctl.remote.teleop``."""
-    import contextlib
 
-    from armctl.arm.connect import resolve_config
     from armctl.arm.core import Arm
-    from armctl.clock import RealClock
-    from armctl.errors import UsageError
     from armctl.remote import teleop as rt
     from armctl.teleop.mapping import check_calibrated, settings_for
 

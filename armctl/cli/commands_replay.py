@@ -12,7 +12,12 @@ import typer
 from armctl.bounds import DATASET_FPS, REPLAY_SPEED
 from armctl.cli.app import app, emit, state, user_errors
 from armctl.cli.checks import bounded, plot_file
+from armctl.cli.commands_dataset import replay_dataset
+from armctl.cli.common import load_config
 from armctl.cli.playback import play
+from armctl.errors import UsageError
+
+# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
 
 #: replay's pace factor (--speed) and a dataset's frame rate (--fps), as the library checks them
 SPEED_FACTOR = REPLAY_SPEED
@@ -38,13 +43,9 @@ def replay(
     """Play a recording back: a planned approach to its first pose, then the recording,
     re-timed within every joint's limits and checked whole before the first byte."""
     st = state(ctx)
-    from armctl.cli.common import load_config
     from armctl.record import take as recmod
 
     if file.is_dir() or episode is not None:
-        from armctl.cli.commands_dataset import replay_dataset
-        from armctl.errors import UsageError
-
         if episode is None:
             raise UsageError("replaying a dataset needs --episode K",
                              hint="armctl replay DATASET --episode 0")
@@ -78,8 +79,6 @@ def export_lerobot(
     """Write takes as a LeRobot v3.0 dataset, in LeRobot's units from the arm's calibration
     (--config), for training a LeRobot policy. Needs pyarrow: pip install 'armctl[lerobot]'."""
     st = state(ctx)
-    from armctl.cli.common import load_config
-    from armctl.errors import UsageError
     from armctl.record.lerobot import export
     from armctl.record.units import UNITS, default_units
 

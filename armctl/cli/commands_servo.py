@@ -10,6 +10,7 @@ import sys
 
 import typer
 
+from armctl.arm.connect import make_bus, trace_printer
 from armctl.cli.app import app, known_joints, state, user_errors
 from armctl.cli.bus_tool import (
     NO_BUS_OPTIONS,
@@ -17,6 +18,16 @@ from armctl.cli.bus_tool import (
     bus_tool_options,
     open_tool_bus,
 )
+from armctl.cli.common import announce, load_config
+from armctl.doctor.servo_setup import (
+    ConnectPrompt,
+    assign_ids,
+    factory_servo_plugger,
+    order_joints,
+    set_baudrate,
+    set_id,
+)
+from armctl.errors import UsageError
 
 _YES = typer.Option(False, "--yes", "-y", help="Do not ask before writing EEPROM.")
 
@@ -39,8 +50,6 @@ def set_id_cmd(
     yes: bool = _YES,
 ) -> None:
     """Give the servo at id OLD the id NEW (EEPROM; torque is switched off first)."""
-    from armctl.doctor.servo_setup import set_id
-    from armctl.errors import UsageError
 
     for what, sid in (("present", old), ("new", new)):
         if not 0 <= sid <= 252:
@@ -67,7 +76,6 @@ def set_baud_cmd(
     yes: bool = _YES,
 ) -> None:
     """Set the servo's bus speed to BPS (EEPROM; verified at the new speed)."""
-    from armctl.doctor.servo_setup import set_baudrate
 
     st = state(ctx)
     bus, _ = open_tool_bus(st, tool)
@@ -89,14 +97,6 @@ def setup_ids_cmd(
     yes: bool = _YES,
 ) -> None:
     """Guided: connect each joint's servo alone, and it gets the config's id and baud rate."""
-    from armctl.arm.connect import make_bus, trace_printer
-    from armctl.cli.common import announce, load_config
-    from armctl.doctor.servo_setup import (
-        ConnectPrompt,
-        assign_ids,
-        factory_servo_plugger,
-        order_joints,
-    )
 
     st = state(ctx)
     cfg = load_config(st)

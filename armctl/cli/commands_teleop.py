@@ -12,11 +12,17 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
+from armctl.arm.connect import trace_printer
 from armctl.bounds import CONTROL_HZ, LEADER_TIMEOUT_MS, SESSION_S
+from armctl.calibration.gate import require_calibrated
 from armctl.cli.app import State, app, emit, state, user_errors
 from armctl.cli.checks import bounded, output_file
+from armctl.cli.commands_dataset import is_dataset
+from armctl.cli.commands_remote import teleop_remote
+from armctl.cli.common import announce, load_config
 from armctl.cli.pairs import StatusLine, enter_arm, open_pair
-from armctl.errors import ArmError
+from armctl.clock import RealClock
+from armctl.errors import ArmError, ConfigError, UsageError
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
@@ -25,12 +31,10 @@ if TYPE_CHECKING:
     from armctl.teleop.loop import Summary
 
 
-
 def _recording_file(value: Path) -> Path:
     """FILE of ``record``: refused while the command line is parsed (exit 2), before any arm is
     opened or its torque switched off, if it cannot be written there. A dataset (a directory,
     or no ``.csv`` suffix) is checked by ``armctl.cli.commands_dataset``."""
-    from armctl.cli.commands_dataset import is_dataset
 
     return value if is_dataset(value) else output_file(value)
 
@@ -213,7 +217,6 @@ def teleop(
     """The follower arm mirrors the leader arm (moved by hand), joint by joint, within the
     follower's limits; held at a range edge where the leader goes beyond it."""
     if leader_remote or follower_remote:  # across processes or hosts: docs/remote.md
-        from armctl.cli.commands_remote import teleop_remote
 
         teleop_remote(state(ctx), leader_remote, follower_remote, leader=leader,
                       follower=follower, leader_port=leader_port, follower_port=follower_port,
@@ -225,6 +228,8 @@ def teleop(
 
 
 from armctl.cli import commands_dataset as _ds  # noqa: E402  (the dataset options)
+
+# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
 
 
 @app.command("record")
@@ -258,8 +263,6 @@ def record(
     To a DATASET_DIR: episodes of a LeRobot v3.0 dataset, with cameras (docs/datasets.md)."""
     st = state(ctx)
     if _ds.is_dataset(file):
-        from armctl.errors import UsageError
-
         for option, value in (("--seconds", seconds), ("--overwrite", overwrite)):
             if value:
                 raise UsageError(f"{option} applies to a CSV recording only", hint="a dataset "
@@ -280,7 +283,6 @@ def record(
     given = [o for o, v in (("--leader-port", leader_port), ("--follower-port", follower_port),
                             ("--threads", threads)) if v]
     if given:  # not silently ignored: the user meant something by it
-        from armctl.errors import UsageError
 
         raise UsageError(f"{given[0]} applies to a teleop recording only",
                          hint="add --leader and --follower, or use --config (and --port) to "
@@ -290,9 +292,6 @@ def record(
 
 def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | None,
                     dry: bool, overwrite: bool = False) -> None:
-    from armctl.calibration.gate import require_calibrated
-    from armctl.cli.common import load_config
-    from armctl.errors import ConfigError
     from armctl.plan.model import joint_map
     from armctl.record.recorder import Recorder
     from armctl.record.take import columns
@@ -323,10 +322,7 @@ def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | No
 
 def _record_arm(st: State, cfg: ArmConfig, rec: Recorder, names: list[str], rate: float,
                 seconds: float | None, dry: bool) -> None:
-    from armctl.arm.connect import trace_printer
     from armctl.arm.core import Arm
-    from armctl.cli.common import announce
-    from armctl.clock import RealClock
     from armctl.teleop.loop import ScriptedHand
 
     sub = State(config=st.config, dry_run=dry, json=st.json, trace=st.trace)

@@ -14,14 +14,21 @@ from typing import TYPE_CHECKING
 
 import typer
 
-from armctl.cli.app import State, app, state, user_errors
+from armctl.arm.connect import is_simulated
+from armctl.calibration.gate import needs_calibrating
+from armctl.cli.app import app, state, user_errors
+from armctl.cli.common import load_config, make_arm
+from armctl.cli.serving import say_token, serve_page
+from armctl.clock import RealClock
+from armctl.errors import ConfigError, PortBusyError, UnsupportedError
+from armctl.telemetry import ZENOH_HINT, TelemetryError, zenoh_or_none
+from armctl.view import require_viser, start, start_following
+from armctl.view.channel import Follower
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
     from armctl.errors import PortBusyError
     from armctl.view.follow import FollowSession
-    from armctl.view.row_page import RowServer
-    from armctl.view.server import ViewServer
 
 
 @app.command("view")
@@ -40,21 +47,14 @@ def view(
                                "the arm the page follows."),
 ) -> None:
     """Serve a live 3-D view of the arm in the browser: see it, plan by dragging, Move, Stop."""
-    from armctl.errors import ConfigError
 
     st = state(ctx)
     if not 0 <= http_port <= 65535:
         raise ConfigError(f"--http-port must be 0..65535, not {http_port}")
-    from armctl.view import require_viser
 
     require_viser()  # before the port is opened: a missing extra changes nothing on the bus
-    from armctl.arm.connect import is_simulated
-    from armctl.cli.common import load_config, make_arm
-    from armctl.clock import RealClock
 
     if share and not is_simulated(load_config(st), st.dry_run):
-        from armctl.errors import UnsupportedError
-
         raise UnsupportedError(
             "--share works on the simulated bus only: a real port has one owner",
             hint="add --dry-run to share a simulated arm; on a real arm start the other "
@@ -62,7 +62,6 @@ def view(
 
     # real time even on the simulated bus: the page shows the move as it happens
     arm = make_arm(st, clock=RealClock())
-    from armctl.errors import PortBusyError
 
     try:
         arm.open()
@@ -71,8 +70,6 @@ def view(
         _follow(arm, busy, host=host, http_port=http_port, no_browser=no_browser)
         return
     with _opened(arm):
-        from armctl.view import start
-
         if arm.bus.sim is not None:
             # the emulator keeps every packet for tests to read; a view polling for hours must not
             arm.bus.sim.record_trace = False
@@ -80,20 +77,18 @@ def view(
         session, server = start(arm, host=host, port=http_port, share=share)
         try:
             typer.echo(f"armctl: view of {arm.config.name} at {server.url}")
-            _say_token(server)
+            say_token(server)
             if server.shared is not None:
                 path = server.shared.path
                 if arm.config.bus.backend == "sim":
                     how = (f"point a copy of the config with backend = "
                            f"\"{arm.config.bus.family}\" at it: armctl --config COPY --port {path}")
                 else:
-                    from armctl.calibration.gate import needs_calibrating
-
                     gate = " --allow-uncalibrated" if needs_calibrating(arm.config) else ""
                     how = f"e.g. armctl --config {st.config} --port {path}{gate} home"
                 typer.echo(f"armctl: shared bus at {path}; {how}")
             typer.echo("armctl: Ctrl-C to stop serving (the arm holds where it is)")
-            _serve(server.url, no_browser)
+            serve_page(server.url, no_browser)
         finally:
             server.close()
             session.close()
@@ -110,47 +105,9 @@ def _opened(arm: Arm) -> Iterator[Arm]:
     arm.__exit__(None, None, None)
 
 
-def _say_token(server: ViewServer | RowServer) -> None:
-    where = "on loopback" if server.loopback else "ON THE NETWORK"
-    typer.echo(f"armctl: serving {where}; token {server.token}: the URL above carries it; a page "
-               "opened without it is read only until the token is typed into its Token field")
-
-
-def _serve(url: str, no_browser: bool) -> None:
-    """Open the page (unless ``no_browser``) and serve until Ctrl-C.
-
-    The browser gets a 0600 ``file://`` page that sends it on to ``url``, never ``url`` itself:
-    a command line is readable by every local user (``armctl.view.opener``)."""
-    import threading
-
-    opener = None
-    try:
-        if not no_browser:
-            import webbrowser
-
-            from armctl.telemetry import TelemetryError
-            from armctl.view.opener import write_opener
-
-            try:
-                opener = write_opener(url)
-            except (OSError, TelemetryError) as exc:
-                typer.echo(f"armctl: not opening a browser (no private file to hand it the token "
-                           f"in: {exc}); open the URL above yourself", err=True)
-            else:
-                webbrowser.open(opener.as_uri())
-        threading.Event().wait()
-    finally:
-        from armctl.view.opener import remove_opener
-
-        remove_opener(opener)
-
-
 def _follow(arm: Arm, busy: PortBusyError, *, host: str, http_port: int,
             no_browser: bool) -> None:
     """Serve the page of an arm another armctl process holds, from its telemetry."""
-    from armctl.telemetry import ZENOH_HINT, TelemetryError, zenoh_or_none
-    from armctl.view import start_following
-    from armctl.view.channel import Follower
 
     if zenoh_or_none() is None:  # the link to the port's holder is Zenoh (armctl.telemetry)
         busy.hint = f"following it needs eclipse-zenoh: {ZENOH_HINT}; or stop it to use the view"
@@ -166,9 +123,9 @@ def _follow(arm: Arm, busy: PortBusyError, *, host: str, http_port: int,
     try:
         typer.echo(f"armctl: view of {arm.config.name} at {server.url}")
         typer.echo(f"armctl: {arm.bus.port} is held by {session.owner}: {_following(session)}")
-        _say_token(server)
+        say_token(server)
         typer.echo("armctl: Ctrl-C to stop serving (the other process keeps the arm)")
-        _serve(server.url, no_browser)
+        serve_page(server.url, no_browser)
     finally:
         server.close()
         session.close()
@@ -178,48 +135,3 @@ def _following(session: FollowSession) -> str:
     return ("following it read-only (Move is off; Stop asks it to stop as on Ctrl-C)"
             if session.snapshot().stale is None else
             "following it read-only; its telemetry is stale for now")
-
-
-def view_row(st: State, pattern: str, *, host: str, http_port: int, no_browser: bool) -> None:
-    """``armctl --remote 'lab/*' view``: the served arms matching ``pattern``, side by side on
-    one page, each drawn with ``--config`` (``armctl.view.row``)."""
-    from armctl.arm.connect import assumed_start
-    from armctl.arm.core import Arm
-    from armctl.cli.common import load_config
-    from armctl.clock import RealClock
-    from armctl.errors import ConfigError
-    from armctl.remote import require_remote
-    from armctl.remote.net import endpoints_from_env, open_session
-    from armctl.view import require_viser
-    from armctl.view.row import ServedRow
-    from armctl.view.row_page import RowServer
-
-    if not 0 <= http_port <= 65535:
-        raise ConfigError(f"--http-port must be 0..65535, not {http_port}")
-    require_viser()
-    require_remote()
-    cfg = load_config(st)
-    eps = None if st.zenoh_config else endpoints_from_env()
-
-    def make_arm() -> Arm:  # the drawing's arm: never opened, no port read
-        return Arm.from_config(cfg, dry_run=True, start=assumed_start(cfg), clock=RealClock())
-
-    zsession = open_session(connect=eps, config_file=st.zenoh_config)
-    try:
-        row = ServedRow(zsession, pattern, make_arm,
-                        where=", ".join(eps or []) or "the endpoints of the Zenoh config")
-        row.start()
-        try:
-            server = RowServer(row, host=host, port=http_port)
-            try:
-                typer.echo(f"armctl: view of {len(row.members)} served arms matching {pattern} "
-                           f"at {server.url} (read-only; Stop acts on the chosen arm)")
-                _say_token(server)
-                typer.echo("armctl: Ctrl-C to stop serving (the served arms are not touched)")
-                _serve(server.url, no_browser)
-            finally:
-                server.close()
-        finally:
-            row.close()
-    finally:
-        zsession.close()

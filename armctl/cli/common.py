@@ -5,13 +5,19 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 from collections.abc import Sequence
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
 import typer
 
+from armctl.arm.connect import dry_run_start, resolve_config, trace_printer
+from armctl.calibration.gate import calibrate_command, needs_calibrating
 from armctl.cli.app import State
+from armctl.errors import ConfigError, UsageError
+
+# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
 
 if TYPE_CHECKING:
     import numpy as np
@@ -22,8 +28,6 @@ if TYPE_CHECKING:
 
 
 def load_config(st: State) -> ArmConfig:
-    from armctl.arm.connect import resolve_config
-
     return resolve_config(st.config)
 
 
@@ -39,7 +43,6 @@ def announce(cfg: ArmConfig, st: State) -> None:
         why = "--dry-run" if st.dry_run else "backend = sim"
         typer.echo(f"armctl: {cfg.name}: SIMULATED bus ({why}); nothing is written to hardware",
                    err=True)
-    from armctl.calibration.gate import calibrate_command, needs_calibrating
 
     if needs_calibrating(cfg) and not (st.dry_run or cfg.bus.backend == "sim"):
 
@@ -54,13 +57,10 @@ def make_arm(st: State, *, clock: Clock | None = None) -> Arm:
     """The arm of the global options. A dry run first reads the real arm's pose (read-only)
     when there is a port, and says where its simulation starts (``StartPose.describe``).
     ``clock``: the view runs a simulated arm in real time."""
-    from armctl.arm.connect import dry_run_start, trace_printer
     from armctl.arm.core import Arm
 
     cfg = load_config(st)
     if st.physics and not (st.dry_run or cfg.bus.backend == "sim"):
-        from armctl.errors import ConfigError
-
         raise ConfigError("--physics simulates the arm; it needs the simulated bus",
                           hint="add --dry-run (or use a config with backend = 'sim')")
     announce(cfg, st)
@@ -82,7 +82,6 @@ def make_arm(st: State, *, clock: Clock | None = None) -> Arm:
 def target_mm(cfg: ArmConfig, x: float, y: float, z: float | None) -> list[float]:
     """The Cartesian target in mm: (x, y) for a planar arm, (x, y, z) for a yaw arm, where z is
     required (z = 0 is the table: never a default)."""
-    from armctl.errors import UsageError
 
     if cfg.kind == "yaw":
         if z is None:
@@ -178,8 +177,6 @@ class MoveProgress:
     PERIOD_S = 0.1
 
     def __init__(self, arm: Arm, plan: Plan) -> None:
-        import threading
-
         self.arm = arm
         self.times = plan.path.times
         self.total = max(plan.path.steps - 1, 1)

@@ -6,14 +6,16 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
+import typer
+
+# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
+
 if TYPE_CHECKING:
     from armctl.arm.core import Arm, Plan
     from armctl.arm.grasp import GraspResult
 
 
 def load_report(arm: Arm, plan: Plan) -> tuple[dict[str, Any], str]:
-    import typer
-
     from armctl.physics.predict import describe, predict_loads
 
     peaks = predict_loads(arm.config, plan, supply_v=arm.physics.supply_v)

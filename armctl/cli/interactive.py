@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, TextIO
 
 import typer
 
-from armctl.errors import ArmError
+from armctl.errors import ArmError, ConfigError, JointLimitError
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
@@ -33,7 +33,7 @@ def cbreak(stream: TextIO) -> Iterator[None]:
     if not stream.isatty():
         yield
         return
-    import termios
+    import termios  # POSIX only: here, past the isatty check
     import tty
 
     fd = stream.fileno()
@@ -70,8 +70,6 @@ def check_step(arm: Arm, step: float) -> None:
     """One key press moves a joint by ``step``: never more than the config's cap."""
     cap = arm.config.motion.jog_step_max
     if not (math.isfinite(step) and 0 < step <= cap + 1e-12):
-        from armctl.errors import ConfigError
-
         raise ConfigError(
             f"--step must be a positive number of degrees up to {math.degrees(cap):g} "
             f"(this arm's motion.jog_step_max_deg), not {math.degrees(step):g}",
@@ -101,7 +99,6 @@ SETTLE_TICKS = 3.0
 def _jog_key(arm: Arm, name: str, delta: float) -> None:
     """One key press: a jog whose move, from where the joint is now, is within the cap (plus
     ``SETTLE_TICKS``); a bigger one is refused, not shortened."""
-    from armctl.errors import JointLimitError
 
     plan = arm.plan_jog(name, delta)
     i = arm.names.index(name)

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, TextIO
 import numpy as np
 import typer
 
+from armctl.cli.interactive import cbreak, key_presses
 from armctl.errors import ArmError, WorkspaceError
 
 if TYPE_CHECKING:
@@ -44,7 +45,6 @@ def _status(arm: Arm, tip: np.ndarray, pitch: float | None, step: float) -> str:
 
 def jog_cartesian(arm: Arm, step: float, stream: TextIO | None = None) -> None:
     """``step`` in metres; the pitch step is the same number in degrees."""
-    from armctl.cli.interactive import cbreak, key_presses
 
     inp = stream or sys.stdin
     axes = "xyz"[: arm.dims]

@@ -3,8 +3,9 @@
 The handlers go first (``main``): importing the command modules (typer, click, rich and every
 ``commands_*`` module) takes 0.1-0.4 s, and a SIGTERM in that window used to find Python's
 default action and kill the process by the signal (exit 143) instead of stopping it as Ctrl-C
-does (exit 130, the README's table). So this module imports nothing at its top; ``app`` (for
-the tests and scripts that run the Typer app in-process) is built when first asked for.
+does (exit 130, the README's table). So this module imports only ``armctl.interrupts`` (the
+standard library's signal and threading) at its top; ``app`` (for the tests and scripts that
+run the Typer app in-process) is built when first asked for.
 What is left before the handlers is the interpreter's own start-up (``site``), which no code
 of armctl's runs in.
 """
@@ -12,6 +13,10 @@ of armctl's runs in.
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
+
+from armctl import interrupts
+
+# lazy imports: signal handlers first, then typer and the commands (+110 ms: docs/benchmarks.md)
 
 if TYPE_CHECKING:
     import typer
@@ -46,8 +51,6 @@ def __getattr__(name: str) -> Any:
 
 
 def main() -> None:
-    from armctl import interrupts
-
     # first of all: SIGTERM and SIGHUP stop armctl like Ctrl-C (hold, exit policy, torque as
     # found), and a second signal cannot cut that clean-up short (armctl.interrupts); from
     # here a signal during the imports below is a Ctrl-C too

@@ -16,6 +16,7 @@ import typer
 
 from armctl import bounds
 from armctl.cli.checks import bounded
+from armctl.errors import UsageError
 
 # ------------------------------------------------------------------------------- move-to-xy
 
@@ -40,7 +41,6 @@ ASSIGNMENTS_ARG = typer.Argument(..., metavar="JOINT=DEG...",
 def parse_assignments(items: list[str]) -> dict[str, float]:
     """``["shoulder=30", "elbow=-45"]`` -> joint -> angle (rad). Refuses an item that is not
     JOINT=DEGREES and a joint given twice (which of the two was meant is not a guess to make)."""
-    from armctl.errors import UsageError
 
     targets: dict[str, float] = {}
     for item in items:
@@ -68,7 +68,6 @@ _WORDS: dict[str, float] = {"open": 1.0, "close": 0.0, "closed": 0.0}
 
 def parse_opening(how: str) -> tuple[float, bool]:
     """A ``gripper`` argument: (the opening, 0 closed .. 1 open; True for a grasp: ``close``)."""
-    from armctl.errors import UsageError
 
     if how in _WORDS:
         return _WORDS[how], how in ("close", "closed")

@@ -7,13 +7,22 @@ fails), errors named by role, and the live status line. Shared by ``commands_tel
 from __future__ import annotations
 
 import contextlib
+import shutil
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import typer
 
+from armctl.arm.connect import dry_run_start, resolve_config, trace_printer
+from armctl.bus.discovery import no_port_error
 from armctl.cli.app import State
+from armctl.cli.common import announce
+from armctl.clock import RealClock
+from armctl.config import loader as config
+from armctl.errors import BusError, ConfigError, rephrased
+
+# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
@@ -22,11 +31,8 @@ if TYPE_CHECKING:
     from armctl.teleop.loop import Status
 
 
-
 def _demo() -> ArmConfig:
-    from importlib import resources
-
-    from armctl.config import loader as config
+    from importlib import resources  # here: +3 ms measured, for the demo arm only
 
     text = resources.files("armctl").joinpath("data/demo-so101.toml").read_text(encoding="utf-8")
     return config.loads(text)
@@ -34,9 +40,6 @@ def _demo() -> ArmConfig:
 
 def _configs(st: State, leader: Path | None, follower: Path | None,
              dry: bool) -> tuple[ArmConfig, ArmConfig]:
-    from armctl.arm.connect import resolve_config
-    from armctl.errors import ConfigError
-
     if st.port:
         raise ConfigError("--port is ambiguous with two arms",
                           hint="use --leader-port and --follower-port")
@@ -59,8 +62,6 @@ def _configs(st: State, leader: Path | None, follower: Path | None,
 
 def open_pair(st: State, leader: Path | None, follower: Path | None, leader_port: str | None,
                follower_port: str | None, dry: bool) -> tuple[Arm, Arm]:
-    from armctl.cli.common import announce
-    from armctl.clock import RealClock
     from armctl.teleop.loop import check_calibrated, settings_for
 
     lcfg, fcfg = _configs(st, leader, follower, dry)
@@ -73,8 +74,6 @@ def open_pair(st: State, leader: Path | None, follower: Path | None, leader_port
     roles = (("leader", lcfg, leader_port), ("follower", fcfg, follower_port))
     for role, cfg, port in roles:  # both, before either port is opened
         if not (dry or cfg.bus.backend == "sim" or port or cfg.bus.port):
-            from armctl.bus.discovery import no_port_error
-
             raise no_port_error(
                 f"no serial port configured for the {role} arm {cfg.name!r}",
                 option=f"--{role}-port",
@@ -87,15 +86,12 @@ def open_pair(st: State, leader: Path | None, follower: Path | None, leader_port
 
 def _open_one(st: State, role: str, cfg: ArmConfig, port: str | None, dry: bool,
               clock: Any) -> Arm:
-    from armctl.arm.connect import trace_printer
     from armctl.arm.core import Arm
-    from armctl.errors import BusError
 
     trace = trace_printer(cfg) if st.trace else None
     start = None
     if dry and cfg.bus.backend != "sim":
         # with a port, the real arm's pose is read (read-only) and the simulation starts there
-        from armctl.arm.connect import dry_run_start
 
         try:
             start = dry_run_start(cfg, port, trace=trace)
@@ -108,7 +104,6 @@ def _open_one(st: State, role: str, cfg: ArmConfig, port: str | None, dry: bool,
 
 def _for_role(exc: BusError, role: str) -> BusError:
     """A port error of one of the two arms: which arm, and the option that names its port."""
-    from armctl.errors import rephrased
 
     err = rephrased(exc, f"the {role} arm: {exc.message}")
     err.hint = exc.hint.replace("--port", f"--{role}-port")
@@ -117,7 +112,6 @@ def _for_role(exc: BusError, role: str) -> BusError:
 
 def enter_arm(stack: contextlib.ExitStack[Any], role: str, arm: Arm) -> None:
     """Open one arm of the pair (closed again by ``stack``), its port errors said for it."""
-    from armctl.errors import BusError
 
     try:
         stack.enter_context(arm)
@@ -143,7 +137,6 @@ class StatusLine:
             extra = " | " + "; ".join(h.short() for h in s.held)
         else:
             extra = ""
-        import shutil
 
         width = shutil.get_terminal_size((100, 20)).columns
         # what is held comes before the latency: on a narrow terminal the latency is cut first

@@ -11,11 +11,13 @@ from typing import Any
 import typer
 
 from armctl.cli.app import emit
+from armctl.cli.common import MoveProgress, make_arm
+
+# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
 
 
 def play(st: Any, rec: Any, label: str, speed: float, plot: Path | None) -> None:
     """Replay ``rec`` (an ``armctl.record.take.Recording``) on the arm of the global options."""
-    from armctl.cli.common import MoveProgress, make_arm
     from armctl.record import replay as replaymod
 
     with make_arm(st) as arm:

@@ -9,7 +9,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from armctl.errors import ArmError
+from armctl.errors import ArmError, UsageError
+
+# lazy imports: `armctl --help` must not import matplotlib (+565 ms measured, docs/benchmarks.md)
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm, Plan
@@ -58,7 +60,6 @@ def plot_plan(arm: Arm, plan: Plan, out: Path) -> None:
     try:
         fig.savefig(out, dpi=100)
     except (OSError, ValueError) as exc:  # no such directory, no permission, unknown format
-        from armctl.errors import UsageError
 
         raise UsageError(f"--plot: cannot write {out}: {getattr(exc, 'strerror', None) or exc}",
                          hint="give a path in a directory you can write") from None
