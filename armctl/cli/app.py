@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import importlib
 import json
 import math
 import re
@@ -123,6 +124,8 @@ def _option_names(cmd: Any, ctx: ClickContext) -> dict[str, bool]:
 #: the ``--remote`` variant of a command by name (``armctl.cli.commands_remote`` registers it
 #: when it is imported, so this module imports no command module: they all import it)
 _remote_variant: Callable[[str], Any] | None = None
+#: the module that registers them, by name: importing it here would import every command
+REMOTE_VARIANTS = "armctl.cli.commands_remote"
 
 
 def register_remote_variants(variant: Callable[[str], Any]) -> None:
@@ -147,8 +150,12 @@ class ArmctlGroup(LazyGroup):
 
     def get_command(self, ctx: ClickContext, cmd_name: str) -> Any:
         """With ``--remote NAME``, the command's variant for a served arm
-        (``armctl.cli.commands_remote``)."""
-        if ctx.params.get("remote") and _remote_variant is not None:
+        (``armctl.cli.commands_remote``, imported here when the commands are listed lazily:
+        ``armctl.cli.lazy``)."""
+        if ctx.params.get("remote"):
+            if _remote_variant is None:
+                importlib.import_module(REMOTE_VARIANTS)  # registers them
+            assert _remote_variant is not None, f"{REMOTE_VARIANTS} registers the variants"
             cmd = _remote_variant(cmd_name)
             if cmd is not None:
                 return cmd

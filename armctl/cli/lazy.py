@@ -1,20 +1,24 @@
-"""Lazy command registration: the click command of an ``armctl`` command is built only when it runs.
+"""Lazy command registration: ``armctl --help`` imports no command module and builds no command.
 
 Typer turns every registered function into a click command up front (``typer.main.get_group``):
-its parameters from the signature, ``typing.get_type_hints`` over each annotation. For the 28
-commands that was ~45 % of the time ``armctl --help`` spent outside the imports (issue 22), and
-a run of one command needs only that one. So the group here keeps typer's ``CommandInfo`` of
-each command and builds the click command from it the first time it is asked for (run,
-``armctl CMD --help``, completion of its options). The listing (``armctl --help``, completion
-of a command's name) says each command's short help from the registered text, as typer would
-from the built command; ``tests/cli/test_lazy_commands.py`` holds the two byte for byte equal.
+its parameters from the signature, ``typing.get_type_hints`` over each annotation; and every
+command module is imported first, with all it imports at its top. For ``armctl --help`` that
+was most of the time spent outside typer's own import (issue 22), and a run of one command
+needs only that one. So the group here lists the commands from ``armctl.cli.listing`` (each
+command's name, module and help text, checked against the registered commands by
+``tests/cli/test_lazy_commands.py``) and builds a command the first time it is asked for (run,
+``armctl CMD --help``, completion of its options): its module imported, then typer's own
+``get_command_from_info`` on its ``CommandInfo``. The listing (``armctl --help``, completion of
+a command's name) shows what typer would show from the built commands, byte for byte.
 """
 
 from __future__ import annotations
 
 import copy
+import importlib
 import inspect
-from collections.abc import Callable, Iterator, MutableMapping
+from collections.abc import Iterator, MutableMapping
+from dataclasses import dataclass
 from gettext import gettext as _
 
 import typer
@@ -36,44 +40,78 @@ def _name(info: CommandInfo) -> str:
     return info.name or get_command_name(info.callback.__name__)
 
 
-def _help(info: CommandInfo) -> str | None:
-    """The command's help text as typer gives it: the registered help, else the docstring."""
-    if info.help is None:
-        return inspect.getdoc(info.callback)
-    return inspect.cleandoc(info.help)
+def _first_paragraph(info: CommandInfo) -> str | None:
+    """What a listing reads of the command's help (``make_default_short_help``: the first
+    paragraph, its whitespace collapsed): the registered help, else the docstring, as typer
+    gives it."""
+    text = inspect.getdoc(info.callback) if info.help is None else inspect.cleandoc(info.help)
+    if text is None:
+        return None
+    return " ".join(text.split("\n\n", 1)[0].split())
+
+
+@dataclass(frozen=True)
+class Listed:
+    """A command as the listing knows it: its name, the module that registers it, and the
+    texts ``--help`` shows of it (``armctl.cli.listing`` holds these for every command)."""
+
+    name: str
+    module: str
+    help: str | None
+    short_help: str | None = None
+    hidden: bool = False
+    deprecated: bool = False
+
+
+def listed(app: typer.Typer) -> list[Listed]:
+    """The commands registered on ``app``, in their order, as the listing knows them."""
+    return [Listed(_name(i), getattr(i.callback, "__module__", ""), _first_paragraph(i),
+                   i.short_help, bool(i.hidden), bool(i.deprecated))
+            for i in app.registered_commands]
 
 
 class LazyCommands(MutableMapping[str, Command]):
-    """Command name -> click command, each built from its ``CommandInfo`` when first looked up.
+    """Command name -> click command, each built when first looked up: its module imported
+    (which registers it on the app), then typer's ``get_command_from_info`` on its
+    ``CommandInfo``.
 
-    The names (iteration, ``in``, ``len``) come from the registration, in its order, and build
+    The names (iteration, ``in``, ``len``) come from the listing, in its order, and build
     nothing; ``listing`` is what the help and the completion show without building.
     """
 
-    def __init__(self, infos: list[CommandInfo], build: Callable[[CommandInfo], Command]):
-        self._infos = {_name(i): i for i in infos}
-        self._build = build
+    def __init__(self, app: typer.Typer, commands: list[Listed]):
+        self._app = app
+        self._listed = {c.name: c for c in commands}
         self._built: dict[str, Command] = {}
-        self._order = list(self._infos)
+        self._order = list(self._listed)
+
+    def _build(self, name: str) -> Command:
+        entry = self._listed[name]
+        importlib.import_module(entry.module)  # registers its commands (a no-op once imported)
+        info = next((i for i in self._app.registered_commands if _name(i) == name), None)
+        if info is None:
+            raise KeyError(f"{entry.module} registers no command {name!r}")
+        app = self._app
+        return get_command_from_info(info, pretty_exceptions_short=app.pretty_exceptions_short,
+                                     rich_markup_mode=app.rich_markup_mode)
 
     def __getitem__(self, name: str) -> Command:
         if name not in self._built:
-            if name not in self._infos:
+            if name not in self._listed:
                 raise KeyError(name)
-            self._built[name] = self._build(self._infos[name])
+            self._built[name] = self._build(name)
         return self._built[name]
 
     def __setitem__(self, name: str, cmd: Command) -> None:
         if name not in self._order:
             self._order.append(name)
-        self._infos.pop(name, None)
         self._built[name] = cmd
 
     def __delitem__(self, name: str) -> None:
         if name not in self._order:
             raise KeyError(name)
         self._order.remove(name)
-        self._infos.pop(name, None)
+        self._listed.pop(name, None)
         self._built.pop(name, None)
 
     def __contains__(self, name: object) -> bool:
@@ -91,15 +129,16 @@ class LazyCommands(MutableMapping[str, Command]):
 
     def listing(self, name: str) -> Command | None:
         """What the listing needs of ``name`` (short help, hidden, deprecated): the built
-        command if there is one, else a bare typer command carrying the registered texts
-        (cheap: no parameters, no type hints)."""
+        command if there is one, else a bare typer command carrying the listed texts (cheap:
+        no parameters, no type hints, no module imported)."""
         if name in self._built:
             return self._built[name]
-        info = self._infos.get(name)
-        if info is None:
+        entry = self._listed.get(name)
+        if entry is None:
             return None
-        return TyperCommand(name, help=_help(info), short_help=info.short_help, hidden=info.hidden,
-                       deprecated=info.deprecated, add_help_option=False)
+        return TyperCommand(name, help=entry.help, short_help=entry.short_help,
+                            hidden=entry.hidden, deprecated=entry.deprecated,
+                            add_help_option=False)
 
 
 class LazyGroup(TyperGroup):
@@ -135,20 +174,16 @@ class LazyGroup(TyperGroup):
         return results
 
 
-def lazy_group(app: typer.Typer) -> TyperGroup:
-    """The click group of ``app`` with its commands registered lazily (``LazyCommands``): typer
-    builds the group itself (its callback's options, its settings) from a copy of ``app``
-    without commands, and each command is built by typer's own ``get_command_from_info`` when
-    first looked up. ``app`` is not changed. A group of ``app`` must be a ``LazyGroup``."""
+def lazy_group(app: typer.Typer, commands: list[Listed] | None = None) -> TyperGroup:
+    """The click group of ``app`` with its commands registered lazily (``LazyCommands``):
+    ``commands`` (default: those registered on ``app`` by now) listed, each built when first
+    looked up. Typer builds the group itself (its callback's options, its settings) from a copy
+    of ``app`` without commands; ``app`` is not changed. A group of ``app`` must be a
+    ``LazyGroup``."""
     bare = copy.copy(app)
     bare.registered_commands = []
     assert not app.registered_groups, "sub-groups are not registered lazily"
     group = typer.main.get_group(bare)
     assert isinstance(group, LazyGroup), f"{type(group).__name__} is not a LazyGroup"
-
-    def build(info: CommandInfo) -> Command:
-        return get_command_from_info(info, pretty_exceptions_short=app.pretty_exceptions_short,
-                                     rich_markup_mode=app.rich_markup_mode)
-
-    group.commands = LazyCommands(list(app.registered_commands), build)
+    group.commands = LazyCommands(app, listed(app) if commands is None else commands)
     return group

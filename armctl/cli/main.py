@@ -1,4 +1,5 @@
-"""Entry point: install the signal handlers, then import the command modules and run the app.
+"""Entry point: install the signal handlers, then run the app with its commands listed, each
+imported and built when it runs (``armctl.cli.lazy``).
 
 The handlers go first (``main``): importing the command modules (typer, click, rich and every
 ``commands_*`` module) takes 0.1-0.4 s, and a SIGTERM in that window used to find Python's
@@ -55,10 +56,13 @@ def main() -> None:
     # found), and a second signal cannot cut that clean-up short (armctl.interrupts); from
     # here a signal during the imports below is a Ctrl-C too
     interrupts.install()
+    from armctl.cli.app import app
     from armctl.cli.lazy import lazy_group
+    from armctl.cli.listing import COMMANDS
 
     try:
-        lazy_group(_app())()  # builds only the command that runs (armctl.cli.lazy)
+        # the commands as listed: only the one that runs is imported and built (armctl.cli.lazy)
+        lazy_group(app, COMMANDS)()
     except KeyboardInterrupt as exc:  # one that landed outside every command's own handling
         interrupts.early_stop(exc)
         raise SystemExit(130) from None

@@ -1,12 +1,16 @@
-"""Lazy command registration (armctl.cli.lazy, issue 22): ``armctl --help`` builds no command and
-lists exactly what typer's eager build lists; a command is built when it runs, and its help,
-its completion and a mistyped name's error are what they were."""
+"""Lazy command registration (armctl.cli.lazy, issue 22): ``armctl --help`` imports no command
+module, builds no command and lists exactly what typer's eager build lists; a command is built
+when it runs, and its help, its completion and a mistyped name's error are what they were.
+
+``armctl.cli.listing`` is generated from the registered commands: after adding a command or
+changing the first paragraph of its help, run ``python tests/cli/test_lazy_commands.py``."""
 
 from __future__ import annotations
 
 import os
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -14,8 +18,8 @@ import pytest
 import typer
 from typer.core import TyperGroup
 
-from armctl.cli.commands_remote import remote_app, remote_command
-from armctl.cli.lazy import LazyCommands, lazy_group
+from armctl.cli import listing
+from armctl.cli.lazy import LazyCommands, Listed, lazy_group, listed
 from armctl.cli.main import app
 
 try:
@@ -130,6 +134,10 @@ def test_completion_is_the_eager_one(args: list[str], incomplete: str) -> None:
 
 
 def test_a_remote_variant_is_built_alone_and_the_refusal_names_them_all() -> None:
+    # imported here: the module's top imports no command module, so that run as a script it
+    # sees the commands registered in the entry point's order
+    from armctl.cli.commands_remote import remote_app, remote_command
+
     eager = typer.main.get_command(remote_app).commands  # type: ignore[attr-defined]
     home = remote_command("home")
     assert [p.name for p in home.params] == [p.name for p in eager["home"].params]
@@ -138,3 +146,76 @@ def test_a_remote_variant_is_built_alone_and_the_refusal_names_them_all() -> Non
     assert remote_command("list") is None
     lazy = lazy_group(remote_app)
     assert list(lazy.commands) == list(eager) and lazy.commands.built() == []
+
+
+LISTING = ROOT / "armctl" / "cli" / "listing.py"
+REGENERATE = "armctl/cli/listing.py is out of date: run python tests/cli/test_lazy_commands.py"
+HEAD = '''"""The commands ``armctl --help`` lists, with the module that registers each and the first
+paragraph of its help: what ``armctl.cli.lazy`` lists without importing a command module.
+
+Generated from the registered commands by ``python tests/cli/test_lazy_commands.py``; the test
+there fails while this differs from them (a command added, renamed or its help changed).
+"""
+
+from __future__ import annotations
+
+from armctl.cli.lazy import Listed
+
+COMMANDS: list[Listed] = [
+'''
+
+
+def render(commands: list[Listed]) -> str:
+    """The text of ``armctl/cli/listing.py`` for ``commands``."""
+    out = [HEAD]
+    for c in commands:
+        out.append(f"    Listed({c.name!r}, {c.module!r},\n")
+        chunks = textwrap.wrap(c.help or "", 84, drop_whitespace=False) if c.help else []
+        texts = [repr(t) for t in chunks] or ["None"]
+        extra = "".join(f", {k}={getattr(c, k)!r}" for k in ("short_help", "hidden", "deprecated")
+                        if getattr(c, k) != getattr(Listed, k))
+        out.append("".join(f"           {t}\n" for t in texts[:-1]))
+        out.append(f"           {texts[-1]}{extra}),\n")
+    out.append("]\n")
+    return "".join(out)
+
+
+def test_the_listing_is_the_registered_commands() -> None:
+    # in this process the order is the order the test modules imported the command modules in
+    by_name = sorted(listed(app), key=lambda c: c.name)
+    assert sorted(listing.COMMANDS, key=lambda c: c.name) == by_name, REGENERATE
+    # in a process of its own, the entry point's order: the file is what the script writes
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, __file__, "--check"], capture_output=True, text=True,
+                          env=env, timeout=60)
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_the_entry_point_imports_no_command_module_for_help() -> None:
+    code = ("import sys; sys.argv = ['armctl', '--help']\n"
+            "from armctl.cli.main import main\n"
+            "try:\n    main()\nexcept SystemExit:\n    pass\n"
+            "print(sorted(m for m in sys.modules if m.startswith('armctl.cli.commands')"
+            " or m in ('numpy', 'serial', 'msgspec', 'socket')))")
+    env = {**os.environ, "COLUMNS": "80", "PYTHONPATH": str(ROOT)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         check=True, timeout=60).stdout
+    assert "Commands:" in out
+    assert out.rstrip().splitlines()[-1] == "[]"
+
+
+def test_a_command_is_built_from_its_module_when_listed_only(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    lazy = lazy_group(app, listing.COMMANDS)
+    assert _help(lazy) == _help(typer.main.get_command(app))
+    code = lazy.main(["fk", "0", "0"], prog_name="armctl", standalone_mode=False)
+    assert code == 0 and "tip" in capsys.readouterr().out
+    assert lazy.commands.built() == ["fk"]
+
+
+if __name__ == "__main__":  # regenerate armctl/cli/listing.py (--check: say if it is current)
+    text = render(listed(app))
+    if "--check" in sys.argv:
+        sys.exit(0 if LISTING.read_text(encoding="utf-8") == text else REGENERATE)
+    LISTING.write_text(text, encoding="utf-8")
+    print(f"wrote {LISTING}")
