@@ -20,7 +20,8 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import typer
 
 from armctl import bounds
-from armctl.arm.connect import make_bus, trace_printer, trace_printer_for
+from armctl.arm import connect  # connect.make_bus: found when called (the tests' wire)
+from armctl.arm.connect import trace_printer, trace_printer_for
 from armctl.bus import FAMILIES
 from armctl.bus.defaults import DEFAULT_BAUDRATE, DYNAMIXEL_PROTOCOL
 from armctl.bus.readonly import ReadOnlyBus
@@ -118,7 +119,7 @@ def open_tool_bus(st: State, tool: BusToolOptions) -> tuple[Bus, dict[int, str]]
     announce(cfg, st)
     if tool.baudrate is not None:
         cfg = dataclasses.replace(cfg, bus=dataclasses.replace(cfg.bus, baudrate=tool.baudrate))
-    bus = make_bus(cfg, port=port, simulate=st.dry_run,
+    bus = connect.make_bus(cfg, port=port, simulate=st.dry_run,
                    trace=trace_printer(cfg) if st.trace else None)
     return bus, {j.servo_id: j.name for j in cfg.joints}
 

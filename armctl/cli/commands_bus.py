@@ -14,7 +14,8 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
-from armctl.arm.connect import make_bus, resolve_config
+from armctl.arm import connect  # connect.make_bus: found when called (the tests' wire)
+from armctl.arm.connect import resolve_config
 from armctl.bus.models import model_by_number
 from armctl.bus.sim.hand import Hand, HandThread
 from armctl.bus.sim.hand_remote import HandServer
@@ -364,7 +365,7 @@ def sim_bus(
 
     st = state(ctx)
     cfg = resolve_config(st.config)
-    bus = make_bus(cfg, simulate=True, clock=RealClock())
+    bus = connect.make_bus(cfg, simulate=True, clock=RealClock())
     wire = bus.sim
     assert wire is not None  # simulate=True: always emulated
     server = PtyServer(wire)

@@ -13,7 +13,8 @@ from typing import TYPE_CHECKING
 
 import typer
 
-from armctl.arm.connect import make_bus, trace_printer
+from armctl.arm import connect  # connect.make_bus: found when called (the tests' wire)
+from armctl.arm.connect import trace_printer
 from armctl.calibration import lerobot, lerobot_export
 from armctl.calibration.check import check, report
 from armctl.calibration.console import ConsoleOperator
@@ -52,7 +53,7 @@ def make_operator(assume_yes: bool, to_stderr: bool = False) -> Operator:
 
 
 def open_bus(cfg: ArmConfig, st: State) -> Bus:
-    return make_bus(cfg, port=st.port, simulate=st.dry_run,
+    return connect.make_bus(cfg, port=st.port, simulate=st.dry_run,
                     trace=trace_printer(cfg) if st.trace else None)
 
 

@@ -10,7 +10,8 @@ import sys
 
 import typer
 
-from armctl.arm.connect import make_bus, trace_printer
+from armctl.arm import connect  # connect.make_bus: found when called (the tests' wire)
+from armctl.arm.connect import trace_printer
 from armctl.cli.app import app, known_joints, state, user_errors
 from armctl.cli.bus_tool import (
     NO_BUS_OPTIONS,
@@ -104,7 +105,7 @@ def setup_ids_cmd(
     order_joints([], order)  # a bad --order before any question
     announce(cfg, st)
     _confirm(f"Set the id and baud rate of each servo of {cfg.name} (EEPROM writes)?", yes)
-    bus = make_bus(cfg, port=st.port, simulate=st.dry_run,
+    bus = connect.make_bus(cfg, port=st.port, simulate=st.dry_run,
                    trace=trace_printer(cfg) if st.trace else None)
     plug = factory_servo_plugger(cfg, bus) if st.dry_run else None
 

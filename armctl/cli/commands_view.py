@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 import typer
 
+from armctl import telemetry  # telemetry.zenoh_or_none: found when called (a test hides zenoh)
 from armctl.arm.connect import is_simulated
 from armctl.calibration.gate import needs_calibrating
 from armctl.cli.app import app, state, user_errors
@@ -21,7 +22,7 @@ from armctl.cli.common import load_config, make_arm
 from armctl.cli.serving import say_token, serve_page
 from armctl.clock import RealClock
 from armctl.errors import ConfigError, PortBusyError, UnsupportedError
-from armctl.telemetry import ZENOH_HINT, TelemetryError, zenoh_or_none
+from armctl.telemetry import ZENOH_HINT, TelemetryError
 from armctl.view import require_viser, start, start_following
 from armctl.view.channel import Follower
 
@@ -109,7 +110,7 @@ def _follow(arm: Arm, busy: PortBusyError, *, host: str, http_port: int,
             no_browser: bool) -> None:
     """Serve the page of an arm another armctl process holds, from its telemetry."""
 
-    if zenoh_or_none() is None:  # the link to the port's holder is Zenoh (armctl.telemetry)
+    if telemetry.zenoh_or_none() is None:  # the link to the port's holder is Zenoh
         busy.hint = f"following it needs eclipse-zenoh: {ZENOH_HINT}; or stop it to use the view"
         raise busy from None
     follower = Follower(arm.bus.port)
