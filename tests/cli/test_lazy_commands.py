@@ -213,6 +213,16 @@ def test_a_command_is_built_from_its_module_when_listed_only(
     assert lazy.commands.built() == ["fk"]
 
 
+def test_remote_loads_its_variants_when_the_commands_are_listed_only() -> None:
+    # the entry point has imported no command module when --remote asks for a variant
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, "-m", "armctl", "--remote", "lab/arm", "calibrate"],
+                          capture_output=True, text=True, env=env, timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.startswith("armctl: error: calibrate does not run against a served arm")
+    assert "--remote runs gripper, home, jog" in done.stderr and "Traceback" not in done.stderr
+
+
 if __name__ == "__main__":  # regenerate armctl/cli/listing.py (--check: say if it is current)
     text = render(listed(app))
     if "--check" in sys.argv:
