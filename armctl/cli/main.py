@@ -56,11 +56,11 @@ def main() -> None:
     # found), and a second signal cannot cut that clean-up short (armctl.interrupts); from
     # here a signal during the imports below is a Ctrl-C too
     interrupts.install()
-    from armctl.cli.app import app
-    from armctl.cli.lazy import lazy_group
-    from armctl.cli.listing import COMMANDS
+    try:  # the imports too: a signal while typer loads is a Ctrl-C (exit 130)
+        from armctl.cli.app import app
+        from armctl.cli.lazy import lazy_group
+        from armctl.cli.listing import COMMANDS
 
-    try:
         # the commands as listed: only the one that runs is imported and built (armctl.cli.lazy)
         lazy_group(app, COMMANDS)()
     except KeyboardInterrupt as exc:  # one that landed outside every command's own handling
