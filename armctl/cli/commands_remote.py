@@ -50,7 +50,7 @@ from armctl.cli.move_options import (
     parse_assignments,
     parse_opening,
 )
-from armctl.cli.serving import say_token, serve_page
+from armctl.cli.serving import view_row
 from armctl.clock import RealClock
 from armctl.errors import ConfigError, UsageError
 from armctl.remote import connect, require_remote
@@ -467,44 +467,6 @@ def remote_command(name: str) -> Any:
 
     settings = {"ignore_unknown_options": True, "allow_extra_args": True}
     return TyperCommand(name, callback=refuse, context_settings=settings)
-
-
-def view_row(st: State, pattern: str, *, host: str, http_port: int, no_browser: bool) -> None:
-    """``armctl --remote 'lab/*' view``: the served arms matching ``pattern``, side by side on
-    one page, each drawn with ``--config`` (``armctl.view.row``)."""
-    from armctl.arm.core import Arm
-    from armctl.view.row import ServedRow
-    from armctl.view.row_page import RowServer
-
-    if not 0 <= http_port <= 65535:
-        raise ConfigError(f"--http-port must be 0..65535, not {http_port}")
-    require_viser()
-    require_remote()
-    cfg = load_config(st)
-    eps = None if st.zenoh_config else endpoints_from_env()
-
-    def make_arm() -> Arm:  # the drawing's arm: never opened, no port read
-        return Arm.from_config(cfg, dry_run=True, start=assumed_start(cfg), clock=RealClock())
-
-    zsession = open_session(connect=eps, config_file=st.zenoh_config)
-    try:
-        row = ServedRow(zsession, pattern, make_arm,
-                        where=", ".join(eps or []) or "the endpoints of the Zenoh config")
-        row.start()
-        try:
-            server = RowServer(row, host=host, port=http_port)
-            try:
-                typer.echo(f"armctl: view of {len(row.members)} served arms matching {pattern} "
-                           f"at {server.url} (read-only; Stop acts on the chosen arm)")
-                say_token(server)
-                typer.echo("armctl: Ctrl-C to stop serving (the served arms are not touched)")
-                serve_page(server.url, no_browser)
-            finally:
-                server.close()
-        finally:
-            row.close()
-    finally:
-        zsession.close()
 
 
 # ---------------------------------------------------------------------------- teleop
