@@ -8,19 +8,22 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import importlib
 import json
+import math
 import re
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from difflib import get_close_matches
 from pathlib import Path
 from typing import Any, TypeVar
 
 import typer
-from typer.core import TyperGroup
 
-from armctl import interrupts
-from armctl.errors import ArmError
+from armctl import __version__, interrupts
+from armctl.cli.lazy import LazyGroup
+from armctl.errors import ArmError, UsageError
 from armctl.interrupts import Interrupted, shielded
 
 try:  # typer >= 0.20 carries its own copy of click
@@ -121,6 +124,8 @@ def _option_names(cmd: Any, ctx: ClickContext) -> dict[str, bool]:
 #: the ``--remote`` variant of a command by name (``armctl.cli.commands_remote`` registers it
 #: when it is imported, so this module imports no command module: they all import it)
 _remote_variant: Callable[[str], Any] | None = None
+#: the module that registers them, by name: importing it here would import every command
+REMOTE_VARIANTS = "armctl.cli.commands_remote"
 
 
 def register_remote_variants(variant: Callable[[str], Any]) -> None:
@@ -130,7 +135,7 @@ def register_remote_variants(variant: Callable[[str], Any]) -> None:
     _remote_variant = variant
 
 
-class ArmctlGroup(TyperGroup):
+class ArmctlGroup(LazyGroup):
     """The ``armctl`` command group, with three things click does not do by itself:
 
     * the global options (every option of the callback below: ``--dry-run``, ``--json``,
@@ -145,8 +150,12 @@ class ArmctlGroup(TyperGroup):
 
     def get_command(self, ctx: ClickContext, cmd_name: str) -> Any:
         """With ``--remote NAME``, the command's variant for a served arm
-        (``armctl.cli.commands_remote``)."""
-        if ctx.params.get("remote") and _remote_variant is not None:
+        (``armctl.cli.commands_remote``, imported here when the commands are listed lazily:
+        ``armctl.cli.lazy``)."""
+        if ctx.params.get("remote"):
+            if _remote_variant is None:
+                importlib.import_module(REMOTE_VARIANTS)  # registers them
+            assert _remote_variant is not None, f"{REMOTE_VARIANTS} registers the variants"
             cmd = _remote_variant(cmd_name)
             if cmd is not None:
                 return cmd
@@ -187,8 +196,6 @@ class ArmctlGroup(TyperGroup):
                 hoisted.extend(rest[k:k + n])
                 k += n
             elif _looks_like_option(name):
-                from difflib import get_close_matches
-
                 raise click_exc.NoSuchOption(
                     name, possibilities=get_close_matches(name, [*own, *glob]),
                     ctx=ctx)
@@ -284,12 +291,12 @@ def _version(value: bool) -> None:
     from pyproject.toml), else the source tree's ``armctl.__version__``."""
     if not value:
         return
-    from importlib import metadata
+    from importlib import metadata  # here: +18 ms measured, only --version reads it
 
     try:
         version = metadata.version("armctl")
     except metadata.PackageNotFoundError:  # pragma: no cover - run from a bare source tree
-        from armctl import __version__ as version
+        version = __version__
     typer.echo(f"armctl {version}")
     raise typer.Exit(0)
 
@@ -400,7 +407,6 @@ def choice(value: str, options: Sequence[_C], what: str) -> _C:
     for option in options:
         if value == option:
             return option
-    from armctl.errors import UsageError
 
     raise UsageError(f"{what} takes {', '.join(options)}, not {value!r}",
                      hint=f"e.g. {what} {options[0]}")
@@ -408,11 +414,9 @@ def choice(value: str, options: Sequence[_C], what: str) -> _C:
 
 def positive(value: float | None, what: str, unit: str) -> float | None:
     """A positive finite number given on the command line (or None), else a usage error."""
-    import math
 
     if value is None or (math.isfinite(value) and value > 0):
         return value
-    from armctl.errors import UsageError
 
     raise UsageError(f"{what} must be a positive number of {unit}, not {value}",
                      hint=f"give {what} in {unit}, or leave it out")
@@ -420,7 +424,6 @@ def positive(value: float | None, what: str, unit: str) -> float | None:
 
 def known_joints(names: Sequence[str], joints: Sequence[str]) -> None:
     """Every name in ``names`` is one of the arm's ``joints``, else a usage error naming them."""
-    from armctl.errors import UsageError
 
     for n in names:
         if n not in joints:

@@ -10,13 +10,18 @@ from __future__ import annotations
 
 import contextlib
 import math
-import socket
+import platform
+import threading
 import time
+import webbrowser
 from typing import TYPE_CHECKING, Any
 
 import typer
+from typer.core import TyperCommand
 
 from armctl import bounds
+from armctl.arm.connect import assumed_start, resolve_config
+from armctl.choices import ELBOWS, PATHS
 from armctl.cli.app import (
     NUMERIC_ARGS,
     State,
@@ -29,6 +34,8 @@ from armctl.cli.app import (
     user_errors,
 )
 from armctl.cli.checks import bounded
+from armctl.cli.common import load_config, make_arm
+from armctl.cli.lazy import LazyGroup, lazy_group
 from armctl.cli.move_options import (
     ASSIGNMENTS_ARG,
     DURATION_OPTION,
@@ -43,6 +50,21 @@ from armctl.cli.move_options import (
     parse_assignments,
     parse_opening,
 )
+from armctl.cli.serving import view_row
+from armctl.clock import RealClock
+from armctl.errors import ConfigError, UsageError
+from armctl.remote import connect, require_remote
+from armctl.remote.net import (
+    DEFAULT_ENDPOINT,
+    check_endpoint,
+    direct,
+    endpoints_from_env,
+    open_session,
+)
+from armctl.view import require_viser, start_following
+from armctl.view.remote_source import RemoteFollower
+
+# lazy imports: `armctl --help` must not import msgspec, numpy (+24, +100 ms: docs/benchmarks.md)
 
 if TYPE_CHECKING:
     from armctl.remote.client import RemoteArm
@@ -56,12 +78,14 @@ _WAIT_S = bounds.Bound("s", 0.05, 30.0)
 
 
 def default_name(cfg_name: str) -> str:
-    """``HOST/ARM``: the host's name and the config's, as Zenoh key segments."""
+    """``HOST/ARM``: the host's name (``platform.node()``, the same as ``socket.gethostname()``
+    on Linux, but ``platform`` is loaded by typer anyway and ``socket`` would be 2-3 ms more at
+    start-up) and the config's, as Zenoh key segments."""
     def seg(s: str) -> str:
         out = "".join(c if c.isalnum() or c in "-_." else "-" for c in s).strip("-")
         return out or "arm"
 
-    return f"{seg(socket.gethostname())}/{seg(cfg_name)}"
+    return f"{seg(platform.node())}/{seg(cfg_name)}"
 
 
 @app.command("serve")
@@ -84,13 +108,9 @@ def serve(
     """Serve the arm on the network (Zenoh): its state, and its commands through the same
     checks as here. Ctrl-C stops serving; the arm holds, then its exit policy applies."""
     st = state(ctx)
-    from armctl.remote import require_remote
 
     require_remote()  # before the arm is made: a missing extra changes nothing
-    from armctl.cli.common import make_arm
-    from armctl.clock import RealClock
     from armctl.remote import protocol as p
-    from armctl.remote.net import DEFAULT_ENDPOINT, check_endpoint, open_session
     from armctl.remote.server import ArmServer
 
     for ep in listen or []:
@@ -113,8 +133,6 @@ def serve(
 
 
 def _connect(st: State, name: str) -> RemoteArm:
-    from armctl.remote import connect, require_remote
-
     require_remote()
 
     if st.remote is not None:  # the options of a local arm mean nothing for a served one
@@ -122,8 +140,6 @@ def _connect(st: State, name: str) -> RemoteArm:
                                  ("--physics", st.physics), ("--trace", st.trace),
                                  ("--allow-uncalibrated", st.allow_uncalibrated)) if on]
         if local:
-            from armctl.errors import UsageError
-
             raise UsageError(
                 f"{', '.join(local)} do{'es' if len(local) == 1 else ''} not apply with "
                 f"--remote: the served arm is {name}, as its server was started",
@@ -144,12 +160,10 @@ def list_arms(
 ) -> None:
     """The arms served on the network (reachable from here), with their state."""
     st = state(ctx)
-    from armctl.remote import require_remote
 
     require_remote()
     from armctl.remote import protocol as p
     from armctl.remote.client import served_names
-    from armctl.remote.net import direct, endpoints_from_env, open_session
 
     session = open_session(connect=None if st.zenoh_config else endpoints_from_env(),
                            config_file=st.zenoh_config)
@@ -202,14 +216,13 @@ def list_arms(
 @user_errors
 def stop_local(ctx: typer.Context) -> None:
     """Stop a served arm (with --remote NAME): its move or stream ends, holding."""
-    from armctl.errors import UsageError
 
     raise UsageError("stop acts on a served arm", hint="armctl --remote NAME stop")
 
 
 # ---------------------------------------------------------------------------- --remote NAME
 
-remote_app = typer.Typer(rich_markup_mode=None, add_completion=False)
+remote_app = typer.Typer(rich_markup_mode=None, add_completion=False, cls=LazyGroup)
 
 
 def _report(st: State, result: dict[str, Any], what: str) -> None:
@@ -253,8 +266,6 @@ def r_move_to_xy(
 ) -> None:
     """Move the served arm's tip to X Y (mm)."""
     st = state(ctx)
-    from armctl.choices import ELBOWS, PATHS
-    from armctl.errors import UsageError
 
     elbow_c, path_c = choice(elbow, ELBOWS, "--elbow"), choice(path, PATHS, "--path")
     positive(speed, "--speed", "mm/s")
@@ -319,7 +330,6 @@ def r_gripper(
 ) -> None:
     """Open, set or close (grasp) the served arm's gripper."""
     st = state(ctx)
-    from armctl.errors import UsageError
 
     frac, grasping = parse_opening(how)
     with _connect(st, _name(st)) as arm:
@@ -340,7 +350,6 @@ def r_torque(
 ) -> None:
     """Switch all of the served arm's joints on (holding where they are) or off (limp)."""
     st = state(ctx)
-    from armctl.errors import UsageError
 
     if switch not in ("on", "off"):
         raise UsageError(f"torque takes on or off, not {switch!r}")
@@ -409,17 +418,9 @@ def r_view(
     from armctl.remote.client import is_pattern
 
     if is_pattern(_name(st)):
-        from armctl.cli.commands_view import view_row
-
         view_row(st, _name(st), host=host, http_port=http_port, no_browser=no_browser)
         return
-    from armctl.arm.connect import assumed_start
     from armctl.arm.core import Arm
-    from armctl.cli.common import load_config
-    from armctl.clock import RealClock
-    from armctl.errors import ConfigError
-    from armctl.view import require_viser, start_following
-    from armctl.view.remote_source import RemoteFollower
 
     if not 0 <= http_port <= 65535:
         raise ConfigError(f"--http-port must be 0..65535, not {http_port}")
@@ -435,11 +436,7 @@ def r_view(
     try:
         typer.echo(f"armctl: view of {remote.name} at {server.url} (read-only; Ctrl-C to stop)")
         if not no_browser:
-            import webbrowser
-
             webbrowser.open(server.url)
-        import threading
-
         threading.Event().wait()
     finally:
         server.close()
@@ -459,19 +456,14 @@ def remote_command(name: str) -> Any:
     command runs as it is: ``list``)."""
     if name in _LOCAL_TOO:
         return None
-    group = typer.main.get_command(remote_app)
-    cmds: dict[str, Any] = getattr(group, "commands", {})
+    cmds = lazy_group(remote_app).commands  # builds only the variant asked for
     if name in cmds:
         return cmds[name]
 
     @user_errors
     def refuse() -> None:
-        from armctl.errors import UsageError
-
         raise UsageError(f"{name} does not run against a served arm (--remote)",
                          hint=f"--remote runs {', '.join(sorted(cmds))}")
-
-    from typer.core import TyperCommand
 
     settings = {"ignore_unknown_options": True, "allow_extra_args": True}
     return TyperCommand(name, callback=refuse, context_settings=settings)
@@ -486,12 +478,8 @@ def teleop_remote(st: State, leader_remote: str | None, follower_remote: str | N
                   dry_run: bool, leader_timeout_ms: float | None) -> None:
     """``armctl teleop --leader-remote A --follower-remote B`` (either side may be local:
     ``--leader``/``--follower`` configs): ``armctl.remote.teleop``."""
-    import contextlib
 
-    from armctl.arm.connect import resolve_config
     from armctl.arm.core import Arm
-    from armctl.clock import RealClock
-    from armctl.errors import UsageError
     from armctl.remote import teleop as rt
     from armctl.teleop.mapping import check_calibrated, settings_for
 

@@ -10,6 +10,8 @@ import sys
 
 import typer
 
+from armctl.arm import connect  # connect.make_bus: found when called (the tests' wire)
+from armctl.arm.connect import trace_printer
 from armctl.cli.app import app, known_joints, state, user_errors
 from armctl.cli.bus_tool import (
     NO_BUS_OPTIONS,
@@ -17,6 +19,16 @@ from armctl.cli.bus_tool import (
     bus_tool_options,
     open_tool_bus,
 )
+from armctl.cli.common import announce, load_config
+from armctl.doctor.servo_setup import (
+    ConnectPrompt,
+    assign_ids,
+    factory_servo_plugger,
+    order_joints,
+    set_baudrate,
+    set_id,
+)
+from armctl.errors import UsageError
 
 _YES = typer.Option(False, "--yes", "-y", help="Do not ask before writing EEPROM.")
 
@@ -39,8 +51,6 @@ def set_id_cmd(
     yes: bool = _YES,
 ) -> None:
     """Give the servo at id OLD the id NEW (EEPROM; torque is switched off first)."""
-    from armctl.doctor.servo_setup import set_id
-    from armctl.errors import UsageError
 
     for what, sid in (("present", old), ("new", new)):
         if not 0 <= sid <= 252:
@@ -67,7 +77,6 @@ def set_baud_cmd(
     yes: bool = _YES,
 ) -> None:
     """Set the servo's bus speed to BPS (EEPROM; verified at the new speed)."""
-    from armctl.doctor.servo_setup import set_baudrate
 
     st = state(ctx)
     bus, _ = open_tool_bus(st, tool)
@@ -89,14 +98,6 @@ def setup_ids_cmd(
     yes: bool = _YES,
 ) -> None:
     """Guided: connect each joint's servo alone, and it gets the config's id and baud rate."""
-    from armctl.arm.connect import make_bus, trace_printer
-    from armctl.cli.common import announce, load_config
-    from armctl.doctor.servo_setup import (
-        ConnectPrompt,
-        assign_ids,
-        factory_servo_plugger,
-        order_joints,
-    )
 
     st = state(ctx)
     cfg = load_config(st)
@@ -104,7 +105,7 @@ def setup_ids_cmd(
     order_joints([], order)  # a bad --order before any question
     announce(cfg, st)
     _confirm(f"Set the id and baud rate of each servo of {cfg.name} (EEPROM writes)?", yes)
-    bus = make_bus(cfg, port=st.port, simulate=st.dry_run,
+    bus = connect.make_bus(cfg, port=st.port, simulate=st.dry_run,
                    trace=trace_printer(cfg) if st.trace else None)
     plug = factory_servo_plugger(cfg, bus) if st.dry_run else None
 
