@@ -6,6 +6,7 @@ The top-level package stays cheap to import (the CLI is started many times a min
 
 from __future__ import annotations
 
+import importlib
 from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
@@ -27,6 +28,5 @@ def __getattr__(name: str) -> Any:
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'armctl' has no attribute {name!r}")
-    import importlib
 
     return getattr(importlib.import_module(module), name)

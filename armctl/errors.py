@@ -20,6 +20,7 @@ end's spelling belongs, and ``name=VALUE`` for an example value.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from typing import TypeVar
 
@@ -57,7 +58,6 @@ _E = TypeVar("_E", bound=ArmError)
 def rephrased(exc: _E, message: str) -> _E:
     """The same error (type, servo id, flags, hint) with a message that says more: where a
     layer above knows what was going on (which move, which arm) when a layer below failed."""
-    import copy
 
     new = copy.copy(exc)
     new.message = message

@@ -18,12 +18,23 @@ The rules a user can rely on:
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from armctl.errors import ArmError, BusError, PortUnavailableError
+from armctl.arm import demo_state as demo_state
+from armctl.bus.discovery import no_port_error
+from armctl.bus.models import model_by_name
+from armctl.bus.protocol import wire_for
+from armctl.bus.readonly import ReadOnlyBus
+from armctl.bus.settings import build_bus
+from armctl.bus.tap import PacketPrinter
+from armctl.clock import VirtualClock
+from armctl.config import loader as config
+from armctl.config import locate
+from armctl.errors import ArmError, BusError, ConfigError, PortUnavailableError
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
@@ -36,9 +47,6 @@ def resolve_config(path: Path | str | None) -> ArmConfig:
     name found in the user's config directory or the packaged templates
     (``armctl.config.locate.find``), which is said on stderr so the file used is never a
     guess."""
-    from armctl.config import loader as config
-    from armctl.config import locate
-    from armctl.errors import ConfigError
 
     if path is None:
         return config.builtin_demo()
@@ -50,8 +58,6 @@ def resolve_config(path: Path | str | None) -> ArmConfig:
             exc.hint = locate.not_found_hint(path)
         raise
     if where is not None:
-        import sys
-
         print(f"armctl: --config {path}: {found} (from {where})", file=sys.stderr)
     return cfg
 
@@ -110,8 +116,6 @@ def assumed_start(cfg: ArmConfig) -> StartPose:
 
     jm = joint_map(cfg.joints)
     if cfg.builtin:
-        from armctl.arm import demo_state as demo_state
-
         last = demo_state.remembered(cfg, jm)
         if last is not None:
             q = jm.angles_from_dict(last)
@@ -142,8 +146,6 @@ def read_start(
     its model (as a real run does before moving), then read the present positions and, where the
     model has one, the homing offset. ``bus`` (unopened) replaces the config's port, e.g. a bus
     on a ``SimWire`` in tests. Nothing is written, whatever happens."""
-    from armctl.bus.models import model_by_name
-    from armctl.bus.readonly import ReadOnlyBus
     from armctl.plan.model import joint_map
 
     if bus is None:
@@ -209,19 +211,14 @@ def make_bus(
     """An unopened bus for ``cfg`` (``armctl.bus.settings.build_bus`` from its ``[bus]``
     section). Simulated servos start at ``start`` (default: the arm's rest, or zero, pose,
     with the config's homing offsets); nothing is read here."""
-    from armctl.bus.settings import build_bus
 
     simulated = simulate or cfg.bus.backend == "sim"
     if not simulated and not (port or cfg.bus.port):
-        from armctl.bus.discovery import no_port_error
-
         exc = no_port_error(f"no serial port configured for arm {cfg.name!r}",
                             extra="set bus.port in the config, or add dry_run=True to simulate")
         exc.params = ("dry_run",)
         raise exc
     if simulated and clock is None:
-        from armctl.clock import VirtualClock
-
         clock = VirtualClock()
     bus = build_bus(cfg.bus, servos=cfg.servo_map(), port=port, simulate=simulate, clock=clock)
     if simulated:
@@ -237,10 +234,6 @@ def trace_printer(cfg: ArmConfig) -> Callable[[str, bytes], None]:
 
 def trace_printer_for(family: str, protocol: float | None) -> Callable[[str, bytes], None]:
     """``--trace`` for a bus no config describes (the bus tools' ``--backend``)."""
-    import sys
-
-    from armctl.bus.protocol import wire_for
-    from armctl.bus.tap import PacketPrinter
 
     return PacketPrinter(wire_for(family, protocol), sys.stderr)
 

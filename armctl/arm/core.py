@@ -15,6 +15,7 @@ answering stops the move and is named.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import signal
@@ -25,8 +26,19 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from armctl.arm import demo_state as demo_state
+from armctl.arm.connect import (
+    check_joint_servo,
+    dry_run_start,
+    is_simulated,
+    make_bus,
+    resolve_config,
+)
+from armctl.arm.follow import Follow
+from armctl.arm.grasp import grasp, release
 from armctl.arm.watch import TORQUE_CHECK_EVERY, Watch, WatchStop  # noqa: F401 (re-exported)
 from armctl.calibration.gate import require_calibrated
+from armctl.config.loader import ArmConfig as _Cfg
 from armctl.errors import (
     ArmError,
     BusError,
@@ -41,7 +53,6 @@ from armctl.plan.planner import MoveResult, Plan, Planner
 
 if TYPE_CHECKING:
     from armctl.arm.connect import StartPose
-    from armctl.arm.follow import Follow
     from armctl.arm.grasp import GraspResult
     from armctl.bus.base import Bus
     from armctl.choices import Elbow, PathShape
@@ -120,8 +131,6 @@ class Arm:
         through a read-only bus and the simulation starts there; nothing is written to the real
         port (``armctl.connect.dry_run_start``; ``start`` gives that pose instead).
         """
-        from armctl.arm.connect import dry_run_start, is_simulated, make_bus, resolve_config
-        from armctl.config.loader import ArmConfig as _Cfg
 
         cfg = config if isinstance(config, _Cfg) else resolve_config(config)
         if dry_run and start is None:
@@ -131,8 +140,6 @@ class Arm:
         arm.start_pose = start
         arm.preview = dry_run
         if cfg.builtin and not dry_run:  # the demo arm stays where it was put, between runs
-            from armctl.arm import demo_state as demo_state
-
             arm._remember = lambda: demo_state.save(bus, cfg)
         return arm
 
@@ -150,7 +157,6 @@ class Arm:
 
     def check_servos(self) -> None:
         """Every configured servo answers, with the model the config names."""
-        from armctl.arm.connect import check_joint_servo
 
         for j in self.config.joints:
             check_joint_servo(self.bus, j)
@@ -356,7 +362,6 @@ class Arm:
         """A held grasp keeps its goal (and so its force) through other joints' moves."""
         if not self.grasp_hold:
             return plan
-        import dataclasses
 
         ticks = plan.ticks.copy()
         for sid, goal in self.grasp_hold.items():
@@ -468,7 +473,6 @@ class Arm:
     def gripper(self, fraction: float) -> MoveResult:
         """Move the gripper to an opening (0..1) at full force: a grasp's limit is released."""
         plan = self.plan_gripper(fraction)
-        from armctl.arm.grasp import release
 
         release(self)
         return self.execute(plan)
@@ -496,14 +500,12 @@ class Arm:
     def grasp(self, force: float | None = None) -> GraspResult:
         """Close the gripper until it touches something, then hold at ``force`` percent of the
         servo's stall torque (default: the config's [gripper] force_pct). See armctl.grasp."""
-        from armctl.arm.grasp import grasp
 
         return grasp(self, force)
 
     def follow(self, **kwargs: Any) -> Follow:
         """Follow a stream of targets at any rate, within the limits, without posture flips:
         ``with arm.follow() as f: f.set_tip(xyz, pitch=...)`` (see ``armctl.arm.follow``)."""
-        from armctl.arm.follow import Follow
 
         self.require_calibrated()  # a stream moves the arm like any other command
         return Follow(self, **kwargs)

@@ -28,6 +28,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from armctl.fileio import atomic_write
+
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
     from armctl.config.loader import ArmConfig
@@ -112,7 +114,6 @@ def _valid(raw: Any, cfg: ArmConfig, jm: JointMap) -> dict[int, int] | None:
 def save(bus: Bus, cfg: ArmConfig) -> None:
     """Remember where the demo arm's servos are now. A failure to save is a warning: the
     command itself has done its job."""
-    from armctl.fileio import atomic_write
 
     servos = _servos(bus)
     try:

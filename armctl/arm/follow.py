@@ -46,6 +46,7 @@ import numpy as np
 
 from armctl.clock import VirtualClock
 from armctl.errors import ArmError, JointLimitError, UnreachableError, WorkspaceError
+from armctl.kinematics import YawArm
 from armctl.plan.guard import WorkspaceGuard
 
 if TYPE_CHECKING:
@@ -573,8 +574,6 @@ def _posture(arm: Controlled, q: np.ndarray) -> tuple[float, float]:
         signs: tuple[float, float] = kin_signs(arm.chain_angles(q))
         return signs
     if arm.config.kind == "yaw":
-        from armctl.kinematics import YawArm
-
         kin = arm.kinematics
         assert isinstance(kin, YawArm)  # what a yaw arm's config builds
         chain = arm.chain_angles(q)

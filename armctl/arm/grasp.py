@@ -42,10 +42,12 @@ from armctl.errors import (
     ConfigError,
     MotionError,
     MoveInterrupted,
+    ServoError,
     UnsupportedError,
     UsageError,
 )
 from armctl.interrupts import shielded
+from armctl.physics.constants import constants_for
 
 if TYPE_CHECKING:
     from armctl.arm.face import Controlled
@@ -113,16 +115,12 @@ def set_force(bus: Bus, model: ModelTable, servo_id: int, name: str, fraction: f
     value = max(1, round(fraction * top))
     if name == "goal_current" and model.physics:
         # current is torque: the stall current (plus the idle draw) is 100 % of stall torque
-        from armctl.physics.constants import constants_for
-
         c = constants_for(model)
         amps = fraction * c.stall_current + c.idle_current
         value = max(1, min(top, bus.raw_of(servo_id, "goal_current", amps)))
     bus.write(servo_id, name, value)
     back = bus.read(servo_id, name)
     if back != value:
-        from armctl.errors import ServoError
-
         raise ServoError(f"servo {servo_id}: {name} reads back {back}, not {value}",
                          servo_id=servo_id, hint="check the servo; the grasp was not started")
     return value
@@ -268,8 +266,6 @@ def grasp(arm: Controlled, force_pct: float | None = None) -> GraspResult:
             return None
         value = bus.read_unit(sid, load_reg.name)  # amperes, or percent of the maximum load
         if load_reg.name == "present_current":
-            from armctl.physics.constants import constants_for
-
             return 100.0 * abs(value) / constants_for(model).stall_current
         return abs(value)
 

@@ -41,7 +41,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
-from armctl.errors import MotionError
+from armctl.bus.models import model_by_name
+from armctl.errors import MotionError, UnsupportedError
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
@@ -99,8 +100,6 @@ class Health:
 
 
 def thresholds_for(model: str, settings: WatchSettings) -> Thresholds:
-    from armctl.bus.models import model_by_name
-
     table = model_by_name(model).watch
     temp_max = model_by_name(model).temperature_max or 70.0
 
@@ -331,7 +330,6 @@ class Watch:
 
     def _lower(self, sid: int) -> float | None:
         from armctl.arm.grasp import full_scale, limit_register, set_force
-        from armctl.errors import UnsupportedError
 
         bus = self.arm.bus
         model = bus.model_of(sid)

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 from typing import Any
 
-from armctl.errors import ServoError, UnknownModelError
+from armctl.errors import ServoError, UnknownModelError, UnsupportedError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -139,8 +139,6 @@ class ModelTable:
         try:
             return self.registers[name]
         except KeyError:
-            from armctl.errors import UnsupportedError
-
             raise UnsupportedError(
                 f"model {self.name} has no register {name!r}",
                 hint=f"its registers: {', '.join(sorted(self.registers))}",

@@ -13,12 +13,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from armctl.bus import create_bus
 from armctl.bus.defaults import (
     DEFAULT_BAUDRATE,
     DEFAULT_LATENCY_MS,
     DEFAULT_RETRIES,
     protocol_for,
 )
+from armctl.bus.discovery import no_port_error
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
@@ -54,7 +56,6 @@ def build_bus(
     overrides the settings' device; ``simulate`` (or ``backend = "sim"``) emulates ``servos`` on
     a ``SimWire`` instead (``clock``: its time). A real bus needs a port: the caller says what
     to do without one."""
-    from armctl.bus import create_bus
 
     if simulate or settings.backend == "sim":
         return create_bus("sim", family=settings.family, protocol=settings.protocol,
@@ -62,8 +63,6 @@ def build_bus(
                           retries=settings.retries)
     device = port or settings.port
     if not device:
-        from armctl.bus.discovery import no_port_error
-
         raise no_port_error("no serial port given")
     kwargs: dict[str, object] = {
         "port": device,

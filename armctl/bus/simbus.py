@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
 from armctl.bus.defaults import DEFAULT_BAUDRATE, DEFAULT_RETRIES, protocol_for
+from armctl.bus.sim import SimWire
 from armctl.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -39,7 +40,6 @@ def create_sim_bus(
     ``protocol`` is Dynamixel's 1.0 or 2.0 (default: ``protocol_for``); Feetech takes none.
     The bus is not open.
     """
-    from armctl.bus.sim import SimWire
 
     fam = family.strip().lower()
     if fam == "dynamixel":

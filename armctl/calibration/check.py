@@ -13,8 +13,10 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from armctl.bus.models import model_by_name
 from armctl.calibration.gate import calibrate_command, ranges_known  # re-exported (__all__)
 from armctl.errors import BusError, UnknownModelError
+from armctl.numfmt import apart
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
@@ -51,7 +53,6 @@ class JointCheck:
 
 
 def check(cfg: ArmConfig, bus: Bus) -> list[JointCheck]:
-    from armctl.bus.models import model_by_name
     from armctl.plan.joints import span_degrees
     from armctl.plan.model import joint_map
 
@@ -88,8 +89,6 @@ def check(cfg: ArmConfig, bus: Bus) -> list[JointCheck]:
         lo, hi = math.degrees(j.min_rad), math.degrees(j.max_rad)
         c.in_range = lo - slack <= c.angle_deg <= hi + slack
         if not c.in_range:
-            from armctl.numfmt import apart
-
             d = apart(c.angle_deg, (lo, hi))
             c.problems.append(f"reads {c.angle_deg:.{d}f} deg ({c.ticks} ticks), outside its "
                               f"recorded range {lo:.{d}f}..{hi:.{d}f} deg")

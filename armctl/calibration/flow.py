@@ -32,13 +32,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from armctl.bus.models import model_by_name
 from armctl.calibration.console import Operator
+from armctl.calibration.gate import ranges_known
 from armctl.calibration.result import JointResult, apply_to_text, describe, diff, validate
 from armctl.calibration.unwrap import HomingPlan, RangeTracker, plan_homing
 from armctl.errors import BusError, CalibrationError
+from armctl.fileio import atomic_write
 from armctl.interrupts import shielded
 from armctl.plan.joints import degrees_at, span_degrees
-from armctl.plan.model import direction_hint
+from armctl.plan.model import direction_hint, joint_of
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
@@ -125,8 +128,6 @@ class Calibration:
         self.zero_only = zero_only
         names = list(joints) if joints else [j.name for j in cfg.joints]
         self.all_joints = not joints
-        from armctl.bus.models import model_by_name
-        from armctl.plan.model import joint_of
 
         self.joints: dict[str, _Joint] = {}
         for n in names:
@@ -185,7 +186,6 @@ class Calibration:
         """``--zero-only`` keeps the config's ranges: over placeholder (nominal) ranges it
         would record a zero and clear the calibration gate with ranges no one measured.
         Refused before anything is read or switched (``check.ranges_known``)."""
-        from armctl.calibration.gate import ranges_known
 
         if self.zero_only and not ranges_known(self.cfg):
             raise CalibrationError(
@@ -430,7 +430,6 @@ class Calibration:
         self._step = "save"
         results = self._results()
         path = self.output
-        from armctl.calibration.gate import ranges_known
 
         # only a run that recorded every joint's range, or kept known ones, clears the gate
         clears = self.all_joints and (not self.zero_only or ranges_known(self.cfg))
@@ -455,7 +454,6 @@ class Calibration:
         if offsets:
             self.op.say("Hold the arm still while the offsets are written...")
             self._write_offsets(offsets)
-        from armctl.fileio import atomic_write
 
         try:
             outcome.backup = atomic_write(path, new_text, backup=True)

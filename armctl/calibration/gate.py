@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from armctl.config import locate
 from armctl.errors import CalibrationError
 
 if TYPE_CHECKING:
@@ -53,13 +54,11 @@ def calibrate_command(cfg: ArmConfig, port: str | None = None) -> str:
     range (LeRobot's convention), and the arm marked as needing calibration: what it lacks is the
     zero pose, which ``calibrate --zero-only`` records. Anything else needs ``calibrate``.
     """
-    if cfg.path is not None:
-        from armctl.config import locate
-
-        if locate.is_packaged(cfg.path):  # calibrate refuses to save into the templates
-            kind = next((k for k, t in locate.TEMPLATES.items() if t.file == cfg.path.name),
-                        "so101-follower")
-            return f"armctl init {kind} NAME, then armctl --config NAME calibrate"
+    if cfg.path is not None and locate.is_packaged(cfg.path):  # calibrate refuses to save
+        # into the templates
+        kind = next((k for k, t in locate.TEMPLATES.items() if t.file == cfg.path.name),
+                    "so101-follower")
+        return f"armctl init {kind} NAME, then armctl --config NAME calibrate"
     where = f"armctl --config {cfg.path}" if cfg.path is not None else "armctl"
     if cfg.bus.backend != "sim" and not cfg.bus.port:  # as printed, it must find the arm
         where += f" --port {port or 'DEVICE'}"

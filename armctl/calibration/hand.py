@@ -19,6 +19,7 @@ from armctl.bus.sim.hand import Hand, Span
 from armctl.bus.sim.hand_remote import RemoteHand
 from armctl.calibration.flow import SUPPORT
 from armctl.errors import ConfigError
+from armctl.plan.model import joint_of
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
@@ -29,8 +30,6 @@ NUDGE_TICKS = 120
 
 
 def _tpt(j: JointConfig) -> float:
-    from armctl.plan.model import joint_of
-
     return joint_of(j).ticks_per_turn
 
 

@@ -27,13 +27,16 @@ Export writes the same format from a config (``drive_mode`` 1 for a Feetech join
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from armctl.bus.models import model_by_name
 from armctl.calibration.result import JointResult, result_from_config
 from armctl.errors import CalibrationError
+from armctl.fileio import UnreadableFile, read_text
 
 if TYPE_CHECKING:
     from armctl.config.loader import ArmConfig, JointConfig
@@ -42,8 +45,6 @@ FIELDS = ("id", "drive_mode", "homing_offset", "range_min", "range_max")
 
 
 def read_file(path: str | Path) -> dict[str, dict[str, int]]:
-    from armctl.fileio import UnreadableFile, read_text
-
     p = Path(path).expanduser()
     try:
         raw = json.loads(read_text(p))
@@ -90,7 +91,6 @@ def parse(raw: Any, where: str = "LeRobot calibration") -> dict[str, dict[str, i
 def to_results(cfg: ArmConfig, data: dict[str, dict[str, int]]
                ) -> tuple[dict[str, JointResult], list[str]]:
     """The calibration per config joint, and notes for the user (unmatched motors, Drive Mode)."""
-    from armctl.bus.models import model_by_name
     from armctl.plan.model import joint_of
 
     notes: list[str] = []
@@ -163,7 +163,6 @@ def _gripper_from_range(j: JointConfig, r: JointResult, notes: list[str]) -> Joi
     other, each 1 degree inside the end stop (less for a small range), so that ``gripper close``
     does not press the jaws into the stop.
     """
-    import dataclasses
 
     lo, hi = r.min_deg, r.max_deg
     inset = min(1.0, (hi - lo) / 10)
@@ -179,7 +178,6 @@ def _gripper_from_range(j: JointConfig, r: JointResult, notes: list[str]) -> Joi
 
 
 def export(cfg: ArmConfig) -> dict[str, dict[str, int]]:
-    from armctl.bus.models import model_by_name
     from armctl.plan.model import joint_of
 
     out: dict[str, dict[str, int]] = {}

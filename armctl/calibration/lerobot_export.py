@@ -28,6 +28,10 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from armctl.calibration.lerobot import export
+from armctl.errors import ConfigError
+from armctl.fileio import atomic_write
+
 if TYPE_CHECKING:
     from armctl.config.loader import ArmConfig
 
@@ -35,7 +39,6 @@ if TYPE_CHECKING:
 def lerobot_calibration(cfg: ArmConfig) -> dict[str, dict[str, int]]:
     """The arm's calibration, motor name -> LeRobot's ``MotorCalibration`` fields: the very
     mapping the import is checked against (``calibration.lerobot.export``)."""
-    from armctl.calibration.lerobot import export
 
     return export(cfg)
 
@@ -50,8 +53,6 @@ def write(cfg: ArmConfig, path: str | Path) -> Path:
 
     Refused (``ConfigError``, nothing written) when ``path`` is not a regular file or a new name
     in an existing directory."""
-    from armctl.errors import ConfigError
-    from armctl.fileio import atomic_write
 
     p = Path(path).expanduser()
     if len(p.name.encode()) > 255:

@@ -14,12 +14,21 @@ range, so the saved range never exceeds what the user showed.
 from __future__ import annotations
 
 import math
+import re
+import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from armctl.config import loader as config
+from armctl.config.geometry import urdf_limits
 from armctl.errors import CalibrationError, ConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 if TYPE_CHECKING:
     from armctl.config.loader import ArmConfig, JointConfig
@@ -138,7 +147,6 @@ def _description_limits(doc: Any, path: Path | None) -> dict[str, tuple[float, f
     urdf = geo.get("urdf") if geo is not None else None
     if not isinstance(urdf, str):
         return {}
-    from armctl.config.geometry import urdf_limits
 
     return urdf_limits(urdf, path)
 
@@ -214,7 +222,6 @@ def validate(text: str, path: Path | None, changed: Iterable[str] | None = None)
     The refusal speaks of what this calibration changed (``changed``: the joints calibrated)
     and of the one value that no longer fits, by the joint's name, with the fix for that value:
     not a list of everything that might in general go wrong."""
-    from armctl.config import loader as config
 
     try:
         return config.loads(text, path=path)
@@ -243,13 +250,6 @@ def validate(text: str, path: Path | None, changed: Iterable[str] | None = None)
 
 def _name_the_joint(text: str, key: str) -> str:
     """``joints[5].open_deg`` as ``gripper.open_deg`` (the loader numbers the joints)."""
-    import re
-    import sys
-
-    if sys.version_info >= (3, 11):
-        import tomllib
-    else:  # pragma: no cover
-        import tomli as tomllib
 
     m = re.match(r"joints\[(\d+)\](.*)", key)
     if not m:

@@ -16,6 +16,7 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
@@ -88,8 +89,6 @@ def _description(urdf: str, config_path: Path | None) -> tuple[Description, Path
     if urdf.startswith(BUILTIN):
         # a description shipped with armctl: a config copied anywhere (a calibration's output,
         # a test's tmp file) still finds it
-        from importlib import resources
-
         name = urdf[len(BUILTIN):]
         res = resources.files("armctl").joinpath(f"data/{name}")
         if "/" in name or "\\" in name or not res.is_file():

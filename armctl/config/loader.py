@@ -10,6 +10,7 @@ See docs/config-reference.md for the format.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from collections.abc import Mapping
@@ -20,9 +21,17 @@ from typing import TYPE_CHECKING, Any
 
 from armctl import bounds
 from armctl.bus import BACKENDS, FAMILIES
-from armctl.bus.defaults import protocol_for
+from armctl.bus.defaults import (
+    DEFAULT_BAUDRATE,
+    DEFAULT_LATENCY_MS,
+    DEFAULT_RETRIES,
+    DYNAMIXEL_PROTOCOLS,
+    protocol_for,
+)
+from armctl.bus.models import model_by_name
 from armctl.bus.settings import BusSettings
 from armctl.choices import KINDS, ON_EXIT, ROLES, ArmKind, OnExit, Role, one_of
+from armctl.config.geometry import derived_numbers, fixed_point, load_geometry
 from armctl.config.physics import (
     GraspSettings,
     PhysicsSettings,
@@ -33,7 +42,9 @@ from armctl.config.physics import (
     parse_watch,
 )
 from armctl.config.reader import Reader, short
-from armctl.errors import ArmError, ConfigError
+from armctl.errors import ArmError, ConfigError, WorkspaceError
+from armctl.fileio import UnreadableFile, read_text
+from armctl.numfmt import apart
 
 if TYPE_CHECKING:
     from armctl.config.geometry import UrdfGeometry
@@ -147,7 +158,6 @@ class ArmConfig:
 
 def load(path: str | Path) -> ArmConfig:
     """Read and validate an arm description."""
-    from armctl.fileio import UnreadableFile, read_text
 
     p = Path(path).expanduser()
     try:
@@ -169,8 +179,6 @@ def builtin_demo() -> ArmConfig:
 
 
 def _replace(cfg: ArmConfig, **changes: Any) -> ArmConfig:
-    import dataclasses
-
     return dataclasses.replace(cfg, **changes)
 
 
@@ -266,8 +274,6 @@ def _parse(root: Reader, path: Path | None) -> ArmConfig:
     segments = tuple(s / 1000.0 for s in seg_mm)
     shoulder = shoulder_mm / 1000.0
     if urdf_ref is not None:
-        from armctl.config.geometry import derived_numbers, load_geometry
-
         geometry = load_geometry(*urdf_ref, path, joints)
         segments, shoulder = derived_numbers(
             geometry, [j.name for j in joints if j.role == "planar"])
@@ -318,7 +324,6 @@ def _resolve_rest(motion: MotionConfig, ends: Mapping[str, str],
     """Rest angles given as "min" / "max" become that end of the joint's usable range (its
     recorded stop less the margin: "folded on its own stops" survives a recalibration that
     moves the stops); every rest angle must be inside the usable range."""
-    import dataclasses
 
     rest = dict(motion.rest_pose)
     for j in joints:
@@ -329,7 +334,6 @@ def _resolve_rest(motion: MotionConfig, ends: Mapping[str, str],
         if value is not None and not j.lo_rad - 1e-9 <= value <= j.hi_rad + 1e-9:
             lo, hi = math.degrees(j.lo_rad), math.degrees(j.hi_rad)
             v = math.degrees(value)
-            from armctl.numfmt import apart
 
             d = apart(v, (lo, hi))
             raise root.err(
@@ -417,7 +421,6 @@ def _check_workspace(cfg: ArmConfig, root: Reader) -> None:
     (The rest pose is checked where the kinematics are built: ``model.build_kinematics``.)"""
     import numpy as np
 
-    from armctl.errors import WorkspaceError
     from armctl.plan.workspace import Points, check
 
     ws = cfg.workspace
@@ -428,8 +431,6 @@ def _check_workspace(cfg: ArmConfig, root: Reader) -> None:
         # the first moving joint's frame never moves (it is on its own axis); the base frame
         # itself is not checked: it is where the arm stands, on or under the table, and a floor
         # above it (a margin over the table) is the usual case (config.geometry.fixed_point)
-        from armctl.config.geometry import fixed_point
-
         shoulder, label = fixed_point(cfg.geometry)
     try:
         check(ws, Points(shoulder[None, :, :], (label,) * len(shoulder)), None,
@@ -440,13 +441,6 @@ def _check_workspace(cfg: ArmConfig, root: Reader) -> None:
 
 
 def _parse_bus(t: Reader) -> BusConfig:
-    from armctl.bus.defaults import (
-        DEFAULT_BAUDRATE,
-        DEFAULT_LATENCY_MS,
-        DEFAULT_RETRIES,
-        DYNAMIXEL_PROTOCOLS,
-    )
-
     backend = t.get("backend", str)
     if backend not in BACKENDS:
         names = tuple(BACKENDS)
@@ -526,7 +520,6 @@ def _parse_joint(t: Reader | None, i: int, root: Reader, bus: BusConfig,
     if bounds.SERVO_ID.problem(sid):
         raise t.err("id", f"servo id {sid} is outside 0..252")
     model_name = t.get("model", str)
-    from armctl.bus.models import model_by_name  # tables only; no SDK import
 
     try:
         model = model_by_name(model_name)

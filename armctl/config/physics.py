@@ -12,6 +12,9 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from armctl.bus.models import model_by_name
+from armctl.errors import ConfigError
+
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
@@ -97,8 +100,6 @@ def check_supply(physics: PhysicsSettings, models: Sequence[str], path: str | No
     v = physics.supply_v
     if v is None:
         return
-    from armctl.bus.models import model_by_name  # tables only; no SDK import
-    from armctl.errors import ConfigError
 
     for name in dict.fromkeys(models):
         m = model_by_name(name)

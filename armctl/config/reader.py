@@ -9,6 +9,7 @@ with the file, the key and what is wrong.
 from __future__ import annotations
 
 import math
+import reprlib
 from collections.abc import Mapping
 from typing import Any
 
@@ -78,7 +79,6 @@ class Reader:
 
 def short(value: object) -> str:
     """A value for a one-line message: long strings and deep or long structures abbreviated."""
-    import reprlib
 
     r = reprlib.Repr()
     r.maxstring = r.maxother = 60

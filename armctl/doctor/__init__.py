@@ -20,6 +20,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from armctl.arm.connect import is_simulated, make_bus
+from armctl.bus.discovery import no_port_hint
 from armctl.doctor.checks import Check, Host, Report
 from armctl.doctor.port import (
     check_brltty,
@@ -54,7 +56,6 @@ def run(
     ``fix_return_delay``: ask (prompt -> yes?) to set slow return delays to 0 after the checks.
     ``trace`` sees every packet (``--trace``).
     """
-    from armctl.arm.connect import is_simulated, make_bus
 
     host = host or Host()
     simulated = is_simulated(cfg, simulate) if bus is None else bus.simulated
@@ -65,8 +66,6 @@ def run(
         checks.append(Check("port", "skip", f"simulated bus ({why}): no serial port to check; "
                             "the servo checks run against the emulated servos"))
     elif not device:
-        from armctl.bus.discovery import no_port_hint
-
         checks.append(Check("port", "fail", f"no serial port configured for arm {cfg.name!r}",
                             no_port_hint(extra="or set bus.port in the config")))
         return Report(checks, cfg.name, None, simulated)

@@ -8,6 +8,8 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
+from armctl.bus.discovery import candidates_text, holders
+from armctl.bus.sdk import lock as portlock
 from armctl.doctor.checks import (
     BRLTTY_FIX,
     BRLTTY_VICTIMS,
@@ -24,7 +26,6 @@ def check_port_exists(device: str, host: Host) -> Check:
         real = os.path.realpath(device)
         shown = device if real == device else f"{device} -> {real}"
         return Check("port", "ok", f"{shown} exists")
-    from armctl.bus.discovery import candidates_text
 
     fix = (f"plug the adapter in and pass --port DEVICE (a /dev/serial/by-id/ name stays the "
            f"same after a re-plug); {candidates_text()}")
@@ -79,8 +80,6 @@ def check_port_access(device: str, host: Host) -> Check:
 
 
 def check_port_lock(device: str) -> Check:
-    from armctl.bus.sdk import lock as portlock
-
     holder = portlock.read_holder(device)
     if holder is None:
         return Check("lock", "ok", "no other armctl process holds the port")
@@ -113,7 +112,6 @@ def _brltty_pids(host: Host) -> list[int]:
 def port_holders(device: str, host: Host) -> list[tuple[int, str]]:
     """Processes (pid, name) with ``device`` open, found through ``/proc/<pid>/fd`` (the same
     look as ``armctl find-port``'s: ``armctl.bus.discovery.holders``)."""
-    from armctl.bus.discovery import holders
 
     return holders(device, host.proc, skip_pid=host.pid)
 

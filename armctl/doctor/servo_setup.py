@@ -14,7 +14,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from armctl.errors import BusError, BusTimeoutError, ConfigError, UsageError
+from armctl.bus.models import model_by_name, model_by_number
+from armctl.errors import BusError, BusTimeoutError, ConfigError, CorruptReplyError, UsageError
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
@@ -60,8 +61,6 @@ def find_single_servo(
     are asked too before the servo is taken as alone: a few pings, where a scan of every id
     would cost seconds per joint on a 16 ms adapter.
     """
-    from armctl.bus.models import model_by_number
-    from armctl.errors import CorruptReplyError
 
     likely = list(dict.fromkeys(likely_ids))
     tried: list[int] = []
@@ -118,8 +117,6 @@ def find_single_servo(
 
 
 def _answering(bus: Bus, bps: int, ids: Iterable[int]) -> list[int]:
-    from armctl.errors import CorruptReplyError
-
     out = []
     try:
         for sid in sorted(ids):
@@ -224,7 +221,6 @@ def assign_ids(
     the joint's id and to the config's baud rate, and checked against the config's model.
     ``order``: see ``order_joints``.
     """
-    from armctl.bus.models import model_by_name
 
     names = order_joints(list(joints) if joints is not None else [j.name for j in cfg.joints],
                          order)
@@ -261,7 +257,6 @@ def assign_ids(
 def factory_servo_plugger(cfg: ArmConfig, bus: Bus) -> Callable[[ConnectPrompt], None]:
     """For ``setup-ids --dry-run``: each prompt "connects" a new servo of the joint's model, as
     it ships (id 1, factory speed), to the simulated bus, after "unplugging" the previous one."""
-    from armctl.bus.models import model_by_name
 
     wire = bus.sim
     if wire is None:

@@ -7,6 +7,7 @@ import logging
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
+from armctl.bus.models import model_by_name
 from armctl.doctor.checks import FLAG_FIX, TEMPERATURE_MARGIN, Check
 from armctl.errors import (
     BusError,
@@ -54,7 +55,6 @@ def find_baudrate(bus: Bus, servo_id: int, model: ModelTable, configured: int) -
 
 def check_servo(bus: Bus, cfg: ArmConfig, j: JointConfig) -> list[Check]:
     """Answers with the right model; then voltage, temperature and error flags."""
-    from armctl.bus.models import model_by_name
 
     name = f"servo {j.name}"
     label = _joint_label(j)

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from armctl.bus.models import model_by_name
 from armctl.physics import require_mujoco
 from armctl.physics.constants import constants_for
 from armctl.physics.mjcf import SceneOptions, build_mjcf
@@ -55,7 +56,6 @@ class JointPeak:
 
 def predict_loads(cfg: ArmConfig, plan: Plan, supply_v: float | None = None) -> list[JointPeak]:
     """Peak load of every joint along ``plan`` (config order)."""
-    from armctl.bus.models import model_by_name
 
     mujoco: Any = require_mujoco()
     opts = SceneOptions(payload_kg=cfg.physics.payload_g / 1000.0)  # no object: free motion

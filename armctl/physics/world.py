@@ -19,10 +19,15 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
+from armctl.bus.models import model_by_name
+from armctl.errors import ConfigError
 from armctl.physics import firmware, require_mujoco
 from armctl.physics.constants import ServoConstants, constants_for
 from armctl.physics.mjcf import SceneOptions, build_mjcf
 from armctl.plan.joints import angle_at, ticks_at
+from armctl.plan.model import joint_map
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
@@ -89,9 +94,6 @@ class PhysicalWorld:
         supply_v: float | None = None,
         supply_resistance: float = SUPPLY_RESISTANCE,
     ) -> None:
-        from armctl.bus.models import model_by_name
-        from armctl.plan.model import joint_map
-
         self.mujoco: Any = require_mujoco()
         self.cfg = cfg
         self.options = options or SceneOptions()
@@ -225,7 +227,6 @@ class PhysicalWorld:
     def contact_force(self) -> float:
         """Normal force (N) between the gripper's jaw and the object, 0 without contact."""
         total = 0.0
-        import numpy as np
 
         force = np.zeros(6)
         for i in range(self.data.ncon):
@@ -372,7 +373,6 @@ class PhysicalWorld:
 
 def attach(cfg: ArmConfig, bus: Bus, **kwargs: Any) -> PhysicalWorld:
     """Put a ``PhysicalWorld`` behind a simulated bus (``bus.sim``)."""
-    from armctl.errors import ConfigError
 
     wire = bus.sim
     if wire is None:
@@ -384,7 +384,6 @@ def attach(cfg: ArmConfig, bus: Bus, **kwargs: Any) -> PhysicalWorld:
 
 def attach_configured(cfg: ArmConfig, bus: Bus) -> PhysicalWorld:
     """``--physics``: the world the config's ``[physics]`` table describes, behind ``bus``."""
-    from armctl.errors import ConfigError
 
     if not bus.simulated:
         raise ConfigError("physics simulates the arm; it needs the simulated bus",

@@ -36,6 +36,9 @@ from typing import Any
 import numpy as np
 
 from armctl.errors import ArmError, UsageError
+from armctl.physics import require_mujoco
+from armctl.physics.mjcf import build_mjcf
+from armctl.record.v4l2 import enumerate_devices
 
 CAMERA_RE = re.compile(r"^(?P<name>[A-Za-z0-9_]+)=(?P<device>[^:]+)"
                        r"(?::(?P<w>\d{1,5})x(?P<h>\d{1,5})@(?P<fps>\d{1,4}))?$")
@@ -220,8 +223,6 @@ class MujocoCamera(Source):
     def open(self) -> None:
         if not os.environ.get("DISPLAY"):
             os.environ.setdefault("MUJOCO_GL", "egl")
-        from armctl.physics import require_mujoco
-        from armctl.physics.mjcf import build_mjcf
 
         mj = require_mujoco()
         self.mj = mj
@@ -302,7 +303,6 @@ def list_devices() -> list[dict[str, Any]]:
     """The V4L2 capture devices with their modes (``VIDIOC_ENUM_FMT`` /
     ``VIDIOC_ENUM_FRAMESIZES`` / ``VIDIOC_ENUM_FRAMEINTERVALS``, read with ioctl; no frame is
     captured)."""
-    from armctl.record.v4l2 import enumerate_devices
 
     return enumerate_devices()
 

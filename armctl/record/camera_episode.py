@@ -19,6 +19,8 @@ from __future__ import annotations
 import contextlib
 import os
 import statistics
+import subprocess
+import sys
 import threading
 from collections import deque
 from collections.abc import Callable
@@ -29,6 +31,7 @@ import numpy as np
 
 from armctl.errors import ArmError
 from armctl.record.camera import CameraArg, CameraError, Source
+from armctl.record.stats import image_stats
 
 #: a camera silent for this many of its measured frame intervals (or its nearest frame this far
 #: from a frame's instant), the time this process was held up aside, has stopped
@@ -109,9 +112,6 @@ class EpisodeVideo:
     raises ``OSError`` with its reason when it could not write the file."""
 
     def __init__(self, path: Path, arg: CameraArg, fps: int, encoder: str) -> None:
-        import subprocess
-        import sys
-
         self.path = path
         self.fps = fps
         self.shape = (arg.height, arg.width, 3)
@@ -190,7 +190,6 @@ class EpisodeVideo:
     def stats(self) -> dict[str, np.ndarray]:
         """LeRobot's image stats of the episode (``compute_stats.sample_images``: about
         ``estimate_num_samples`` frames spread over it, downsampled, per channel in [0, 1])."""
-        from armctl.record.stats import image_stats
 
         want = _sample_indices(self.count)
         have = np.array([k for k, _ in self.samples])

@@ -48,8 +48,9 @@ import numpy as np
 
 from armctl import bounds
 from armctl.errors import ConfigError, StorageError
+from armctl.interrupts import shielded
 from armctl.record.arrow import pyarrow
-from armctl.record.dataset_read import Existing, differs
+from armctl.record.dataset_read import Existing, differs, load_existing, repair
 from armctl.record.stats import aggregate, feature_stats, flat_stats, plain
 
 CODEBASE_VERSION = "v3.0"
@@ -212,8 +213,6 @@ class DatasetWriter:
         self.session_meta: list[dict[str, Any]] = []  # this run's episode rows
         self.committed = 0  # episodes this run added
         if self.exists:
-            from armctl.record.dataset_read import load_existing, repair
-
             existing = load_existing(self.root)
             check_compatible(existing, self)  # a refused run leaves the dataset untouched
             repair(existing)
@@ -279,7 +278,6 @@ class DatasetWriter:
     def commit(self, ep: Episode) -> int:
         """Add ``ep``; returns its episode index. Everything is written beside its final name
         first; the renames then happen with signals held back (see the module docstring)."""
-        from armctl.interrupts import shielded
 
         n = ep.frames
         if n < 1:

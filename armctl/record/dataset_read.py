@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 
 from armctl.errors import ConfigError
+from armctl.fileio import UnreadableFile, read_text
+from armctl.record.arrow import pyarrow
 
 #: a metadata or data file bigger than this is not one armctl wrote (LeRobot's roll-over is
 #: 100 MB for data files)
@@ -49,8 +51,6 @@ def _regular(path: Path, where: Path) -> None:
 
 
 def _json(path: Path, root: Path) -> Any:
-    from armctl.fileio import UnreadableFile, read_text
-
     try:
         return json.loads(read_text(path, limit=64 << 20))
     except UnreadableFile as exc:
@@ -61,8 +61,6 @@ def _json(path: Path, root: Path) -> Any:
 
 
 def _table(path: Path, root: Path, columns: list[str] | None = None) -> Any:
-    from armctl.record.arrow import pyarrow
-
     _, pq = pyarrow()
     _regular(path, root)
     try:
@@ -136,7 +134,6 @@ def load_existing(root: Path) -> Existing:
 def repair(ex: Existing) -> None:
     """Before appending: rows of an episode the metadata does not name (a power cut between
     two renames of a commit) are removed from their data file, rewritten atomically."""
-    from armctl.record.arrow import pyarrow
 
     pa, pq = pyarrow()
     named = set(range(ex.total_episodes))

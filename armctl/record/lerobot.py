@@ -24,7 +24,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from armctl import bounds
+from armctl.calibration.lerobot_export import lerobot_calibration
 from armctl.errors import ConfigError
+from armctl.plan.model import joint_map
 from armctl.record.dataset import (
     MAX_EPISODE_S,
     DatasetSpec,
@@ -33,6 +35,7 @@ from armctl.record.dataset import (
     write_failed,
 )
 from armctl.record.take import LEADER_PREFIX, Recording, load
+from armctl.record.units import unit_map
 
 if TYPE_CHECKING:
     from armctl.config.loader import ArmConfig
@@ -70,7 +73,6 @@ def checked_ticks(cfg: ArmConfig, angles: np.ndarray, what: str, path: str | Non
                   slack_ticks: float = 2.0) -> np.ndarray:
     """Angles (rad, (frames, n), the config's joint order) -> integer ticks, each checked:
     inside the recorded end stops (with ``slack_ticks``) and on the encoder."""
-    from armctl.plan.model import joint_map
 
     jm = joint_map(cfg.joints)
     a = np.asarray(angles, dtype=np.float64)
@@ -94,8 +96,6 @@ def checked_ticks(cfg: ArmConfig, angles: np.ndarray, what: str, path: str | Non
 
 def episode_from_take(cfg: ArmConfig, um: UnitMap, rec: Recording, lead: Recording | None,
                       fps: int, task: str) -> Episode:
-    from armctl.plan.model import joint_map
-
     where = str(rec.path) if rec.path else None
     names = [j.name for j in cfg.joints]
     rows = nearest_rows(rec.times, fps)
@@ -116,8 +116,6 @@ def episode_from_take(cfg: ArmConfig, um: UnitMap, rec: Recording, lead: Recordi
 
 def spec_for(cfg: ArmConfig, um: UnitMap, fps: int,
              cameras: dict[str, Any] | None = None) -> DatasetSpec:
-    from armctl.calibration.lerobot_export import lerobot_calibration
-
     return DatasetSpec(fps=fps, robot_type=um.robot_type, joint_names=tuple(um.feature_names),
                        cameras=cameras or {},
                        armctl={"units": um.units, "modes": um.modes, "arm": cfg.name,
@@ -130,7 +128,6 @@ def export(recordings: Sequence[str | Path], outdir: str | Path, *, cfg: ArmConf
     """Each take an episode of the dataset at ``outdir`` (created, or appended to when it is
     a dataset of the same arm, units and fps). Every take is loaded and checked before the
     first episode is written; returns a summary."""
-    from armctl.record.units import unit_map
 
     problem = bounds.DATASET_FPS.problem(fps)  # as the CLI's --fps checks it first
     if problem:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import hashlib
 import io
 import os
 import stat
@@ -33,7 +34,6 @@ def _lock_name(name: str) -> str:
     """The lock file's name for a recording named ``name``: short enough beside any valid name."""
     if len(name) <= 200:
         return f".{name}.lock"
-    import hashlib
 
     return f".{name[:64]}.{hashlib.sha256(name.encode()).hexdigest()[:16]}.lock"
 

@@ -12,6 +12,7 @@ import numpy as np
 from armctl import bounds
 from armctl.errors import JointLimitError, MotionError, WorkspaceError
 from armctl.plan import motion as motion
+from armctl.plan.workspace import Points, check, violations
 from armctl.record.take import Recording, number
 
 if TYPE_CHECKING:
@@ -69,7 +70,6 @@ def _check_workspace(arm: Arm, rec: Recording, angles: np.ndarray) -> None:
     ws = model.workspace
     if ws is None or ws.empty:
         return
-    from armctl.plan.workspace import Points, check, violations
 
     pts = model.workspace_points(model.chain_angles_batch(angles))
     bad = violations(ws, pts.xyz).any(axis=1)

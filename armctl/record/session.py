@@ -35,7 +35,16 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from armctl.errors import ArmError, ConfigError
-from armctl.record.dataset import MAX_EPISODE_S, DatasetWriter, Episode, write_failed
+from armctl.record.camera import CameraError
+from armctl.record.dataset import (
+    MAX_EPISODE_S,
+    DatasetWriteError,
+    DatasetWriter,
+    Episode,
+    write_failed,
+)
+from armctl.record.lerobot import nearest_rows
+from armctl.record.units import check_ticks
 
 if TYPE_CHECKING:
     from armctl.config.loader import ArmConfig
@@ -194,8 +203,6 @@ class Session:
 
     def _camera_fault(self, msg: str) -> ArmError:
         if any(c.write_failed for c in self.cameras):
-            from armctl.record.dataset import DatasetWriteError
-
             return DatasetWriteError(f"{msg}; the finished episodes are kept",
                                      hint="free space (or choose another place) and record "
                                           "again")
@@ -308,9 +315,6 @@ class Session:
         return math.floor(t[-1] * self.settings.fps + 1e-9) + 1
 
     def _commit(self, take: _Take) -> None:
-        from armctl.record.lerobot import nearest_rows
-        from armctl.record.units import check_ticks
-
         fps = self.settings.fps
         t = np.asarray(take.t) - take.t[0]
         rows = nearest_rows(t, fps)
@@ -347,8 +351,6 @@ class Session:
 
 
 def _camera_stopped(msg: str) -> ArmError:
-    from armctl.record.camera import CameraError
-
     return CameraError(msg + "; the finished episodes are kept",
                        hint="check its cable and that no other program uses it")
 

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from armctl.errors import ConfigError
+from armctl.fileio import UnreadableFile, read_text
 
 TIME_COLUMN = "t_s"
 LEADER_PREFIX = "leader_"
@@ -145,7 +146,6 @@ def load(path: str | Path, prefix: str = "") -> Recording:
     ``FILE_LIMIT`` bytes, lines of at most ``LINE_LIMIT`` characters, numbers in the strict
     grammar of ``_NUMBER``; every refusal is one line that repeats at most a few characters of
     the file."""
-    from armctl.fileio import UnreadableFile, read_text
 
     p = Path(path)
     where = str(p)

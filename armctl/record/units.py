@@ -38,7 +38,10 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from armctl.bus.models import model_by_name
+from armctl.calibration.lerobot_export import lerobot_calibration
 from armctl.errors import ConfigError
+from armctl.plan.model import joint_map, joint_of
 
 if TYPE_CHECKING:
     from armctl.config.loader import ArmConfig
@@ -197,8 +200,6 @@ def unit_map(cfg: ArmConfig, robot_type: str | None, units: Units) -> UnitMap:
     Any other robot type (armctl's own arms) keeps the config's joint names, the gripper in
     ``RANGE_0_100`` and the others as ``units`` says.
     """
-    from armctl.bus.models import model_by_name
-    from armctl.calibration.lerobot_export import lerobot_calibration
 
     if units not in UNITS:
         raise ConfigError(f"units must be one of {', '.join(UNITS)}, not {units!r}",
@@ -234,7 +235,6 @@ def ticks_from_angles(cfg: ArmConfig, angles: np.ndarray) -> np.ndarray:
     """The follower's angles (rad, (frames, n)) back to the ticks they were read as (armctl's
     angles of a reading are ``(ticks - zero) / (direction * scale)``: rounding recovers the
     integer tick exactly)."""
-    from armctl.plan.model import joint_map
 
     jm = joint_map(cfg.joints)
     return np.rint(jm.raw_ticks(np.asarray(angles, dtype=np.float64)))
@@ -248,7 +248,6 @@ def describe(um: UnitMap) -> str:
 
 def check_ticks(cfg: ArmConfig, ticks: np.ndarray, where: str) -> None:
     """Ticks off the servo's encoder, or not finite, are no reading: refused."""
-    from armctl.plan.model import joint_of
 
     t = np.atleast_2d(np.asarray(ticks, dtype=np.float64))
     for k, j in enumerate(cfg.joints):

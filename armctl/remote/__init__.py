@@ -6,6 +6,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from armctl.errors import ArmError
+
 if TYPE_CHECKING:
     from armctl.remote.client import RemoteArm
 
@@ -21,8 +23,6 @@ def require_remote() -> None:
         try:
             __import__(module)
         except ImportError:
-            from armctl.errors import ArmError
-
             raise ArmError(f"arms on the network need {package}", hint=INSTALL_HINT) from None
 
 

@@ -32,7 +32,9 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from armctl.errors import UsageError
 from armctl.remote import protocol as p
+from armctl.remote.follow import RemoteFollow
 from armctl.remote.net import direct, endpoints_from_env, open_session, zenoh_module
 
 #: a state older than this (s, at the server's clock) is not acted on
@@ -80,8 +82,6 @@ def served_names(session: Any, pattern: str, timeout: float) -> list[str]:
     try:
         zenoh.KeyExpr(f"{pattern}/alive")
     except Exception as exc:  # zenoh.ZError: not a key expression
-        from armctl.errors import UsageError
-
         why = str(exc).split(" at /")[0].splitlines()[0][:160]
         raise UsageError(f"{pattern!r} is not a pattern of served arms' names: {why}",
                          hint="a Zenoh key expression, e.g. 'lab/*', 'lab/**' or "
@@ -388,7 +388,6 @@ class RemoteArm:
     def follow(self, *, saturate: bool = False) -> RemoteFollow:
         """A stream of targets, as ``Arm.follow()``: ``with arm.follow() as f: f.set_tip(...)``.
         The server steps it at its control rate, within the same limits and checks."""
-        from armctl.remote.follow import RemoteFollow
 
         return RemoteFollow(self, saturate=saturate)
 
@@ -415,5 +414,3 @@ class RemoteArm:
                  tb: TracebackType | None) -> None:
         self.close()
 
-
-from armctl.remote.follow import RemoteFollow  # noqa: E402  (the return type of follow())

@@ -11,6 +11,7 @@ or a silent controller (``RemoteStop``, a ``KeyboardInterrupt``: the arm answers
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import threading
 import traceback
@@ -217,7 +218,6 @@ class Commands:
         """``Arm.grasp`` with the same step hook as a move: a stop request (from any client)
         or a silent controller ends the close at the next control step, the jaw holding where
         it was read (``armctl.arm.grasp``); the state goes out every step."""
-        import dataclasses
 
         arm = self.arm
         why: list[str] = []

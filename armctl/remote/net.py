@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from armctl.errors import ConfigError, UsageError
+from armctl.remote import require_remote
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 CONNECT_ENV = "ARMCTL_ZENOH_CONNECT"
@@ -28,7 +29,6 @@ CONNECT_ENV = "ARMCTL_ZENOH_CONNECT"
 
 def zenoh_module() -> Any:
     """``import zenoh``, or a one-line error saying how to install it."""
-    from armctl.remote import require_remote
 
     require_remote()
     import zenoh

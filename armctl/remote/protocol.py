@@ -31,7 +31,7 @@ from typing import Annotated, Any, Literal
 import msgspec
 
 from armctl import errors as _errors
-from armctl.errors import ArmError, BusError, PortBusyError
+from armctl.errors import ArmError, BusError, PortBusyError, UsageError
 
 #: the largest payload accepted (bytes): a command is a few hundred bytes, a state a few KiB
 MAX_PAYLOAD = 16 * 1024
@@ -56,8 +56,6 @@ def check_name(name: str) -> str:
     ok = bool(name) and len(name) <= 128 and all(
         p and not set(p) & set("*$?#@") and p.isprintable() and " " not in p for p in parts)
     if not ok:
-        from armctl.errors import UsageError
-
         raise UsageError(f"{name!r} is not a name for a served arm",
                          hint="use key segments like lab/arm1 (no spaces, *, $, ?, # or @)")
     return name

@@ -25,11 +25,11 @@ from typing import TYPE_CHECKING, Any
 
 from armctl.errors import CalibrationError, UsageError
 from armctl.remote import protocol as p
+from armctl.remote.client import RemoteArm
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
     from armctl.config.loader import ArmConfig
-    from armctl.remote.client import RemoteArm
 
 
 @dataclass
@@ -50,8 +50,6 @@ class LeaderSide:
         self.names = tuple(arm.names)
 
     def start(self) -> None:
-        from armctl.remote.client import RemoteArm
-
         if isinstance(self.arm, RemoteArm) and self.arm.info.get("needs_calibration") and \
                 not self.arm.info.get("simulated"):
             raise CalibrationError(f"the leader arm {self.arm.name} is marked as needing "
@@ -59,8 +57,6 @@ class LeaderSide:
         self.arm.set_torque(False)  # a person moves it
 
     def read(self) -> dict[str, float] | None:
-        from armctl.remote.client import RemoteArm
-
         if isinstance(self.arm, RemoteArm):
             if self.arm.gone:
                 raise p.RemoteError(self.arm.gone)

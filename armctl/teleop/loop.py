@@ -52,7 +52,8 @@ import numpy as np
 
 from armctl import bounds
 from armctl.arm.follow import Follow
-from armctl.errors import ArmError, BusError, UsageError
+from armctl.errors import ArmError, BusError, UsageError, rephrased
+from armctl.interrupts import shielded
 from armctl.teleop.hand import ScriptedHand
 from armctl.teleop.mapping import (
     DEFAULT_LEADER_TIMEOUT,
@@ -62,6 +63,7 @@ from armctl.teleop.mapping import (
     check_calibrated,
     settings_for,
 )
+from armctl.teleop.spring import engage_spring, spring_fraction
 from armctl.teleop.status import Status, Summary
 
 if TYPE_CHECKING:
@@ -247,7 +249,6 @@ class Teleop:
                 raise UsageError(f"the leader timeout {problem}")
             self.settings = TeleopSettings(self.settings.links, leader_timeout,
                                            self.settings.margin)
-        from armctl.teleop.spring import spring_fraction
 
         self.spring_fraction = spring_fraction(leader.config)  # None: the leader stays limp
         self.spring: Spring | None = None
@@ -299,8 +300,6 @@ class Teleop:
         leader = self.leader
         leader.bus.set_torque(list(leader.joints.ids), False)
         if self.spring_fraction is not None:
-            from armctl.teleop.spring import engage_spring
-
             self.spring = engage_spring(leader, self.spring_fraction)
         if not self.reader.read_once():
             assert self.reader.error is not None
@@ -364,7 +363,6 @@ class Teleop:
         thread stops, and a spring-back leader gripper goes limp with its force limit put back.
         A restore that fails is said on stderr (log) and does not replace the error on its way
         out."""
-        from armctl.interrupts import shielded
 
         self.reader.close()
         spring, self.spring = self.spring, None
@@ -571,8 +569,6 @@ class Teleop:
 
     # ------------------------------------------------------------------ errors
     def _follower_fault(self, exc: BusError) -> BusError:
-        from armctl.errors import rephrased
-
         self.reader.stop.set()
         f = self.follower
         who = ""
@@ -586,8 +582,6 @@ class Teleop:
         return err
 
     def _leader_gone(self, exc: ArmError) -> ArmError:
-        from armctl.errors import rephrased
-
         return rephrased(exc, f"the leader arm cannot be read: {exc.message}")
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from armctl.errors import ArmError
+from armctl.view.share import SharedBus
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
@@ -42,8 +43,6 @@ def start(arm: Arm, *, host: str = "127.0.0.1", port: int = 8080,
     require_viser()
     shared = None
     if share:
-        from armctl.view.share import SharedBus
-
         shared = SharedBus(arm.bus)
     session = ViewSession(arm, poll_hz=poll_hz)
     if shared is not None:

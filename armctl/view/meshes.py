@@ -24,12 +24,15 @@ import math
 import re
 import urllib.parse
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from armctl.config.geometry import BUILTIN
 from armctl.errors import ArmError
+from armctl.kinematics import urdf as urdf_mod
 from armctl.kinematics.chain import Chain, ChainJoint
 
 if TYPE_CHECKING:
@@ -296,8 +299,6 @@ def arm_visuals(arm: Arm, **budget: Any) -> Visuals:
 
     The URDF is read again here (the config keeps only the chain); if it can no longer be read,
     that is one note and the chain is drawn as ever."""
-    from armctl.config.geometry import BUILTIN
-    from armctl.kinematics import urdf as urdf_mod
 
     geo = getattr(arm.config, "geometry", None)
     chain = getattr(arm.kinematics, "chain", None)
@@ -306,8 +307,6 @@ def arm_visuals(arm: Arm, **budget: Any) -> Visuals:
     ref = str(geo.urdf)
     try:
         if ref.startswith(BUILTIN):
-            from importlib import resources
-
             res = resources.files("armctl").joinpath(f"data/{ref[len(BUILTIN):]}")
             desc = urdf_mod.parse(res.read_text(encoding="utf-8"), ref)
             where = Path(str(res))

@@ -20,6 +20,7 @@ import secrets
 from pathlib import Path
 
 from armctl.telemetry import TelemetryError, channel_dir
+from armctl.view.channel import owner_alive
 
 PREFIX = "view-"
 
@@ -56,7 +57,6 @@ def remove_opener(path: Path | None) -> None:
 
 def _sweep(d: Path) -> None:
     """Remove the openers of views that died without removing theirs."""
-    from armctl.view.channel import owner_alive
 
     with contextlib.suppress(OSError):
         for p in d.glob(f"{PREFIX}*-*.html"):

@@ -31,13 +31,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from armctl.errors import ArmError, UsageError
+from armctl.remote.net import direct, zenoh_module
 from armctl.telemetry import TelemetryError, plain_text
 from armctl.view import geometry
+from armctl.view.follow import FollowSession
+from armctl.view.remote_source import RemoteFollower
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
     from armctl.remote.client import RemoteArm
-    from armctl.view.follow import FollowSession
 
 log = logging.getLogger(__name__)
 
@@ -122,7 +124,6 @@ class ServedRow:
                              hint="narrow the pattern, e.g. 'lab/arm1$*', or open two views")
         for n in names:
             self._add(n)
-        from armctl.remote.net import direct
 
         self._watch = self.zsession.liveliness().declare_subscriber(
             f"{self.pattern}/alive", direct(self._on_alive))
@@ -145,8 +146,6 @@ class ServedRow:
     # ------------------------------------------------------------------ members
     def _add(self, name: str) -> None:
         from armctl.remote.client import RemoteArm
-        from armctl.view.follow import FollowSession
-        from armctl.view.remote_source import RemoteFollower
 
         with self._lock:
             if name in self.members:
@@ -178,7 +177,6 @@ class ServedRow:
     def _on_alive(self, sample: Any) -> None:
         """Zenoh's thread: an arm's token appeared (connected in ``_arrivals``, never here:
         connecting waits for replies) or vanished (its own client notices and says gone)."""
-        from armctl.remote.net import zenoh_module
 
         name = str(sample.key_expr)[: -len("/alive")]
         if sample.kind != zenoh_module().SampleKind.DELETE and name not in self.members:

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from armctl.choices import PATHS, one_of
 from armctl.errors import ArmError, MoveInterrupted
 
 if TYPE_CHECKING:
@@ -208,7 +209,6 @@ class ViewSession:
 
     def plan_tip(self, target: Sequence[float], *, path: str = "line") -> Plan | None:
         """Plan a tip move to ``target`` (m), straight line or joint space."""
-        from armctl.choices import PATHS, one_of
 
         shape = one_of(path, PATHS) or "line"
         return self._plan_with(lambda: self.arm.plan_move_to(list(target), path=shape))

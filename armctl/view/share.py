@@ -22,11 +22,12 @@ import sys
 import time
 from typing import TYPE_CHECKING
 
+from armctl.bus.sim.pty import PtyServer
+from armctl.bus.sim.wire import SimWire
 from armctl.errors import UnsupportedError
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
-    from armctl.bus.sim.pty import PtyServer
 
 ACTIVE_S = 1.0  # another host that wrote within this long is "moving the arm"
 
@@ -46,8 +47,6 @@ class SharedBus:
         if sys.platform == "win32":
             raise UnsupportedError("share needs pseudo-terminals, which Windows does not have",
                                    hint="leave out share", param="share")
-        from armctl.bus.sim.pty import PtyServer
-        from armctl.bus.sim.wire import SimWire
 
         shared = self
 

@@ -11,6 +11,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Literal
 
+from armctl.bus.defaults import protocol_for
 from armctl.errors import ConfigError
 
 Wire = Literal["dxl1", "dxl2", "feetech"]
@@ -72,8 +73,6 @@ def wire_for(family: str, protocol: float | None = None) -> Wire:
     if fam == "feetech":
         return "feetech"
     if fam == "dynamixel":
-        from armctl.bus.defaults import protocol_for
-
         resolved = protocol_for(fam, protocol)
         if resolved == 2.0:
             return "dxl2"

@@ -20,16 +20,19 @@ from typing import Any, ClassVar
 
 from armctl.bus import sdk_errors
 from armctl.bus.base import Bus, SyncPlan
+from armctl.bus.models import all_models
 from armctl.bus.protocol import Wire, wire_for
 from armctl.bus.sdk.hotpath import ReadFrames, Replay, WriteFrames
 from armctl.bus.sdk.lock import PortLock
 from armctl.bus.sdk.port import PORT_ERRORS, adapter_latency_ms, open_error
+from armctl.bus.tap import TapSerial
 from armctl.errors import (
     BusError,
     ConfigError,
     CorruptReplyError,
     PortUnavailableError,
 )
+from armctl.telemetry import open_publisher
 
 log = logging.getLogger(__name__)
 
@@ -128,7 +131,6 @@ class SdkBus(Bus):
         """The longest return delay any servo on this bus can be set to, from the control
         tables (254 x 2 us on every model armctl knows): timeouts cover it whatever the
         servos' EEPROM says, at no cost when they answer sooner."""
-        from armctl.bus.models import all_models
 
         models = list(self.models.values()) or [
             m for m in all_models().values() if m.vendor == self.backend
@@ -175,7 +177,6 @@ class SdkBus(Bus):
                 lock.release()
                 raise
             self._portlock = lock
-            from armctl.telemetry import open_publisher
 
             self.telemetry = open_publisher(self.port)  # the port's holder says what it reads
             actual = adapter_latency_ms(self.port)
@@ -184,8 +185,6 @@ class SdkBus(Bus):
                          "follow the adapter", self.port, actual, port.latency_ms)
                 port.latency_ms = actual
         if self.tap is not None:
-            from armctl.bus.tap import TapSerial
-
             port.ser = TapSerial(port.ser, self.tap)
         self._port = port
         self._on_open()

@@ -5,11 +5,13 @@ open means in words a user can act on. ``armctl.bus.sdk.base`` runs transactions
 
 from __future__ import annotations
 
+import errno
 import os
 from typing import Any
 
 import serial
 
+from armctl.bus.discovery import candidates_text
 from armctl.errors import PortBusyError, PortUnavailableError
 
 try:  # a tty whose other end vanished raises termios.error, which is not an OSError
@@ -110,12 +112,9 @@ def adapter_latency_ms(device: str, sysfs: str = "/sys") -> float | None:
 
 def open_error(port: str, exc: BaseException) -> PortUnavailableError:
     """Why a port would not open, in words a user can act on (pyserial repeats itself)."""
-    import errno
 
     code = getattr(exc, "errno", None)
     if code == errno.ENOENT:
-        from armctl.bus.discovery import candidates_text
-
         return PortUnavailableError(
             f"no such port: {port}",
             hint=f"is the adapter plugged in? {candidates_text()}; then pass --port DEVICE",

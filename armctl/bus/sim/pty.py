@@ -13,6 +13,7 @@ more than the reply itself to every exchange (``tests/bus/test_pty_timing.py``).
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import logging
 import os
 import select
@@ -44,12 +45,8 @@ def _fine_timer_slack() -> None:
     breaks where this is not available: replies are then later by that slack."""
     if not sys.platform.startswith("linux"):
         return
-    try:
-        import ctypes
-
+    with contextlib.suppress(OSError, AttributeError):  # a libc without prctl
         ctypes.CDLL(None).prctl(_PR_SET_TIMERSLACK, 1000, 0, 0, 0)  # ns, this thread only
-    except (OSError, AttributeError):  # pragma: no cover - a libc without prctl
-        pass
 
 
 class PtyServer:
