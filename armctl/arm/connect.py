@@ -35,6 +35,7 @@ from armctl.clock import VirtualClock
 from armctl.config import loader as config
 from armctl.config import locate
 from armctl.errors import ArmError, BusError, ConfigError, PortUnavailableError
+from armctl.plan.model import joint_map
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
@@ -112,7 +113,6 @@ def dry_run_port(cfg: ArmConfig, port: str | None = None) -> str | None:
 def assumed_start(cfg: ArmConfig) -> StartPose:
     """The config's rest pose (clamped into each joint's range), else zero, in ticks. The
     built-in demo arm starts where the last run left it (``armctl.arm.demo_state``), if it can."""
-    from armctl.plan.model import joint_map
 
     jm = joint_map(cfg.joints)
     if cfg.builtin:
@@ -146,7 +146,6 @@ def read_start(
     its model (as a real run does before moving), then read the present positions and, where the
     model has one, the homing offset. ``bus`` (unopened) replaces the config's port, e.g. a bus
     on a ``SimWire`` in tests. Nothing is written, whatever happens."""
-    from armctl.plan.model import joint_map
 
     if bus is None:
         device = dry_run_port(cfg, port)

@@ -41,6 +41,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
+from armctl.arm.grasp import full_scale, limit_register, set_force
 from armctl.bus.models import model_by_name
 from armctl.errors import MotionError, UnsupportedError
 
@@ -329,8 +330,6 @@ class Watch:
         raise WatchStop(msg, hint="let the servo cool or take load off it before going on")
 
     def _lower(self, sid: int) -> float | None:
-        from armctl.arm.grasp import full_scale, limit_register, set_force
-
         bus = self.arm.bus
         model = bus.model_of(sid)
         try:

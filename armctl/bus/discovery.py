@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from serial.tools import list_ports
+
 from armctl.errors import PortUnavailableError
 
 #: where serial adapters appear: Linux USB-serial and CDC-ACM, a Raspberry Pi's UART, macOS
@@ -146,10 +148,6 @@ def _by_id_names(by_id_dir: str) -> dict[str, list[str]]:
 
 def _usb_facts() -> dict[str, Any]:
     """realpath -> pyserial's ``ListPortInfo`` for every port it knows (USB facts from sysfs)."""
-    try:
-        from serial.tools import list_ports
-    except ImportError:  # pragma: no cover - pyserial is a dependency
-        return {}
     out: dict[str, Any] = {}
     for info in list_ports.comports():
         out[os.path.realpath(info.device)] = info

@@ -17,6 +17,8 @@ from armctl.bus.models import model_by_name
 from armctl.calibration.gate import calibrate_command, ranges_known  # re-exported (__all__)
 from armctl.errors import BusError, UnknownModelError
 from armctl.numfmt import apart
+from armctl.plan.joints import span_degrees
+from armctl.plan.model import joint_map
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
@@ -53,9 +55,6 @@ class JointCheck:
 
 
 def check(cfg: ArmConfig, bus: Bus) -> list[JointCheck]:
-    from armctl.plan.joints import span_degrees
-    from armctl.plan.model import joint_map
-
     out = []
     for j, spec in zip(cfg.joints, joint_map(cfg.joints).joints, strict=True):
         c = JointCheck(j.name, j.servo_id)

@@ -37,6 +37,7 @@ from armctl.bus.models import model_by_name
 from armctl.calibration.result import JointResult, result_from_config
 from armctl.errors import CalibrationError
 from armctl.fileio import UnreadableFile, read_text
+from armctl.plan.model import joint_of
 
 if TYPE_CHECKING:
     from armctl.config.loader import ArmConfig, JointConfig
@@ -91,7 +92,6 @@ def parse(raw: Any, where: str = "LeRobot calibration") -> dict[str, dict[str, i
 def to_results(cfg: ArmConfig, data: dict[str, dict[str, int]]
                ) -> tuple[dict[str, JointResult], list[str]]:
     """The calibration per config joint, and notes for the user (unmatched motors, Drive Mode)."""
-    from armctl.plan.model import joint_of
 
     notes: list[str] = []
     by_id = {v["id"]: k for k, v in data.items()}
@@ -178,8 +178,6 @@ def _gripper_from_range(j: JointConfig, r: JointResult, notes: list[str]) -> Joi
 
 
 def export(cfg: ArmConfig) -> dict[str, dict[str, int]]:
-    from armctl.plan.model import joint_of
-
     out: dict[str, dict[str, int]] = {}
     for j in cfg.joints:
         model = model_by_name(j.model)

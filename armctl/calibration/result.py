@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 from armctl.config import loader as config
 from armctl.config.geometry import urdf_limits
 from armctl.errors import CalibrationError, ConfigError
+from armctl.plan.joints import degrees_at, ticks_at, ticks_per_rad
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -53,13 +54,10 @@ class JointResult:
     closed_deg: float | None = None
 
     def angle_deg(self, ticks: float) -> float:
-        from armctl.plan.joints import degrees_at
-
         return degrees_at(ticks, self.zero_ticks, self.direction, self.ticks_per_turn)
 
     def ticks_at_deg(self, deg: float) -> float:
         """Ticks (unrounded) at ``deg`` degrees, with this result's zero and direction."""
-        from armctl.plan.joints import ticks_at, ticks_per_rad
 
         return ticks_at(math.radians(deg), float(self.zero_ticks), float(self.direction),
                         ticks_per_rad(self.ticks_per_turn))

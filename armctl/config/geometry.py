@@ -20,7 +20,10 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
+import numpy as np
+
 from armctl.errors import ConfigError
+from armctl.kinematics import urdf as urdf_mod
 
 if TYPE_CHECKING:
     import numpy as np
@@ -83,8 +86,6 @@ def urdf_limits(urdf: str, config_path: Path | None) -> dict[str, tuple[float, f
 
 
 def _description(urdf: str, config_path: Path | None) -> tuple[Description, Path]:
-    from armctl.kinematics import urdf as urdf_mod
-
     where = str(config_path) if config_path else None
     if urdf.startswith(BUILTIN):
         # a description shipped with armctl: a config copied anywhere (a calibration's output,
@@ -153,7 +154,6 @@ def fixed_point(geo: UrdfGeometry) -> tuple[NDArray[np.float64], str]:
     points (links after the first moving joint), so the floor may be anywhere below this
     point; the rest pose is checked against it where the kinematics are built.
     """
-    import numpy as np
 
     ch = geo.chain
     pos = ch.link_positions(np.zeros(ch.n))[0]
@@ -166,7 +166,6 @@ def derived_numbers(geo: UrdfGeometry, planar: Sequence[str]) -> tuple[tuple[flo
     """(segments, shoulder height) of the chain at its zero pose, for what still draws the arm
     as segments: the distances between successive planar joints' axes and the tip, and the
     first planar joint's height (metres)."""
-    import numpy as np
 
     ch = geo.chain
     pos = ch.link_positions(np.zeros(ch.n))[0]

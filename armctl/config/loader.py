@@ -19,6 +19,8 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from armctl import bounds
 from armctl.bus import BACKENDS, FAMILIES
 from armctl.bus.defaults import (
@@ -45,6 +47,8 @@ from armctl.config.reader import Reader, short
 from armctl.errors import ArmError, ConfigError, WorkspaceError
 from armctl.fileio import UnreadableFile, read_text
 from armctl.numfmt import apart
+from armctl.plan.joints import resolution, ticks_at, ticks_per_rad
+from armctl.plan.workspace import DEFAULT_LINK_STEP, KeepOut, Points, Workspace, check
 
 if TYPE_CHECKING:
     from armctl.config.geometry import UrdfGeometry
@@ -357,7 +361,6 @@ def _mm_list(t: Reader, key: str, count: int) -> tuple[float, ...]:
 def _parse_workspace(t: Reader, kind: ArmKind) -> Workspace:
     """``[workspace]``: the floor (``z_min_mm`` for a yaw arm, ``y_min_mm`` for a planar one) and
     ``[[workspace.keep_out]]`` boxes and cylinders, in mm in the arm's base frame."""
-    from armctl.plan.workspace import DEFAULT_LINK_STEP, Workspace
 
     dims = 3 if kind == "yaw" else 2
     floor_key, other = ("z_min_mm", "y_min_mm") if dims == 3 else ("y_min_mm", "z_min_mm")
@@ -387,8 +390,6 @@ def _parse_workspace(t: Reader, kind: ArmKind) -> Workspace:
 
 
 def _parse_keep_out(t: Reader, i: int, dims: int) -> KeepOut:
-    from armctl.plan.workspace import KeepOut
-
     name = t.get("name", str, f"keep-out {i + 1}")
     kind = t.get("kind", str)
     if kind == "box":
@@ -419,9 +420,6 @@ def _parse_keep_out(t: Reader, i: int, dims: int) -> KeepOut:
 def _check_workspace(cfg: ArmConfig, root: Reader) -> None:
     """The shoulder never moves: a workspace that puts it past a limit would refuse every move.
     (The rest pose is checked where the kinematics are built: ``model.build_kinematics``.)"""
-    import numpy as np
-
-    from armctl.plan.workspace import Points, check
 
     ws = cfg.workspace
     assert ws is not None
@@ -533,7 +531,6 @@ def _parse_joint(t: Reader | None, i: int, root: Reader, bus: BusConfig,
     role = one_of(role_text, ROLES)
     if role is None:
         raise t.err("role", f"unknown role {role_text!r}", hint=f"use one of {ROLES}")
-    from armctl.plan.joints import resolution, ticks_at, ticks_per_rad
 
     encoder = resolution(model.name)  # the encoder's range (the resolution may be overridden)
     zero = t.get("zero_ticks", int)

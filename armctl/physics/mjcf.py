@@ -18,6 +18,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from armctl.config.loader import ArmConfig, JointConfig
 from armctl.physics.constants import constants_for
 
@@ -77,7 +79,6 @@ def _link(length: float) -> str:
 
 def _quat(rot: Any) -> tuple[float, float, float, float]:
     """A rotation matrix as MuJoCo's (w, x, y, z) quaternion."""
-    import numpy as np
 
     m = np.asarray(rot, dtype=float)
     w = math.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2.0
@@ -92,7 +93,6 @@ def _quat(rot: Any) -> tuple[float, float, float, float]:
 
 def _x_onto(d: Any) -> tuple[float, float, float, float]:
     """The quaternion turning +x onto the direction ``d``."""
-    import numpy as np
 
     v = np.asarray(d, dtype=float)
     v = v / np.linalg.norm(v)
@@ -110,7 +110,6 @@ def _chain_world(cfg: ArmConfig, opts: SceneOptions) -> list[str]:
     turning about its axis (so MuJoCo's arm and the kinematics are one chain); links are
     capsules from each joint to the next; the gripper (jaws modelled as for a segment arm)
     points from the last joint towards the tip frame."""
-    import numpy as np
 
     assert cfg.geometry is not None
     chain = cfg.geometry.chain

@@ -18,6 +18,7 @@ import traceback
 from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any
 
+from armctl.arm.grasp import release
 from armctl.errors import ArmError, MoveInterrupted, UsageError, rephrased
 from armctl.remote import protocol as p
 from armctl.remote import report
@@ -111,7 +112,6 @@ class Commands:
             return self._grasp(msg)
         if isinstance(msg, p.Gripper):
             plan = arm.plan_gripper(msg.fraction)
-            from armctl.arm.grasp import release
 
             release(arm)
             return self._execute(plan, msg)

@@ -29,6 +29,8 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from armctl.errors import ArmError, MoveInterrupted, UsageError
 from armctl.remote import protocol as p
 from armctl.remote import report
@@ -357,8 +359,6 @@ class ArmServer(Commands):
             if tgt.kind == "tip":
                 f.set_tip(tgt.tip, None if tgt.pitch is None else float(tgt.pitch))
             elif tgt.vector:
-                import numpy as np
-
                 f.set_vector(np.asarray(tgt.vector, float))
             else:
                 f.set_joints(tgt.joints)
@@ -416,8 +416,6 @@ class ArmServer(Commands):
         self._last_pub = now
 
     def _q_array(self) -> Any:
-        import numpy as np
-
         return np.asarray(self._q, float)
 
 

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 from armctl.errors import CalibrationError, UsageError
 from armctl.remote import protocol as p
 from armctl.remote.client import RemoteArm
+from armctl.teleop.mapping import TeleopMap, settings_for
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
@@ -79,8 +80,6 @@ class Mapping:
         self._map: Callable[[list[float]], list[float]] | None = None
         self.lnames = leader_names
         if lcfg is not None and fcfg is not None:
-            from armctl.teleop.mapping import TeleopMap, settings_for
-
             if tuple(j.name for j in lcfg.joints) != leader_names or \
                     tuple(j.name for j in fcfg.joints) != follower_names:
                 raise UsageError("the leader/follower configs do not describe the served "

@@ -28,6 +28,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from armctl.arm.grasp import limit_register, set_force
 from armctl.errors import ArmError, ConfigError, UnsupportedError
 
 if TYPE_CHECKING:
@@ -94,7 +95,6 @@ class Spring:
 def engage_spring(leader: Arm, fraction: float) -> Spring:
     """The leader's gripper servo: its force limit down to ``fraction`` (verified by reading it
     back), then torque on with the open position as its goal."""
-    from armctl.arm.grasp import limit_register, set_force
 
     g = leader.config.gripper
     assert g is not None and g.open_rad is not None  # spring_fraction checked

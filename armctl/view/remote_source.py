@@ -18,6 +18,8 @@ import os
 import time
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from armctl.telemetry import TelemetryError
 from armctl.view.channel import Reading
 
@@ -58,7 +60,6 @@ class RemoteFollower:
             goals = {int(k): int(v) for k, v in (st.get("goals") or {}).items()}
         except (KeyError, TypeError, ValueError) as exc:
             raise TelemetryError(f"{r.name}: a state without joints ({exc})") from None
-        import numpy as np
 
         ticks = np.rint(self.arm.joints.raw_ticks(np.array(q))).astype(int).tolist()
         doc: dict[str, Any] = {

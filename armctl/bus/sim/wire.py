@@ -23,6 +23,8 @@ import time
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
+import serial
+
 from armctl.bus.defaults import DEFAULT_BAUDRATE
 from armctl.bus.models import ModelTable, model_by_name
 from armctl.bus.protocol import (
@@ -255,8 +257,6 @@ class SimWire:
 
     def _check_port(self) -> None:
         if self.faults.disconnected or not self.is_open:
-            import serial
-
             what = "vanished (simulated unplug)" if self.faults.disconnected else "is closed"
             raise serial.SerialException(f"simulated port {self.port} {what}")
 
