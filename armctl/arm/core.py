@@ -26,14 +26,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+# the connect module, not its names: the bus factory is looked up at each call, so a caller (a
+# test, a tool) that puts its own ``connect.make_bus`` in place is used here too
+from armctl.arm import connect
 from armctl.arm import demo_state as demo_state
-from armctl.arm.connect import (
-    check_joint_servo,
-    dry_run_start,
-    is_simulated,
-    make_bus,
-    resolve_config,
-)
 from armctl.arm.follow import Follow
 from armctl.arm.grasp import grasp, release
 from armctl.arm.watch import TORQUE_CHECK_EVERY, Watch, WatchStop  # noqa: F401 (re-exported)
@@ -132,11 +128,12 @@ class Arm:
         port (``armctl.connect.dry_run_start``; ``start`` gives that pose instead).
         """
 
-        cfg = config if isinstance(config, _Cfg) else resolve_config(config)
+        cfg = config if isinstance(config, _Cfg) else connect.resolve_config(config)
         if dry_run and start is None:
-            start = dry_run_start(cfg, port, trace=trace)
-        bus = make_bus(cfg, port=port, simulate=dry_run, clock=clock, trace=trace, start=start)
-        arm = cls(cfg, bus, clock=clock, simulated=is_simulated(cfg, dry_run))
+            start = connect.dry_run_start(cfg, port, trace=trace)
+        bus = connect.make_bus(cfg, port=port, simulate=dry_run, clock=clock, trace=trace,
+                               start=start)
+        arm = cls(cfg, bus, clock=clock, simulated=connect.is_simulated(cfg, dry_run))
         arm.start_pose = start
         arm.preview = dry_run
         if cfg.builtin and not dry_run:  # the demo arm stays where it was put, between runs
@@ -159,7 +156,7 @@ class Arm:
         """Every configured servo answers, with the model the config names."""
 
         for j in self.config.joints:
-            check_joint_servo(self.bus, j)
+            connect.check_joint_servo(self.bus, j)
 
     def close(self) -> None:
         if not self._open:

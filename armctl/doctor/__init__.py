@@ -20,7 +20,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from armctl.arm.connect import is_simulated, make_bus
+# the connect module, not its names: the bus factory is looked up at each call, so a caller (a
+# test, a tool) that puts its own ``connect.make_bus`` in place is used here too
+from armctl.arm import connect
 from armctl.bus.discovery import no_port_hint
 from armctl.doctor.checks import Check, Host, Report
 from armctl.doctor.port import (
@@ -58,7 +60,7 @@ def run(
     """
 
     host = host or Host()
-    simulated = is_simulated(cfg, simulate) if bus is None else bus.simulated
+    simulated = connect.is_simulated(cfg, simulate) if bus is None else bus.simulated
     device = port or cfg.bus.port
     checks: list[Check] = []
     if simulated:
@@ -76,8 +78,8 @@ def run(
             checks.append(Check("servos", "skip", "servos not checked: fix the port first"))
             return Report(checks, cfg.name, device, simulated)
     try:
-        the_bus = bus if bus is not None else make_bus(cfg, port=port, simulate=simulate,
-                                                        trace=trace)
+        the_bus = bus if bus is not None else connect.make_bus(cfg, port=port,
+                                                                simulate=simulate, trace=trace)
         if trace is not None:
             the_bus.tap = trace
     except ArmError as exc:
