@@ -7,6 +7,9 @@ tests reach the emulated servos, the packet trace and the fault injection throug
 is the wire's clock (the emulated servos move in its time).
 """
 
+# lazy imports: a simulated bus loads only its own family's backend and vendor SDK
+# (dynamixel +57 ms, feetech +52 ms CPU; scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 from collections.abc import Mapping

@@ -11,6 +11,10 @@ Degrees are rounded to 0.01 (0.11 ticks on a 4096-tick servo) towards the inside
 range, so the saved range never exceeds what the user showed.
 """
 
+# lazy imports: tomlkit (+8 ms CPU) only where a calibration is written into a config's
+# text; recording and export-lerobot read calibrations through this module
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 import math

@@ -1,6 +1,8 @@
 """The data a doctor check returns, the constants the checks share, and where they look at the
 host (``Host``: injectable, so tests can build a fake /sys and /proc tree)."""
 
+# lazy imports: pwd is POSIX-only; the other checks run where it is missing
+
 from __future__ import annotations
 
 import os

@@ -1,6 +1,8 @@
 """Port checks: the device node, its permissions, other holders (armctl's lock, any process with
 it open, brltty), and the USB adapter's latency timer; each with its one-line fix."""
 
+# lazy imports: grp is POSIX-only; the other port checks run where it is missing
+
 from __future__ import annotations
 
 import logging

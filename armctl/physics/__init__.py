@@ -20,6 +20,10 @@ Nothing here is imported by armctl at start-up; ``mujoco`` itself is imported on
 is built.
 """
 
+# lazy imports: mujoco is the optional [physics] extra (+243 ms CPU): this package imports
+# without it and require_mujoco says how to install it
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 from types import ModuleType

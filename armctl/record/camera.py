@@ -22,6 +22,10 @@ interpreter lock, and the teleop loop must not wait for it), so memory stays bou
 buffer whatever the episode's length.
 """
 
+# lazy imports: av (PyAV) is the optional [lerobot] extra (+49 ms CPU): cameras are
+# parsed, listed (V4L2) and simulated without it
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 import contextlib

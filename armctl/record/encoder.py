@@ -10,6 +10,10 @@ about 100 times a second, up to 33 ms, and the teleop loop's p99 leader-to-follo
 from 4.5 ms to 15 ms. In its own process the encoder takes none of the loop's time.
 """
 
+# lazy imports: main ignores Ctrl-C before it loads av, numpy and the camera module
+# (+244 ms CPU): a Ctrl-C during that start-up is the parent's to handle, not the child's
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 import os

@@ -7,6 +7,8 @@ CLI makes it before any port is opened), writes whole rows only, and puts the fi
 name without replacing anything (a hard link). The format: ``armctl.record.take``.
 """
 
+# lazy imports: fcntl is POSIX-only; elsewhere the exclusive link at the end holds
+
 from __future__ import annotations
 
 import contextlib

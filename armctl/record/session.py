@@ -19,6 +19,8 @@ is lost, by design: it is incomplete). A fault (a servo gone, a camera that stop
 ends the session the same way, said.
 """
 
+# lazy imports: termios and tty are POSIX-only, needed only to read keys from a terminal
+
 from __future__ import annotations
 
 import contextlib

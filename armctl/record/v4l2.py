@@ -9,6 +9,8 @@ sizes and intervals are listed (what UVC webcams report); a stepwise device is l
 formats and "any size" noted.
 """
 
+# lazy imports: fcntl is POSIX-only, needed only where a V4L2 device is opened
+
 from __future__ import annotations
 
 import contextlib

@@ -2,6 +2,10 @@
 (``connect``). Zenoh is the optional ``remote`` extra; nothing else of armctl imports this
 package. See docs/remote.md."""
 
+# lazy imports: the client needs msgspec, the optional [remote] extra (+58 ms CPU): this
+# package imports without it and require_remote says how to install it
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any

@@ -12,6 +12,10 @@ sets user/password authentication (``transport/auth/usrpwd``) over TLS. ``check_
 refuses anything else before the session opens. See docs/remote.md for what this protects.
 """
 
+# lazy imports: zenoh (+3 ms CPU) and the protocol's msgspec (+28 ms CPU) are optional
+# extras; the view's row of arms imports this module with [view] alone
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 import ipaddress

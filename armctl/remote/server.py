@@ -17,6 +17,10 @@ are refused by epoch and sequence number: nothing is replayed. A client whose Ze
 token vanishes (its process died and its connection closed) is treated as silent at once.
 """
 
+# lazy imports: zenoh is the optional [remote] extra (+3 ms CPU), imported where a session
+# is opened; require_remote says how to install it
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 import contextlib

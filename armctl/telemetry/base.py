@@ -1,6 +1,10 @@
 """What both ends of the telemetry channel share: its constants, where it lives (the per-user
 0700 directory, checked), the Zenoh link's config, plain text. ``armctl.telemetry`` says why."""
 
+# lazy imports: zenoh is an optional extra (+3 ms CPU): zenoh_or_none says None where it
+# is missing and the bus runs without telemetry
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 import contextlib

@@ -6,6 +6,11 @@ state read from another armctl process's telemetry, read-only, when that process
 imported by the rest of armctl: only the ``view`` command loads it, so viser stays optional.
 """
 
+# lazy imports: viser is the optional [view] extra (+340 ms CPU) and the view's server,
+# session and follower load numpy (+119..188 ms CPU): every armctl.view submodule's import
+# runs this package, and require_viser says how to install the extra
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 from typing import TYPE_CHECKING

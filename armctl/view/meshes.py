@@ -18,6 +18,10 @@ Bounded: a mesh file is sized before it is read, the files read add up to at mos
 ``MAX_TRIANGLES``; what would pass either is not loaded, and one line says so.
 """
 
+# lazy imports: trimesh is the optional [view] extra (+547 ms CPU), needed only for a
+# URDF's mesh files
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 import math

@@ -19,6 +19,10 @@ The page's one control, Stop, acts on the arm chosen in its dropdown and, as eve
 the view, only for a page that gave the session's token (``armctl.view.door``).
 """
 
+# lazy imports: the remote client needs msgspec, the optional [remote] extra (+22 ms CPU);
+# this module imports with [view] alone
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 import contextlib

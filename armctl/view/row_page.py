@@ -7,6 +7,10 @@ checks it again. What a served arm says of itself (its name, its controller, why
 is shown as plain text, never as markup.
 """
 
+# lazy imports: viser is the optional [view] extra (+211 ms CPU): the module imports
+# without it; armctl.view.require_viser says how to install it
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 import contextlib

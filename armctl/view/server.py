@@ -12,6 +12,10 @@ checks that the connection the event came from was let in, so a hand-made messag
 connection is refused too.
 """
 
+# lazy imports: viser is the optional [view] extra (+228 ms CPU): the module imports
+# without it; armctl.view.require_viser says how to install it
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 import contextlib

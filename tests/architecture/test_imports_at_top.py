@@ -26,6 +26,7 @@ The closure is read from the AST, not by importing, so a missing optional extra 
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 from tests.architecture.imports import (
     ROOT,
@@ -34,6 +35,7 @@ from tests.architecture.imports import (
     is_armctl,
     is_stdlib,
     modules,
+    statements_of,
 )
 
 MARK = "# lazy imports:"
@@ -47,22 +49,47 @@ PLATFORM_ONLY = {"termios", "tty", "fcntl", "grp", "pwd", "resource", "msvcrt", 
 # Modules converted by their owners (issue 20: the CLI's engineer for armctl/cli, the kinematics
 # and plan owner for armctl/kinematics and armctl/plan). Each entry must still break the rule, so
 # the set only shrinks; empty at merge.
-PENDING: set[str] = set()
+PENDING: set[str] = {
+    "armctl.cli.app", "armctl.cli.bus_tool", "armctl.cli.checks", "armctl.cli.commands_arm",
+    "armctl.cli.commands_bus", "armctl.cli.commands_calibrate", "armctl.cli.commands_dataset",
+    "armctl.cli.commands_doctor", "armctl.cli.commands_init", "armctl.cli.commands_kinematics",
+    "armctl.cli.commands_remote", "armctl.cli.commands_replay", "armctl.cli.commands_servo",
+    "armctl.cli.commands_teleop", "armctl.cli.commands_view", "armctl.cli.common",
+    "armctl.cli.grasp_report", "armctl.cli.interactive", "armctl.cli.jog_cartesian",
+    "armctl.cli.main", "armctl.cli.move_options", "armctl.cli.pairs", "armctl.cli.playback",
+    "armctl.cli.plot",
+    "armctl.kinematics", "armctl.kinematics.serial", "armctl.kinematics.two_link",
+    "armctl.plan.joints", "armctl.plan.model", "armctl.plan.planner",
+}
 
 
 def _comment_lines(path_text: str) -> list[tuple[int, str]]:
-    return [(i, line) for i, line in enumerate(path_text.splitlines(), 1)
-            if line.startswith(MARK)]
+    """Each ``# lazy imports:`` line, by line number, with the comment lines that continue it."""
+    lines = path_text.splitlines()
+    out = []
+    for i, line in enumerate(lines):
+        if line.startswith(MARK):
+            block = [line]
+            for more in lines[i + 1:]:
+                if not more.startswith("# ") or more.startswith(MARK):
+                    break
+                block.append(more)
+            out.append((i + 1, " ".join(block)))
+    return out
 
 
-def _problems() -> dict[str, list[str]]:
-    """Module -> what is wrong with its lazy imports, one line each, saying what to do."""
-    paths = modules()
-    statements = all_statements()
+def _problems(paths: dict[str, Path] | None = None, root: Path = ROOT) -> dict[str, list[str]]:
+    """Module -> what is wrong with its lazy imports, one line each, saying what to do (armctl's
+    modules, or the given ones: the tests below check the rule on small made-up packages)."""
+    if paths is None:
+        paths = modules()
+        statements = all_statements()
+    else:
+        statements = {n: statements_of(n, p, paths) for n, p in paths.items()}
     closure = TopClosure(statements)
     out: dict[str, list[str]] = {}
     for name, path in paths.items():
-        where = str(path.relative_to(ROOT))
+        where = str(path.relative_to(root))
         text = path.read_text(encoding="utf-8")
         comments = _comment_lines(text)
         lazy = [st for st in statements[name] if st.lazy]
@@ -134,3 +161,82 @@ def test_pending_modules_still_wait_for_their_owners() -> None:
     assert not unknown, f"not armctl modules, drop from PENDING: {unknown}"
     done = sorted(PENDING - set(problems))
     assert not done, f"converted, drop from PENDING: {done}"
+    others = sorted(m for m in PENDING
+                    if not m.startswith(("armctl.cli", "armctl.kinematics", "armctl.plan")))
+    assert not others, f"only the owners' trees wait; convert these now: {others}"
+
+
+def _package(tmp: Path, files: dict[str, str]) -> dict[str, Path]:
+    """A made-up ``armctl`` package under ``tmp``: module name -> its file."""
+    paths = {}
+    for name, text in files.items():
+        parts = name.split(".")
+        is_pkg = name == "armctl" or name.endswith(".pkg")
+        path = tmp.joinpath(*parts, "__init__.py") if is_pkg else \
+            tmp.joinpath(*parts[:-1], parts[-1] + ".py")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
+        paths[name] = path
+    return paths
+
+
+HEAVY = "import numpy\n"
+CHEAP = "import json\n"
+
+
+def test_the_rule_refuses_a_lazy_import_that_brings_nothing_new(tmp_path: Path) -> None:
+    paths = _package(tmp_path, {
+        "armctl": "", "armctl.heavy": HEAVY, "armctl.cheap": CHEAP,
+        "armctl.user": "import numpy\n\ndef f():\n    import armctl.heavy\n"
+                       "    from armctl import cheap\n    import numpy\n    import json\n",
+    })
+    found = _problems(paths, tmp_path)["armctl.user"]
+    assert len(found) == 4, found
+    assert found[0].startswith("armctl/user.py:4 armctl.heavy: brings nothing")
+    assert found[1].startswith("armctl/user.py:5 armctl.cheap: brings nothing")
+    assert found[2].startswith("armctl/user.py:6 numpy: armctl.user loads numpy at top")
+    assert found[3].startswith("armctl/user.py:7 json: the standard library")
+    assert all(line.endswith("move it to the module top") for line in found)
+
+
+def test_the_rule_wants_one_comment_with_a_figure_for_a_costly_lazy_import(
+        tmp_path: Path) -> None:
+    lazy = "\ndef f():\n    import armctl.heavy\n    import mujoco\n"
+    paths = _package(tmp_path, {
+        "armctl": "", "armctl.heavy": "import armctl.pkg.inner\n",
+        "armctl.pkg": HEAVY, "armctl.pkg.inner": "",  # numpy through a package __init__
+        "armctl.bare": lazy,
+        "armctl.vague": "# lazy imports: it is slow\n" + lazy,
+        "armctl.twice": "# lazy imports: +38 ms\n# lazy imports: +1 ms\n" + lazy,
+        "armctl.good": "# lazy imports: `armctl --help` must not import numpy\n# (+38 ms)\n"
+                       + lazy,
+        "armctl.stale": "# lazy imports: +38 ms\nimport json\n",
+        "armctl.posix": "# lazy imports: termios is POSIX-only\n\ndef f():\n"
+                        "    import termios\n",
+    })
+    found = _problems(paths, tmp_path)
+    assert [line.split(":")[1] for line in found["armctl.bare"]] == ["3 armctl.heavy", "4 mujoco"]
+    assert "it loads numpy" in found["armctl.bare"][0]
+    assert "it is the distribution mujoco" in found["armctl.bare"][1]
+    assert len(found["armctl.vague"]) == 1 and "without a measured figure" in found[
+        "armctl.vague"][0]
+    assert len(found["armctl.twice"]) == 1 and "more than one" in found["armctl.twice"][0]
+    assert len(found["armctl.stale"]) == 1 and "delete the comment" in found["armctl.stale"][0]
+    assert "armctl.good" not in found and "armctl.posix" not in found
+
+
+def test_the_rule_ignores_type_checking_and_reads_the_version_branch_this_python_runs(
+        tmp_path: Path) -> None:
+    paths = _package(tmp_path, {
+        "armctl": "",
+        "armctl.toml": "import sys\nif sys.version_info >= (3, 0):\n    import tomllib\n"
+                       "else:\n    import tomli as tomllib\n",
+        "armctl.user": "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+                       "    import numpy\n\ndef f():\n    import armctl.toml\n"
+                       "    if TYPE_CHECKING:\n        import mujoco\n",
+    })
+    found = _problems(paths, tmp_path)
+    # tomli is the branch this interpreter does not run: armctl.toml brings no distribution
+    assert found["armctl.user"] == [
+        "armctl/user.py:6 armctl.toml: brings nothing armctl.user does not load at top already "
+        "(no other distribution); move it to the module top"]
