@@ -7,8 +7,8 @@ imported by the rest of armctl: only the ``view`` command loads it, so viser sta
 """
 
 # lazy imports: viser is the optional [view] extra (+340 ms CPU) and the view's server,
-# session and follower load numpy (+119..188 ms CPU): every armctl.view submodule's import
-# runs this package, and require_viser says how to install the extra
+# session, follower and shared bus load numpy or the simulated bus (+71..188 ms CPU): every
+# armctl.view submodule's import runs this package; require_viser says how to install viser
 # (scripts/bench_lazy_imports.py)
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from armctl.errors import ArmError
-from armctl.view.share import SharedBus
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
@@ -44,6 +43,7 @@ def start(arm: Arm, *, host: str = "127.0.0.1", port: int = 8080,
     (``server.shared.path``; see ``armctl.view.share``)."""
     from armctl.view.server import ViewServer
     from armctl.view.session import ViewSession
+    from armctl.view.share import SharedBus
 
     require_viser()
     shared = None
