@@ -14,6 +14,10 @@ device nodes also from a glob of the usual names, so a device that ``list_ports`
 parameter, so tests point them at a temporary tree and real pseudo-terminals.
 """
 
+# lazy imports: pyserial's port lister (+4 ms CPU) only where ports are listed (find-port,
+# a missing port's hint), not for every command that opens a bus
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 import glob
@@ -22,8 +26,6 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-
-from serial.tools import list_ports
 
 from armctl.errors import PortUnavailableError
 
@@ -148,6 +150,8 @@ def _by_id_names(by_id_dir: str) -> dict[str, list[str]]:
 
 def _usb_facts() -> dict[str, Any]:
     """realpath -> pyserial's ``ListPortInfo`` for every port it knows (USB facts from sysfs)."""
+    from serial.tools import list_ports
+
     out: dict[str, Any] = {}
     for info in list_ports.comports():
         out[os.path.realpath(info.device)] = info
