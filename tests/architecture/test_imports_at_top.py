@@ -20,7 +20,10 @@ is allowed only where it buys something, and the module says so:
   ``fcntl``, ``grp``, ``pwd``, ...), with the comment: the rest of the standard library is cheap
   or loaded anyway, and goes to the top.
 
-The closure is read from the AST, not by importing, so a missing optional extra changes nothing.
+The closure is read from the AST, not by importing, so a missing optional extra changes nothing;
+of an ``if sys.version_info ...`` test only the branch this interpreter runs counts (``tomli`` is
+not loaded where ``tomllib`` is). What a lazy import of an armctl module saves in armctl's own
+modules and the standard library does not count as a cost: only distributions do.
 """
 
 from __future__ import annotations
