@@ -7,12 +7,16 @@ tests reach the emulated servos, the packet trace and the fault injection throug
 is the wire's clock (the emulated servos move in its time).
 """
 
+# lazy imports: a simulated bus loads only its own family's backend and vendor SDK
+# (dynamixel +57 ms, feetech +52 ms CPU; scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
 from armctl.bus.defaults import DEFAULT_BAUDRATE, DEFAULT_RETRIES, protocol_for
+from armctl.bus.sim import SimWire
 from armctl.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -39,7 +43,6 @@ def create_sim_bus(
     ``protocol`` is Dynamixel's 1.0 or 2.0 (default: ``protocol_for``); Feetech takes none.
     The bus is not open.
     """
-    from armctl.bus.sim import SimWire
 
     fam = family.strip().lower()
     if fam == "dynamixel":

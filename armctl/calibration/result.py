@@ -11,15 +11,29 @@ Degrees are rounded to 0.01 (0.11 ticks on a 4096-tick servo) towards the inside
 range, so the saved range never exceeds what the user showed.
 """
 
+# lazy imports: tomlkit (+8 ms CPU) only where a calibration is written into a config's
+# text; recording and export-lerobot read calibrations through this module
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 import math
+import re
+import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from armctl.config import loader as config
+from armctl.config.geometry import urdf_limits
 from armctl.errors import CalibrationError, ConfigError
+from armctl.plan.joints import degrees_at, ticks_at, ticks_per_rad
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 if TYPE_CHECKING:
     from armctl.config.loader import ArmConfig, JointConfig
@@ -44,13 +58,10 @@ class JointResult:
     closed_deg: float | None = None
 
     def angle_deg(self, ticks: float) -> float:
-        from armctl.plan.joints import degrees_at
-
         return degrees_at(ticks, self.zero_ticks, self.direction, self.ticks_per_turn)
 
     def ticks_at_deg(self, deg: float) -> float:
         """Ticks (unrounded) at ``deg`` degrees, with this result's zero and direction."""
-        from armctl.plan.joints import ticks_at, ticks_per_rad
 
         return ticks_at(math.radians(deg), float(self.zero_ticks), float(self.direction),
                         ticks_per_rad(self.ticks_per_turn))
@@ -138,7 +149,6 @@ def _description_limits(doc: Any, path: Path | None) -> dict[str, tuple[float, f
     urdf = geo.get("urdf") if geo is not None else None
     if not isinstance(urdf, str):
         return {}
-    from armctl.config.geometry import urdf_limits
 
     return urdf_limits(urdf, path)
 
@@ -214,7 +224,6 @@ def validate(text: str, path: Path | None, changed: Iterable[str] | None = None)
     The refusal speaks of what this calibration changed (``changed``: the joints calibrated)
     and of the one value that no longer fits, by the joint's name, with the fix for that value:
     not a list of everything that might in general go wrong."""
-    from armctl.config import loader as config
 
     try:
         return config.loads(text, path=path)
@@ -243,13 +252,6 @@ def validate(text: str, path: Path | None, changed: Iterable[str] | None = None)
 
 def _name_the_joint(text: str, key: str) -> str:
     """``joints[5].open_deg`` as ``gripper.open_deg`` (the loader numbers the joints)."""
-    import re
-    import sys
-
-    if sys.version_info >= (3, 11):
-        import tomllib
-    else:  # pragma: no cover
-        import tomli as tomllib
 
     m = re.match(r"joints\[(\d+)\](.*)", key)
     if not m:

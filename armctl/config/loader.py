@@ -10,6 +10,7 @@ See docs/config-reference.md for the format.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from collections.abc import Mapping
@@ -18,11 +19,21 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from armctl import bounds
 from armctl.bus import BACKENDS, FAMILIES
-from armctl.bus.defaults import protocol_for
+from armctl.bus.defaults import (
+    DEFAULT_BAUDRATE,
+    DEFAULT_LATENCY_MS,
+    DEFAULT_RETRIES,
+    DYNAMIXEL_PROTOCOLS,
+    protocol_for,
+)
+from armctl.bus.models import model_by_name
 from armctl.bus.settings import BusSettings
 from armctl.choices import KINDS, ON_EXIT, ROLES, ArmKind, OnExit, Role, one_of
+from armctl.config.geometry import derived_numbers, fixed_point, load_geometry
 from armctl.config.physics import (
     GraspSettings,
     PhysicsSettings,
@@ -33,7 +44,11 @@ from armctl.config.physics import (
     parse_watch,
 )
 from armctl.config.reader import Reader, short
-from armctl.errors import ArmError, ConfigError
+from armctl.errors import ArmError, ConfigError, WorkspaceError
+from armctl.fileio import UnreadableFile, read_text
+from armctl.numfmt import apart
+from armctl.plan.joints import resolution, ticks_at, ticks_per_rad
+from armctl.plan.workspace import DEFAULT_LINK_STEP, KeepOut, Points, Workspace, check
 
 if TYPE_CHECKING:
     from armctl.config.geometry import UrdfGeometry
@@ -147,7 +162,6 @@ class ArmConfig:
 
 def load(path: str | Path) -> ArmConfig:
     """Read and validate an arm description."""
-    from armctl.fileio import UnreadableFile, read_text
 
     p = Path(path).expanduser()
     try:
@@ -169,8 +183,6 @@ def builtin_demo() -> ArmConfig:
 
 
 def _replace(cfg: ArmConfig, **changes: Any) -> ArmConfig:
-    import dataclasses
-
     return dataclasses.replace(cfg, **changes)
 
 
@@ -266,8 +278,6 @@ def _parse(root: Reader, path: Path | None) -> ArmConfig:
     segments = tuple(s / 1000.0 for s in seg_mm)
     shoulder = shoulder_mm / 1000.0
     if urdf_ref is not None:
-        from armctl.config.geometry import derived_numbers, load_geometry
-
         geometry = load_geometry(*urdf_ref, path, joints)
         segments, shoulder = derived_numbers(
             geometry, [j.name for j in joints if j.role == "planar"])
@@ -318,7 +328,6 @@ def _resolve_rest(motion: MotionConfig, ends: Mapping[str, str],
     """Rest angles given as "min" / "max" become that end of the joint's usable range (its
     recorded stop less the margin: "folded on its own stops" survives a recalibration that
     moves the stops); every rest angle must be inside the usable range."""
-    import dataclasses
 
     rest = dict(motion.rest_pose)
     for j in joints:
@@ -329,7 +338,6 @@ def _resolve_rest(motion: MotionConfig, ends: Mapping[str, str],
         if value is not None and not j.lo_rad - 1e-9 <= value <= j.hi_rad + 1e-9:
             lo, hi = math.degrees(j.lo_rad), math.degrees(j.hi_rad)
             v = math.degrees(value)
-            from armctl.numfmt import apart
 
             d = apart(v, (lo, hi))
             raise root.err(
@@ -353,7 +361,6 @@ def _mm_list(t: Reader, key: str, count: int) -> tuple[float, ...]:
 def _parse_workspace(t: Reader, kind: ArmKind) -> Workspace:
     """``[workspace]``: the floor (``z_min_mm`` for a yaw arm, ``y_min_mm`` for a planar one) and
     ``[[workspace.keep_out]]`` boxes and cylinders, in mm in the arm's base frame."""
-    from armctl.plan.workspace import DEFAULT_LINK_STEP, Workspace
 
     dims = 3 if kind == "yaw" else 2
     floor_key, other = ("z_min_mm", "y_min_mm") if dims == 3 else ("y_min_mm", "z_min_mm")
@@ -383,8 +390,6 @@ def _parse_workspace(t: Reader, kind: ArmKind) -> Workspace:
 
 
 def _parse_keep_out(t: Reader, i: int, dims: int) -> KeepOut:
-    from armctl.plan.workspace import KeepOut
-
     name = t.get("name", str, f"keep-out {i + 1}")
     kind = t.get("kind", str)
     if kind == "box":
@@ -415,10 +420,6 @@ def _parse_keep_out(t: Reader, i: int, dims: int) -> KeepOut:
 def _check_workspace(cfg: ArmConfig, root: Reader) -> None:
     """The shoulder never moves: a workspace that puts it past a limit would refuse every move.
     (The rest pose is checked where the kinematics are built: ``model.build_kinematics``.)"""
-    import numpy as np
-
-    from armctl.errors import WorkspaceError
-    from armctl.plan.workspace import Points, check
 
     ws = cfg.workspace
     assert ws is not None
@@ -428,8 +429,6 @@ def _check_workspace(cfg: ArmConfig, root: Reader) -> None:
         # the first moving joint's frame never moves (it is on its own axis); the base frame
         # itself is not checked: it is where the arm stands, on or under the table, and a floor
         # above it (a margin over the table) is the usual case (config.geometry.fixed_point)
-        from armctl.config.geometry import fixed_point
-
         shoulder, label = fixed_point(cfg.geometry)
     try:
         check(ws, Points(shoulder[None, :, :], (label,) * len(shoulder)), None,
@@ -440,13 +439,6 @@ def _check_workspace(cfg: ArmConfig, root: Reader) -> None:
 
 
 def _parse_bus(t: Reader) -> BusConfig:
-    from armctl.bus.defaults import (
-        DEFAULT_BAUDRATE,
-        DEFAULT_LATENCY_MS,
-        DEFAULT_RETRIES,
-        DYNAMIXEL_PROTOCOLS,
-    )
-
     backend = t.get("backend", str)
     if backend not in BACKENDS:
         names = tuple(BACKENDS)
@@ -526,7 +518,6 @@ def _parse_joint(t: Reader | None, i: int, root: Reader, bus: BusConfig,
     if bounds.SERVO_ID.problem(sid):
         raise t.err("id", f"servo id {sid} is outside 0..252")
     model_name = t.get("model", str)
-    from armctl.bus.models import model_by_name  # tables only; no SDK import
 
     try:
         model = model_by_name(model_name)
@@ -540,7 +531,6 @@ def _parse_joint(t: Reader | None, i: int, root: Reader, bus: BusConfig,
     role = one_of(role_text, ROLES)
     if role is None:
         raise t.err("role", f"unknown role {role_text!r}", hint=f"use one of {ROLES}")
-    from armctl.plan.joints import resolution, ticks_at, ticks_per_rad
 
     encoder = resolution(model.name)  # the encoder's range (the resolution may be overridden)
     zero = t.get("zero_ticks", int)

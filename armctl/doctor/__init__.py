@@ -20,6 +20,10 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+# the connect module, not its names: the bus factory is looked up at each call, so a caller (a
+# test, a tool) that puts its own ``connect.make_bus`` in place is used here too
+from armctl.arm import connect
+from armctl.bus.discovery import no_port_hint
 from armctl.doctor.checks import Check, Host, Report
 from armctl.doctor.port import (
     check_brltty,
@@ -54,10 +58,9 @@ def run(
     ``fix_return_delay``: ask (prompt -> yes?) to set slow return delays to 0 after the checks.
     ``trace`` sees every packet (``--trace``).
     """
-    from armctl.arm.connect import is_simulated, make_bus
 
     host = host or Host()
-    simulated = is_simulated(cfg, simulate) if bus is None else bus.simulated
+    simulated = connect.is_simulated(cfg, simulate) if bus is None else bus.simulated
     device = port or cfg.bus.port
     checks: list[Check] = []
     if simulated:
@@ -65,8 +68,6 @@ def run(
         checks.append(Check("port", "skip", f"simulated bus ({why}): no serial port to check; "
                             "the servo checks run against the emulated servos"))
     elif not device:
-        from armctl.bus.discovery import no_port_hint
-
         checks.append(Check("port", "fail", f"no serial port configured for arm {cfg.name!r}",
                             no_port_hint(extra="or set bus.port in the config")))
         return Report(checks, cfg.name, None, simulated)
@@ -77,8 +78,8 @@ def run(
             checks.append(Check("servos", "skip", "servos not checked: fix the port first"))
             return Report(checks, cfg.name, device, simulated)
     try:
-        the_bus = bus if bus is not None else make_bus(cfg, port=port, simulate=simulate,
-                                                        trace=trace)
+        the_bus = bus if bus is not None else connect.make_bus(cfg, port=port,
+                                                                simulate=simulate, trace=trace)
         if trace is not None:
             the_bus.tap = trace
     except ArmError as exc:

@@ -1,6 +1,8 @@
 """Port checks: the device node, its permissions, other holders (armctl's lock, any process with
 it open, brltty), and the USB adapter's latency timer; each with its one-line fix."""
 
+# lazy imports: grp is POSIX-only; the other port checks run where it is missing
+
 from __future__ import annotations
 
 import logging
@@ -8,6 +10,8 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
+from armctl.bus.discovery import candidates_text, holders
+from armctl.bus.sdk import lock as portlock
 from armctl.doctor.checks import (
     BRLTTY_FIX,
     BRLTTY_VICTIMS,
@@ -24,7 +28,6 @@ def check_port_exists(device: str, host: Host) -> Check:
         real = os.path.realpath(device)
         shown = device if real == device else f"{device} -> {real}"
         return Check("port", "ok", f"{shown} exists")
-    from armctl.bus.discovery import candidates_text
 
     fix = (f"plug the adapter in and pass --port DEVICE (a /dev/serial/by-id/ name stays the "
            f"same after a re-plug); {candidates_text()}")
@@ -79,8 +82,6 @@ def check_port_access(device: str, host: Host) -> Check:
 
 
 def check_port_lock(device: str) -> Check:
-    from armctl.bus.sdk import lock as portlock
-
     holder = portlock.read_holder(device)
     if holder is None:
         return Check("lock", "ok", "no other armctl process holds the port")
@@ -113,7 +114,6 @@ def _brltty_pids(host: Host) -> list[int]:
 def port_holders(device: str, host: Host) -> list[tuple[int, str]]:
     """Processes (pid, name) with ``device`` open, found through ``/proc/<pid>/fd`` (the same
     look as ``armctl find-port``'s: ``armctl.bus.discovery.holders``)."""
-    from armctl.bus.discovery import holders
 
     return holders(device, host.proc, skip_pid=host.pid)
 

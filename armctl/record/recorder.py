@@ -7,10 +7,13 @@ CLI makes it before any port is opened), writes whole rows only, and puts the fi
 name without replacing anything (a hard link). The format: ``armctl.record.take``.
 """
 
+# lazy imports: fcntl is POSIX-only; elsewhere the exclusive link at the end holds
+
 from __future__ import annotations
 
 import contextlib
 import csv
+import hashlib
 import io
 import os
 import stat
@@ -33,7 +36,6 @@ def _lock_name(name: str) -> str:
     """The lock file's name for a recording named ``name``: short enough beside any valid name."""
     if len(name) <= 200:
         return f".{name}.lock"
-    import hashlib
 
     return f".{name[:64]}.{hashlib.sha256(name.encode()).hexdigest()[:16]}.lock"
 

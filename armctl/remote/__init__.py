@@ -2,9 +2,15 @@
 (``connect``). Zenoh is the optional ``remote`` extra; nothing else of armctl imports this
 package. See docs/remote.md."""
 
+# lazy imports: the client needs msgspec, the optional [remote] extra (+58 ms CPU): this
+# package imports without it and require_remote says how to install it
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
+
+from armctl.errors import ArmError
 
 if TYPE_CHECKING:
     from armctl.remote.client import RemoteArm
@@ -21,8 +27,6 @@ def require_remote() -> None:
         try:
             __import__(module)
         except ImportError:
-            from armctl.errors import ArmError
-
             raise ArmError(f"arms on the network need {package}", hint=INSTALL_HINT) from None
 
 

@@ -11,12 +11,14 @@ or a silent controller (``RemoteStop``, a ``KeyboardInterrupt``: the arm answers
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import threading
 import traceback
 from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any
 
+from armctl.arm.grasp import release
 from armctl.errors import ArmError, MoveInterrupted, UsageError, rephrased
 from armctl.remote import protocol as p
 from armctl.remote import report
@@ -110,7 +112,6 @@ class Commands:
             return self._grasp(msg)
         if isinstance(msg, p.Gripper):
             plan = arm.plan_gripper(msg.fraction)
-            from armctl.arm.grasp import release
 
             release(arm)
             return self._execute(plan, msg)
@@ -217,7 +218,6 @@ class Commands:
         """``Arm.grasp`` with the same step hook as a move: a stop request (from any client)
         or a silent controller ends the close at the next control step, the jaw holding where
         it was read (``armctl.arm.grasp``); the state goes out every step."""
-        import dataclasses
 
         arm = self.arm
         why: list[str] = []

@@ -12,6 +12,10 @@ sets user/password authentication (``transport/auth/usrpwd``) over TLS. ``check_
 refuses anything else before the session opens. See docs/remote.md for what this protects.
 """
 
+# lazy imports: zenoh (+3 ms CPU) and the protocol's msgspec (+28 ms CPU) are optional
+# extras; the view's row of arms imports this module with [view] alone
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 import ipaddress
@@ -21,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from armctl.errors import ConfigError, UsageError
+from armctl.remote import require_remote
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 CONNECT_ENV = "ARMCTL_ZENOH_CONNECT"
@@ -28,7 +33,6 @@ CONNECT_ENV = "ARMCTL_ZENOH_CONNECT"
 
 def zenoh_module() -> Any:
     """``import zenoh``, or a one-line error saying how to install it."""
-    from armctl.remote import require_remote
 
     require_remote()
     import zenoh

@@ -17,6 +17,10 @@ are refused by epoch and sequence number: nothing is replayed. A client whose Ze
 token vanishes (its process died and its connection closed) is treated as silent at once.
 """
 
+# lazy imports: zenoh is the optional [remote] extra (+3 ms CPU), imported where a session
+# is opened; require_remote says how to install it
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 import contextlib
@@ -28,6 +32,8 @@ import threading
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from armctl.errors import ArmError, MoveInterrupted, UsageError
 from armctl.remote import protocol as p
@@ -357,8 +363,6 @@ class ArmServer(Commands):
             if tgt.kind == "tip":
                 f.set_tip(tgt.tip, None if tgt.pitch is None else float(tgt.pitch))
             elif tgt.vector:
-                import numpy as np
-
                 f.set_vector(np.asarray(tgt.vector, float))
             else:
                 f.set_joints(tgt.joints)
@@ -416,8 +420,6 @@ class ArmServer(Commands):
         self._last_pub = now
 
     def _q_array(self) -> Any:
-        import numpy as np
-
         return np.asarray(self._q, float)
 
 

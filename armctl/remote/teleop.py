@@ -25,11 +25,12 @@ from typing import TYPE_CHECKING, Any
 
 from armctl.errors import CalibrationError, UsageError
 from armctl.remote import protocol as p
+from armctl.remote.client import RemoteArm
+from armctl.teleop.mapping import TeleopMap, settings_for
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
     from armctl.config.loader import ArmConfig
-    from armctl.remote.client import RemoteArm
 
 
 @dataclass
@@ -50,8 +51,6 @@ class LeaderSide:
         self.names = tuple(arm.names)
 
     def start(self) -> None:
-        from armctl.remote.client import RemoteArm
-
         if isinstance(self.arm, RemoteArm) and self.arm.info.get("needs_calibration") and \
                 not self.arm.info.get("simulated"):
             raise CalibrationError(f"the leader arm {self.arm.name} is marked as needing "
@@ -59,8 +58,6 @@ class LeaderSide:
         self.arm.set_torque(False)  # a person moves it
 
     def read(self) -> dict[str, float] | None:
-        from armctl.remote.client import RemoteArm
-
         if isinstance(self.arm, RemoteArm):
             if self.arm.gone:
                 raise p.RemoteError(self.arm.gone)
@@ -83,8 +80,6 @@ class Mapping:
         self._map: Callable[[list[float]], list[float]] | None = None
         self.lnames = leader_names
         if lcfg is not None and fcfg is not None:
-            from armctl.teleop.mapping import TeleopMap, settings_for
-
             if tuple(j.name for j in lcfg.joints) != leader_names or \
                     tuple(j.name for j in fcfg.joints) != follower_names:
                 raise UsageError("the leader/follower configs do not describe the served "

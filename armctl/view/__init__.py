@@ -6,6 +6,11 @@ state read from another armctl process's telemetry, read-only, when that process
 imported by the rest of armctl: only the ``view`` command loads it, so viser stays optional.
 """
 
+# lazy imports: viser is the optional [view] extra (+340 ms CPU) and the view's server,
+# session, follower and shared bus load numpy or the simulated bus (+71..188 ms CPU): every
+# armctl.view submodule's import runs this package; require_viser says how to install viser
+# (scripts/bench_lazy_imports.py)
+
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
@@ -38,12 +43,11 @@ def start(arm: Arm, *, host: str = "127.0.0.1", port: int = 8080,
     (``server.shared.path``; see ``armctl.view.share``)."""
     from armctl.view.server import ViewServer
     from armctl.view.session import ViewSession
+    from armctl.view.share import SharedBus
 
     require_viser()
     shared = None
     if share:
-        from armctl.view.share import SharedBus
-
         shared = SharedBus(arm.bus)
     session = ViewSession(arm, poll_hz=poll_hz)
     if shared is not None:
