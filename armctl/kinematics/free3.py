@@ -27,6 +27,7 @@ for step for batches.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -40,11 +41,10 @@ from armctl.kinematics._common import (
     wrap_scalar,
 )
 from armctl.kinematics.free3_setup import (
+    R_ZERO,
     REJECT_MARGIN,
-    arcs,
+    T_PAD,
     consts12,
-    shoulder_can,
-    sub_arc,
 )
 
 BoolArray = NDArray[np.bool_]
@@ -67,6 +67,12 @@ NO_REF_DOWN_PENALTY = 1e9
 _INF = math.inf
 LB_FACTOR = (1.0 - 1e-9) / 3.0
 
+
+
+@functools.lru_cache(maxsize=64)
+def _sum_diff2(l1: float, l2: float) -> tuple[float, float]:
+    """(l1 + l2)^2 and (l1 - l2)^2 (``arcs``'), once per chain."""
+    return (l1 + l2) ** 2, (l1 - l2) ** 2
 
 
 def sample_ts(count: int = SAMPLES) -> list[tuple[float, float]]:
@@ -105,23 +111,72 @@ def solve_free_scalar(
     and is what makes the dense search affordable on floats.
     """
     l1, l2, l3 = lengths
-    arc = arcs(l1, l2, l3, x, y)
-    if arc is None:
-        return None
-    thp, al, be = arc
-    span = be - al
     lo1, lo2, lo3 = lo[0], lo[1], lo[2]
     hi1, hi2, hi3 = hi[0], hi[1], hi[2]
     k = consts12(l1, l2, lo1, hi1, lo2, hi2, elbow)
-    if k is None:
-        return None
-    k1, k2, kin, cw_lo, cw_hi, bnd, sh2 = k
-    if sh2 is not None and not shoulder_can(
-        (sh2[0], sh2[1], (l2 + l3) ** 2, (l2 - l3) ** 2), l1, x, y, thp
-    ):
-        return None
-    if span > 0.0 and cw_lo is not None and cw_hi is not None:
-        al, span = sub_arc(l3, k1, cw_lo, cw_hi, x, y, al, span)
+    # ``arcs``, ``shoulder_can`` and ``sub_arc`` inline, in their own arithmetic (the same
+    # floats: the tests hold the two equal), sharing the target's distance and 1 / (2 l3 r)
+    acos = math.acos
+    r = math.hypot(x, y)
+    thp = math.atan2(y, x)
+    if r < R_ZERO:
+        al, be = 0.0, math.pi
+        if k is None:
+            return None
+        k1, k2, kin, cw_lo, cw_hi, bnd, sh2 = k
+        span = be - al
+    else:
+        inv = 1.0 / (2.0 * l3 * r)
+        rr3 = r * r + l3 * l3
+        lp2, lm2 = _sum_diff2(l1, l2)
+        a = (rr3 - lp2) * inv
+        b = (rr3 - lm2) * inv
+        if a > 1.0 + 1e-9 or b < -1.0 - 1e-9:
+            return None
+        b = b if b < 1.0 else 1.0
+        a = a if a < 1.0 else 1.0
+        al = acos(b if b > -1.0 else -1.0)
+        be = acos(a if a > -1.0 else -1.0)
+        span = be - al
+        if k is None:
+            return None
+        k1, k2, kin, cw_lo, cw_hi, bnd, sh2 = k
+        if sh2 is not None:
+            # shoulder_can: no in-limit shoulder angle can serve the target -> no posture
+            inv1 = 1.0 / (2.0 * l1 * r)
+            base = l1 * l1 + r * r
+            ca = (base - (l2 + l3) ** 2) * inv1 - 1e-12
+            cb = (base - (l2 - l3) ** 2) * inv1 + 1e-12
+            if not (ca > 1.0 or cb < -1.0):
+                cb = cb if cb < 1.0 else 1.0
+                ca = ca if ca < 1.0 else 1.0
+                g0 = acos(cb if cb > -1.0 else -1.0)
+                g1 = acos(ca if ca > -1.0 else -1.0)
+                slo, shi = sh2
+                ceil, floor = math.ceil, math.floor
+                if (ceil((slo - thp - g1) * INV_2PI) > floor((shi - thp - g0) * INV_2PI)
+                        and ceil((slo - thp + g0) * INV_2PI) > floor((shi - thp + g1) * INV_2PI)):
+                    return None
+        if span > 0.0 and cw_lo is not None and cw_hi is not None:
+            # sub_arc: only where the elbow's magnitude can be inside its window
+            e0 = rr3 - k1
+            d0 = (e0 - cw_hi) * inv
+            d1 = (e0 - cw_lo) * inv
+            d0 = d0 if d0 < 1.0 else 1.0
+            d1 = d1 if d1 < 1.0 else 1.0
+            d0 = acos(d0 if d0 > -1.0 else -1.0)
+            d1 = acos(d1 if d1 > -1.0 else -1.0)
+            t0 = (d0 - al) / span
+            t0 = t0 if t0 > 0.0 else 0.0
+            t0 = (t0 if t0 < 1.0 else 1.0) - T_PAD
+            t0 = t0 if t0 > 0.0 else 0.0
+            t1 = (d1 - al) / span
+            t1 = t1 if t1 > 0.0 else 0.0
+            t1 = (t1 if t1 < 1.0 else 1.0) + T_PAD
+            t1 = t1 if t1 < 1.0 else 1.0
+            al = al + span * t0
+            t1 -= t0
+            span = span * (t1 if t1 > 0.0 else 0.0)
     r1, r2, r3 = ref
     lt1, lt2, ht1, ht2, rb1, rb2, ra1, ra2 = bnd
     # joint 3's bounds (``_bounds3``, inline: its planar limits move with the roll)
@@ -130,7 +185,7 @@ def solve_free_scalar(
     use_up = elbow != "down"
     use_dn = elbow != "up"
     pen_dn = NO_REF_DOWN_PENALTY if (not have_ref and elbow == "nearest") else 0.0
-    cos, sin, acos, atan2, sqrt = math.cos, math.sin, math.acos, math.atan2, math.sqrt
+    cos, sin, atan2, sqrt = math.cos, math.sin, math.atan2, math.sqrt
     wrap = wrap_scalar
     # candidates: (sign, t); the first is the current pitch projected onto the nearer arc
     dc = r1 + r2 + r3 - thp
