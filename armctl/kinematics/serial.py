@@ -26,6 +26,7 @@ first joint after the pitch joints (the wrist roll axis), or the line to the tip
 from __future__ import annotations
 
 import math
+from operator import le as _le
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -124,9 +125,15 @@ class ChainArm:
         k = st.k
         sg = st.signs[k - 1]
         a, b = ol + sg * self._lo[k], ol + sg * self._hi[k]
-        inner, outer = band(lengths)
-        plan = _Plan(lengths, beta, offs, d, (*f_plo, min(a, b)), (*f_phi, max(a, b)), inner,
-                     outer, 1e-12 * sum(lengths), st.tool_angle - bl)
+        # ``band`` and min/max inline (the same floats: max(a, b) is b only if b > a)
+        outer = sum(lengths)
+        longest = max(lengths)
+        inner = 2 * longest - outer
+        inner = inner if inner > 0.0 else 0.0
+        # tuple.__new__: a NamedTuple's own constructor is interpreted Python (~1 us here)
+        plan = _new_plan(_Plan, (lengths, beta, offs, d, (*f_plo, b if b < a else a),
+                                 (*f_phi, b if b > a else a), inner, outer, 1e-12 * outer,
+                                 st.tool_angle - bl))
         self._plan_last = (roll, plan)
         return plan
 
@@ -215,14 +222,20 @@ class ChainArm:
         lo, hi = self._lo, self._hi
         have = cur is not None
         ref = cur if cur is not None else self._zeros
-        if cur is not None:
+        if cur is not None and not (all(map(_le, lo, cur)) and all(map(_le, cur, hi))):
             lo, hi = _with_start(lo, hi, cur)
-        # the held joint (the roll) keeps its value, inside its limits
-        roll = clamp_free(ref[-1], lo[-1], hi[-1]) if st.held else 0.0
-        pl = self._plan(st, roll)
-        lengths, offs, d = pl.lengths, pl.offs, pl.d
+        # the held joint (the roll) keeps its value, inside its limits (``clamp_free``'s
+        # answer for a value inside them, without its calls)
+        if st.held:
+            r_ = ref[-1]
+            roll = r_ + 0.0 if lo[-1] <= r_ <= hi[-1] else clamp_free(r_, lo[-1], hi[-1])
+        else:
+            roll = 0.0
+        last = self._plan_last
+        pl = last[1] if last is not None and last[0] == roll else self._plan(st, roll)
+        lengths, beta_, offs, d, plo_, phi_, inner, outer, tol, delta = pl
         if lo is self._lo and hi is self._hi:
-            tlo, thi = pl.plo, pl.phi
+            tlo, thi = plo_, phi_
         else:  # the present posture rests a hair outside a limit: its own planar limits
             tlo, thi = _planar_limits(st, offs, lo, hi)
         signs = st.signs
@@ -233,12 +246,12 @@ class ChainArm:
         else:
             p3 = (0.0, 0.0, 0.0)
             pref = tuple(offs[i] + signs[i] * ref[1 + i] for i in range(k))
-        delta = pl.delta  # tool direction minus the last link's, in the plane
+        # delta: the tool direction minus the last link's, in the plane
         # yaw candidates
-        xa, ya = x - st.axis_xy[0], y - st.axis_xy[1]
+        axis_x, axis_y = st.axis_xy
+        xa, ya = x - axis_x, y - axis_y
         rho = math.hypot(xa, ya)
         v = z - st.root_uv[1]
-        inner, outer, tol = pl.inner, pl.outer, pl.tol
         cands: list[tuple[float, float, float]] = []  # (yaw cost, yaw, planar u)
         if rho < abs(d) - 1e-9:
             raise UnreachableError(
@@ -314,7 +327,10 @@ class ChainArm:
         out = [yaw]
         for i in range(k):
             qi = signs[i] * (th[i] - offs[i])
-            out.append(min(max(qi, lo[1 + i]), hi[1 + i]))  # rounding only: th is in limits
+            # min(max(qi, lo), hi) without the calls: rounding only, th is in limits
+            a_, b_ = lo[1 + i], hi[1 + i]
+            qi = a_ if a_ > qi else qi
+            out.append(b_ if b_ < qi else qi)
         if st.held:
             out.append(roll)
         return np.array(out)
@@ -493,6 +509,7 @@ class _Plan(NamedTuple):
 
 
 _planar_limits = serial_batch.planar_limits
+_new_plan = tuple.__new__
 
 
 def _pitched(lengths: tuple[float, ...], lo: list[float], hi: list[float], u: float, v: float,
