@@ -45,6 +45,7 @@ from armctl.kinematics.free3_setup import (
     REJECT_MARGIN,
     T_PAD,
     consts12,
+    down_window,
 )
 
 BoolArray = NDArray[np.bool_]
@@ -184,6 +185,7 @@ def solve_free_scalar(
     rb3, ra3 = hi3 + ANGLE_TOL - TWO_PI + REJECT_MARGIN, lo3 - ANGLE_TOL + TWO_PI - REJECT_MARGIN
     use_up = elbow != "down"
     use_dn = elbow != "up"
+    dn_lo, dn_hi = down_window(lo2, hi2)
     pen_dn = NO_REF_DOWN_PENALTY if (not have_ref and elbow == "nearest") else 0.0
     cos, sin, atan2, sqrt = math.cos, math.sin, math.atan2, math.sqrt
     wrap = wrap_scalar
@@ -342,7 +344,7 @@ def solve_free_scalar(
                         bound = cost
                         found = True
                         fc, f1, f2, f3, fbr = cost, w1, w2, w3, 0
-        if use_dn and branch != 0:
+        if use_dn and branch != 0 and dn_lo <= q2a <= dn_hi:
             a2 = q2a
             m = (r2 - a2) * itp
             w2 = a2 + 0.0 if -0.5 < m < 0.5 else a2 + tp * rnd(m)

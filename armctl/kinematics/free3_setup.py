@@ -72,6 +72,23 @@ def elbow_window(lo2: float, hi2: float, elbow: str) -> tuple[float, float] | No
 
 
 
+# Widening (rad) of ``down_window`` beyond ``a_window``'s own padding: far wider than rounding in
+# the whole-turn arithmetic on either side, so the window never excludes an accepted elbow.
+DOWN_MARGIN = 1e-9
+
+
+@functools.lru_cache(maxsize=64)
+def down_window(lo2: float, hi2: float) -> tuple[float, float]:
+    """(lowest, highest) elbow magnitude A for which the elbow-down angle q2 = A can have an
+    in-limit whole-turn equivalent (``a_window``, widened by ``DOWN_MARGIN``); an empty window
+    (lowest > highest) if none can. Outside it the scalar search skips the down posture with one
+    comparison: the SO-101's elbow limits rule it out for most pitches, and the wrap test that
+    would say so costs a dozen interpreted steps per candidate."""
+    w = a_window(lo2, hi2)
+    if w is None:
+        return 1.0, 0.0
+    return w[0] - DOWN_MARGIN, w[1] + DOWN_MARGIN
+
 
 def consts(
     lengths: tuple[float, ...], lo: tuple[float, ...], hi: tuple[float, ...], elbow: str

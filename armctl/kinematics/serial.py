@@ -35,6 +35,8 @@ from numpy.typing import NDArray
 from armctl.errors import JointLimitError, KinematicsError, UnreachableError
 from armctl.kinematics import chain_ik, free3, serial_batch, three_link
 from armctl.kinematics._common import (
+    INV_2PI,
+    TWO_PI,
     FloatArray,
     as_angles_tuple,
     as_batch,
@@ -262,13 +264,25 @@ class ChainArm:
             cands.append(((w - ref[0]) ** 2, w, -st.root_uv[0]))
         else:
             phi_t = math.atan2(ya, xa)
-            a_s = math.asin(max(-1.0, min(1.0, d / rho)))
-            f = math.sqrt(max(rho * rho - d * d, 0.0))
+            # the clamps as comparisons (min(a, b) is b only if b < a: the same floats)
+            sa = d / rho
+            sa = sa if sa < 1.0 else 1.0
+            a_s = math.asin(sa if sa > -1.0 else -1.0)
+            f = rho * rho - d * d
+            f = math.sqrt(0.0 if f < 0.0 else f)
             r0, lo0, hi0, s0, u0 = ref[0], lo[0], hi[0], st.s0, st.root_uv[0]
-            wy = wrap_scalar(s0 * (phi_t - a_s - st.phi_u0), r0, lo0, hi0)
+            phi_u0 = st.phi_u0
+            # ``wrap_scalar``'s first step inline; the call only if that lands outside
+            a = s0 * (phi_t - a_s - phi_u0)
+            wy = a + TWO_PI * round((r0 - a) * INV_2PI)
+            if not lo0 <= wy <= hi0:
+                wy = wrap_scalar(a, r0, lo0, hi0)
             if wy is not None:
                 cands.append(((wy - r0) ** 2, wy, f - u0))
-            wy = wrap_scalar(s0 * (phi_t - math.pi + a_s - st.phi_u0), r0, lo0, hi0)
+            a = s0 * (phi_t - math.pi + a_s - phi_u0)
+            wy = a + TWO_PI * round((r0 - a) * INV_2PI)
+            if not lo0 <= wy <= hi0:
+                wy = wrap_scalar(a, r0, lo0, hi0)
             if wy is not None:
                 cands.append(((wy - r0) ** 2 + (0.0 if have else BACK_PENALTY), wy, -f - u0))
                 if len(cands) == 2 and cands[1][0] < cands[0][0]:  # nearest yaw first (stable)
