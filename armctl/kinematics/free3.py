@@ -203,6 +203,10 @@ def solve_free_scalar(
     sref = r1 + r2 + r3
     cands = [(sgc, tc), *_grid(samples)]
     ncand = len(cands)
+    # the bound costs more than it saves on the coarse search's 11 candidates (it skips ~0.6 of
+    # them); on the dense one's 97 it pays. Skipping or not, the answer is the same: a skipped
+    # candidate could not have won.
+    use_lb = samples > SAMPLES
     lim_dt = 1.0 / samples
     sgb = 1.0
     fc = f1 = f2 = f3 = 0.0
@@ -223,12 +227,13 @@ def solve_free_scalar(
             sg, t = cands[ci]
             ci += 1
             psi = thp + sg * (al + span * t)
-            dp = psi - sref
-            m = dp * itp
-            if not -0.5 < m < 0.5:
-                dp -= tp * rnd(m)
-            if dp * dp * lbf >= best_cost:
-                continue
+            if use_lb:
+                dp = psi - sref
+                m = dp * itp
+                if not -0.5 < m < 0.5:
+                    dp -= tp * rnd(m)
+                if dp * dp * lbf >= best_cost:
+                    continue
             branch = -1
         else:
             if ci == ncand:
