@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -71,9 +72,14 @@ LB_FACTOR = (1.0 - 1e-9) / 3.0
 
 
 @functools.lru_cache(maxsize=64)
-def _sum_diff2(l1: float, l2: float) -> tuple[float, float]:
-    """(l1 + l2)^2 and (l1 - l2)^2 (``arcs``'), once per chain."""
-    return (l1 + l2) ** 2, (l1 - l2) ** 2
+def _per_chain(
+    l1: float, l2: float, lo1: float, hi1: float, lo2: float, hi2: float, elbow: str
+) -> tuple[Any, float, float, float, float]:
+    """What the scalar search needs of the first two segments and joints, in one cached call:
+    ``consts12``, (l1 + l2)^2 and (l1 - l2)^2 (``arcs``'), and ``down_window``."""
+    dn_lo, dn_hi = down_window(lo2, hi2)
+    return (consts12(l1, l2, lo1, hi1, lo2, hi2, elbow), (l1 + l2) ** 2, (l1 - l2) ** 2,
+            dn_lo, dn_hi)
 
 
 def sample_ts(count: int = SAMPLES) -> list[tuple[float, float]]:
@@ -114,7 +120,7 @@ def solve_free_scalar(
     l1, l2, l3 = lengths
     lo1, lo2, lo3 = lo[0], lo[1], lo[2]
     hi1, hi2, hi3 = hi[0], hi[1], hi[2]
-    k = consts12(l1, l2, lo1, hi1, lo2, hi2, elbow)
+    k, lp2, lm2, dn_lo, dn_hi = _per_chain(l1, l2, lo1, hi1, lo2, hi2, elbow)
     # ``arcs``, ``shoulder_can`` and ``sub_arc`` inline, in their own arithmetic (the same
     # floats: the tests hold the two equal), sharing the target's distance and 1 / (2 l3 r)
     acos = math.acos
@@ -129,7 +135,6 @@ def solve_free_scalar(
     else:
         inv = 1.0 / (2.0 * l3 * r)
         rr3 = r * r + l3 * l3
-        lp2, lm2 = _sum_diff2(l1, l2)
         a = (rr3 - lp2) * inv
         b = (rr3 - lm2) * inv
         if a > 1.0 + 1e-9 or b < -1.0 - 1e-9:
@@ -185,7 +190,6 @@ def solve_free_scalar(
     rb3, ra3 = hi3 + ANGLE_TOL - TWO_PI + REJECT_MARGIN, lo3 - ANGLE_TOL + TWO_PI - REJECT_MARGIN
     use_up = elbow != "down"
     use_dn = elbow != "up"
-    dn_lo, dn_hi = down_window(lo2, hi2)
     pen_dn = NO_REF_DOWN_PENALTY if (not have_ref and elbow == "nearest") else 0.0
     cos, sin, atan2, sqrt = math.cos, math.sin, math.atan2, math.sqrt
     wrap = wrap_scalar
