@@ -112,9 +112,8 @@ def as_angles_tuple(angles: Any, n: int, what: str = "angles") -> tuple[float, .
             vals = tuple(as_angles(angles, n, what).tolist())
     else:
         vals = tuple(as_angles(angles, n, what).tolist())
-    for v in vals:
-        if not math.isfinite(v):
-            raise KinematicsError(f"{what} must be finite, got {list(vals)}")
+    if not all(map(math.isfinite, vals)):  # the loop in C: a solve's fixed cost
+        raise KinematicsError(f"{what} must be finite, got {list(vals)}")
     return vals
 
 
