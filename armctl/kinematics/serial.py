@@ -235,7 +235,7 @@ class ChainArm:
             roll = 0.0
         last = self._plan_last
         pl = last[1] if last is not None and last[0] == roll else self._plan(st, roll)
-        lengths, beta_, offs, d, plo_, phi_, inner, outer, tol, delta = pl
+        lengths, _beta, offs, d, plo_, phi_, inner, outer, tol, delta = pl
         if lo is self._lo and hi is self._hi:
             tlo, thi = plo_, phi_
         else:  # the present posture rests a hair outside a limit: its own planar limits
@@ -274,15 +274,13 @@ class ChainArm:
             phi_u0 = st.phi_u0
             # ``wrap_scalar``'s first step inline; the call only if that lands outside
             a = s0 * (phi_t - a_s - phi_u0)
-            wy = a + TWO_PI * round((r0 - a) * INV_2PI)
-            if not lo0 <= wy <= hi0:
-                wy = wrap_scalar(a, r0, lo0, hi0)
+            w0 = a + TWO_PI * round((r0 - a) * INV_2PI)
+            wy = w0 if lo0 <= w0 <= hi0 else wrap_scalar(a, r0, lo0, hi0)
             if wy is not None:
                 cands.append(((wy - r0) ** 2, wy, f - u0))
             a = s0 * (phi_t - math.pi + a_s - phi_u0)
-            wy = a + TWO_PI * round((r0 - a) * INV_2PI)
-            if not lo0 <= wy <= hi0:
-                wy = wrap_scalar(a, r0, lo0, hi0)
+            w0 = a + TWO_PI * round((r0 - a) * INV_2PI)
+            wy = w0 if lo0 <= w0 <= hi0 else wrap_scalar(a, r0, lo0, hi0)
             if wy is not None:
                 cands.append(((wy - r0) ** 2 + (0.0 if have else BACK_PENALTY), wy, -f - u0))
                 if len(cands) == 2 and cands[1][0] < cands[0][0]:  # nearest yaw first (stable)
