@@ -121,8 +121,10 @@ def solve_free_scalar(
     lo1, lo2, lo3 = lo[0], lo[1], lo[2]
     hi1, hi2, hi3 = hi[0], hi[1], hi[2]
     k, lp2, lm2, dn_lo, dn_hi = _per_chain(l1, l2, lo1, hi1, lo2, hi2, elbow)
-    # ``arcs``, ``shoulder_can`` and ``sub_arc`` inline, in their own arithmetic (the same
-    # floats: the tests hold the two equal), sharing the target's distance and 1 / (2 l3 r)
+    # ``arcs``, ``shoulder_can`` and ``sub_arc`` inline, operation for operation (the same
+    # floats; min/max written as the comparisons they make), sharing the target's distance and
+    # 1 / (2 l3 r): three calls and their clamps were ~3 us of a ~40 us solve. The SO-101
+    # reference answers (test_so101_reference) and test_free3_shortcuts hold them to it.
     acos = math.acos
     r = math.hypot(x, y)
     thp = math.atan2(y, x)
