@@ -11,8 +11,10 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
 import typer
 
+from armctl.arm.grasp import check_force, release
 from armctl.bounds import JOG_STEP_DEG
 from armctl.choices import ELBOWS, PATHS
 from armctl.cli.app import (
@@ -29,6 +31,7 @@ from armctl.cli.checks import plot_file
 from armctl.cli.common import MoveProgress, make_arm, plan_report, target_mm
 from armctl.cli.grasp_report import grasp_report, load_report
 from armctl.cli.interactive import check_step, jog_interactive
+from armctl.cli.jog_cartesian import jog_cartesian
 from armctl.cli.move_options import (
     ASSIGNMENTS_ARG,
     DURATION_OPTION,
@@ -43,9 +46,9 @@ from armctl.cli.move_options import (
     parse_assignments,
     parse_opening,
 )
+from armctl.cli.plot import plot_plan
 from armctl.errors import ConfigError, UsageError
-
-# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
+from armctl.plan.model import workspace_problem
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm, MoveResult, Plan
@@ -63,7 +66,6 @@ def _run(st: State, arm: Arm, plan: Plan, plot: Path | None) -> None:
         data["peak_load"] = extra
         text += "\n" + lines
     if plot is not None:
-        from armctl.cli.plot import plot_plan
 
         plot_plan(arm, plan, plot)
         data["plot"] = str(plot)
@@ -94,7 +96,6 @@ def _off_the_plan(arm: Arm, plan: Plan, result: MoveResult) -> tuple[float, str]
     """An arrival more than ``TIP_OFF_MM`` from the planned tip, and why: every joint counted
     as arrived, so it is the small shortfalls adding up along the links, which is what a load
     does (sag: a position-controlled servo holds a torque only with a position error)."""
-    import numpy as np
 
     planned = np.asarray(arm.tip(plan.goal), dtype=float)
     final = np.asarray(arm.tip(result.final), dtype=float)
@@ -173,7 +174,6 @@ def jog(
     if cartesian:
         if joint is not None:
             raise UsageError("jog --cartesian takes no joint", hint="leave the joint out")
-        from armctl.cli.jog_cartesian import jog_cartesian
 
         with make_arm(st) as arm:
             arm.require_calibrated()  # the gate, before the stream writes anything
@@ -227,7 +227,6 @@ def gripper(
         raise UsageError("--force applies to `gripper close` only",
                          hint="opening always releases the force limit")
     if force is not None:
-        from armctl.arm.grasp import check_force
 
         try:
             check_force(force)
@@ -243,7 +242,6 @@ def gripper(
             emit(st, data, text)
             return
         plan = arm.plan_gripper(frac)
-        from armctl.arm.grasp import release
 
         release(arm)  # a grasp's force limit (still set from an earlier run) is lifted first
         _run(st, arm, plan, None)
@@ -254,7 +252,6 @@ def gripper(
 def pose(ctx: typer.Context) -> None:
     """Where the arm is: each joint's angle (deg) read from the servos, and the tip (mm)."""
     st = state(ctx)
-    from armctl.plan.model import workspace_problem
 
     with make_arm(st) as arm:
         q = arm.read_vector()

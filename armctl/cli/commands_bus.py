@@ -20,6 +20,7 @@ from armctl.bus.models import model_by_number
 from armctl.bus.sim.hand import Hand, HandThread
 from armctl.bus.sim.hand_remote import HandServer
 from armctl.bus.sim.pty import PtyServer
+from armctl.calibration.hand import spans
 from armctl.cli.app import app, emit, state, user_errors
 from armctl.cli.bus_tool import (
     NO_BUS_OPTIONS,
@@ -36,8 +37,8 @@ from armctl.errors import (
     UnsupportedError,
     UsageError,
 )
-
-# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
+from armctl.physics.world import attach_configured
+from armctl.plan.model import joint_map
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus, ServoStatus
@@ -200,7 +201,6 @@ def status(
         raise UsageError("--interval and --count apply to --watch only", hint="add --watch")
     bus, names = open_tool_bus(st, tool)
     if st.physics:  # before the port opens: refused unless the bus is simulated
-        from armctl.physics.world import attach_configured
 
         world = attach_configured(resolve_config(st.config), bus)
         world.engage_all()  # the simulated arm holds its pose, as a powered one would
@@ -333,7 +333,6 @@ def _hold_goals(st: State, bus: Bus, targets: list[int], configured: bool) -> di
     present = bus.read_positions(targets)
     if not configured:
         return present
-    from armctl.plan.model import joint_map
 
     cfg = resolve_config(st.config)
     known = [j for j in cfg.joints if j.servo_id in present]
@@ -373,7 +372,6 @@ def sim_bus(
     ids = ", ".join(f"{sid} ({wire.servos[sid].model.name})" for sid in sorted(wire.servos))
     mover = control = None
     if hand:
-        from armctl.calibration.hand import spans
 
         wire.record_trace = False  # served until Ctrl-C: the trace must not grow for hours
         the_hand = Hand(wire, spans(cfg))

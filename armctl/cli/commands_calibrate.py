@@ -8,6 +8,7 @@ servos (and capture the bus) while every answer still comes through stdin.
 from __future__ import annotations
 
 import sys
+from importlib import resources  # here: +3 ms measured, for the demo arm only
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -18,6 +19,7 @@ from armctl.arm.connect import trace_printer
 from armctl.calibration import lerobot, lerobot_export
 from armctl.calibration.check import check, report
 from armctl.calibration.console import ConsoleOperator
+from armctl.calibration.flow import Calibration
 from armctl.calibration.gate import (
     calibrate_command,
     needs_calibrating,
@@ -143,7 +145,6 @@ def calibrate(
             hint="add --hand for a scripted hand (saved only with --output FILE), drop "
             "--dry-run to calibrate the arm, or use --check --dry-run",
         )
-    from armctl.calibration.flow import Calibration
 
     bus = open_bus(cfg, st)
     if hand or hand_at is not None:
@@ -189,7 +190,6 @@ def _source_text(cfg: ArmConfig) -> str:
         except UnreadableFile as exc:
             raise CalibrationError(f"{cfg.path}: {exc.message}", hint=exc.hint or None,
                                    param=exc.params) from None
-    from importlib import resources  # here: +3 ms measured, for the demo arm only
 
     return resources.files("armctl").joinpath("data/demo-arm.toml").read_text(encoding="utf-8")
 

@@ -12,9 +12,11 @@ import threading
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import typer
 
 from armctl.arm.connect import trace_printer
+from armctl.arm.core import Arm
 from armctl.bounds import DATASET_FPS
 from armctl.calibration.gate import require_calibrated
 from armctl.calibration.lerobot_export import lerobot_calibration
@@ -24,6 +26,24 @@ from armctl.cli.pairs import StatusLine, enter_arm, open_pair
 from armctl.cli.playback import play
 from armctl.clock import RealClock
 from armctl.errors import ArmError, ConfigError, UsageError
+from armctl.plan.model import joint_map
+from armctl.record.camera import (
+    ENCODER,
+    check_cameras,
+    list_devices,
+    make_source,
+    open_check,
+    parse_camera,
+    pick_encoder,
+)
+from armctl.record.camera_episode import Camera
+from armctl.record.dataset import DatasetWriter, VideoSpec
+from armctl.record.dataset_read import read_episode
+from armctl.record.lerobot import spec_for
+from armctl.record.session import KeyReader, Session, SessionSettings, cameras_running
+from armctl.record.take import Recording
+from armctl.record.units import UNITS as UNIT_NAMES
+from armctl.record.units import default_units, unit_map
 
 # lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
 
@@ -75,7 +95,6 @@ def refuse_dataset_options(ctx: typer.Context) -> None:
 
 
 def _settings(episodes: int, episode_s: float, reset_s: float, task: str, fps: int) -> Any:
-    from armctl.record.session import SessionSettings
 
     problem = DATASET_FPS.problem(fps)
     if problem:
@@ -94,9 +113,6 @@ def record_dataset(st: State, root: Path, *, leader: Path | None, follower: Path
                    task: str, fps: int, robot_type: str | None, units: str | None,
                    cameras: list[str] | None) -> None:
     """``armctl record DATASET_DIR``; every refusal comes before any port is opened."""
-    from armctl.record.camera import check_cameras, open_check, parse_camera
-    from armctl.record.units import UNITS as UNIT_NAMES
-    from armctl.record.units import default_units
 
     settings = _settings(episodes, episode_s, reset_s, task, fps)
     units = units or default_units(robot_type)
@@ -152,18 +168,12 @@ class Pose:
 
 def _prepare(root: Path, cfg: ArmConfig, settings: Any, robot_type: str | None, units: str,
              args: list[CameraArg], pose: Pose) -> tuple[Any, Any, list[Any]]:
-    from armctl.record.camera import make_source, pick_encoder
-    from armctl.record.camera_episode import Camera
-    from armctl.record.dataset import DatasetWriter, VideoSpec
-    from armctl.record.lerobot import spec_for
-    from armctl.record.units import unit_map
 
     um = unit_map(cfg, robot_type, units)  # type: ignore[arg-type]
     specs: dict[str, Any] = {}
     cams = []
     clock = RealClock()
     if args:
-        from armctl.record.camera import ENCODER
 
         encoder, codec = pick_encoder()
         for a in args:
@@ -194,9 +204,7 @@ def _finish(st: State, session: Any, how: str | None = None) -> None:
 def _teleop(st: State, writer: Any, um: Any, cfg: ArmConfig, settings: Any, cams: list[Any],
             pair: tuple[Any, Any], hz: float | None, dry: bool, threads: bool,
             pose: Pose) -> None:
-    import numpy as np
 
-    from armctl.record.session import KeyReader, Session, cameras_running
     from armctl.teleop.loop import ScriptedHand, Teleop
 
     la, fa = pair
@@ -256,10 +264,7 @@ def _run(st: State, session: Any, run_episode: Any, hold: Any) -> None:
 
 def _by_hand(st: State, writer: Any, um: Any, cfg: ArmConfig, settings: Any,
              cams: list[Any], dry: bool, pose: Pose) -> None:
-    import numpy as np
 
-    from armctl.arm.core import Arm
-    from armctl.record.session import KeyReader, Session, cameras_running
     from armctl.teleop.loop import ScriptedHand
 
     sub = State(config=st.config, dry_run=dry, json=st.json, trace=st.trace)
@@ -308,10 +313,6 @@ def replay_dataset(st: State, root: Path, episode: int, speed: float, plot: Path
     the arm's calibration and LeRobot's formulas (``Units.to_ticks``, values outside LeRobot's
     bounds refused, never clipped), then replayed as a recording is: planned approach, re-timed
     within every joint's limits, checked whole first."""
-    from armctl.plan.model import joint_map
-    from armctl.record.dataset_read import read_episode
-    from armctl.record.take import Recording
-    from armctl.record.units import unit_map
 
     cfg = load_config(st)
     ex, action, times = read_episode(root, episode)
@@ -349,7 +350,6 @@ def _calibration(cfg: ArmConfig) -> Any:
 @user_errors
 def cameras(ctx: typer.Context) -> None:
     """List the V4L2 cameras and the modes they offer (for --camera NAME=DEVICE:WxH@FPS)."""
-    from armctl.record.camera import list_devices
 
     st = state(ctx)
     devices = list_devices()

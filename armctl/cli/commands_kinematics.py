@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import typer
 
 from armctl.arm.connect import dry_run_start
@@ -11,8 +12,14 @@ from armctl.choices import ELBOWS
 from armctl.cli.app import NUMERIC_ARGS, app, choice, emit, state, user_errors
 from armctl.cli.common import load_config, target_mm
 from armctl.errors import UnreachableError, UsageError
-
-# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
+from armctl.plan.model import (
+    ArmModel,
+    build_kinematics,
+    joint_map,
+    kinematic_joint_names,
+    workspace_problem,
+)
+from armctl.plan.planner import Planner
 
 
 @app.command("ik", context_settings=NUMERIC_ARGS)
@@ -32,10 +39,7 @@ def ik_cmd(
     """Joint angles (deg) and servo ticks that put the tip at X Y [--z Z] mm: the goal
     move-to-xy would take from the arm's present pose (read read-only with --port; else the
     pose a dry run assumes). Nothing moves."""
-    import numpy as np
 
-    from armctl.plan.model import ArmModel, workspace_problem
-    from armctl.plan.planner import Planner
 
     st = state(ctx)
     elbow_choice = choice(elbow, ELBOWS, "--elbow")
@@ -94,14 +98,7 @@ def fk_cmd(
     angles: list[float] = typer.Argument(..., help="Joint angles, deg, root to tip (relative)."),
 ) -> None:
     """Where the tip is (mm) for the given joint ANGLES (deg). Nothing moves."""
-    import numpy as np
 
-    from armctl.plan.model import (
-        build_kinematics,
-        joint_map,
-        kinematic_joint_names,
-        workspace_problem,
-    )
 
     st = state(ctx)
     cfg = load_config(st)

@@ -21,6 +21,7 @@ from typer.core import TyperCommand
 
 from armctl import bounds
 from armctl.arm.connect import assumed_start, resolve_config
+from armctl.arm.core import Arm
 from armctl.choices import ELBOWS, PATHS
 from armctl.cli.app import (
     NUMERIC_ARGS,
@@ -61,6 +62,7 @@ from armctl.remote.net import (
     endpoints_from_env,
     open_session,
 )
+from armctl.teleop.mapping import check_calibrated, settings_for
 from armctl.view import require_viser, start_following
 from armctl.view.remote_source import RemoteFollower
 
@@ -420,7 +422,6 @@ def r_view(
     if is_pattern(_name(st)):
         view_row(st, _name(st), host=host, http_port=http_port, no_browser=no_browser)
         return
-    from armctl.arm.core import Arm
 
     if not 0 <= http_port <= 65535:
         raise ConfigError(f"--http-port must be 0..65535, not {http_port}")
@@ -479,9 +480,7 @@ def teleop_remote(st: State, leader_remote: str | None, follower_remote: str | N
     """``armctl teleop --leader-remote A --follower-remote B`` (either side may be local:
     ``--leader``/``--follower`` configs): ``armctl.remote.teleop``."""
 
-    from armctl.arm.core import Arm
     from armctl.remote import teleop as rt
-    from armctl.teleop.mapping import check_calibrated, settings_for
 
     lcfg = resolve_config(leader) if leader is not None else None
     fcfg = resolve_config(follower) if follower is not None else None

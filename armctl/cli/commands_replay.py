@@ -16,8 +16,9 @@ from armctl.cli.commands_dataset import replay_dataset
 from armctl.cli.common import load_config
 from armctl.cli.playback import play
 from armctl.errors import UsageError
-
-# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
+from armctl.record import take as recmod
+from armctl.record.lerobot import export
+from armctl.record.units import UNITS, default_units
 
 #: replay's pace factor (--speed) and a dataset's frame rate (--fps), as the library checks them
 SPEED_FACTOR = REPLAY_SPEED
@@ -43,7 +44,6 @@ def replay(
     """Play a recording back: a planned approach to its first pose, then the recording,
     re-timed within every joint's limits and checked whole before the first byte."""
     st = state(ctx)
-    from armctl.record import take as recmod
 
     if file.is_dir() or episode is not None:
         if episode is None:
@@ -79,8 +79,6 @@ def export_lerobot(
     """Write takes as a LeRobot v3.0 dataset, in LeRobot's units from the arm's calibration
     (--config), for training a LeRobot policy. Needs pyarrow: pip install 'armctl[lerobot]'."""
     st = state(ctx)
-    from armctl.record.lerobot import export
-    from armctl.record.units import UNITS, default_units
 
     units = units or default_units(robot_type)
     if len(files) < 2:

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from armctl.arm.connect import trace_printer
+from armctl.arm.core import Arm
 from armctl.bounds import CONTROL_HZ, LEADER_TIMEOUT_MS, SESSION_S
 from armctl.calibration.gate import require_calibrated
 from armctl.cli.app import State, app, emit, state, user_errors
@@ -23,6 +24,9 @@ from armctl.cli.common import announce, load_config
 from armctl.cli.pairs import StatusLine, enter_arm, open_pair
 from armctl.clock import RealClock
 from armctl.errors import ArmError, ConfigError, UsageError
+from armctl.plan.model import joint_map
+from armctl.record.recorder import Recorder
+from armctl.record.take import LEADER_PREFIX, columns
 
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
@@ -92,8 +96,6 @@ def _session(
     timeout_ms: float | None, out: Path | None, threads: bool = False,
     overwrite: bool = False,
 ) -> None:
-    from armctl.record.recorder import Recorder
-    from armctl.record.take import LEADER_PREFIX, columns
 
     dry = dry or st.dry_run
     la, fa = open_pair(st, leader, follower, leader_port, follower_port, dry)
@@ -292,9 +294,6 @@ def record(
 
 def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | None,
                     dry: bool, overwrite: bool = False) -> None:
-    from armctl.plan.model import joint_map
-    from armctl.record.recorder import Recorder
-    from armctl.record.take import columns
 
     problem = None if seconds is None else SESSION_S.problem(seconds)
     if problem:  # as --seconds' own check: for a caller that did not parse a command line
@@ -322,7 +321,6 @@ def _record_by_hand(st: State, file: Path, hz: float | None, seconds: float | No
 
 def _record_arm(st: State, cfg: ArmConfig, rec: Recorder, names: list[str], rate: float,
                 seconds: float | None, dry: bool) -> None:
-    from armctl.arm.core import Arm
     from armctl.teleop.loop import ScriptedHand
 
     sub = State(config=st.config, dry_run=dry, json=st.json, trace=st.trace)

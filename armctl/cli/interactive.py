@@ -16,6 +16,8 @@ import typer
 
 from armctl.errors import ArmError, ConfigError, JointLimitError
 
+# lazy imports: termios and tty exist on POSIX only (imported past the isatty check)
+
 if TYPE_CHECKING:
     from armctl.arm.core import Arm
 

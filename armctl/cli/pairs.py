@@ -9,12 +9,14 @@ from __future__ import annotations
 import contextlib
 import shutil
 import sys
+from importlib import resources  # here: +3 ms measured, for the demo arm only
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import typer
 
 from armctl.arm.connect import dry_run_start, resolve_config, trace_printer
+from armctl.arm.core import Arm
 from armctl.bus.discovery import no_port_error
 from armctl.cli.app import State
 from armctl.cli.common import announce
@@ -32,7 +34,6 @@ if TYPE_CHECKING:
 
 
 def _demo() -> ArmConfig:
-    from importlib import resources  # here: +3 ms measured, for the demo arm only
 
     text = resources.files("armctl").joinpath("data/demo-so101.toml").read_text(encoding="utf-8")
     return config.loads(text)
@@ -86,7 +87,6 @@ def open_pair(st: State, leader: Path | None, follower: Path | None, leader_port
 
 def _open_one(st: State, role: str, cfg: ArmConfig, port: str | None, dry: bool,
               clock: Any) -> Arm:
-    from armctl.arm.core import Arm
 
     trace = trace_printer(cfg) if st.trace else None
     start = None

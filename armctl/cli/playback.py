@@ -12,13 +12,12 @@ import typer
 
 from armctl.cli.app import emit
 from armctl.cli.common import MoveProgress, make_arm
-
-# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
+from armctl.cli.plot import plot_plan
+from armctl.record import replay as replaymod
 
 
 def play(st: Any, rec: Any, label: str, speed: float, plot: Path | None) -> None:
     """Replay ``rec`` (an ``armctl.record.take.Recording``) on the arm of the global options."""
-    from armctl.record import replay as replaymod
 
     with make_arm(st) as arm:
         arm.require_calibrated()
@@ -35,7 +34,6 @@ def play(st: Any, rec: Any, label: str, speed: float, plot: Path | None) -> None
                 f"({rp.replay.path.steps - 1} steps; recorded pace {rp.recorded_seconds:.2f} s"
                 + (", slowed where it was faster than the limits)" if rp.slowed else ")"))
         if plot is not None:
-            from armctl.cli.plot import plot_plan
 
             plot_plan(arm, rp.replay, plot)
             data["plot"] = str(plot)

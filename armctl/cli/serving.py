@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import typer
 
 from armctl.arm.connect import assumed_start
+from armctl.arm.core import Arm
 from armctl.cli.app import State
 from armctl.cli.common import load_config
 from armctl.clock import RealClock
@@ -22,11 +23,10 @@ from armctl.remote.net import endpoints_from_env, open_session
 from armctl.telemetry import TelemetryError
 from armctl.view import require_viser
 from armctl.view.opener import remove_opener, write_opener
-
-# lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)
+from armctl.view.row import ServedRow
+from armctl.view.row_page import RowServer
 
 if TYPE_CHECKING:
-    from armctl.view.row_page import RowServer
     from armctl.view.server import ViewServer
 
 
@@ -60,9 +60,6 @@ def serve_page(url: str, no_browser: bool) -> None:
 def view_row(st: State, pattern: str, *, host: str, http_port: int, no_browser: bool) -> None:
     """``armctl --remote 'lab/*' view``: the served arms matching ``pattern``, side by side on
     one page, each drawn with ``--config`` (``armctl.view.row``)."""
-    from armctl.arm.core import Arm
-    from armctl.view.row import ServedRow
-    from armctl.view.row_page import RowServer
 
     if not 0 <= http_port <= 65535:
         raise ConfigError(f"--http-port must be 0..65535, not {http_port}")

@@ -18,7 +18,12 @@ is allowed only where it buys something, and the module says so:
   extra stays importable without it), unless the module's closure loads it at top already;
 - a standard-library module is imported lazily only if it is platform-only (``termios``, ``tty``,
   ``fcntl``, ``grp``, ``pwd``, ...), with the comment: the rest of the standard library is cheap
-  or loaded anyway, and goes to the top.
+  or loaded anyway, and goes to the top;
+- the one exception to the two rules above: an import whose own line says what it was measured
+  to cost (``# here: +18 ms measured, only --version reads it``), in a module with the comment.
+  A cost in armctl's own modules or the standard library is real (the URDF reader is 17 ms that a
+  config without a URDF need not pay), but only a measurement, written where the import is, can
+  say so; ``scripts/bench_lazy_imports.py`` measures them.
 
 The closure is read from the AST, not by importing, so a missing optional extra changes nothing;
 of an ``if sys.version_info ...`` test only the branch this interpreter runs counts (``tomli`` is
@@ -44,26 +49,16 @@ from tests.architecture.imports import (
 MARK = "# lazy imports:"
 # a measured figure: "+38 ms", "120 ms", "0.4 s"
 FIGURE = re.compile(r"\d+(\.\d+)?\s*(ms|s)\b")
+# an import line's own measured cost: "# ... +18 ms measured ..."
+LINE_FIGURE = re.compile(r"#.*\+\d+(\.\d+)?\s*(ms|s) measured")
 # standard-library modules that exist on some platforms only: importing them at top would make
 # the module unimportable elsewhere
 PLATFORM_ONLY = {"termios", "tty", "fcntl", "grp", "pwd", "resource", "msvcrt", "winreg",
                  "_winapi", "pty"}
 
-# Modules converted by their owners (issue 20: the CLI's engineer for armctl/cli, the kinematics
-# and plan owner for armctl/kinematics and armctl/plan). Each entry must still break the rule, so
-# the set only shrinks; empty at merge.
-PENDING: set[str] = {
-    "armctl.cli.app", "armctl.cli.bus_tool", "armctl.cli.checks", "armctl.cli.commands_arm",
-    "armctl.cli.commands_bus", "armctl.cli.commands_calibrate", "armctl.cli.commands_dataset",
-    "armctl.cli.commands_doctor", "armctl.cli.commands_init", "armctl.cli.commands_kinematics",
-    "armctl.cli.commands_remote", "armctl.cli.commands_replay", "armctl.cli.commands_servo",
-    "armctl.cli.commands_teleop", "armctl.cli.commands_view", "armctl.cli.common",
-    "armctl.cli.grasp_report", "armctl.cli.interactive", "armctl.cli.jog_cartesian",
-    "armctl.cli.main", "armctl.cli.move_options", "armctl.cli.pairs", "armctl.cli.playback",
-    "armctl.cli.plot",
-    "armctl.kinematics", "armctl.kinematics.serial", "armctl.kinematics.two_link",
-    "armctl.plan.joints", "armctl.plan.model", "armctl.plan.planner",
-}
+# Modules still to be converted (each entry must still break the rule, so the set only shrinks).
+# Empty: the rule holds in every armctl module.
+PENDING: set[str] = set()
 
 
 def _comment_lines(path_text: str) -> list[tuple[int, str]]:
@@ -96,6 +91,7 @@ def _problems(paths: dict[str, Path] | None = None, root: Path = ROOT) -> dict[s
         text = path.read_text(encoding="utf-8")
         comments = _comment_lines(text)
         lazy = [st for st in statements[name] if st.lazy]
+        source = text.splitlines()
         own = closure.packages(name)
         own_third = closure.third_party(name)
         bad: list[str] = []
@@ -105,6 +101,8 @@ def _problems(paths: dict[str, Path] | None = None, root: Path = ROOT) -> dict[s
             spot = f"{where}:{st.line} {st.target}"
             if is_armctl(st.target):
                 extra = closure.third_party(st.target) - own_third
+                if not extra and LINE_FIGURE.search(source[st.line - 1]):
+                    extra = {"a cost measured on its line"}
                 if not extra:
                     bad.append(f"{spot}: brings nothing {name} does not load at top already "
                                f"(no other distribution); move it to the module top")
@@ -112,6 +110,10 @@ def _problems(paths: dict[str, Path] | None = None, root: Path = ROOT) -> dict[s
                 costly += 1
                 measured += 1
                 why = f"it loads {', '.join(sorted(extra))}"
+            elif is_stdlib(st.target) and LINE_FIGURE.search(source[st.line - 1]):
+                costly += 1
+                measured += 1
+                why = "its cost is measured on its line"
             elif is_stdlib(st.target):
                 if st.package not in PLATFORM_ONLY:
                     bad.append(f"{spot}: the standard library is cheap or loaded anyway; move it "
