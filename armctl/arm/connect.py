@@ -32,10 +32,11 @@ from armctl.bus.readonly import ReadOnlyBus
 from armctl.bus.settings import build_bus
 from armctl.bus.tap import PacketPrinter
 from armctl.clock import VirtualClock
-from armctl.config import loader as config
 from armctl.config import locate
 from armctl.errors import ArmError, BusError, ConfigError, PortUnavailableError
-from armctl.plan.model import joint_map
+
+# lazy imports: the config reader and the joint map load numpy (+100 ms measured); a bus tool
+# (scan, ping, status) that reads no config must not pay it
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus
@@ -48,6 +49,10 @@ def resolve_config(path: Path | str | None) -> ArmConfig:
     name found in the user's config directory or the packaged templates
     (``armctl.config.locate.find``), which is said on stderr so the file used is never a
     guess."""
+
+    from armctl.config import (
+        loader as config,  # here: +100 ms measured (numpy: bus tools need none)
+    )
 
     if path is None:
         return config.builtin_demo()
@@ -114,6 +119,8 @@ def assumed_start(cfg: ArmConfig) -> StartPose:
     """The config's rest pose (clamped into each joint's range), else zero, in ticks. The
     built-in demo arm starts where the last run left it (``armctl.arm.demo_state``), if it can."""
 
+    from armctl.plan.model import joint_map  # here: +100 ms measured (numpy: bus tools need none)
+
     jm = joint_map(cfg.joints)
     if cfg.builtin:
         last = demo_state.remembered(cfg, jm)
@@ -162,6 +169,8 @@ def read_start(
         ticks = ro.read_positions(ids)
         offsets = {j.servo_id: ro.read(j.servo_id, "homing_offset") for j in cfg.joints
                    if "homing_offset" in model_by_name(j.model).registers}
+    from armctl.plan.model import joint_map  # here: +100 ms measured (numpy: bus tools need none)
+
     q = joint_map(cfg.joints).angles_from_dict(ticks)
     angles = {j.name: float(v) for j, v in zip(cfg.joints, q, strict=True)}
     return StartPose("port", {sid: int(ticks[sid]) for sid in ids}, angles, offsets,

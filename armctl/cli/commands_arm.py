@@ -66,7 +66,6 @@ def _run(st: State, arm: Arm, plan: Plan, plot: Path | None) -> None:
         data["peak_load"] = extra
         text += "\n" + lines
     if plot is not None:
-
         plot_plan(arm, plan, plot)
         data["plot"] = str(plot)
         text += f"\n  plot written to {plot}"
@@ -227,7 +226,6 @@ def gripper(
         raise UsageError("--force applies to `gripper close` only",
                          hint="opening always releases the force limit")
     if force is not None:
-
         try:
             check_force(force)
         except ConfigError as exc:

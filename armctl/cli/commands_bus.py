@@ -20,7 +20,6 @@ from armctl.bus.models import model_by_number
 from armctl.bus.sim.hand import Hand, HandThread
 from armctl.bus.sim.hand_remote import HandServer
 from armctl.bus.sim.pty import PtyServer
-from armctl.calibration.hand import spans
 from armctl.cli.app import app, emit, state, user_errors
 from armctl.cli.bus_tool import (
     NO_BUS_OPTIONS,
@@ -37,8 +36,9 @@ from armctl.errors import (
     UnsupportedError,
     UsageError,
 )
-from armctl.physics.world import attach_configured
-from armctl.plan.model import joint_map
+
+# lazy imports: the physics, the joint map and the scripted hand's spans load numpy (+100 ms
+# measured), which scan, ping, status and torque without a config do not need
 
 if TYPE_CHECKING:
     from armctl.bus.base import Bus, ServoStatus
@@ -201,6 +201,9 @@ def status(
         raise UsageError("--interval and --count apply to --watch only", hint="add --watch")
     bus, names = open_tool_bus(st, tool)
     if st.physics:  # before the port opens: refused unless the bus is simulated
+        from armctl.physics.world import (
+            attach_configured,  # here: +100 ms measured (numpy: bus tools need none)
+        )
 
         world = attach_configured(resolve_config(st.config), bus)
         world.engage_all()  # the simulated arm holds its pose, as a powered one would
@@ -338,6 +341,8 @@ def _hold_goals(st: State, bus: Bus, targets: list[int], configured: bool) -> di
     known = [j for j in cfg.joints if j.servo_id in present]
     if not known:
         return present
+    from armctl.plan.model import joint_map  # here: +100 ms measured (numpy: bus tools need none)
+
     jm = joint_map(known)
     hold = dict(present)
     hold.update(jm.hold_ticks(jm.angles_from_dict(present)))
@@ -372,8 +377,11 @@ def sim_bus(
     ids = ", ".join(f"{sid} ({wire.servos[sid].model.name})" for sid in sorted(wire.servos))
     mover = control = None
     if hand:
-
         wire.record_trace = False  # served until Ctrl-C: the trace must not grow for hours
+        from armctl.calibration.hand import (
+            spans,  # here: +100 ms measured (numpy: bus tools need none)
+        )
+
         the_hand = Hand(wire, spans(cfg))
         control = HandServer(the_hand)
         mover = HandThread(the_hand, pause=control.pause)

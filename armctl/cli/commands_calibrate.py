@@ -104,7 +104,6 @@ def calibrate(
         _check(cfg, st)
         return
     if export_lerobot is not None:  # reads the config only: no bus, no question
-
         require_calibrated(cfg, "LeRobot would get its nominal values",
                            allowed=st.allow_uncalibrated, port=st.port)
         written = lerobot_export.write(cfg, export_lerobot)

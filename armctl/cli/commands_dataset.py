@@ -95,7 +95,6 @@ def refuse_dataset_options(ctx: typer.Context) -> None:
 
 
 def _settings(episodes: int, episode_s: float, reset_s: float, task: str, fps: int) -> Any:
-
     problem = DATASET_FPS.problem(fps)
     if problem:
         raise UsageError(f"--fps {problem}")
@@ -124,7 +123,6 @@ def record_dataset(st: State, root: Path, *, leader: Path | None, follower: Path
     teleop = leader is not None or follower is not None or (dry and st.config is None)
     pair = None
     if teleop:  # the arms are made here (their configs checked), their ports opened later
-
         pair = open_pair(st, leader, follower, leader_port, follower_port, dry)
         cfg = pair[1].config
     else:
@@ -174,7 +172,6 @@ def _prepare(root: Path, cfg: ArmConfig, settings: Any, robot_type: str | None, 
     cams = []
     clock = RealClock()
     if args:
-
         encoder, codec = pick_encoder()
         for a in args:
             enc = {k: v for k, v in ENCODER.items() if encoder == "libsvtav1" or k != "preset"}

@@ -126,7 +126,6 @@ def _run_session(st: State, la: Arm, fa: Arm, seconds: float | None, dry: bool,
             fa.bus.sim.record_trace = False  # an endless dry run must not grow a trace
         on_sample = None
         if rec is not None:
-
             def on_sample(t: float, ql: Any, qf: Any) -> None:
                 assert rec is not None
                 rec.add(t, [math.degrees(v) for v in qf] + [math.degrees(v) for v in ql])
@@ -219,7 +218,6 @@ def teleop(
     """The follower arm mirrors the leader arm (moved by hand), joint by joint, within the
     follower's limits; held at a range edge where the leader goes beyond it."""
     if leader_remote or follower_remote:  # across processes or hosts: docs/remote.md
-
         teleop_remote(state(ctx), leader_remote, follower_remote, leader=leader,
                       follower=follower, leader_port=leader_port, follower_port=follower_port,
                       hz=hz, seconds=seconds, dry_run=dry_run,
@@ -285,7 +283,6 @@ def record(
     given = [o for o, v in (("--leader-port", leader_port), ("--follower-port", follower_port),
                             ("--threads", threads)) if v]
     if given:  # not silently ignored: the user meant something by it
-
         raise UsageError(f"{given[0]} applies to a teleop recording only",
                          hint="add --leader and --follower, or use --config (and --port) to "
                               "record one arm by hand")

@@ -13,12 +13,12 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from armctl.arm.connect import dry_run_start, resolve_config, trace_printer
-from armctl.arm.core import Arm
 from armctl.calibration.gate import calibrate_command, needs_calibrating
 from armctl.cli.app import State
 from armctl.errors import ConfigError, UsageError
-from armctl.physics.world import attach_configured
-from armctl.plan.model import pose_numbers
+
+# lazy imports: the arm and the plan load numpy (+100 ms measured), which the bus tools that
+# share these helpers (scan, ping, status) do not need
 
 if TYPE_CHECKING:
     import numpy as np
@@ -46,7 +46,6 @@ def announce(cfg: ArmConfig, st: State) -> None:
                    err=True)
 
     if needs_calibrating(cfg) and not (st.dry_run or cfg.bus.backend == "sim"):
-
         typer.echo(
             f"armctl: warning: {cfg.name} is marked as needing calibration "
             f"(run {calibrate_command(cfg, st.port)})",
@@ -58,6 +57,8 @@ def make_arm(st: State, *, clock: Clock | None = None) -> Arm:
     """The arm of the global options. A dry run first reads the real arm's pose (read-only)
     when there is a port, and says where its simulation starts (``StartPose.describe``).
     ``clock``: the view runs a simulated arm in real time."""
+    from armctl.arm.core import Arm  # here: +100 ms measured (numpy: bus tools need none)
+    from armctl.physics.world import attach_configured
 
     cfg = load_config(st)
     if st.physics and not (st.dry_run or cfg.bus.backend == "sim"):
@@ -73,7 +74,6 @@ def make_arm(st: State, *, clock: Clock | None = None) -> Arm:
                           clock=clock)
     arm.allow_uncalibrated = st.allow_uncalibrated  # the calibration gate (Arm.require_calibrated)
     if st.physics:
-
         arm.physics = attach_configured(cfg, arm.bus)
     return arm
 
@@ -103,6 +103,10 @@ def deg(values: Sequence[float]) -> list[float]:
 def posture(cfg: ArmConfig, q: Sequence[float] | np.ndarray) -> dict[str, Any]:
     """The arm's posture for joint vector ``q``: the elbow's side (the second planar joint:
     negative is "up", as ``--elbow`` counts it) and, with three planar joints, the tool pitch."""
+
+    from armctl.plan.model import (
+        pose_numbers,  # here: +100 ms measured (numpy: bus tools need none)
+    )
 
     e, pitch = pose_numbers(cfg, q)
     out: dict[str, Any] = {}

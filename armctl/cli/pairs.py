@@ -34,7 +34,6 @@ if TYPE_CHECKING:
 
 
 def _demo() -> ArmConfig:
-
     text = resources.files("armctl").joinpath("data/demo-so101.toml").read_text(encoding="utf-8")
     return config.loads(text)
 

@@ -34,7 +34,6 @@ def play(st: Any, rec: Any, label: str, speed: float, plot: Path | None) -> None
                 f"({rp.replay.path.steps - 1} steps; recorded pace {rp.recorded_seconds:.2f} s"
                 + (", slowed where it was faster than the limits)" if rp.slowed else ")"))
         if plot is not None:
-
             plot_plan(arm, rp.replay, plot)
             data["plot"] = str(plot)
             text += f"\n  plot written to {plot}"
