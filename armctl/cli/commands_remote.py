@@ -187,7 +187,7 @@ def list_arms(
                     with_info = p.decode_json(bytes(r.ok.payload.to_bytes()), "info")
                     info = with_info.get("result") or {}
                     row.update(arm=info.get("arm"), kind=info.get("kind"),
-                               simulated=info.get("simulated"))
+                               geometry=info.get("geometry"), simulated=info.get("simulated"))
             rows.append(row)
         deadline = time.monotonic() + timeout  # a state of each, published at its control rate
         while any(n not in states for n in names) and time.monotonic() < deadline:
@@ -207,7 +207,9 @@ def list_arms(
     def line(r: dict[str, Any]) -> str:
         tip = "" if r["tip_mm"] is None else f" tip ({', '.join(map(str, r['tip_mm']))}) mm"
         who = f" controlled by {r['controlled_by']}" if r["controlled_by"] else " free"
-        return (f"{r['name']:<24} {r.get('arm') or '?':<10} {r.get('kind') or '':<7}"
+        # a URDF chain is a 3-D ("yaw") arm too: say where its geometry comes from instead
+        shape = r.get("geometry") if r.get("geometry") not in (None, "segments") else r.get("kind")
+        return (f"{r['name']:<24} {r.get('arm') or '?':<10} {shape or '':<12}"
                 f"{' simulated' if r.get('simulated') else ''}{tip}{who}"
                 f"{' moving' if r['moving'] else ''}")
 

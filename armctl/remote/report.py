@@ -23,6 +23,8 @@ def info(arm: Arm, name: str, *, hold_after: float, lease_ttl: float,
     grip = cfg.gripper
     return {
         "protocol": p.PROTOCOL, "name": name, "arm": cfg.name, "kind": cfg.kind,
+        # where the geometry comes from: the arm's URDF (its file name), else the config's segments
+        "geometry": cfg.geometry.urdf.name if cfg.geometry is not None else "segments",
         "names": list(arm.names), "dims": arm.dims, "simulated": arm.simulated,
         "needs_calibration": cfg.needs_calibration,
         "ranges_deg": {n: [math.degrees(lo), math.degrees(hi)] for n, lo, hi in

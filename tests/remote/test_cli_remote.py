@@ -82,6 +82,10 @@ def test_list_shows_the_served_arm(served_cli: str) -> None:
     assert [a["name"] for a in rows] == ["lab/arm1"]
     assert rows[0]["arm"] == "so101" and rows[0]["simulated"] is True
     assert rows[0]["controlled_by"] is None and len(rows[0]["tip_mm"]) == 3
+    # the SO-101's geometry is its URDF chain, and the listing says so rather than "yaw"
+    assert rows[0]["geometry"] == "armctl:so101.urdf" and rows[0]["kind"] == "yaw"
+    text = armctl("list", endpoint=served_cli).stdout
+    assert "lab/arm1" in text and "so101.urdf" in text and " yaw " not in text
 
 
 def test_no_server_is_a_clear_error() -> None:
