@@ -96,7 +96,14 @@ class Page:
     external: list[str] = field(default_factory=list)
 
 
-def open_page(browser: Any, url: str, size: tuple[int, int] = (1024, 700)) -> Page:
+#: The page's size. Chromium paints the 3-D scene in software here, and the view repaints on
+#: every 10 Hz pose update: at 1024x700 a keyboard press on a slider took 0.5-1 s to be taken
+#: (the renderer busy painting), at 800x560 (0.62 the pixels, still above the GUI's narrow
+#: "mobile" layout, Mantine's xs = 576 px) about half that.
+PAGE_SIZE = (800, 560)
+
+
+def open_page(browser: Any, url: str, size: tuple[int, int] = PAGE_SIZE) -> Page:
     """A fresh page on ``url`` that may talk only to the view's own server."""
     page = browser.new_page(viewport={"width": size[0], "height": size[1]})
     out = Page(page)

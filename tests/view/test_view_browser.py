@@ -12,7 +12,16 @@ from typing import Any
 import numpy as np
 import pytest
 
-from tests.support.view import START_DEG, Page, Served, needs_browser, open_page, serve, shutdown
+from tests.support.view import (
+    PAGE_SIZE,
+    START_DEG,
+    Page,
+    Served,
+    needs_browser,
+    open_page,
+    serve,
+    shutdown,
+)
 
 pytestmark = needs_browser
 
@@ -61,6 +70,12 @@ def drawn_points(s: Served) -> np.ndarray:
     return np.vstack([seg[:, 0], seg[-1:, 1]])
 
 
+#: How far the slider test turns the pan, in the slider's 0.5 deg steps: 3 deg is 6 key presses
+#: (each waits for a renderer busy painting in software), six times the 0.5 deg the plan's
+#: check allows either side, and far enough for the drawn arm to move visibly.
+NUDGE_DEG = 3.0
+
+
 def nudge_slider(page: Any, index: int, presses: int) -> None:
     """Turn a joint's slider by keyboard, as a user can: ``presses`` steps of 0.5 deg."""
     page.get_by_role("slider").nth(index).focus()
@@ -88,9 +103,9 @@ def test_page_loads_offline_and_shows_the_servos_pose(live: tuple[Served, Page])
 def test_moving_a_slider_plans_without_writing_a_goal(live: tuple[Served, Page]) -> None:
     served, p = live
     served.wire.clear_trace()
-    nudge_slider(p.page, 0, 20)  # shoulder_pan: +10 deg in 0.5 deg steps
+    nudge_slider(p.page, 0, int(NUDGE_DEG / 0.5))  # shoulder_pan: +3 deg in 0.5 deg steps
     shows(p.page, "press Move")
-    wait_for(lambda: _planned_pan(served) == pytest.approx(START_DEG["shoulder_pan"] + 10,
+    wait_for(lambda: _planned_pan(served) == pytest.approx(START_DEG["shoulder_pan"] + NUDGE_DEG,
                                                            abs=0.6),
              what="the plan to reach the slider's angle")
     assert served.server.path.visible  # the path is drawn
@@ -120,7 +135,7 @@ def test_move_writes_the_goal_and_the_drawn_arm_follows(live: tuple[Served, Page
     goals = served.wire.goal_writes()
     assert goals, "Move wrote no goal"
     assert goals[-1][1] == plan.goal_ticks
-    target = START_DEG["shoulder_pan"] + 10
+    target = START_DEG["shoulder_pan"] + NUDGE_DEG
     wait_for(lambda: f"{target:.1f}" in joint_row(p.page, "shoulder_pan"),
              what="the page's table at the new angle")
     present = served.arm.read_vector()
@@ -286,7 +301,7 @@ def test_on_loopback_the_opened_file_gives_the_controls_and_a_bare_page_looks(
     finally:
         bare.page.close()
     opener = write_opener(served.server.url)
-    page = browser.new_page(viewport={"width": 1024, "height": 700})
+    page = browser.new_page(viewport={"width": PAGE_SIZE[0], "height": PAGE_SIZE[1]})
     try:
         assert opener.stat().st_mode & 0o777 == 0o600
         page.goto(opener.as_uri())
