@@ -50,9 +50,27 @@ def wait_until(pred: Any, timeout: float = 30.0) -> bool:
     return False
 
 
+def answer_storage(ws: Any, message: dict[str, Any]) -> bool:
+    """Answer the server's localStorage read as a fresh browser's page does (nothing kept);
+    True if ``message`` was that request. The view asks every page without the token in its
+    URL which token its browser kept, and waits up to ``armctl.view.door.STORAGE_WAIT_S``
+    (20 s) for the answer before giving it the Token field: a client that never answers
+    made each test reading that field wait the whole 20 s."""
+    import msgspec
+    from viser import _messages
+
+    if message.get("type") != _messages.LocalStorageGetItemRequestMessage.__name__:
+        return False
+    ws.send(msgspec.msgpack.encode(_messages.LocalStorageGetItemResponseMessage(
+        value=None, error=None, request_uuid=str(message["request_uuid"])
+    ).as_serializable_dict()))
+    return True
+
+
 def gui_labels(ws: Any, wanted: str, timeout: float = 30.0) -> dict[str, str]:
     """{label: uuid} of the GUI elements the server sent this connection, read until one
-    labelled ``wanted`` came (viser's frames: two little-endian lengths, zstd'd msgpack)."""
+    labelled ``wanted`` came (viser's frames: two little-endian lengths, zstd'd msgpack);
+    the server's localStorage read is answered on the way (``answer_storage``)."""
     import msgspec
     import zstandard
 
@@ -68,6 +86,8 @@ def gui_labels(ws: Any, wanted: str, timeout: float = 30.0) -> dict[str, str]:
         inner = msgspec.msgpack.decode(unzip.decompress(raw[16:16 + packed],
                                                         max_output_size=size))
         for m in inner["messages"]:
+            if answer_storage(ws, m):
+                continue
             props = m.get("props")
             if isinstance(props, dict) and isinstance(props.get("label"), str):
                 out[props["label"]] = str(m.get("uuid"))
