@@ -18,19 +18,16 @@ import pytest
 from hypothesis import HealthCheck, settings
 
 # --- compiled bytecode (issue 22) -----------------------------------------------------------------
-#: Where the suite keeps compiled bytecode when the environment asks for none to be written
-#: (``PYTHONDONTWRITEBYTECODE``, set on the shared machines). Without any, every xdist worker
-#: compiled every test module again (pytest's assertion rewriting: 9 of a worker's 12 s of
-#: start-up) and every ``python -m armctl`` a test starts compiled armctl again (0.4 s against
-#: 0.25 s for ``--help``). Kept under ``.pytest_cache`` (git-ignored), so the source tree and the
-#: shared virtualenv stay as clean as the variable wanted; a ``PYTHONPYCACHEPREFIX`` of your own
-#: is left alone.
-PYCACHE = Path(__file__).resolve().parents[1] / ".pytest_cache" / "pycache"
-if sys.dont_write_bytecode and not sys.pycache_prefix:
-    sys.pycache_prefix = str(PYCACHE)
+# The shared machines set PYTHONDONTWRITEBYTECODE. Without bytecode kept, every xdist worker
+# compiled every test module again (pytest's assertion rewriting: 9 of a worker's 12 s of
+# start-up) and every ``python -m armctl`` a test starts compiled armctl again (0.4 s against
+# 0.25 s for ``--help``). So the suite writes it, where Python does by default: ``__pycache__``
+# beside the sources (git-ignored). Not under a PYTHONPYCACHEPREFIX of ours: with a prefix,
+# Python ignores the virtualenvs' own compiled files, and the commands started with another
+# interpreter (the LeRobot one: torch) compiled all of theirs again on a first run.
+if sys.dont_write_bytecode:
     sys.dont_write_bytecode = False
     os.environ.pop("PYTHONDONTWRITEBYTECODE", None)  # the commands the tests start, too
-    os.environ["PYTHONPYCACHEPREFIX"] = str(PYCACHE)
 
 settings.register_profile(
     "ci",
