@@ -8,6 +8,8 @@ from __future__ import annotations
 import json
 import os
 import subprocess
+import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -25,13 +27,74 @@ pytestmark = pytest.mark.skipif(not Path(LEROBOT).exists(),
 runner = CliRunner()
 
 
-def lerobot(code: str) -> str:
-    p = subprocess.run([LEROBOT, "-c", code], capture_output=True, text=True, timeout=600)
-    assert p.returncode == 0, p.stderr[-3000:]
-    return p.stdout
+#: The LeRobot interpreter's loop: each line in is a snippet (JSON), run in a namespace of its
+#: own; its answer is a line "@said {...}": what it printed, or its traceback (other lines, a
+#: library writing to the file descriptor itself, are passed over).
+SNIPPETS = r"""
+import contextlib, io, json, sys, traceback
+for line in sys.stdin:
+    out = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out):
+            exec(compile(json.loads(line), "<test>", "exec"), {"__name__": "__main__"})
+        said = {"ok": True, "out": out.getvalue()}
+    except BaseException:
+        said = {"ok": False, "out": out.getvalue() + traceback.format_exc()}
+    sys.__stdout__.write("@said " + json.dumps(said) + "\n")
+    sys.__stdout__.flush()
+"""
 
 
-def test_lerobot_loads_a_recorded_dataset(tmp_path: Path) -> None:
+class LeRobot:
+    """One interpreter with LeRobot for the file's tests: importing it (torch, its datasets,
+    its motor buses) took 7-10 s a test on two loaded cores, for the few milliseconds the
+    test's own lines take. Each snippet still runs in a fresh namespace."""
+
+    def __init__(self, log: Path) -> None:
+        self._log = log.open("w")
+        self.proc = subprocess.Popen([LEROBOT, "-c", SNIPPETS], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, stderr=self._log, text=True)
+
+    def run(self, code: str, timeout: float = 600.0) -> str:
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self.proc.stdin.write(json.dumps(code) + "\n")
+        self.proc.stdin.flush()
+        timer = threading.Timer(timeout, self.proc.kill)  # a hung LeRobot fails the test
+        timer.start()
+        try:
+            line = self.proc.stdout.readline()
+            while line and not line.startswith("@said "):
+                line = self.proc.stdout.readline()
+        finally:
+            timer.cancel()
+        assert line, f"the LeRobot interpreter ended: {self._log.name}"
+        said = json.loads(line[len("@said "):])
+        assert said["ok"], said["out"][-3000:]
+        return str(said["out"])
+
+    def close(self) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.close()
+        try:
+            self.proc.wait(30)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self._log.close()
+
+
+@pytest.fixture(scope="module")
+def lerobot(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[[str], str]]:
+    """``lerobot(code)``: run ``code`` with LeRobot; what it printed."""
+    interpreter = LeRobot(tmp_path_factory.mktemp("lerobot") / "stderr.txt")
+    try:
+        yield interpreter.run
+    finally:
+        interpreter.close()
+
+
+def test_lerobot_loads_a_recorded_dataset(tmp_path: Path, lerobot: Callable[[str], str]
+                                          ) -> None:
     root = tmp_path / "ds"
     r = runner.invoke(app, ["record", str(root), "--dry-run", "--episodes", "2",
                             "--episode-s", "1", "--reset-s", "0.1", "--robot-type",
@@ -53,7 +116,8 @@ print(json.dumps({{"episodes": d.num_episodes, "frames": d.num_frames,
     assert got["image"] == [3, 48, 64] and got["episode"] == 1
 
 
-def test_lerobots_own_normalize_agrees(tmp_path: Path) -> None:
+def test_lerobots_own_normalize_agrees(tmp_path: Path, lerobot: Callable[[str], str]
+                                       ) -> None:
     text = (ROOT / "config" / "so101.toml").read_text().replace(
         "needs_calibration = true", "needs_calibration = false")
     text = text.replace("direction = 1", "direction = -1", 2)  # two reversed joints
@@ -88,7 +152,8 @@ print(json.dumps(res))
             assert mine[:, k].tolist() == pytest.approx(res[key][n], abs=1e-9), (mode, n)
 
 
-def test_export_lerobot_is_the_file_lerobot_writes_and_reads(tmp_path: Path) -> None:
+def test_export_lerobot_is_the_file_lerobot_writes_and_reads(
+        tmp_path: Path, lerobot: Callable[[str], str]) -> None:
     """``calibrate --export-lerobot``'s text is byte for byte what LeRobot's
     ``Robot._save_calibration`` (``draccus.dump(..., indent=4)``) writes for the same motors, and
     LeRobot's ``_load_calibration`` (``draccus.load``) reads it back."""
