@@ -78,6 +78,8 @@ def captured_buses(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[Any]]:
 #: file stays on one worker (the browser tests of a file build on each other) and files are handed
 #: out in collection order, so putting the longest first lets the short ones fill in behind them
 #: (longest-processing-time-first) instead of one long file starting last and running alone.
+#: (tests/view/test_view_access.py left the list: 30 s -> 8 s once its websocket client answered
+#: the view's localStorage read.)
 SLOWEST_FIRST = (
     "tests/view/test_view_browser.py",
     "tests/record/test_record_dataset.py",
@@ -86,7 +88,6 @@ SLOWEST_FIRST = (
     "tests/view/test_view_follow.py",
     "tests/remote/test_cli_remote.py",
     "tests/setup/test_servo_setup.py",
-    "tests/view/test_view_access.py",
     "tests/safety/test_command_sequences.py",
     "tests/remote/test_commands.py",
     "tests/robustness/test_signals.py",
