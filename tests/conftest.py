@@ -9,12 +9,25 @@ is then kept in ``.hypothesis/`` and should become a fix and, where useful, an `
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 from hypothesis import HealthCheck, settings
+
+# --- compiled bytecode (issue 22) -----------------------------------------------------------------
+# The shared machines set PYTHONDONTWRITEBYTECODE. Without bytecode kept, every xdist worker
+# compiled every test module again (pytest's assertion rewriting: 9 of a worker's 12 s of
+# start-up) and every ``python -m armctl`` a test starts compiled armctl again (0.4 s against
+# 0.25 s for ``--help``). So the suite writes it, where Python does by default: ``__pycache__``
+# beside the sources (git-ignored). Not under a PYTHONPYCACHEPREFIX of ours: with a prefix,
+# Python ignores the virtualenvs' own compiled files, and the commands started with another
+# interpreter (the LeRobot one: torch) compiled all of theirs again on a first run.
+if sys.dont_write_bytecode:
+    sys.dont_write_bytecode = False
+    os.environ.pop("PYTHONDONTWRITEBYTECODE", None)  # the commands the tests start, too
 
 settings.register_profile(
     "ci",
@@ -65,6 +78,8 @@ def captured_buses(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[Any]]:
 #: file stays on one worker (the browser tests of a file build on each other) and files are handed
 #: out in collection order, so putting the longest first lets the short ones fill in behind them
 #: (longest-processing-time-first) instead of one long file starting last and running alone.
+#: (tests/view/test_view_access.py left the list: 30 s -> 8 s once its websocket client answered
+#: the view's localStorage read.)
 SLOWEST_FIRST = (
     "tests/view/test_view_browser.py",
     "tests/record/test_record_dataset.py",
@@ -73,7 +88,6 @@ SLOWEST_FIRST = (
     "tests/view/test_view_follow.py",
     "tests/remote/test_cli_remote.py",
     "tests/setup/test_servo_setup.py",
-    "tests/view/test_view_access.py",
     "tests/safety/test_command_sequences.py",
     "tests/remote/test_commands.py",
     "tests/robustness/test_signals.py",

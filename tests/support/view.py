@@ -71,7 +71,20 @@ class Served:
         return self.arm.bus.sim
 
 
-def serve(host: str = "127.0.0.1", config: str = SO101) -> Served:
+def without_environment_map(server: Any) -> None:
+    """Switch off viser's image-based lighting (its default HDRI environment map) on a served
+    view. Only the lighting changes: armctl sets no environment map, the GUI, the drawn arm's
+    points and the page's requests are the same. Why: in software rendering the browser spends
+    20-24 s (measured, 2 cores) prefiltering that map a second after the page loads, its main
+    thread blocked the whole time (a key press or a click waits it out); with it off, the
+    longest block was 1.3 s. The tests that keep it on: the opened-file page's
+    (``test_view_browser``), whose page is the one ``armctl view`` gives a user."""
+    server.server.scene.configure_environment_map(hdri=None)
+
+
+def serve(host: str = "127.0.0.1", config: str = SO101, environment: bool = True) -> Served:
+    """An arm on the simulated bus, its view served; ``environment=False``: see
+    ``without_environment_map``."""
     from armctl.arm.core import Arm
     from armctl.clock import RealClock
     from armctl.view import start
@@ -81,6 +94,8 @@ def serve(host: str = "127.0.0.1", config: str = SO101) -> Served:
     arm.open()
     q = place(arm, START_DEG) if config == SO101 else np.zeros(len(arm.names))
     session, server = start(arm, host=host, port=0)
+    if not environment:
+        without_environment_map(server)
     return Served(arm, session, server, q)
 
 
@@ -96,7 +111,14 @@ class Page:
     external: list[str] = field(default_factory=list)
 
 
-def open_page(browser: Any, url: str, size: tuple[int, int] = (1024, 700)) -> Page:
+#: The page's size. Chromium paints the 3-D scene in software here, and the view repaints on
+#: every 10 Hz pose update: at 1024x700 a keyboard press on a slider took 0.5-1 s to be taken
+#: (the renderer busy painting), at 800x560 (0.62 the pixels, still above the GUI's narrow
+#: "mobile" layout, Mantine's xs = 576 px) about half that.
+PAGE_SIZE = (800, 560)
+
+
+def open_page(browser: Any, url: str, size: tuple[int, int] = PAGE_SIZE) -> Page:
     """A fresh page on ``url`` that may talk only to the view's own server."""
     page = browser.new_page(viewport={"width": size[0], "height": size[1]})
     out = Page(page)
