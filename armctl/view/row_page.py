@@ -26,6 +26,7 @@ from armctl.telemetry import plain_text
 from armctl.view import geometry
 from armctl.view.access import Access, bound_addresses, one_port
 from armctl.view.door import Door, ServedPage
+from armctl.view.lighting import light
 from armctl.view.quiet import QuietConnections
 from armctl.view.row import JOINT, LINK, STALE, Member, ServedRow
 
@@ -61,6 +62,7 @@ class RowServer(ServedPage):
         except BaseException:
             self._quiet.remove()
             raise
+        light(self.server)  # Stop must answer at once: armctl.view.lighting
         self.port = int(self.server.get_port())
         self.access = Access(self.token, host=host, port=self.port)
         self._lock = threading.RLock()

@@ -34,6 +34,7 @@ from armctl.telemetry import plain_text
 from armctl.view import geometry
 from armctl.view.access import Access, bound_addresses, one_port
 from armctl.view.door import Door, ServedPage
+from armctl.view.lighting import light
 from armctl.view.mesh_layer import MeshLayer
 from armctl.view.quiet import QuietConnections
 from armctl.view.session import Snapshot, ViewSession
@@ -100,6 +101,7 @@ class ViewServer(ServedPage):
         except BaseException:
             self._quiet.remove()
             raise
+        light(self.server)  # Stop must answer at once: armctl.view.lighting
         self.port = int(self.server.get_port())
         self.access = Access(self.token, host=host, port=self.port)
         self.shared: SharedBus | None = None  # set by armctl.view.start with share=True

@@ -22,7 +22,6 @@ from tests.support.view import (
     chromium_path,
     needs_browser,
     open_page,
-    without_environment_map,
 )
 
 pytestmark = needs_browser
@@ -64,7 +63,6 @@ def test_the_row_in_the_browser_lists_the_arms_and_stops_the_chosen_one(
     row = ServedRow(z, "lab/*", make_arm, poll_hz=20.0)
     row.start()
     server = RowServer(row, port=0)
-    without_environment_map(server)  # its 20 s of software prefiltering blocks the page
     p = open_page(browser, server.url)
     errors: list[BaseException] = []
     try:

@@ -71,20 +71,9 @@ class Served:
         return self.arm.bus.sim
 
 
-def without_environment_map(server: Any) -> None:
-    """Switch off viser's image-based lighting (its default HDRI environment map) on a served
-    view. Only the lighting changes: armctl sets no environment map, the GUI, the drawn arm's
-    points and the page's requests are the same. Why: in software rendering the browser spends
-    20-24 s (measured, 2 cores) prefiltering that map a second after the page loads, its main
-    thread blocked the whole time (a key press or a click waits it out); with it off, the
-    longest block was 1.3 s. The tests that keep it on: the opened-file page's
-    (``test_view_browser``), whose page is the one ``armctl view`` gives a user."""
-    server.server.scene.configure_environment_map(hdri=None)
-
-
-def serve(host: str = "127.0.0.1", config: str = SO101, environment: bool = True) -> Served:
-    """An arm on the simulated bus, its view served; ``environment=False``: see
-    ``without_environment_map``."""
+def serve(host: str = "127.0.0.1", config: str = SO101) -> Served:
+    """An arm on the simulated bus, its view served, lit as every armctl page is
+    (``armctl.view.lighting``: no environment map, so the page answers at once)."""
     from armctl.arm.core import Arm
     from armctl.clock import RealClock
     from armctl.view import start
@@ -94,8 +83,6 @@ def serve(host: str = "127.0.0.1", config: str = SO101, environment: bool = True
     arm.open()
     q = place(arm, START_DEG) if config == SO101 else np.zeros(len(arm.names))
     session, server = start(arm, host=host, port=0)
-    if not environment:
-        without_environment_map(server)
     return Served(arm, session, server, q)
 
 

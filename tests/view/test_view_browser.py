@@ -31,9 +31,8 @@ LOAD_TIMEOUT_MS = 90_000  # a software-rendered page on a busy CI machine can ta
 @pytest.fixture(scope="module")
 def live(browser: Any) -> Iterator[tuple[Served, Page]]:
     """One served arm and one loaded page for the tests below, in order (a page load costs
-    seconds of software rendering): each starts from wherever the previous left the arm.
-    Without viser's environment map (``tests.support.view.without_environment_map``)."""
-    s = serve(environment=False)
+    seconds of software rendering): each starts from wherever the previous left the arm."""
+    s = serve()
     p = open_page(browser, s.server.url)
     try:
         loaded(p.page)
@@ -184,7 +183,7 @@ def test_stop_holds_the_arm_where_it_is(live: tuple[Served, Page], how: str) -> 
 
 
 def test_exposed_without_the_token_nothing_can_move_the_arm(browser: Any) -> None:
-    s = serve(host="0.0.0.0", environment=False)  # three page loads: see the live fixture
+    s = serve(host="0.0.0.0")  # three page loads: see the live fixture
     try:
         token = s.server.token
         assert token and f"?token={token}" in s.server.url

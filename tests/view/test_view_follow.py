@@ -20,7 +20,6 @@ from tests.support.view import (
     needs_browser,
     needs_viser,
     open_page,
-    without_environment_map,
 )
 from tests.support.view_follow import Rig, SimBusProcess, rig, sim_bus, stop_owner, wait_for
 
@@ -181,7 +180,6 @@ def test_in_the_browser_move_is_off_and_stop_stops_the_owner(sim_bus: SimBusProc
     owner = sim_bus.owner("move-joints", f"shoulder_pan={PAN_GOAL}", "--duration", "90")
     try:
         _arm, session, server = _follow(sim_bus)
-        without_environment_map(server)  # its 20 s of software prefiltering blocks the page
         p = open_page(browser, server.url, size=(800, 560))  # less to paint in software
         try:
             page = p.page

@@ -4,6 +4,7 @@ any Origin, any path, the page's first message (its camera), and how the server 
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from typing import Any
 
 
@@ -67,30 +68,38 @@ def answer_storage(ws: Any, message: dict[str, Any]) -> bool:
     return True
 
 
-def gui_labels(ws: Any, wanted: str, timeout: float = 30.0) -> dict[str, str]:
-    """{label: uuid} of the GUI elements the server sent this connection, read until one
-    labelled ``wanted`` came (viser's frames: two little-endian lengths, zstd'd msgpack);
-    the server's localStorage read is answered on the way (``answer_storage``)."""
+def messages(ws: Any, timeout: float = 30.0) -> Iterator[dict[str, Any]]:
+    """The messages the server sends this connection, one by one, for up to ``timeout`` s
+    (viser's frames: two little-endian lengths, zstd'd msgpack); the server's localStorage read
+    is answered on the way (``answer_storage``)."""
     import msgspec
     import zstandard
 
-    out: dict[str, str] = {}
     unzip = zstandard.ZstdDecompressor()
     deadline = time.monotonic() + timeout
-    while wanted not in out and time.monotonic() < deadline:
+    while time.monotonic() < deadline:
         try:
             raw = ws.recv(timeout=max(0.1, deadline - time.monotonic()))
         except TimeoutError:
-            break
+            return
         size, packed = int.from_bytes(raw[:8], "little"), int.from_bytes(raw[8:16], "little")
         inner = msgspec.msgpack.decode(unzip.decompress(raw[16:16 + packed],
                                                         max_output_size=size))
         for m in inner["messages"]:
-            if answer_storage(ws, m):
-                continue
-            props = m.get("props")
-            if isinstance(props, dict) and isinstance(props.get("label"), str):
-                out[props["label"]] = str(m.get("uuid"))
+            if not answer_storage(ws, m):
+                yield m
+
+
+def gui_labels(ws: Any, wanted: str, timeout: float = 30.0) -> dict[str, str]:
+    """{label: uuid} of the GUI elements the server sent this connection, read until one
+    labelled ``wanted`` came."""
+    out: dict[str, str] = {}
+    for m in messages(ws, timeout):
+        props = m.get("props")
+        if isinstance(props, dict) and isinstance(props.get("label"), str):
+            out[props["label"]] = str(m.get("uuid"))
+        if wanted in out:
+            break
     return out
 
 
