@@ -27,11 +27,15 @@ from armctl.cli.playback import play
 from armctl.clock import RealClock
 from armctl.errors import ArmError, ConfigError, UsageError
 from armctl.plan.model import joint_map
+
+# the camera's source and the key reader are looked up on their modules when used, as the lazy
+# imports did: the tests put a scripted camera and scripted keys there
+from armctl.record import camera as camera_mod
+from armctl.record import session as session_mod
 from armctl.record.camera import (
     ENCODER,
     check_cameras,
     list_devices,
-    make_source,
     open_check,
     parse_camera,
     pick_encoder,
@@ -40,7 +44,7 @@ from armctl.record.camera_episode import Camera
 from armctl.record.dataset import DatasetWriter, VideoSpec
 from armctl.record.dataset_read import read_episode
 from armctl.record.lerobot import spec_for
-from armctl.record.session import KeyReader, Session, SessionSettings, cameras_running
+from armctl.record.session import Session, SessionSettings, cameras_running
 from armctl.record.take import Recording
 from armctl.record.units import UNITS as UNIT_NAMES
 from armctl.record.units import default_units, unit_map
@@ -176,7 +180,7 @@ def _prepare(root: Path, cfg: ArmConfig, settings: Any, robot_type: str | None, 
         for a in args:
             enc = {k: v for k, v in ENCODER.items() if encoder == "libsvtav1" or k != "preset"}
             specs[a.key] = VideoSpec(a.height, a.width, codec, "yuv420p", enc)
-            cams.append(Camera(a, make_source(a, clock.now, cfg, pose.get), settings.fps,
+            cams.append(Camera(a, camera_mod.make_source(a, clock.now, cfg, pose.get), settings.fps,
                                encoder))
     writer = DatasetWriter(root, spec_for(cfg, um, settings.fps, specs))
     return writer, um, cams
@@ -213,7 +217,7 @@ def _teleop(st: State, writer: Any, um: Any, cfg: ArmConfig, settings: Any, cams
         stack.enter_context(cameras_running(cams))  # a camera that does not deliver: refused
         enter_arm(stack, "leader", la)
         enter_arm(stack, "follower", fa)
-        stack.enter_context(KeyReader(events))
+        stack.enter_context(session_mod.KeyReader(events))
         hook = ScriptedHand(la) if dry else None
         if dry and fa.bus.sim is not None:
             fa.bus.sim.record_trace = False
@@ -275,7 +279,7 @@ def _by_hand(st: State, writer: Any, um: Any, cfg: ArmConfig, settings: Any,
         arm = stack.enter_context(Arm.from_config(
             cfg, port=st.port, dry_run=dry, clock=clock,
             trace=trace_printer(cfg) if st.trace else None))
-        stack.enter_context(KeyReader(events))
+        stack.enter_context(session_mod.KeyReader(events))
         hand = ScriptedHand(arm) if arm.simulated else None
         ids = list(arm.joints.ids)
         arm.bus.set_torque(ids, False)  # after every check that can refuse
