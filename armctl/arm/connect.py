@@ -21,7 +21,6 @@ import math
 import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 from armctl.arm import demo_state as demo_state
@@ -32,8 +31,7 @@ from armctl.bus.readonly import ReadOnlyBus
 from armctl.bus.settings import build_bus
 from armctl.bus.tap import PacketPrinter
 from armctl.clock import VirtualClock
-from armctl.config import locate
-from armctl.errors import ArmError, BusError, ConfigError, PortUnavailableError
+from armctl.errors import ArmError, BusError, PortUnavailableError
 
 # lazy imports: the config reader and the joint map load numpy (+100 ms measured); a bus tool
 # (scan, ping, status) that reads no config must not pay it
@@ -42,30 +40,6 @@ if TYPE_CHECKING:
     from armctl.bus.base import Bus
     from armctl.clock import Clock
     from armctl.config.loader import ArmConfig, JointConfig
-
-
-def resolve_config(path: Path | str | None) -> ArmConfig:
-    """The config ``--config`` names: the built-in demo arm without one; a path; or a bare
-    name found in the user's config directory or the packaged templates
-    (``armctl.config.locate.find``), which is said on stderr so the file used is never a
-    guess."""
-
-    from armctl.config import (
-        loader as config,  # here: +100 ms measured (numpy: bus tools need none)
-    )
-
-    if path is None:
-        return config.builtin_demo()
-    found, where = locate.find(path)
-    try:
-        cfg = config.load(found)
-    except ConfigError as exc:
-        if exc.message.endswith(": config file not found"):
-            exc.hint = locate.not_found_hint(path)
-        raise
-    if where is not None:
-        print(f"armctl: --config {path}: {found} (from {where})", file=sys.stderr)
-    return cfg
 
 
 def is_simulated(cfg: ArmConfig, dry_run: bool = False) -> bool:

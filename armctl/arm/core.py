@@ -35,6 +35,7 @@ from armctl.arm.grasp import grasp, release
 from armctl.arm.watch import TORQUE_CHECK_EVERY, Watch, WatchStop  # noqa: F401 (re-exported)
 from armctl.calibration.gate import require_calibrated
 from armctl.config.loader import ArmConfig as _Cfg
+from armctl.config.resolve import resolve_config
 from armctl.errors import (
     ArmError,
     BusError,
@@ -128,7 +129,7 @@ class Arm:
         port (``armctl.connect.dry_run_start``; ``start`` gives that pose instead).
         """
 
-        cfg = config if isinstance(config, _Cfg) else connect.resolve_config(config)
+        cfg = config if isinstance(config, _Cfg) else resolve_config(config)
         if dry_run and start is None:
             start = connect.dry_run_start(cfg, port, trace=trace)
         bus = connect.make_bus(cfg, port=port, simulate=dry_run, clock=clock, trace=trace,

@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from armctl.arm import connect  # connect.make_bus: found when called (the tests' wire)
-from armctl.arm.connect import resolve_config
 from armctl.bus.models import model_by_number
 from armctl.bus.sim.hand import Hand, HandThread
 from armctl.bus.sim.hand_remote import HandServer
@@ -28,6 +27,7 @@ from armctl.cli.bus_tool import (
     open_tool_bus,
 )
 from armctl.clock import RealClock
+from armctl.config.resolve import resolve_config
 from armctl.errors import (
     ArmError,
     BusError,

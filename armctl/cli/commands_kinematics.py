@@ -7,7 +7,6 @@ import math
 import numpy as np
 import typer
 
-from armctl.arm.connect import dry_run_start
 from armctl.choices import ELBOWS
 from armctl.cli.app import NUMERIC_ARGS, app, choice, emit, state, user_errors
 from armctl.cli.common import load_config, target_mm
@@ -19,7 +18,9 @@ from armctl.plan.model import (
     kinematic_joint_names,
     workspace_problem,
 )
-from armctl.plan.planner import Planner
+
+# lazy imports: `armctl fk` reads a config and computes, no more: the bus stack (+10 ms measured)
+# and the planner (+4 ms) only for `armctl ik`
 
 
 @app.command("ik", context_settings=NUMERIC_ARGS)
@@ -58,11 +59,14 @@ def ik_cmd(
     else:
         # where move-to-xy starts: the arm's present pose (read-only), else the dry run's
         # assumption; its goal is the solution nearest it, in the same posture choice
+        from armctl.arm.connect import dry_run_start  # here: +10 ms measured (fk needs none)
 
         sp = dry_run_start(cfg, st.port)
         # the angles of the ticks the arm reports (what move-to-xy reads), not the assumed ones
         start = model.joints.to_angles([sp.ticks[i] for i in model.ids])
         source = "the present pose" if sp.source == "port" else f"the {sp.source}"
+    from armctl.plan.planner import Planner  # here: +4 ms measured (fk needs none)
+
     full = Planner(model).solve(p, start, pitch=None if pitch is None else math.radians(pitch),
                                 elbow=elbow_choice)
     q = model.chain_angles(full)

@@ -20,7 +20,7 @@ import typer
 from typer.core import TyperCommand
 
 from armctl import bounds
-from armctl.arm.connect import assumed_start, resolve_config
+from armctl.arm.connect import assumed_start
 from armctl.arm.core import Arm
 from armctl.choices import ELBOWS, PATHS
 from armctl.cli.app import (
@@ -53,6 +53,7 @@ from armctl.cli.move_options import (
 )
 from armctl.cli.serving import view_row
 from armctl.clock import RealClock
+from armctl.config.resolve import resolve_config
 from armctl.errors import ConfigError, UsageError
 from armctl.remote import connect, require_remote
 from armctl.remote.net import (

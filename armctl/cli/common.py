@@ -12,9 +12,9 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
-from armctl.arm.connect import dry_run_start, resolve_config, trace_printer
 from armctl.calibration.gate import calibrate_command, needs_calibrating
 from armctl.cli.app import State
+from armctl.config.resolve import resolve_config
 from armctl.errors import ConfigError, UsageError
 
 # lazy imports: the arm and the plan load numpy (+100 ms measured), which the bus tools that
@@ -57,6 +57,10 @@ def make_arm(st: State, *, clock: Clock | None = None) -> Arm:
     """The arm of the global options. A dry run first reads the real arm's pose (read-only)
     when there is a port, and says where its simulation starts (``StartPose.describe``).
     ``clock``: the view runs a simulated arm in real time."""
+    from armctl.arm.connect import (  # here: +10 ms measured (the bus stack: fk needs none)
+        dry_run_start,
+        trace_printer,
+    )
     from armctl.arm.core import Arm  # here: +100 ms measured (numpy: bus tools need none)
     from armctl.physics.world import attach_configured
 

@@ -15,13 +15,14 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
-from armctl.arm.connect import dry_run_start, resolve_config, trace_printer
+from armctl.arm.connect import dry_run_start, trace_printer
 from armctl.arm.core import Arm
 from armctl.bus.discovery import no_port_error
 from armctl.cli.app import State
 from armctl.cli.common import announce
 from armctl.clock import RealClock
 from armctl.config import loader as config
+from armctl.config.resolve import resolve_config
 from armctl.errors import BusError, ConfigError, rephrased
 
 # lazy imports: `armctl --help` must not import numpy (+100 ms measured, docs/benchmarks.md)

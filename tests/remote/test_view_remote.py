@@ -11,8 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from armctl.arm.connect import assumed_start, resolve_config
+from armctl.arm.connect import assumed_start
 from armctl.arm.core import Arm
+from armctl.config.resolve import resolve_config
 from armctl.remote import connect
 from tests.remote.conftest import SO101
 

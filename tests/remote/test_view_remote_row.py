@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from armctl.arm.connect import assumed_start, resolve_config
+from armctl.arm.connect import assumed_start
 from armctl.arm.core import Arm
 from armctl.clock import RealClock
+from armctl.config.resolve import resolve_config
 from armctl.errors import UsageError
 from armctl.remote import connect
 from tests.remote.conftest import ROOT, SO101, env, free_port

@@ -12,9 +12,10 @@ from typing import Any
 
 import pytest
 
-from armctl.arm.connect import assumed_start, resolve_config
+from armctl.arm.connect import assumed_start
 from armctl.arm.core import Arm
 from armctl.clock import RealClock
+from armctl.config.resolve import resolve_config
 from armctl.remote import connect
 from tests.remote.conftest import SO101
 from tests.support.view import (
