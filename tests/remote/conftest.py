@@ -93,6 +93,8 @@ def serve_arm(tmp_path: Path) -> Iterator[Any]:
         stop = threading.Event()
         loop = threading.Thread(target=server.serve, kwargs={"until": stop.is_set}, daemon=True)
 
+        first = threading.Event()
+
         def sample() -> None:
             last = None
             while not stop.is_set():
@@ -100,11 +102,15 @@ def serve_arm(tmp_path: Path) -> Iterator[Any]:
                 if g != last:
                     served.goals.append((time.monotonic(), g))
                     last = g
+                first.set()
                 time.sleep(0.002)
 
         sampler = threading.Thread(target=sample, daemon=True)
         loop.start()
         sampler.start()
+        # the goals as they start are the sampler's first entry: a test counting the goals from
+        # here on must not see it arrive late (a loaded machine ran the sampler after the count)
+        assert first.wait(30), "the goal sampler did not start"
         started.append((served, stop, [loop, sampler], session))
         return served
 

@@ -95,12 +95,17 @@ def test_a_signal_mid_move_holds_and_a_second_one_cannot_skip_the_hold(
 def test_without_install_a_second_ctrl_c_still_cannot_skip_the_hold() -> None:
     """A Python program using armctl.Arm (Python's own SIGINT handler): the shield takes SIGINT
     over just for the hold."""
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
-    interrupts._stopping = False
-    with Arm.from_config(None) as arm:
-        wire, at, _ = _interrupted_move(arm, signal.SIGINT, signal.SIGINT)
-        assert len(goal_writes_since(wire, at)) == 1
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # Python's own handler, as a program started from a terminal has it (a shell's background
+    # job starts with SIGINT ignored, and Python then keeps it ignored)
+    was = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        interrupts._stopping = False
+        with Arm.from_config(None) as arm:
+            wire, at, _ = _interrupted_move(arm, signal.SIGINT, signal.SIGINT)
+            assert len(goal_writes_since(wire, at)) == 1
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, was)
 
 
 @posix
