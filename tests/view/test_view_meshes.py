@@ -10,6 +10,7 @@ scales and resolved files), not against armctl's kinematics."""
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 from typing import Any
 
@@ -165,7 +166,6 @@ def test_meshes_follow_the_arm_at_the_descriptions_visual_placements(tmp_path: P
         for _ in range(200):
             if not session.moving:
                 break
-            import time
             time.sleep(0.02)
         session.poll_once()
         q = session.snapshot().q
@@ -174,7 +174,17 @@ def test_meshes_follow_the_arm_at_the_descriptions_visual_placements(tmp_path: P
         for name, want in target.items():  # it went there: the servos were moved
             assert by_name[name] == pytest.approx(want, abs=math.radians(0.2))
         want = ref.placements(by_name)
-        got = _drawn(layer)
+        # the view draws on its own thread: on a loaded machine the last pose's frames can land
+        # after the state read above, so wait (bounded) for the drawing to catch up with it
+        deadline = time.monotonic() + 30.0
+        while True:
+            got = _drawn(layer)
+            caught_up = set(got) == set(want) and all(
+                np.allclose(pose, want[key][0], atol=1e-6) for key, (pose, _) in got.items())
+            if caught_up or time.monotonic() > deadline:
+                break
+            time.sleep(0.05)
+            session.poll_once()
         assert set(got) == set(want)
         for key, (pose, (part, node)) in got.items():
             ref_pose, g = want[key]
