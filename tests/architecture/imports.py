@@ -32,6 +32,16 @@ class Import:
     names: tuple[str, ...]  # the names taken from it (from-imports)
 
 
+def from_module(node: ast.ImportFrom, name: str, is_pkg: bool) -> str:
+    """The absolute module a ``from ... import`` in module ``name`` reads (relative ones
+    resolved against its package)."""
+    if not node.level:
+        return node.module or ""
+    base = name.split(".") if is_pkg else name.split(".")[:-1]
+    base = base[: len(base) - (node.level - 1)]
+    return ".".join([*base, *([node.module] if node.module else [])])
+
+
 def imports_of(name: str, path: Path, known: dict[str, Path]) -> list[Import]:
     out: list[Import] = []
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
@@ -42,12 +52,7 @@ def imports_of(name: str, path: Path, known: dict[str, Path]) -> list[Import]:
                 if alias.name == "armctl" or alias.name.startswith("armctl."):
                     out.append(Import(name, alias.name, node.lineno, ()))
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = name.split(".") if is_pkg else name.split(".")[:-1]
-                base = base[: len(base) - (node.level - 1)]
-                mod = ".".join([*base, *([node.module] if node.module else [])])
-            else:
-                mod = node.module or ""
+            mod = from_module(node, name, is_pkg)
             if not (mod == "armctl" or mod.startswith("armctl.")):
                 continue
             plain = []
@@ -125,12 +130,7 @@ def statements_of(name: str, path: Path, known: dict[str, Path]) -> list[Stateme
                 for alias in child.names:
                     add(alias.name, child, in_function)
             elif isinstance(child, ast.ImportFrom):
-                if child.level:
-                    base = name.split(".") if is_pkg else name.split(".")[:-1]
-                    base = base[: len(base) - (child.level - 1)]
-                    mod = ".".join([*base, *([child.module] if child.module else [])])
-                else:
-                    mod = child.module or ""
+                mod = from_module(child, name, is_pkg)
                 subs = [f"{mod}.{a.name}" for a in child.names if f"{mod}.{a.name}" in known]
                 for sub in subs:  # `from armctl.x import module`
                     add(sub, child, in_function)
