@@ -101,9 +101,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer targets")
     ap.add_argument("--urdf", action="store_true", help="only the URDF chains (SO-101, 6-joint)")
+    ap.add_argument("--closed-form-only", action="store_true",
+                    help="with --urdf: stop after the SO-101 closed-form rows (the run's child "
+                         "that times the interpreted modules)")
     args = ap.parse_args()
     if args.urdf:
-        urdf_section(args.quick)
+        urdf_section(args.quick, args.closed_form_only)
         return
     n_single = 300 if args.quick else 2000
     n_ikpy = 50 if args.quick else 200
@@ -314,7 +317,21 @@ def _random_revolute_urdf(n: int, seed: int) -> str:
     return "\n".join(out)
 
 
-def urdf_section(quick: bool) -> None:
+def _interpreted_rows(quick: bool) -> list[str]:
+    """The SO-101 closed-form rows timed in a child process whose kinematics run as Python
+    (``ARMCTL_NO_NATIVE=1``): the same seeded targets, in the same minutes as the compiled ones."""
+    import os
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, __file__, "--urdf", "--closed-form-only", *(["--quick"] * quick)]
+    env = {**os.environ, "ARMCTL_NO_NATIVE": "1"}
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True).stdout
+    return [ln for ln in out.splitlines() if ln.startswith(("  armctl ChainArm closed form",
+                                                            "  armctl YawArm.ik"))]
+
+
+def urdf_section(quick: bool, closed_only: bool = False) -> None:
     """Chains from URDFs: armctl's closed form (SO-101) and numeric solver (6 joints) beside
     ikpy (which loads URDFs) and a pinocchio CLIK loop (pinocchio has no IK of its own), on the
     same targets; success is the tip within 1e-9 m by armctl's FK (checked against pinocchio's
@@ -340,6 +357,7 @@ def urdf_section(quick: bool) -> None:
     # the load gauge: the 5-joint yaw arm of the full run (38.4 us on a quiet day, 2026-12-16),
     # so that a figure taken on the shared machine can be read against a quiet one
     import armctl.kinematics as kin
+    from armctl.kinematics import native
 
     lim5 = [(-2.0, 2.0), (-1.8, 1.8), (-1.7, 1.7), (-1.8, 1.8), (-2.8, 2.8)]
     yaw = kin.YawArm([0.116, 0.135, 0.061], 0.12, lim5, wrist_roll=True)
@@ -359,7 +377,8 @@ def urdf_section(quick: bool) -> None:
     cur[:, -1] = q_true[:, -1]  # the roll is the present one: a position target does not set it
     targets = so.fk_batch(q_true)
     print("\nSO-101 from its URDF (armctl:so101.urdf), jaw tip on random reachable targets,")
-    print("present posture unrelated to the target")
+    print("present posture unrelated to the target; the single solve's modules: "
+          f"{native.decision()[1]}")
     print(HEADER)
     us_c, sols = _median_us(safe(lambda i: so.ik(targets[i], cur[i])), count)
     print(row("armctl ChainArm closed form", count, _errors(so.fk, sols, targets), us_c))
@@ -369,6 +388,14 @@ def urdf_section(quick: bool) -> None:
                              count)
     print(row("armctl ChainArm closed form, pitch given", count,
               _errors(so.fk, sols, targets), us_p1))
+    if closed_only:
+        return
+    if native.decision()[0]:
+        gauge, *rows = _interpreted_rows(quick)
+        print(f"  the same, interpreted (ARMCTL_NO_NATIVE=1, a child process; its load gauge "
+              f"{gauge.split()[-1]} us):")
+        for ln in rows:
+            print(ln.replace("closed form", "closed form (Python)", 1))
     # batches: forward kinematics is one numpy pass over all postures (the fused chain, one
     # column per quantity); ik_batch is numpy over the targets for the closed form
     # (``serial_batch``), the rows it cannot settle solved one by one

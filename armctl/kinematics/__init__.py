@@ -1,7 +1,10 @@
 """Kinematics core: planar chains, yaw-plus-planar 3-D arms and real serial chains from a URDF
 (``chain``, ``urdf``, ``serial.ChainArm``), forward and inverse, single and batch.
 
-Pure numpy, no I/O. SI units: metres and radians; angles relative (each segment to the one before),
+Pure numpy, no I/O. The single solve's modules run compiled where a C compiler was at hand
+at install (``native``: mypyc, from the same source; the same answers bit for bit).
+
+SI units: metres and radians; angles relative (each segment to the one before),
 root to tip. Errors are ``armctl.errors.UnreachableError`` / ``JointLimitError`` (both
 ``ValueError``s).
 
@@ -13,7 +16,10 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from armctl.kinematics import native
 from armctl.kinematics.protocol import ELBOWS, Elbow, KinematicModel
+
+native.install()  # before any model loads: a compiled module only if built from this source
 
 if TYPE_CHECKING:
     from armctl.kinematics.planar import METHODS, PlanarChain

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from armctl.errors import JointLimitError, KinematicsError, UnreachableError
-from armctl.kinematics import chain_ik, free3, serial_batch, three_link
+from armctl.kinematics import chain_ik, free3, native, serial_batch, three_link
 from armctl.kinematics._common import (
     INV_2PI,
     TWO_PI,
@@ -57,6 +57,11 @@ BoolArray = NDArray[np.bool_]
 BACK_PENALTY = serial_batch.BACK_PENALTY  # with no current posture, prefer facing the target
 AXIS_TOL = serial_batch.AXIS_TOL  # m
 BATCH_MIN = 8  # rows: fewer are solved one by one (numpy's overhead would cost more)
+# With the tool pitch free, the vectorised batch pays ~10 ms for its dense search and the rows it
+# hands to the numeric solver: one by one is faster below ~200 rows, or ~1,000 where this
+# module is compiled (``native``; measured on the SO-101, 2026-12-24: 200 rows 75 us a row
+# batched against 30 us one by one, 1,500 rows 22 against 29)
+BATCH_MIN_FREE = 1000 if native.decision()[0] else 200
 
 
 class ChainArm:
@@ -84,6 +89,8 @@ class ChainArm:
         span = float(np.linalg.norm(np.diff(self.chain.link_positions(np.zeros(self.n))[0],
                                             axis=0), axis=1).sum())
         self.span = span  # the chain's length along its links (m)
+        #: the fewest rows ``ik_batch`` solves vectorised with the pitch free (``BATCH_MIN_FREE``)
+        self.batch_min_free: int = BATCH_MIN_FREE
 
     def _virtual(self, st: YawPitch, roll: float
                  ) -> tuple[tuple[float, ...], list[float], list[float], float]:
@@ -461,7 +468,7 @@ class ChainArm:
         st = self.structure
         rows: Any = range(nb)
         if (st is not None and st.exact and st.k == 3 and method != "numeric"
-                and nb >= BATCH_MIN):
+                and nb >= (BATCH_MIN if psi is not None else self.batch_min_free)):
             # numpy over the rows (``serial_batch``); the rows it leaves, row by row below
             if self._fixed is None:
                 self._fixed = serial_batch.fixed_part(st, self._lo, self._hi)

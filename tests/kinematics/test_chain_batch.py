@@ -23,7 +23,9 @@ ANG = 1e-9  # rad: numpy's trigonometry against libm's, through the pitch search
 
 def _so101() -> ChainArm:
     text = resources.files("armctl").joinpath("data/so101.urdf").read_text(encoding="utf-8")
-    return ChainArm(urdf.parse(text).chain(None, "gripperframe"))
+    arm = ChainArm(urdf.parse(text).chain(None, "gripperframe"))
+    arm.batch_min_free = 8  # the vectorised path at every size here (its default is ~1,000)
+    return arm
 
 
 SO101 = _so101()
