@@ -71,8 +71,11 @@ def ext_modules() -> list[Any]:
     try:
         from mypyc.build import mypycify
 
-        exts = mypycify(NATIVE, opt_level="3", group_name="armctl_native")
-    except Exception as exc:  # any failure means: install as pure Python
+        # the modules it follows (the rest of armctl) are read for their types, not checked:
+        # the build's environment has numpy (pyproject's build requirements), not the extras
+        exts = mypycify(["--follow-imports=silent", "--ignore-missing-imports", *NATIVE],
+                        opt_level="3", group_name="armctl_native")
+    except (Exception, SystemExit) as exc:  # mypy exits on a type error: pure Python then
         print(f"armctl: the kinematics are not compiled ({exc}); pure Python is used")
         return []
     for ext in exts:
