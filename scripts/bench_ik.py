@@ -366,7 +366,10 @@ def urdf_section(quick: bool, closed_only: bool = False) -> None:
     yt = yaw.fk_batch(yq)
     yc = ylo + rng.random((count, 5)) * (yhi - ylo)
     us_y, sols = _median_us(lambda i: yaw.ik(yt[i], yc[i]), count)
-    print("\n5-joint yaw arm (as in the full run), unrelated start: the load gauge")
+    gauge = ("the load gauge" if not native.decision()[0] else
+             "its pitch search runs compiled here, so the load gauge is the interpreted child's "
+             "below")
+    print(f"\n5-joint yaw arm (as in the full run), unrelated start: {gauge}")
     print(HEADER)
     print(row("armctl YawArm.ik", count, _errors(yaw.fk, sols, yt), us_y))
     text = resources.files("armctl").joinpath("data/so101.urdf").read_text(encoding="utf-8")
