@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from operator import le as _le
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, SupportsFloat
 
 import numpy as np
 from numpy.typing import NDArray
@@ -176,16 +176,19 @@ class ChainArm:
 
     # ------------------------------------------------------------------------------ inverse
 
-    def ik(self, target: Any, current: Any = None, *, pitch: float | None = None,
+    def ik(self, target: Any, current: Any = None, *, pitch: SupportsFloat | None = None,
            elbow: str = "nearest", method: str | None = None) -> FloatArray:
         """Angles (n,) putting the tip on ``target`` (x, y, z metres), nearest ``current``;
         joints after the pitch joints keep their current values. ``method``: None (closed
-        form where the structure allows it, else numeric), "exact" or "numeric"."""
+        form where the structure allows it, else numeric), "exact" or "numeric". ``pitch``
+        is anything ``float()`` takes (a numpy float32 too: where this module is compiled, a
+        parameter typed ``float`` would refuse one)."""
         x, y, z = as_point(target, 3)
         check_elbow(elbow)
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             raise not_finite((x, y, z))
-        if pitch is not None and not math.isfinite(float(pitch)):
+        pitch = None if pitch is None else float(pitch)
+        if pitch is not None and not math.isfinite(pitch):
             raise KinematicsError(f"pitch must be finite (radians), got {pitch}")
         if method not in (None, "exact", "numeric"):
             raise KinematicsError(f"unknown IK method {method!r} for a chain: use exact or numeric")
@@ -486,7 +489,7 @@ class ChainArm:
         return out, ok
 
     def ik_track(self, target: Any, seed: Any, *, elbow: str = "nearest",
-                 pitch: float | None = None) -> FloatArray:
+                 pitch: SupportsFloat | None = None) -> FloatArray:
         """``ik`` nearest ``seed`` (the closed form is as fast as a tracking step)."""
         return self.ik(target, seed, elbow=elbow, pitch=pitch)
 

@@ -14,6 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import armctl.kinematics.serial  # noqa: F401  (a model loaded: the guard has decided)
@@ -116,3 +117,26 @@ def test_the_interpreted_modules_give_the_reference_answers_bit_for_bit() -> Non
 def test_where_the_build_compiled_them_the_compiled_modules_run() -> None:
     assert native.decision() == (True, "compiled (mypyc)")
     assert native.implementation() == {name: "compiled" for name in native.MODULES}
+
+
+def test_numpy_scalars_of_any_kind_are_taken_as_the_interpreted_code_takes_them() -> None:
+    """Compiled functions check their arguments' types: the solve's public inputs take what
+    ``float()`` takes (float32 and integer scalars, arrays of them), compiled or not."""
+    from importlib import resources
+
+    from armctl.kinematics import urdf
+    from armctl.kinematics.serial import ChainArm
+
+    text = resources.files("armctl").joinpath("data/so101.urdf").read_text(encoding="utf-8")
+    arm = ChainArm(urdf.parse(text).chain(None, "gripperframe"))
+    q = np.array([0.3, -0.4, 0.6, 0.2, 0.1])
+    target = arm.fk(q)
+    pitch = arm.tool_pitch(q)
+    t32, q32, p32 = target.astype(np.float32), q.astype(np.float32), np.float32(pitch)
+    want = arm.ik(t32.astype(np.float64), q32.astype(np.float64), pitch=float(p32))
+    assert np.array_equal(arm.ik(t32, q32, pitch=p32), want)
+    assert np.array_equal(arm.ik_track(t32, q32, pitch=p32), want)
+    assert np.linalg.norm(arm.fk(want) - t32) < 1e-9
+    zeros = [np.int64(0)] * arm.n
+    assert np.array_equal(arm.ik(target, zeros, pitch=np.int64(0)),
+                          arm.ik(target, [0.0] * arm.n, pitch=0.0))
