@@ -1,8 +1,9 @@
 """Kinematics core: planar chains, yaw-plus-planar 3-D arms and real serial chains from a URDF
 (``chain``, ``urdf``, ``serial.ChainArm``), forward and inverse, single and batch.
 
-Pure numpy, no I/O. The single solve's modules run compiled where a C compiler was at hand
-at install (``native``: mypyc, from the same source; the same answers bit for bit).
+numpy; no I/O but ``native``'s one look at the build. The single solve's modules run compiled
+where a C compiler was at hand at install (``native``: mypyc, from the same source; the same
+answers bit for bit).
 
 SI units: metres and radians; angles relative (each segment to the one before),
 root to tip. Errors are ``armctl.errors.UnreachableError`` / ``JointLimitError`` (both

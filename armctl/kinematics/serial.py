@@ -51,7 +51,7 @@ from armctl.kinematics._common import (
 from armctl.kinematics.chain import Chain
 from armctl.kinematics.planar import PlanarChain
 from armctl.kinematics.two_link import check_elbow, solve2_opt
-from armctl.kinematics.yawpitch import YawPitch, band, structure_of, virtual_chain
+from armctl.kinematics.yawpitch import YawPitch, band, structure_of, tip_link, virtual_chain
 
 BoolArray = NDArray[np.bool_]
 BACK_PENALTY = serial_batch.BACK_PENALTY  # with no current posture, prefer facing the target
@@ -109,8 +109,8 @@ class ChainArm:
 
         Only the last virtual link (to the tip) turns with the roll: the links between the
         pitch axes and their limits are worked out once (``_plan_fixed``), and a solve whose
-        roll changed (a target from scratch) computes just the last link, with the same
-        arithmetic as ``virtual_chain`` (the tests hold the two equal bit for bit)."""
+        roll changed (a target from scratch) computes just the last link (``tip_link``, as
+        ``virtual_chain`` does; the tests hold the two equal bit for bit)."""
         last = self._plan_last
         if last is not None and last[0] == roll:
             return last[1]
@@ -121,11 +121,7 @@ class ChainArm:
             fixed = self._plan_fixed = (lengths0[:-1], beta0[:-1], offs0[:-1], plo0[:-1],
                                         phi0[:-1])
         f_len, f_beta, f_offs, f_plo, f_phi = fixed
-        cr, sr = math.cos(roll), math.sin(roll)
-        (u0, u1, u2), (v0, v1, v2), (d0, d1, d2) = st.tip_rows
-        tu = u0 + u1 * cr + u2 * sr
-        tv = v0 + v1 * cr + v2 * sr
-        d = d0 + d1 * cr + d2 * sr
+        tu, tv, d = tip_link(st.tip_rows, math.cos(roll), math.sin(roll))
         bl = math.atan2(tv, tu)
         lengths = (*f_len, math.hypot(tu, tv))
         beta = [*f_beta, bl]

@@ -28,7 +28,7 @@ from armctl.kinematics._common import COS_TOL, REACH_RTOL, FloatArray, wrap_vec
 from armctl.kinematics.free3 import DENSE_SAMPLES, NO_REF_DOWN_PENALTY, SAMPLES
 from armctl.kinematics.free3_vec import solve_free_vec, wrap_rows
 from armctl.kinematics.two_link import REACH_TOL, ROOT_TOL2, inner_snap2
-from armctl.kinematics.yawpitch import YawPitch, virtual_chain
+from armctl.kinematics.yawpitch import YawPitch, tip_link, virtual_chain
 
 BoolArray = NDArray[np.bool_]
 BACK_PENALTY = 1e9  # ``serial.BACK_PENALTY``: with no current posture, prefer facing the target
@@ -94,11 +94,7 @@ def closed_batch(st: YawPitch, fx: Fixed, lo: tuple[float, ...], hi: tuple[float
         todo |= ~((ref >= lo_a) & (ref <= hi_a)).all(axis=1)
         roll = ref[:, -1].copy() if st.held else np.zeros(nb)
     # the per-roll plan (``ChainArm._plan``), for every row
-    cr, sr = np.cos(roll), np.sin(roll)
-    (u0, u1, u2), (v0, v1, v2), (d0, d1, d2) = st.tip_rows
-    tu = u0 + u1 * cr + u2 * sr
-    tv = v0 + v1 * cr + v2 * sr
-    d = d0 + d1 * cr + d2 * sr
+    tu, tv, d = tip_link(st.tip_rows, np.cos(roll), np.sin(roll))
     bl = np.arctan2(tv, tu)
     l1, l2 = fx.l1, fx.l2
     l3 = np.hypot(tu, tv)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -132,16 +133,21 @@ def structure_of(ch: Chain) -> YawPitch | None:
                     max(devs) < EXACT_TOL)
 
 
+def tip_link(rows: tuple[tuple[float, float, float], ...], cr: Any, sr: Any
+             ) -> tuple[Any, Any, Any]:
+    """The last virtual link (u, v) and the tip's lateral offset at the wrist roll whose cosine
+    and sine are ``cr``, ``sr`` (``YawPitch.tip_rows`` applied): floats for one roll, numpy
+    arrays for a batch's rolls, the same arithmetic in the same order, so the same floats."""
+    (u0, u1, u2), (v0, v1, v2), (d0, d1, d2) = rows
+    return u0 + u1 * cr + u2 * sr, v0 + v1 * cr + v2 * sr, d0 + d1 * cr + d2 * sr
+
+
 def virtual_chain(st: YawPitch, roll: float
              ) -> tuple[tuple[float, ...], list[float], list[float], float]:
     """The planar chain the pitch joints make at wrist roll ``roll``: (lengths, each link's
     angle at zero, each joint's angle offset (planar = offset + sign * URDF), the tip's lateral
     offset ``d``)."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    (u0, u1, u2), (v0, v1, v2), (d0, d1, d2) = st.tip_rows
-    tu = u0 + u1 * cr + u2 * sr
-    tv = v0 + v1 * cr + v2 * sr
-    d = d0 + d1 * cr + d2 * sr
+    tu, tv, d = tip_link(st.tip_rows, math.cos(roll), math.sin(roll))
     vecs = (*st.links, (tu, tv))
     lengths = tuple(math.hypot(a, b) for a, b in vecs)
     beta = [math.atan2(b, a) for a, b in vecs]
@@ -156,4 +162,5 @@ def band(lengths: tuple[float, ...]) -> tuple[float, float]:
 
 
 
-__all__ = ["EXACT_TOL", "PARALLEL_TOL", "YawPitch", "band", "structure_of", "virtual_chain"]
+__all__ = ["EXACT_TOL", "PARALLEL_TOL", "YawPitch", "band", "structure_of", "tip_link",
+           "virtual_chain"]
