@@ -45,7 +45,7 @@ def _guard() -> ModuleType:
 
 GUARD = _guard()
 # the single solve's path (``ChainArm._closed``, ``free3.solve_free_scalar``, their helpers)
-NATIVE = [name.replace(".", "/") + ".py" for name in GUARD.MODULES]
+NATIVE = [str(GUARD.source(name).relative_to(ROOT)) for name in GUARD.MODULES]
 
 
 class BuildExt(build_ext):
@@ -58,8 +58,7 @@ class BuildExt(build_ext):
         if not outputs or not all(path.exists() for path in outputs):
             return  # an optional build failed (or none ran): no record, pure Python is used
         record = Path(self.get_ext_fullpath(GUARD.MODULES[0])).with_name(GUARD.RECORD.name)
-        built = {name: GUARD.source_digest(ROOT / src)
-                 for name, src in zip(GUARD.MODULES, NATIVE, strict=True)}
+        built = GUARD.digests()
         tmp = record.with_suffix(".tmp")
         tmp.write_text(json.dumps(built, indent=1, sort_keys=True) + "\n", encoding="utf-8")
         os.replace(tmp, record)

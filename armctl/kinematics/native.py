@@ -39,11 +39,23 @@ _decision: tuple[bool, str] | None = None
 # config parsing that imports armctl.kinematics for its protocol
 
 
-def source_digest(path: Path) -> str:
-    """The digest setup.py records (sha256 of the file's bytes)."""
+def source(name: str, folder: Path = HERE) -> Path:
+    """The ``.py`` of one of ``MODULES`` in ``folder`` (this package's by default)."""
+    return folder / (name.rsplit(".", 1)[1] + ".py")
+
+
+def digests(folder: Path = HERE) -> dict[str, str | None]:
+    """What the build records and ``decide`` compares: each module's sha256 of its source's
+    bytes, None where the source cannot be read."""
     import hashlib  # +6 ms measured (OpenSSL's _hashlib), paid only once a model is imported
 
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    out: dict[str, str | None] = {}
+    for name in MODULES:
+        try:
+            out[name] = hashlib.sha256(source(name, folder).read_bytes()).hexdigest()
+        except OSError:
+            out[name] = None
+    return out
 
 
 def disabled(env: str | None) -> bool:
@@ -66,15 +78,11 @@ def decide(record: Path, folder: Path, env: str | None) -> tuple[bool, str]:
         return False, f"{record.name} is unreadable ({exc})"
     if not isinstance(built, dict) or sorted(built) != sorted(MODULES):
         return False, f"{record.name} lists other modules than armctl compiles"
+    now = digests(folder)
     for name in MODULES:
-        src = folder / (name.rsplit(".", 1)[1] + ".py")
-        try:
-            same = source_digest(src) == built[name]
-        except OSError:
-            same = False
-        if not same:
-            return False, (f"{src.name} changed since it was compiled: running it as Python "
-                           "(pip install -e . compiles it again)")
+        if now[name] is None or now[name] != built[name]:
+            return False, (f"{source(name, folder).name} changed since it was compiled: running "
+                           "it as Python (pip install -e . compiles it again)")
     return True, "compiled (mypyc)"
 
 
@@ -93,8 +101,7 @@ class _SourceFirst:
                   target: ModuleType | None = None) -> importlib.machinery.ModuleSpec | None:
         if fullname not in MODULES or decision()[0]:
             return None  # the usual finders: the extension module where one was built
-        src = HERE / (fullname.rsplit(".", 1)[1] + ".py")
-        return importlib.util.spec_from_file_location(fullname, src)
+        return importlib.util.spec_from_file_location(fullname, source(fullname))
 
 
 def install() -> None:
@@ -115,4 +122,5 @@ def implementation() -> dict[str, str]:
     return out
 
 
-__all__ = ["ENV", "MODULES", "decide", "decision", "disabled", "implementation", "install"]
+__all__ = ["ENV", "MODULES", "decide", "decision", "digests", "disabled", "implementation",
+           "install", "source"]

@@ -40,11 +40,10 @@ def test_the_guard_can_be_loaded_by_the_build_on_its_own() -> None:
 
 def _tree(tmp_path: Path) -> Path:
     """A folder with a source per module and the record of a build of exactly them."""
-    built = {}
     for name in native.MODULES:
-        src = tmp_path / (name.rsplit(".", 1)[1] + ".py")
-        src.write_text(f"# {name}\nX = 1\n", encoding="utf-8")
-        built[name] = native.source_digest(src)
+        native.source(name, tmp_path).write_text(f"# {name}\nX = 1\n", encoding="utf-8")
+    built = native.digests(tmp_path)
+    assert None not in built.values()
     (tmp_path / "_native.json").write_text(json.dumps(built), encoding="utf-8")
     return tmp_path
 
