@@ -31,6 +31,12 @@ def _so101() -> ChainArm:
 SO101 = _so101()
 
 
+def _postures(rng: np.random.Generator, n: int) -> np.ndarray:
+    """n random SO-101 postures inside its limits."""
+    lim = SO101.limits
+    return rng.uniform(lim[:, 0], lim[:, 1], (n, SO101.n))
+
+
 def _rows(arm: ChainArm, pts: np.ndarray, cur: np.ndarray | None, **kw: object
           ) -> list[np.ndarray | None]:
     out: list[np.ndarray | None] = []
@@ -73,13 +79,13 @@ def test_the_batch_is_ik_row_by_row(seed: int, start: str, elbow: str) -> None:
     rng = np.random.default_rng(seed)
     lim = arm.limits
     n = 120
-    q_true = rng.uniform(lim[:, 0], lim[:, 1], (n, arm.n))
+    q_true = _postures(rng, n)
     pts = arm.fk_batch(q_true)
     pts[:4] = rng.uniform((-0.45, -0.45, -0.15), (0.45, 0.45, 0.5), (4, 3))  # anywhere
     pts[4] = (math.nan, 0.0, 0.1)
     pts[5] = (2.0, 0.0, 0.0)  # out of reach
     pts[6] = (0.0, 0.0, 0.3)  # near the yaw axis
-    cur: np.ndarray | None = rng.uniform(lim[:, 0], lim[:, 1], (n, arm.n))
+    cur: np.ndarray | None = _postures(rng, n)
     if start == "none":
         cur = None
     elif start == "shared":
@@ -97,14 +103,13 @@ def test_the_batch_is_ik_row_by_row(seed: int, start: str, elbow: str) -> None:
 def test_the_batch_with_a_pitch_is_ik_row_by_row(seed: int, none: bool) -> None:
     arm = SO101
     rng = np.random.default_rng(seed)
-    lim = arm.limits
     n = 200
-    q_true = rng.uniform(lim[:, 0], lim[:, 1], (n, arm.n))
+    q_true = _postures(rng, n)
     pts = arm.fk_batch(q_true)
     pitch = np.array([arm.tool_pitch(q) for q in q_true])
     pitch[::4] += rng.normal(0.0, 0.4, len(pitch[::4]))  # some only outside the limits
     pitch[5] = math.inf
-    cur = None if none else rng.uniform(lim[:, 0], lim[:, 1], (n, arm.n))
+    cur = None if none else _postures(rng, n)
     qb, ok = arm.ik_batch(pts, cur, pitch=pitch)
     assert _agree(arm, pts, cur, pitch=pitch) >= n // 2
     for i in np.nonzero(ok)[0]:
@@ -116,10 +121,9 @@ def test_a_large_batch_is_ik_row_by_row_and_pinocchios_fk_agrees(tmp_path: Path)
     pin = pytest.importorskip("pinocchio")
     arm = SO101
     rng = np.random.default_rng(11)
-    lim = arm.limits
     n = 3000
-    q_true = rng.uniform(lim[:, 0], lim[:, 1], (n, arm.n))
-    cur = rng.uniform(lim[:, 0], lim[:, 1], (n, arm.n))
+    q_true = _postures(rng, n)
+    cur = _postures(rng, n)
     cur[:, -1] = q_true[:, -1]
     pts = arm.fk_batch(q_true)
     assert _agree(arm, pts, cur) == n  # every one reachable: all solved
