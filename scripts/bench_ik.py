@@ -17,6 +17,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import subprocess
+import sys
 import time
 import warnings
 from collections.abc import Callable
@@ -320,12 +323,10 @@ def _random_revolute_urdf(n: int, seed: int) -> str:
 def _interpreted_rows(quick: bool) -> list[str]:
     """The SO-101 closed-form rows timed in a child process whose kinematics run as Python
     (``ARMCTL_NO_NATIVE=1``): the same seeded targets, in the same minutes as the compiled ones."""
-    import os
-    import subprocess
-    import sys
+    from armctl.kinematics import native
 
     cmd = [sys.executable, __file__, "--urdf", "--closed-form-only", *(["--quick"] * quick)]
-    env = {**os.environ, "ARMCTL_NO_NATIVE": "1"}
+    env = {**os.environ, native.ENV: "1"}
     out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True).stdout
     return [ln for ln in out.splitlines() if ln.startswith(("  armctl ChainArm closed form",
                                                             "  armctl YawArm.ik"))]
